@@ -1,0 +1,11 @@
+//! `dac`: Diffusion Actor-Critic (Fang et al., ICLR 2025) for offline RL,
+//! written for CPUs.
+//!
+//! The crate follows the data: [`tensor`] holds dense matrices and SIMD
+//! element kernels, [`autograd`] the reverse-mode tape, [`nn`] layers and
+//! optimisers, [`dac`] the algorithm of `DAC-SPEC.md`.
+
+pub mod autograd;
+pub mod dac;
+pub mod nn;
+pub mod tensor;
