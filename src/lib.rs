@@ -8,4 +8,5 @@
 pub mod autograd;
 pub mod dac;
 pub mod nn;
+pub mod task;
 pub mod tensor;
