@@ -107,7 +107,12 @@ mod tests {
 
     #[test]
     fn normalised_scores_hit_the_reference_points() {
-        for t in [Task::Hopper, Task::Walker2d, Task::Halfcheetah, Task::Antmaze] {
+        for t in [
+            Task::Hopper,
+            Task::Walker2d,
+            Task::Halfcheetah,
+            Task::Antmaze,
+        ] {
             let (lo, hi) = t.ref_returns().unwrap();
             assert!((t.normalized_score(lo).unwrap()).abs() < 1e-12);
             assert!((t.normalized_score(hi).unwrap() - 100.0).abs() < 1e-9);

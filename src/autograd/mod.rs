@@ -1,1 +1,676 @@
-//! placeholder
+//! Reverse-mode automatic differentiation on a tape.
+//!
+//! A [`Tape`] is a flat arena of nodes pushed in forward order; each node
+//! holds its value and the [`Op`] that made it. [`Tape::backward`] is one
+//! reverse loop over the arena applying the vector-Jacobian product of each
+//! op (forward and backward of an op sit next to each other in
+//! [`Tape::push`]'s callers and [`backward_op`]).
+//!
+//! Leaves say whether they need a gradient. A node needs one iff one of its
+//! inputs does, so nodes on no path to a needed gradient are never visited
+//! and, within a matrix product, the factor that needs no gradient gets none
+//! computed: with every weight declared `requires_grad = false` and only the
+//! input `x` declared true, backward computes `dL/dx` with no weight
+//! gradient at all (the critics' d mean_h Q_h / d x_t in DAC).
+//! [`TapeStats`] counts the products backward computed, so tests can assert
+//! that pruning happened rather than trust it.
+//!
+//! Vector-Jacobian products, with G the incoming gradient:
+//!
+//!     Y = op(A) op(B)        dA = G op(B)^T (transposed back if op(A) = A^T), dB likewise
+//!     Y = A + B, A - B       dA = G, dB = +-G
+//!     Y = A * B (elementwise) dA = G * B, dB = G * A
+//!     Y = X + 1 b            db = column sums of G
+//!     Y = X diag(g)          dX = G diag(g), dg = column sums of G * X
+//!     Y = mish(X)            dX = G * mish'(X)
+//!     Y = clip(X, lo, hi)    dX = G where lo < X < hi, else 0
+//!     Y = [X1 | X2 | ...]    dXk = the matching columns of G
+//!     Y = X[:, a..b]         dX = G in columns a..b, zero elsewhere
+//!     Y = sum X, mean X      dX = G (/ n)
+//!     Y = row sums / means   dX[:, j] = G[:, 0] (/ cols)
+//!     Y = X^2, |X|, c X      dX = 2 X G, sign(X) G, c G
+//!     Y = layer_norm(X)      dX = (G - mean_j G - Xhat mean_j(G Xhat)) / sigma   (per row)
+//!     Y = stop_grad(X)       no gradient
+
+use std::borrow::Cow;
+
+use faer::Par;
+
+use crate::tensor::{Float, Tensor, matmul};
+
+/// A handle to a node on a tape.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Var(usize);
+
+impl Var {
+    /// The node's position in the arena.
+    pub fn index(self) -> usize {
+        self.0
+    }
+}
+
+/// What produced a node.
+#[derive(Clone, Debug)]
+pub enum Op {
+    /// An input or parameter.
+    Leaf,
+    /// `op(a) op(b)`, with `op` the transpose where the flag is set.
+    MatMul {
+        a: Var,
+        trans_a: bool,
+        b: Var,
+        trans_b: bool,
+    },
+    /// `a + b`.
+    Add(Var, Var),
+    /// `a - b`.
+    Sub(Var, Var),
+    /// `a * b`, elementwise.
+    Mul(Var, Var),
+    /// `x + 1 b^T`: bias `b` (1 x cols) added to every row.
+    BiasAdd { x: Var, bias: Var },
+    /// `x diag(g)`: column `j` scaled by `g[j]` (g is 1 x cols).
+    ScaleCols { x: Var, g: Var },
+    /// Mish, elementwise.
+    Mish(Var),
+    /// Clamp to `[lo, hi]`.
+    Clip { x: Var, lo: f64, hi: f64 },
+    /// Concatenation along features (columns).
+    Concat(Vec<Var>),
+    /// Columns `start..end`.
+    SliceCols { x: Var, start: usize, end: usize },
+    /// Sum of all entries (1 x 1).
+    Sum(Var),
+    /// Mean of all entries (1 x 1).
+    Mean(Var),
+    /// Per-row sum (rows x 1).
+    SumRows(Var),
+    /// Per-row mean (rows x 1).
+    MeanRows(Var),
+    /// Elementwise square.
+    Square(Var),
+    /// Elementwise absolute value.
+    Abs(Var),
+    /// Multiplication by a constant.
+    Scale(Var, f64),
+    /// Per-row normalisation to zero mean and unit variance:
+    /// `(x - mean) / sqrt(var + eps)`; `inv_std` is kept for backward.
+    LayerNorm { x: Var, inv_std: Vec<f64> },
+    /// The value of `x`, with no gradient flowing back.
+    StopGrad(Var),
+}
+
+struct Node<'a, T: Float> {
+    op: Op,
+    value: Cow<'a, Tensor<T>>,
+    needs_grad: bool,
+}
+
+/// Counts of the work one backward pass did, for pruning tests.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TapeStats {
+    /// Nodes whose vector-Jacobian product was applied.
+    pub nodes_visited: usize,
+    /// Matrix products computed for the left factor's gradient (dX = G W^T).
+    pub matmul_grads_lhs: usize,
+    /// Matrix products computed for the right factor's gradient (dW = X^T G).
+    pub matmul_grads_rhs: usize,
+}
+
+/// The gradients one backward pass produced, indexed by [`Var`].
+pub struct Grads<T: Float> {
+    grads: Vec<Option<Tensor<T>>>,
+    /// What backward computed.
+    pub stats: TapeStats,
+}
+
+impl<T: Float> Grads<T> {
+    /// The gradient of a leaf, `None` if it needs none or none reached it.
+    pub fn get(&self, v: Var) -> Option<&Tensor<T>> {
+        self.grads[v.0].as_ref()
+    }
+
+    /// Takes the gradient out (or `None`).
+    pub fn take(&mut self, v: Var) -> Option<Tensor<T>> {
+        self.grads[v.0].take()
+    }
+
+    /// Takes the gradients of `vars`, with zeros of the given shapes where
+    /// no gradient reached a leaf (a parameter that did not affect the loss).
+    pub fn take_or_zeros(&mut self, vars: &[Var], shapes: &[(usize, usize)]) -> Vec<Tensor<T>> {
+        vars.iter()
+            .zip(shapes)
+            .map(|(&v, &(r, c))| self.take(v).unwrap_or_else(|| Tensor::zeros(r, c)))
+            .collect()
+    }
+}
+
+/// A tape of nodes, borrowing parameter tensors for its lifetime `'a`.
+pub struct Tape<'a, T: Float> {
+    nodes: Vec<Node<'a, T>>,
+}
+
+impl<T: Float> Default for Tape<'_, T> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<'a, T: Float> Tape<'a, T> {
+    /// An empty tape.
+    pub fn new() -> Self {
+        Tape { nodes: Vec::new() }
+    }
+
+    /// Number of nodes.
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+
+    /// Whether the tape has no nodes.
+    pub fn is_empty(&self) -> bool {
+        self.nodes.is_empty()
+    }
+
+    /// The value of a node.
+    pub fn value(&self, v: Var) -> &Tensor<T> {
+        &self.nodes[v.0].value
+    }
+
+    /// Whether a node is on a path from a leaf that needs a gradient.
+    pub fn needs_grad(&self, v: Var) -> bool {
+        self.nodes[v.0].needs_grad
+    }
+
+    /// The op that produced a node.
+    pub fn op(&self, v: Var) -> &Op {
+        &self.nodes[v.0].op
+    }
+
+    fn push(&mut self, op: Op, value: Tensor<T>, needs_grad: bool) -> Var {
+        self.nodes.push(Node {
+            op,
+            value: Cow::Owned(value),
+            needs_grad,
+        });
+        Var(self.nodes.len() - 1)
+    }
+
+    fn ng(&self, v: Var) -> bool {
+        self.nodes[v.0].needs_grad
+    }
+
+    /// A leaf owning its value.
+    pub fn leaf(&mut self, value: Tensor<T>, requires_grad: bool) -> Var {
+        self.push(Op::Leaf, value, requires_grad)
+    }
+
+    /// A leaf borrowing its value (parameters: no copy).
+    pub fn leaf_ref(&mut self, value: &'a Tensor<T>, requires_grad: bool) -> Var {
+        self.nodes.push(Node {
+            op: Op::Leaf,
+            value: Cow::Borrowed(value),
+            needs_grad: requires_grad,
+        });
+        Var(self.nodes.len() - 1)
+    }
+
+    /// `op(a) op(b)`.
+    pub fn matmul_t(&mut self, a: Var, trans_a: bool, b: Var, trans_b: bool) -> Var {
+        let (av, bv) = (self.value(a), self.value(b));
+        let m = if trans_a { av.cols() } else { av.rows() };
+        let n = if trans_b { bv.rows() } else { bv.cols() };
+        let mut out = Tensor::zeros(m, n);
+        matmul(&mut out, av, trans_a, bv, trans_b, T::ONE, false, Par::Seq);
+        let ng = self.ng(a) || self.ng(b);
+        self.push(
+            Op::MatMul {
+                a,
+                trans_a,
+                b,
+                trans_b,
+            },
+            out,
+            ng,
+        )
+    }
+
+    /// `a b`.
+    pub fn matmul(&mut self, a: Var, b: Var) -> Var {
+        self.matmul_t(a, false, b, false)
+    }
+
+    fn binary(&mut self, a: Var, b: Var, name: &str, k: fn(&mut [T], &[T], &[T]), op: Op) -> Var {
+        let (av, bv) = (self.value(a), self.value(b));
+        assert_eq!(av.shape(), bv.shape(), "{name}: shapes differ");
+        let mut out = Tensor::zeros(av.rows(), av.cols());
+        k(out.data_mut(), av.data(), bv.data());
+        let ng = self.ng(a) || self.ng(b);
+        self.push(op, out, ng)
+    }
+
+    /// `a + b`.
+    pub fn add(&mut self, a: Var, b: Var) -> Var {
+        self.binary(a, b, "add", T::k_add, Op::Add(a, b))
+    }
+
+    /// `a - b`.
+    pub fn sub(&mut self, a: Var, b: Var) -> Var {
+        self.binary(a, b, "sub", T::k_sub, Op::Sub(a, b))
+    }
+
+    /// `a * b`, elementwise.
+    pub fn mul(&mut self, a: Var, b: Var) -> Var {
+        self.binary(a, b, "mul", T::k_mul, Op::Mul(a, b))
+    }
+
+    /// `x + 1 bias^T` with `bias` of shape 1 x cols.
+    pub fn bias_add(&mut self, x: Var, bias: Var) -> Var {
+        let mut out = self.value(x).clone();
+        out.add_bias(self.value(bias));
+        let ng = self.ng(x) || self.ng(bias);
+        self.push(Op::BiasAdd { x, bias }, out, ng)
+    }
+
+    /// `x diag(g)` with `g` of shape 1 x cols.
+    pub fn scale_cols(&mut self, x: Var, g: Var) -> Var {
+        let (xv, gv) = (self.value(x), self.value(g));
+        assert_eq!(
+            gv.len(),
+            xv.cols(),
+            "scale_cols: {} scales for {} columns",
+            gv.len(),
+            xv.cols()
+        );
+        let mut out = xv.clone();
+        for j in 0..out.cols() {
+            let c = gv.data()[j];
+            T::k_scale_inplace(out.col_mut(j), c);
+        }
+        let ng = self.ng(x) || self.ng(g);
+        self.push(Op::ScaleCols { x, g }, out, ng)
+    }
+
+    /// Mish, elementwise.
+    pub fn mish(&mut self, x: Var) -> Var {
+        let xv = self.value(x);
+        let mut out = Tensor::zeros(xv.rows(), xv.cols());
+        T::k_mish(out.data_mut(), xv.data());
+        let ng = self.ng(x);
+        self.push(Op::Mish(x), out, ng)
+    }
+
+    /// Clamp to `[lo, hi]`.
+    pub fn clip(&mut self, x: Var, lo: f64, hi: f64) -> Var {
+        let xv = self.value(x);
+        let mut out = Tensor::zeros(xv.rows(), xv.cols());
+        T::k_clip(out.data_mut(), xv.data(), T::from_f64(lo), T::from_f64(hi));
+        let ng = self.ng(x);
+        self.push(Op::Clip { x, lo, hi }, out, ng)
+    }
+
+    /// Concatenation along features.
+    pub fn concat(&mut self, xs: &[Var]) -> Var {
+        assert!(!xs.is_empty(), "concat of nothing");
+        let rows = self.value(xs[0]).rows();
+        let mut data = Vec::new();
+        let mut cols = 0;
+        for &x in xs {
+            let v = self.value(x);
+            assert_eq!(v.rows(), rows, "concat: row counts differ");
+            data.extend_from_slice(v.data());
+            cols += v.cols();
+        }
+        let ng = xs.iter().any(|&x| self.ng(x));
+        self.push(
+            Op::Concat(xs.to_vec()),
+            Tensor::from_col_major(rows, cols, data),
+            ng,
+        )
+    }
+
+    /// Columns `start..end`.
+    pub fn slice_cols(&mut self, x: Var, start: usize, end: usize) -> Var {
+        let xv = self.value(x);
+        assert!(
+            start <= end && end <= xv.cols(),
+            "slice_cols: {start}..{end} of {} columns",
+            xv.cols()
+        );
+        let out =
+            Tensor::from_col_major(xv.rows(), end - start, xv.cols_slice(start, end).to_vec());
+        let ng = self.ng(x);
+        self.push(Op::SliceCols { x, start, end }, out, ng)
+    }
+
+    /// Sum of all entries.
+    pub fn sum(&mut self, x: Var) -> Var {
+        let s = self.value(x).sum();
+        let ng = self.ng(x);
+        self.push(Op::Sum(x), Tensor::scalar(s), ng)
+    }
+
+    /// Mean of all entries.
+    pub fn mean(&mut self, x: Var) -> Var {
+        let s = self.value(x).mean();
+        let ng = self.ng(x);
+        self.push(Op::Mean(x), Tensor::scalar(s), ng)
+    }
+
+    fn row_sums(v: &Tensor<T>) -> Tensor<T> {
+        let mut out = Tensor::zeros(v.rows(), 1);
+        for j in 0..v.cols() {
+            T::k_add_assign(out.data_mut(), v.col(j));
+        }
+        out
+    }
+
+    /// Per-row sum, rows x 1.
+    pub fn sum_rows(&mut self, x: Var) -> Var {
+        let out = Self::row_sums(self.value(x));
+        let ng = self.ng(x);
+        self.push(Op::SumRows(x), out, ng)
+    }
+
+    /// Per-row mean, rows x 1.
+    pub fn mean_rows(&mut self, x: Var) -> Var {
+        let xv = self.value(x);
+        let mut out = Self::row_sums(xv);
+        out.scale_inplace(T::ONE / T::from_f64(xv.cols() as f64));
+        let ng = self.ng(x);
+        self.push(Op::MeanRows(x), out, ng)
+    }
+
+    /// Elementwise square.
+    pub fn square(&mut self, x: Var) -> Var {
+        let xv = self.value(x);
+        let mut out = Tensor::zeros(xv.rows(), xv.cols());
+        T::k_square(out.data_mut(), xv.data());
+        let ng = self.ng(x);
+        self.push(Op::Square(x), out, ng)
+    }
+
+    /// Elementwise absolute value.
+    pub fn abs(&mut self, x: Var) -> Var {
+        let xv = self.value(x);
+        let mut out = Tensor::zeros(xv.rows(), xv.cols());
+        T::k_abs(out.data_mut(), xv.data());
+        let ng = self.ng(x);
+        self.push(Op::Abs(x), out, ng)
+    }
+
+    /// `c x` for a constant `c`.
+    pub fn scale(&mut self, x: Var, c: f64) -> Var {
+        let xv = self.value(x);
+        let mut out = Tensor::zeros(xv.rows(), xv.cols());
+        T::k_scale(out.data_mut(), xv.data(), T::from_f64(c));
+        let ng = self.ng(x);
+        self.push(Op::Scale(x, c), out, ng)
+    }
+
+    /// Per-row `(x - mean) / sqrt(var + eps)` (population variance).
+    pub fn layer_norm(&mut self, x: Var, eps: f64) -> Var {
+        let xv = self.value(x);
+        let (r, c) = xv.shape();
+        let mut out = xv.clone();
+        let mut inv_std = vec![0.0; r];
+        for (i, inv) in inv_std.iter_mut().enumerate() {
+            let mean = (0..c).map(|j| xv.get(i, j).to_f64()).sum::<f64>() / c as f64;
+            let var = (0..c)
+                .map(|j| (xv.get(i, j).to_f64() - mean).powi(2))
+                .sum::<f64>()
+                / c as f64;
+            *inv = 1.0 / (var + eps).sqrt();
+            for j in 0..c {
+                out.set(i, j, T::from_f64((xv.get(i, j).to_f64() - mean) * *inv));
+            }
+        }
+        let ng = self.ng(x);
+        self.push(Op::LayerNorm { x, inv_std }, out, ng)
+    }
+
+    /// The value of `x` with no gradient flowing back.
+    pub fn stop_grad(&mut self, x: Var) -> Var {
+        let out = self.value(x).clone();
+        self.push(Op::StopGrad(x), out, false)
+    }
+
+    /// Reverse pass from a 1 x 1 `loss`: gradients of every leaf that needs
+    /// one (intermediate gradients are dropped as soon as they are used).
+    pub fn backward(&self, loss: Var) -> Grads<T> {
+        let lv = self.value(loss);
+        assert_eq!(lv.shape(), (1, 1), "backward: the loss must be 1 x 1");
+        self.backward_from(loss, Tensor::scalar(T::ONE))
+    }
+
+    /// Reverse pass seeded with `seed` = dL/d(output) for a non-scalar output.
+    pub fn backward_from(&self, output: Var, seed: Tensor<T>) -> Grads<T> {
+        assert_eq!(
+            seed.shape(),
+            self.value(output).shape(),
+            "backward: seed shape"
+        );
+        let mut grads: Vec<Option<Tensor<T>>> = (0..self.nodes.len()).map(|_| None).collect();
+        let mut stats = TapeStats::default();
+        if !self.nodes[output.0].needs_grad {
+            return Grads { grads, stats };
+        }
+        grads[output.0] = Some(seed);
+        for i in (0..=output.0).rev() {
+            let node = &self.nodes[i];
+            if !node.needs_grad || matches!(node.op, Op::Leaf) {
+                continue;
+            }
+            let Some(g) = grads[i].take() else { continue };
+            stats.nodes_visited += 1;
+            self.backward_op(i, &g, &mut grads, &mut stats);
+        }
+        Grads { grads, stats }
+    }
+
+    fn acc(&self, grads: &mut [Option<Tensor<T>>], v: Var, g: Tensor<T>) {
+        debug_assert_eq!(
+            g.shape(),
+            self.value(v).shape(),
+            "gradient shape of node {}",
+            v.0
+        );
+        match &mut grads[v.0] {
+            Some(existing) => T::k_add_assign(existing.data_mut(), g.data()),
+            slot => *slot = Some(g),
+        }
+    }
+
+    /// The vector-Jacobian product of node `i` (see the module docs).
+    fn backward_op(
+        &self,
+        i: usize,
+        g: &Tensor<T>,
+        grads: &mut [Option<Tensor<T>>],
+        stats: &mut TapeStats,
+    ) {
+        let y = &self.nodes[i].value;
+        match &self.nodes[i].op {
+            Op::Leaf => {}
+            &Op::MatMul {
+                a,
+                trans_a,
+                b,
+                trans_b,
+            } => {
+                let (av, bv) = (self.value(a), self.value(b));
+                if self.ng(a) {
+                    let mut da = Tensor::zeros(av.rows(), av.cols());
+                    if trans_a {
+                        matmul(&mut da, bv, trans_b, g, true, T::ONE, false, Par::Seq);
+                    } else {
+                        matmul(&mut da, g, false, bv, !trans_b, T::ONE, false, Par::Seq);
+                    }
+                    stats.matmul_grads_lhs += 1;
+                    self.acc(grads, a, da);
+                }
+                if self.ng(b) {
+                    let mut db = Tensor::zeros(bv.rows(), bv.cols());
+                    if trans_b {
+                        matmul(&mut db, g, true, av, trans_a, T::ONE, false, Par::Seq);
+                    } else {
+                        matmul(&mut db, av, !trans_a, g, false, T::ONE, false, Par::Seq);
+                    }
+                    stats.matmul_grads_rhs += 1;
+                    self.acc(grads, b, db);
+                }
+            }
+            &Op::Add(a, b) => {
+                if self.ng(a) {
+                    self.acc(grads, a, g.clone());
+                }
+                if self.ng(b) {
+                    self.acc(grads, b, g.clone());
+                }
+            }
+            &Op::Sub(a, b) => {
+                if self.ng(a) {
+                    self.acc(grads, a, g.clone());
+                }
+                if self.ng(b) {
+                    let mut nb = g.clone();
+                    nb.scale_inplace(-T::ONE);
+                    self.acc(grads, b, nb);
+                }
+            }
+            &Op::Mul(a, b) => {
+                if self.ng(a) {
+                    let mut da = Tensor::zeros(g.rows(), g.cols());
+                    T::k_mul(da.data_mut(), g.data(), self.value(b).data());
+                    self.acc(grads, a, da);
+                }
+                if self.ng(b) {
+                    let mut db = Tensor::zeros(g.rows(), g.cols());
+                    T::k_mul(db.data_mut(), g.data(), self.value(a).data());
+                    self.acc(grads, b, db);
+                }
+            }
+            &Op::BiasAdd { x, bias } => {
+                if self.ng(bias) {
+                    let db = Tensor::from_fn(1, g.cols(), |_, j| T::k_sum(g.col(j)));
+                    self.acc(grads, bias, db);
+                }
+                if self.ng(x) {
+                    self.acc(grads, x, g.clone());
+                }
+            }
+            &Op::ScaleCols { x, g: s } => {
+                let (xv, sv) = (self.value(x), self.value(s));
+                if self.ng(s) {
+                    let ds = Tensor::from_fn(1, g.cols(), |_, j| T::k_dot(g.col(j), xv.col(j)));
+                    self.acc(grads, s, ds);
+                }
+                if self.ng(x) {
+                    let mut dx = g.clone();
+                    for j in 0..dx.cols() {
+                        T::k_scale_inplace(dx.col_mut(j), sv.data()[j]);
+                    }
+                    self.acc(grads, x, dx);
+                }
+            }
+            &Op::Mish(x) => {
+                let mut dx = Tensor::zeros(g.rows(), g.cols());
+                T::k_mish_grad(dx.data_mut(), self.value(x).data(), g.data());
+                self.acc(grads, x, dx);
+            }
+            &Op::Clip { x, lo, hi } => {
+                let xv = self.value(x);
+                let (lo, hi) = (T::from_f64(lo), T::from_f64(hi));
+                let mut dx = g.clone();
+                for (d, &v) in dx.data_mut().iter_mut().zip(xv.data()) {
+                    if !(v > lo && v < hi) {
+                        *d = T::ZERO;
+                    }
+                }
+                self.acc(grads, x, dx);
+            }
+            Op::Concat(xs) => {
+                let mut start = 0;
+                for &x in xs {
+                    let c = self.value(x).cols();
+                    if self.ng(x) {
+                        let part = Tensor::from_col_major(
+                            g.rows(),
+                            c,
+                            g.cols_slice(start, start + c).to_vec(),
+                        );
+                        self.acc(grads, x, part);
+                    }
+                    start += c;
+                }
+            }
+            &Op::SliceCols { x, start, end } => {
+                let xv = self.value(x);
+                let mut dx = Tensor::zeros(xv.rows(), xv.cols());
+                let r = xv.rows();
+                dx.data_mut()[start * r..end * r].copy_from_slice(g.data());
+                self.acc(grads, x, dx);
+            }
+            &Op::Sum(x) => {
+                let xv = self.value(x);
+                self.acc(grads, x, Tensor::full(xv.rows(), xv.cols(), g.get(0, 0)));
+            }
+            &Op::Mean(x) => {
+                let xv = self.value(x);
+                let c = g.get(0, 0) / T::from_f64(xv.len() as f64);
+                self.acc(grads, x, Tensor::full(xv.rows(), xv.cols(), c));
+            }
+            &Op::SumRows(x) | &Op::MeanRows(x) => {
+                let xv = self.value(x);
+                let mut col = g.data().to_vec();
+                if matches!(self.nodes[i].op, Op::MeanRows(_)) {
+                    T::k_scale_inplace(&mut col, T::ONE / T::from_f64(xv.cols() as f64));
+                }
+                let mut dx = Tensor::zeros(xv.rows(), xv.cols());
+                for j in 0..xv.cols() {
+                    dx.col_mut(j).copy_from_slice(&col);
+                }
+                self.acc(grads, x, dx);
+            }
+            &Op::Square(x) => {
+                let mut dx = Tensor::zeros(g.rows(), g.cols());
+                T::k_mul(dx.data_mut(), g.data(), self.value(x).data());
+                dx.scale_inplace(T::from_f64(2.0));
+                self.acc(grads, x, dx);
+            }
+            &Op::Abs(x) => {
+                let mut dx = g.clone();
+                for (d, &v) in dx.data_mut().iter_mut().zip(self.value(x).data()) {
+                    if v < T::ZERO {
+                        *d = -*d;
+                    } else if v == T::ZERO {
+                        *d = T::ZERO;
+                    }
+                }
+                self.acc(grads, x, dx);
+            }
+            &Op::Scale(x, c) => {
+                let mut dx = Tensor::zeros(g.rows(), g.cols());
+                T::k_scale(dx.data_mut(), g.data(), T::from_f64(c));
+                self.acc(grads, x, dx);
+            }
+            Op::LayerNorm { x, inv_std } => {
+                let (r, c) = g.shape();
+                let mut dx = Tensor::zeros(r, c);
+                for (row, &inv) in inv_std.iter().enumerate() {
+                    let gm = (0..c).map(|j| g.get(row, j).to_f64()).sum::<f64>() / c as f64;
+                    let gy = (0..c)
+                        .map(|j| g.get(row, j).to_f64() * y.get(row, j).to_f64())
+                        .sum::<f64>()
+                        / c as f64;
+                    for j in 0..c {
+                        let v = (g.get(row, j).to_f64() - gm - y.get(row, j).to_f64() * gy) * inv;
+                        dx.set(row, j, T::from_f64(v));
+                    }
+                }
+                self.acc(grads, *x, dx);
+            }
+            Op::StopGrad(_) => {}
+        }
+    }
+}

@@ -1,1 +1,381 @@
-//! placeholder
+//! Layers, networks and optimisers.
+//!
+//! - [`Linear`]: `y = x W + b`, W (in x out) Xavier-uniform, b zero.
+//! - [`Mlp`]: Linear -> [LayerNorm] -> Mish -> ... -> Linear (no activation
+//!   on the output).
+//! - [`EnsembleMlp`]: H independent [`Mlp`] members on the same input.
+//! - [`TimeEmbedding`]: the Fourier features of DAC-SPEC section 2 and their
+//!   16 -> 32 -> Mish -> 32 MLP.
+//! - [`optim`]: Adam (optax defaults), clipping by global norm, the cosine
+//!   decay schedule, Polyak/EMA target updates.
+//!
+//! Every network is a plain serialisable struct of [`Tensor`]s and
+//! implements [`ParamSet`]: its parameters in one fixed order, which is the
+//! order of gradients, optimiser moments and target copies.
+
+pub mod optim;
+
+use serde::{Deserialize, Serialize};
+
+use crate::autograd::{Tape, Var};
+use crate::tensor::{Float, Rng, Tensor, matmul};
+use faer::Par;
+
+/// A set of parameter tensors in a fixed order.
+pub trait ParamSet<T: Float> {
+    /// The parameters, in order.
+    fn params(&self) -> Vec<&Tensor<T>>;
+    /// The parameters, mutable, in the same order.
+    fn params_mut(&mut self) -> Vec<&mut Tensor<T>>;
+    /// Their shapes.
+    fn shapes(&self) -> Vec<(usize, usize)> {
+        self.params().iter().map(|p| p.shape()).collect()
+    }
+    /// Total number of scalars.
+    fn num_params(&self) -> usize {
+        self.params().iter().map(|p| p.len()).sum()
+    }
+}
+
+/// `y = x W + b`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "T: Float")]
+pub struct Linear<T> {
+    /// Weights, `in x out`.
+    pub w: Tensor<T>,
+    /// Bias, `1 x out`.
+    pub b: Tensor<T>,
+}
+
+/// The Xavier (Glorot) uniform bound `sqrt(6 / (fan_in + fan_out))`.
+pub fn xavier_bound(fan_in: usize, fan_out: usize) -> f64 {
+    (6.0 / (fan_in + fan_out) as f64).sqrt()
+}
+
+impl<T: Float> Linear<T> {
+    /// Xavier-uniform weights, zero bias.
+    pub fn new(fan_in: usize, fan_out: usize, rng: &mut Rng) -> Self {
+        let a = xavier_bound(fan_in, fan_out);
+        Linear {
+            w: Tensor::rand_uniform(fan_in, fan_out, -a, a, rng),
+            b: Tensor::zeros(1, fan_out),
+        }
+    }
+
+    /// Input width.
+    pub fn fan_in(&self) -> usize {
+        self.w.rows()
+    }
+
+    /// Output width.
+    pub fn fan_out(&self) -> usize {
+        self.w.cols()
+    }
+
+    /// `x W + b` on a tape; returns the output and the (w, b) leaves.
+    pub fn forward_tape<'a>(
+        &'a self,
+        tape: &mut Tape<'a, T>,
+        x: Var,
+        requires_grad: bool,
+    ) -> (Var, [Var; 2]) {
+        let w = tape.leaf_ref(&self.w, requires_grad);
+        let b = tape.leaf_ref(&self.b, requires_grad);
+        let xw = tape.matmul(x, w);
+        (tape.bias_add(xw, b), [w, b])
+    }
+
+    /// `out = x W + b` without a tape (out is resized as needed).
+    pub fn forward_into(&self, x: &Tensor<T>, out: &mut Tensor<T>) {
+        out.resize(x.rows(), self.fan_out());
+        matmul(out, x, false, &self.w, false, T::ONE, false, Par::Seq);
+        out.add_bias(&self.b);
+    }
+}
+
+/// Per-feature affine parameters of a LayerNorm: `y = xhat * scale + bias`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "T: Float")]
+pub struct LayerNorm<T> {
+    /// 1 x width, initialised to ones.
+    pub scale: Tensor<T>,
+    /// 1 x width, initialised to zeros.
+    pub bias: Tensor<T>,
+}
+
+/// The epsilon of [`LayerNorm`] (flax's default).
+pub const LAYER_NORM_EPS: f64 = 1e-6;
+
+impl<T: Float> LayerNorm<T> {
+    /// Identity affine parameters.
+    pub fn new(width: usize) -> Self {
+        LayerNorm {
+            scale: Tensor::full(1, width, T::ONE),
+            bias: Tensor::zeros(1, width),
+        }
+    }
+}
+
+/// A multilayer perceptron: Linear -> [LayerNorm] -> Mish between layers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "T: Float")]
+pub struct Mlp<T> {
+    /// The linear layers, first to last.
+    pub layers: Vec<Linear<T>>,
+    /// One LayerNorm per hidden layer, when enabled.
+    pub norms: Option<Vec<LayerNorm<T>>>,
+}
+
+impl<T: Float> Mlp<T> {
+    /// `sizes = [in, h1, ..., out]`.
+    pub fn new(sizes: &[usize], layer_norm: bool, rng: &mut Rng) -> Self {
+        assert!(sizes.len() >= 2, "an MLP needs an input and an output size");
+        let layers: Vec<Linear<T>> = sizes
+            .windows(2)
+            .map(|w| Linear::new(w[0], w[1], rng))
+            .collect();
+        let norms = layer_norm.then(|| {
+            sizes[1..sizes.len() - 1]
+                .iter()
+                .map(|&w| LayerNorm::new(w))
+                .collect()
+        });
+        Mlp { layers, norms }
+    }
+
+    /// Input width.
+    pub fn in_dim(&self) -> usize {
+        self.layers[0].fan_in()
+    }
+
+    /// Output width.
+    pub fn out_dim(&self) -> usize {
+        self.layers.last().expect("non-empty MLP").fan_out()
+    }
+
+    /// Forward on a tape. Returns the output and the parameter leaves in
+    /// [`ParamSet::params`] order.
+    pub fn forward_tape<'a>(
+        &'a self,
+        tape: &mut Tape<'a, T>,
+        x: Var,
+        requires_grad: bool,
+    ) -> (Var, Vec<Var>) {
+        let mut h = x;
+        let mut vars = Vec::new();
+        let n = self.layers.len();
+        for (l, layer) in self.layers.iter().enumerate() {
+            let (y, wb) = layer.forward_tape(tape, h, requires_grad);
+            vars.extend(wb);
+            h = y;
+            if l + 1 < n {
+                if let Some(norms) = &self.norms {
+                    let ln = &norms[l];
+                    let s = tape.leaf_ref(&ln.scale, requires_grad);
+                    let b = tape.leaf_ref(&ln.bias, requires_grad);
+                    let xhat = tape.layer_norm(h, LAYER_NORM_EPS);
+                    let scaled = tape.scale_cols(xhat, s);
+                    h = tape.bias_add(scaled, b);
+                    vars.extend([s, b]);
+                }
+                h = tape.mish(h);
+            }
+        }
+        (h, vars)
+    }
+
+    /// Forward without a tape, with bias and Mish fused per column.
+    pub fn forward(&self, x: &Tensor<T>) -> Tensor<T> {
+        let mut a = Tensor::zeros(0, 0);
+        let mut b = Tensor::zeros(0, 0);
+        self.forward_ws(x, &mut a, &mut b);
+        a
+    }
+
+    /// Forward without a tape into reusable buffers; the result is left in
+    /// `out` (`tmp` is scratch).
+    pub fn forward_ws(&self, x: &Tensor<T>, out: &mut Tensor<T>, tmp: &mut Tensor<T>) {
+        let n = self.layers.len();
+        // Ping-pong between the two buffers so the last layer lands in `out`.
+        let (mut cur, mut nxt): (&mut Tensor<T>, &mut Tensor<T>) =
+            if n % 2 == 1 { (tmp, out) } else { (out, tmp) };
+        for (l, layer) in self.layers.iter().enumerate() {
+            let input: &Tensor<T> = if l == 0 { x } else { cur };
+            nxt.resize(input.rows(), layer.fan_out());
+            matmul(nxt, input, false, &layer.w, false, T::ONE, false, Par::Seq);
+            let last = l + 1 == n;
+            match (&self.norms, last) {
+                (_, true) => nxt.add_bias(&layer.b),
+                (None, false) => {
+                    for j in 0..nxt.cols() {
+                        T::k_bias_mish(nxt.col_mut(j), layer.b.data()[j]);
+                    }
+                }
+                (Some(norms), false) => {
+                    nxt.add_bias(&layer.b);
+                    layer_norm_affine_mish(nxt, &norms[l]);
+                }
+            }
+            std::mem::swap(&mut cur, &mut nxt);
+        }
+    }
+}
+
+/// In place: per-row LayerNorm, affine, then Mish (the tape-free path).
+fn layer_norm_affine_mish<T: Float>(x: &mut Tensor<T>, ln: &LayerNorm<T>) {
+    let (r, c) = x.shape();
+    for i in 0..r {
+        let mean = (0..c).map(|j| x.get(i, j).to_f64()).sum::<f64>() / c as f64;
+        let var = (0..c)
+            .map(|j| (x.get(i, j).to_f64() - mean).powi(2))
+            .sum::<f64>()
+            / c as f64;
+        let inv = 1.0 / (var + LAYER_NORM_EPS).sqrt();
+        for j in 0..c {
+            let xhat = T::from_f64((x.get(i, j).to_f64() - mean) * inv);
+            x.set(i, j, xhat * ln.scale.data()[j] + ln.bias.data()[j]);
+        }
+    }
+    let tmp = x.clone();
+    T::k_mish(x.data_mut(), tmp.data());
+}
+
+impl<T: Float> ParamSet<T> for Mlp<T> {
+    fn params(&self) -> Vec<&Tensor<T>> {
+        let mut out = Vec::new();
+        for (l, layer) in self.layers.iter().enumerate() {
+            out.push(&layer.w);
+            out.push(&layer.b);
+            if let Some(norms) = &self.norms {
+                if l < norms.len() {
+                    out.push(&norms[l].scale);
+                    out.push(&norms[l].bias);
+                }
+            }
+        }
+        out
+    }
+
+    fn params_mut(&mut self) -> Vec<&mut Tensor<T>> {
+        let mut out = Vec::new();
+        let mut norms = self.norms.as_mut().map(|n| n.iter_mut());
+        for layer in self.layers.iter_mut() {
+            out.push(&mut layer.w);
+            out.push(&mut layer.b);
+            if let Some(it) = norms.as_mut() {
+                if let Some(ln) = it.next() {
+                    out.push(&mut ln.scale);
+                    out.push(&mut ln.bias);
+                }
+            }
+        }
+        out
+    }
+}
+
+/// H independent MLPs evaluated on the same input.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "T: Float")]
+pub struct EnsembleMlp<T> {
+    /// The members.
+    pub members: Vec<Mlp<T>>,
+}
+
+impl<T: Float> EnsembleMlp<T> {
+    /// `h` members of shape `sizes`, initialised one after another from `rng`.
+    pub fn new(h: usize, sizes: &[usize], layer_norm: bool, rng: &mut Rng) -> Self {
+        EnsembleMlp {
+            members: (0..h).map(|_| Mlp::new(sizes, layer_norm, rng)).collect(),
+        }
+    }
+
+    /// Number of members H.
+    pub fn len(&self) -> usize {
+        self.members.len()
+    }
+
+    /// Whether there are no members.
+    pub fn is_empty(&self) -> bool {
+        self.members.is_empty()
+    }
+
+    /// Every member on a tape: per-member outputs and all parameter leaves
+    /// (member after member, in [`ParamSet::params`] order).
+    pub fn forward_tape<'a>(
+        &'a self,
+        tape: &mut Tape<'a, T>,
+        x: Var,
+        requires_grad: bool,
+    ) -> (Vec<Var>, Vec<Var>) {
+        let mut outs = Vec::with_capacity(self.members.len());
+        let mut vars = Vec::new();
+        for m in &self.members {
+            let (y, v) = m.forward_tape(tape, x, requires_grad);
+            outs.push(y);
+            vars.extend(v);
+        }
+        (outs, vars)
+    }
+
+    /// Every member without a tape; one output tensor per member.
+    pub fn forward(&self, x: &Tensor<T>) -> Vec<Tensor<T>> {
+        self.members.iter().map(|m| m.forward(x)).collect()
+    }
+}
+
+impl<T: Float> ParamSet<T> for EnsembleMlp<T> {
+    fn params(&self) -> Vec<&Tensor<T>> {
+        self.members.iter().flat_map(|m| m.params()).collect()
+    }
+    fn params_mut(&mut self) -> Vec<&mut Tensor<T>> {
+        self.members
+            .iter_mut()
+            .flat_map(|m| m.params_mut())
+            .collect()
+    }
+}
+
+/// Number of Fourier features of the time embedding.
+pub const FOURIER_DIM: usize = 16;
+
+/// The Fourier features of DAC-SPEC section 2: with half = 8,
+/// `f_k = exp(-k ln(10000) / (half - 1))`, k = 0..7, and the row for time t
+/// is `[cos(t f_0..7), sin(t f_0..7)]`.
+pub fn fourier_features<T: Float>(t: &[f64]) -> Tensor<T> {
+    let half = FOURIER_DIM / 2;
+    let scale = (10000f64).ln() / (half as f64 - 1.0);
+    Tensor::from_fn(t.len(), FOURIER_DIM, |i, j| {
+        let k = j % half;
+        let arg = t[i] * (-(k as f64) * scale).exp();
+        T::from_f64(if j < half { arg.cos() } else { arg.sin() })
+    })
+}
+
+/// The time embedding: Fourier features -> 32 -> Mish -> 32.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "T: Float")]
+pub struct TimeEmbedding<T> {
+    /// The 16 -> 32 -> Mish -> 32 network.
+    pub mlp: Mlp<T>,
+}
+
+/// Width of the time embedding's output.
+pub const TIME_DIM: usize = 32;
+
+impl<T: Float> TimeEmbedding<T> {
+    /// A fresh embedding network.
+    pub fn new(rng: &mut Rng) -> Self {
+        TimeEmbedding {
+            mlp: Mlp::new(&[FOURIER_DIM, TIME_DIM, TIME_DIM], false, rng),
+        }
+    }
+}
+
+impl<T: Float> ParamSet<T> for TimeEmbedding<T> {
+    fn params(&self) -> Vec<&Tensor<T>> {
+        self.mlp.params()
+    }
+    fn params_mut(&mut self) -> Vec<&mut Tensor<T>> {
+        self.mlp.params_mut()
+    }
+}

@@ -1,0 +1,278 @@
+//! The scalar types the engine runs on (f32 for training, f64 for gradient
+//! checks) and their element kernels.
+//!
+//! Every kernel walks a slice in SIMD chunks (`wide::f32x8` / `wide::f64x4`,
+//! AVX2 with the crate's target flags) followed by a scalar tail that applies
+//! the same formula, so results do not depend on where a slice is split.
+//!
+//! Mish and its derivative use the closed form of tanh(softplus(x)):
+//!
+//!     e = exp(min(x, 20)),  n = e (e + 2),  w = tanh(softplus(x)) = n / (n + 2)
+//!     mish(x)  = x w
+//!     mish'(x) = w + x (1 - w^2) sigmoid(x),   sigmoid(x) = e / (1 + e)
+//!
+//! Clamping at 20 changes nothing representable: there w = 1 - 2/(n + 2)
+//! rounds to 1 in both precisions.
+
+use std::fmt::{Debug, Display};
+use std::iter::Sum;
+use std::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Sub, SubAssign};
+
+use serde::{Serialize, de::DeserializeOwned};
+
+/// A real scalar the engine computes in: `f32` or `f64`.
+pub trait Float:
+    Copy
+    + Send
+    + Sync
+    + Default
+    + PartialOrd
+    + Debug
+    + Display
+    + bytemuck::Pod
+    + Serialize
+    + DeserializeOwned
+    + faer::traits::RealField
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + AddAssign
+    + SubAssign
+    + MulAssign
+    + DivAssign
+    + Sum
+    + 'static
+{
+    /// 0.
+    const ZERO: Self;
+    /// 1.
+    const ONE: Self;
+    /// Name used in messages (`"f32"`).
+    const NAME: &'static str;
+
+    /// Rounds an f64 to this type.
+    fn from_f64(x: f64) -> Self;
+    /// Widens to f64.
+    fn to_f64(self) -> f64;
+    /// e^x.
+    fn exp(self) -> Self;
+    /// Natural logarithm.
+    fn ln(self) -> Self;
+    /// Square root.
+    fn sqrt(self) -> Self;
+    /// |x|.
+    fn abs(self) -> Self;
+    /// Larger of two values (NaN-ignoring as `f32::max`).
+    fn max(self, other: Self) -> Self;
+    /// Smaller of two values.
+    fn min(self, other: Self) -> Self;
+    /// Whether the value is neither NaN nor infinite.
+    fn is_finite(self) -> bool;
+
+    /// `dst[i] = a[i] + b[i]`.
+    fn k_add(dst: &mut [Self], a: &[Self], b: &[Self]);
+    /// `dst[i] = a[i] - b[i]`.
+    fn k_sub(dst: &mut [Self], a: &[Self], b: &[Self]);
+    /// `dst[i] = a[i] * b[i]`.
+    fn k_mul(dst: &mut [Self], a: &[Self], b: &[Self]);
+    /// `dst[i] += alpha * x[i]`.
+    fn k_axpy(dst: &mut [Self], alpha: Self, x: &[Self]);
+    /// `dst[i] += x[i]`.
+    fn k_add_assign(dst: &mut [Self], x: &[Self]) {
+        Self::k_axpy(dst, Self::ONE, x)
+    }
+    /// `dst[i] += c` (one column of a bias broadcast).
+    fn k_add_scalar(dst: &mut [Self], c: Self);
+    /// `dst[i] = c * x[i]`.
+    fn k_scale(dst: &mut [Self], x: &[Self], c: Self);
+    /// `dst[i] *= c`.
+    fn k_scale_inplace(dst: &mut [Self], c: Self);
+    /// `dst[i] = x[i]^2`.
+    fn k_square(dst: &mut [Self], x: &[Self]);
+    /// `dst[i] = |x[i]|`.
+    fn k_abs(dst: &mut [Self], x: &[Self]);
+    /// `dst[i] = clamp(x[i], lo, hi)`.
+    fn k_clip(dst: &mut [Self], x: &[Self], lo: Self, hi: Self);
+    /// `dst[i] = mish(x[i])`.
+    fn k_mish(dst: &mut [Self], x: &[Self]);
+    /// `x[i] = mish(x[i] + c)`: the fused bias + Mish of one column.
+    fn k_bias_mish(x: &mut [Self], c: Self);
+    /// `dst[i] = dy[i] * mish'(x[i])`.
+    fn k_mish_grad(dst: &mut [Self], x: &[Self], dy: &[Self]);
+    /// `sum_i x[i]` (SIMD lanes, then the tail).
+    fn k_sum(x: &[Self]) -> Self;
+    /// `sum_i x[i] * y[i]`.
+    fn k_dot(x: &[Self], y: &[Self]) -> Self;
+}
+
+/// Scalar Mish, the reference the SIMD kernels are tested against.
+pub fn mish_scalar<T: Float>(x: T) -> T {
+    let e = x.min(T::from_f64(20.0)).exp();
+    let n = e * (e + T::from_f64(2.0));
+    x * (n / (n + T::from_f64(2.0)))
+}
+
+/// Scalar derivative of Mish.
+pub fn mish_grad_scalar<T: Float>(x: T) -> T {
+    let e = x.min(T::from_f64(20.0)).exp();
+    let n = e * (e + T::from_f64(2.0));
+    let w = n / (n + T::from_f64(2.0));
+    let sig = e / (T::ONE + e);
+    w + x * (T::ONE - w * w) * sig
+}
+
+macro_rules! impl_float {
+    ($t:ident, $lanes:expr) => {
+        impl Float for $t {
+            const ZERO: Self = 0.0;
+            const ONE: Self = 1.0;
+            const NAME: &'static str = stringify!($t);
+
+            #[inline]
+            fn from_f64(x: f64) -> Self {
+                x as $t
+            }
+            #[inline]
+            fn to_f64(self) -> f64 {
+                self as f64
+            }
+            #[inline]
+            fn exp(self) -> Self {
+                $t::exp(self)
+            }
+            #[inline]
+            fn ln(self) -> Self {
+                $t::ln(self)
+            }
+            #[inline]
+            fn sqrt(self) -> Self {
+                $t::sqrt(self)
+            }
+            #[inline]
+            fn abs(self) -> Self {
+                $t::abs(self)
+            }
+            #[inline]
+            fn max(self, other: Self) -> Self {
+                $t::max(self, other)
+            }
+            #[inline]
+            fn min(self, other: Self) -> Self {
+                $t::min(self, other)
+            }
+            #[inline]
+            fn is_finite(self) -> bool {
+                $t::is_finite(self)
+            }
+
+            fn k_add(dst: &mut [Self], a: &[Self], b: &[Self]) {
+                zip3(dst, a, b, |x, y| x + y, |x, y| x + y);
+            }
+            fn k_sub(dst: &mut [Self], a: &[Self], b: &[Self]) {
+                zip3(dst, a, b, |x, y| x - y, |x, y| x - y);
+            }
+            fn k_mul(dst: &mut [Self], a: &[Self], b: &[Self]) {
+                zip3(dst, a, b, |x, y| x * y, |x, y| x * y);
+            }
+            fn k_axpy(dst: &mut [Self], alpha: Self, x: &[Self]) {
+                let va = V::splat(alpha);
+                let n = dst.len();
+                assert_eq!(n, x.len(), "axpy: length mismatch");
+                let (dc, dt) = dst.split_at_mut(n - n % $lanes);
+                let (xc, xt) = x.split_at(n - n % $lanes);
+                for (d, s) in dc.chunks_exact_mut($lanes).zip(xc.chunks_exact($lanes)) {
+                    let r = load(s).mul_add(va, load(d));
+                    d.copy_from_slice(&r.to_array());
+                }
+                for (d, s) in dt.iter_mut().zip(xt) {
+                    *d += alpha * *s;
+                }
+            }
+            fn k_add_scalar(dst: &mut [Self], c: Self) {
+                let vc = V::splat(c);
+                map_inplace(dst, |x| x + vc, |x| x + c);
+            }
+            fn k_scale(dst: &mut [Self], x: &[Self], c: Self) {
+                let vc = V::splat(c);
+                map2(dst, x, |x| x * vc, |x| x * c);
+            }
+            fn k_scale_inplace(dst: &mut [Self], c: Self) {
+                let vc = V::splat(c);
+                map_inplace(dst, |x| x * vc, |x| x * c);
+            }
+            fn k_square(dst: &mut [Self], x: &[Self]) {
+                map2(dst, x, |x| x * x, |x| x * x);
+            }
+            fn k_abs(dst: &mut [Self], x: &[Self]) {
+                map2(dst, x, |x| x.abs(), |x| x.abs());
+            }
+            fn k_clip(dst: &mut [Self], x: &[Self], lo: Self, hi: Self) {
+                let (vl, vh) = (V::splat(lo), V::splat(hi));
+                map2(dst, x, |x| x.max(vl).min(vh), |x| x.max(lo).min(hi));
+            }
+            fn k_mish(dst: &mut [Self], x: &[Self]) {
+                map2(dst, x, mish_simd, mish_scalar);
+            }
+            fn k_bias_mish(x: &mut [Self], c: Self) {
+                let vc = V::splat(c);
+                map_inplace(x, |x| mish_simd(x + vc), |x| mish_scalar(x + c));
+            }
+            fn k_mish_grad(dst: &mut [Self], x: &[Self], dy: &[Self]) {
+                zip3(
+                    dst,
+                    x,
+                    dy,
+                    |x, g| g * mish_grad_simd(x),
+                    |x, g| g * mish_grad_scalar(x),
+                );
+            }
+            fn k_sum(x: &[Self]) -> Self {
+                let n = x.len();
+                let (c, t) = x.split_at(n - n % $lanes);
+                let mut acc = V::splat(0.0);
+                for s in c.chunks_exact($lanes) {
+                    acc += load(s);
+                }
+                acc.reduce_add() + t.iter().copied().sum::<$t>()
+            }
+            fn k_dot(x: &[Self], y: &[Self]) -> Self {
+                assert_eq!(x.len(), y.len(), "dot: length mismatch");
+                let n = x.len();
+                let m = n - n % $lanes;
+                let mut acc = V::splat(0.0);
+                for (a, b) in x[..m].chunks_exact($lanes).zip(y[..m].chunks_exact($lanes)) {
+                    acc = load(a).mul_add(load(b), acc);
+                }
+                acc.reduce_add() + x[m..].iter().zip(&y[m..]).map(|(a, b)| a * b).sum::<$t>()
+            }
+        }
+    };
+}
+
+mod simd_f32 {
+    pub(super) use wide::f32x8 as V;
+    pub(super) const L: usize = 8;
+    pub(super) type S = f32;
+    include!("simd_kernels.rs");
+}
+
+mod simd_f64 {
+    pub(super) use wide::f64x4 as V;
+    pub(super) const L: usize = 4;
+    pub(super) type S = f64;
+    include!("simd_kernels.rs");
+}
+
+mod imp_f32 {
+    use super::simd_f32::*;
+    use super::*;
+    impl_float!(f32, 8);
+}
+
+mod imp_f64 {
+    use super::simd_f64::*;
+    use super::*;
+    impl_float!(f64, 4);
+}
