@@ -6,6 +6,7 @@
 //! optimisers, [`dac`] the algorithm of `DAC-SPEC.md`.
 
 pub mod autograd;
+pub mod cli;
 pub mod dac;
 pub mod nn;
 pub mod task;

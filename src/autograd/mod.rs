@@ -26,6 +26,7 @@
 //!     Y = clip(X, lo, hi)    dX = G where lo < X < hi, else 0
 //!     Y = [X1 | X2 | ...]    dXk = the matching columns of G
 //!     Y = X[:, a..b]         dX = G in columns a..b, zero elsewhere
+//!     Y = X repeated n times dX = the sum of G's n row blocks
 //!     Y = sum X, mean X      dX = G (/ n)
 //!     Y = row sums / means   dX[:, j] = G[:, 0] (/ cols)
 //!     Y = X^2, |X|, c X      dX = 2 X G, sign(X) G, c G
@@ -71,12 +72,15 @@ pub enum Op {
     BiasAdd { x: Var, bias: Var },
     /// `x diag(g)`: column `j` scaled by `g[j]` (g is 1 x cols).
     ScaleCols { x: Var, g: Var },
-    /// Mish, elementwise.
+    /// Mish, elementwise. When a gradient is needed the forward pass also
+    /// keeps mish'(x) (in the node's `aux`), so backward is one product.
     Mish(Var),
     /// Clamp to `[lo, hi]`.
     Clip { x: Var, lo: f64, hi: f64 },
     /// Concatenation along features (columns).
     Concat(Vec<Var>),
+    /// The rows stacked `n` times (row `k * rows + i` is row `i`).
+    RepeatRows { x: Var, n: usize },
     /// Columns `start..end`.
     SliceCols { x: Var, start: usize, end: usize },
     /// Sum of all entries (1 x 1).
@@ -104,6 +108,8 @@ struct Node<'a, T: Float> {
     op: Op,
     value: Cow<'a, Tensor<T>>,
     needs_grad: bool,
+    /// Forward by-products backward needs (Mish: the derivative).
+    aux: Option<Tensor<T>>,
 }
 
 /// Counts of the work one backward pass did, for pruning tests.
@@ -192,6 +198,7 @@ impl<'a, T: Float> Tape<'a, T> {
             op,
             value: Cow::Owned(value),
             needs_grad,
+            aux: None,
         });
         Var(self.nodes.len() - 1)
     }
@@ -211,6 +218,7 @@ impl<'a, T: Float> Tape<'a, T> {
             op: Op::Leaf,
             value: Cow::Borrowed(value),
             needs_grad: requires_grad,
+            aux: None,
         });
         Var(self.nodes.len() - 1)
     }
@@ -295,9 +303,17 @@ impl<'a, T: Float> Tape<'a, T> {
     pub fn mish(&mut self, x: Var) -> Var {
         let xv = self.value(x);
         let mut out = Tensor::zeros(xv.rows(), xv.cols());
-        T::k_mish(out.data_mut(), xv.data());
         let ng = self.ng(x);
-        self.push(Op::Mish(x), out, ng)
+        if ng {
+            let mut dydx = Tensor::zeros(xv.rows(), xv.cols());
+            T::k_mish_with_grad(out.data_mut(), dydx.data_mut(), xv.data());
+            let v = self.push(Op::Mish(x), out, ng);
+            self.nodes[v.0].aux = Some(dydx);
+            v
+        } else {
+            T::k_mish(out.data_mut(), xv.data());
+            self.push(Op::Mish(x), out, ng)
+        }
     }
 
     /// Clamp to `[lo, hi]`.
@@ -327,6 +343,13 @@ impl<'a, T: Float> Tape<'a, T> {
             Tensor::from_col_major(rows, cols, data),
             ng,
         )
+    }
+
+    /// The rows stacked `n` times (row `k * rows + i` is row `i`).
+    pub fn repeat_rows(&mut self, x: Var, n: usize) -> Var {
+        let out = self.value(x).repeat_rows(n);
+        let ng = self.ng(x);
+        self.push(Op::RepeatRows { x, n }, out, ng)
     }
 
     /// Columns `start..end`.
@@ -574,8 +597,12 @@ impl<'a, T: Float> Tape<'a, T> {
                 }
             }
             &Op::Mish(x) => {
+                let dydx = self.nodes[i]
+                    .aux
+                    .as_ref()
+                    .expect("Mish keeps its derivative");
                 let mut dx = Tensor::zeros(g.rows(), g.cols());
-                T::k_mish_grad(dx.data_mut(), self.value(x).data(), g.data());
+                T::k_mul(dx.data_mut(), g.data(), dydx.data());
                 self.acc(grads, x, dx);
             }
             &Op::Clip { x, lo, hi } => {
@@ -603,6 +630,19 @@ impl<'a, T: Float> Tape<'a, T> {
                     }
                     start += c;
                 }
+            }
+            &Op::RepeatRows { x, n } => {
+                let xv = self.value(x);
+                let r = xv.rows();
+                let mut dx = Tensor::zeros(r, xv.cols());
+                for j in 0..xv.cols() {
+                    let gc = g.col(j);
+                    let dc = dx.col_mut(j);
+                    for k in 0..n {
+                        T::k_add_assign(dc, &gc[k * r..(k + 1) * r]);
+                    }
+                }
+                self.acc(grads, x, dx);
             }
             &Op::SliceCols { x, start, end } => {
                 let xv = self.value(x);

@@ -1,1 +1,19 @@
-//! placeholder
+//! Diffusion Actor-Critic (DAC-SPEC sections 1-5 and 8).
+//!
+//! - [`schedule`]: noise schedules (vp, linear, cosine) with index 0 prepended.
+//! - [`nets`]: the actor eps_theta(s, x_t, t) and the critic ensemble.
+//! - [`sampler`]: DDPM with x0 clipping, DDIM, Q-guided sampling, and the
+//!   chain on a tape for the `denoised` guidance.
+//! - [`agent`]: the whole learner state, one training step, acting.
+//! - [`config`]: settings with the spec's defaults and the published presets.
+//! - [`bandit`]: the paper's 2-D bandit demo.
+
+pub mod agent;
+pub mod bandit;
+pub mod config;
+pub mod nets;
+pub mod sampler;
+pub mod schedule;
+
+pub use agent::{Agent, Batch, StepStats};
+pub use config::DacConfig;

@@ -153,6 +153,36 @@ impl<T: Float> Mlp<T> {
         self.layers.last().expect("non-empty MLP").fan_out()
     }
 
+    /// Puts the parameters on a tape as leaves, in [`ParamSet::params`] order.
+    pub fn bind<'a>(&'a self, tape: &mut Tape<'a, T>, requires_grad: bool) -> Vec<Var> {
+        self.params()
+            .into_iter()
+            .map(|p| tape.leaf_ref(p, requires_grad))
+            .collect()
+    }
+
+    /// The network on a tape with parameters already bound by [`Mlp::bind`]
+    /// (a network applied several times, as in a sampling chain, shares them).
+    pub fn apply(&self, tape: &mut Tape<'_, T>, x: Var, vars: &[Var]) -> Var {
+        let mut h = x;
+        let n = self.layers.len();
+        let per = if self.norms.is_some() { 4 } else { 2 };
+        for l in 0..n {
+            let k = l * per;
+            let xw = tape.matmul(h, vars[k]);
+            h = tape.bias_add(xw, vars[k + 1]);
+            if l + 1 < n {
+                if self.norms.is_some() {
+                    let xhat = tape.layer_norm(h, LAYER_NORM_EPS);
+                    let scaled = tape.scale_cols(xhat, vars[k + 2]);
+                    h = tape.bias_add(scaled, vars[k + 3]);
+                }
+                h = tape.mish(h);
+            }
+        }
+        h
+    }
+
     /// Forward on a tape. Returns the output and the parameter leaves in
     /// [`ParamSet::params`] order.
     pub fn forward_tape<'a>(
@@ -161,27 +191,8 @@ impl<T: Float> Mlp<T> {
         x: Var,
         requires_grad: bool,
     ) -> (Var, Vec<Var>) {
-        let mut h = x;
-        let mut vars = Vec::new();
-        let n = self.layers.len();
-        for (l, layer) in self.layers.iter().enumerate() {
-            let (y, wb) = layer.forward_tape(tape, h, requires_grad);
-            vars.extend(wb);
-            h = y;
-            if l + 1 < n {
-                if let Some(norms) = &self.norms {
-                    let ln = &norms[l];
-                    let s = tape.leaf_ref(&ln.scale, requires_grad);
-                    let b = tape.leaf_ref(&ln.bias, requires_grad);
-                    let xhat = tape.layer_norm(h, LAYER_NORM_EPS);
-                    let scaled = tape.scale_cols(xhat, s);
-                    h = tape.bias_add(scaled, b);
-                    vars.extend([s, b]);
-                }
-                h = tape.mish(h);
-            }
-        }
-        (h, vars)
+        let vars = self.bind(tape, requires_grad);
+        (self.apply(tape, x, &vars), vars)
     }
 
     /// Forward without a tape, with bias and Mish fused per column.

@@ -99,6 +99,8 @@ pub trait Float:
     fn k_mish(dst: &mut [Self], x: &[Self]);
     /// `x[i] = mish(x[i] + c)`: the fused bias + Mish of one column.
     fn k_bias_mish(x: &mut [Self], c: Self);
+    /// `y[i] = mish(x[i])` and `dydx[i] = mish'(x[i])` in one pass.
+    fn k_mish_with_grad(y: &mut [Self], dydx: &mut [Self], x: &[Self]);
     /// `dst[i] = dy[i] * mish'(x[i])`.
     fn k_mish_grad(dst: &mut [Self], x: &[Self], dy: &[Self]);
     /// `sum_i x[i]` (SIMD lanes, then the tail).
@@ -218,6 +220,27 @@ macro_rules! impl_float {
             fn k_bias_mish(x: &mut [Self], c: Self) {
                 let vc = V::splat(c);
                 map_inplace(x, |x| mish_simd(x + vc), |x| mish_scalar(x + c));
+            }
+            fn k_mish_with_grad(y: &mut [Self], dydx: &mut [Self], x: &[Self]) {
+                let n = x.len();
+                assert!(
+                    y.len() == n && dydx.len() == n,
+                    "mish_with_grad: length mismatch"
+                );
+                let m = n - n % L;
+                for ((yc, dc), xc) in y[..m]
+                    .chunks_exact_mut(L)
+                    .zip(dydx[..m].chunks_exact_mut(L))
+                    .zip(x[..m].chunks_exact(L))
+                {
+                    let (v, d) = mish_and_grad_simd(load(xc));
+                    yc.copy_from_slice(&v.to_array());
+                    dc.copy_from_slice(&d.to_array());
+                }
+                for i in m..n {
+                    y[i] = mish_scalar(x[i]);
+                    dydx[i] = mish_grad_scalar(x[i]);
+                }
             }
             fn k_mish_grad(dst: &mut [Self], x: &[Self], dy: &[Self]) {
                 zip3(

@@ -199,6 +199,35 @@ impl<T: Float> Tensor<T> {
         self.data.resize(rows * cols, T::ZERO);
     }
 
+    /// Concatenation along features: `[a | b | ...]` (equal row counts).
+    pub fn hcat(parts: &[&Tensor<T>]) -> Self {
+        let rows = parts.first().map_or(0, |p| p.rows);
+        let mut data = Vec::with_capacity(parts.iter().map(|p| p.len()).sum());
+        let mut cols = 0;
+        for p in parts {
+            assert_eq!(p.rows, rows, "hcat: row counts differ");
+            data.extend_from_slice(&p.data);
+            cols += p.cols;
+        }
+        Tensor { rows, cols, data }
+    }
+
+    /// The rows stacked `n` times: row `k * rows + i` is row `i`
+    /// (how a batch of states is repeated for N samples each).
+    pub fn repeat_rows(&self, n: usize) -> Self {
+        let mut data = Vec::with_capacity(self.len() * n);
+        for j in 0..self.cols {
+            for _ in 0..n {
+                data.extend_from_slice(self.col(j));
+            }
+        }
+        Tensor {
+            rows: self.rows * n,
+            cols: self.cols,
+            data,
+        }
+    }
+
     /// Sets every entry to `v`.
     pub fn fill(&mut self, v: T) {
         self.data.fill(v);

@@ -79,3 +79,15 @@ pub(super) fn mish_grad_simd(x: V) -> V {
     let sig = e / (one + e);
     w + x * (one - w * w) * sig
 }
+
+/// Mish and Mish' on a vector, sharing the exponential.
+#[inline(always)]
+pub(super) fn mish_and_grad_simd(x: V) -> (V, V) {
+    let one = V::splat(1.0);
+    let two = V::splat(2.0);
+    let e = x.min(V::splat(20.0)).exp();
+    let n = e * (e + two);
+    let w = n / (n + two);
+    let sig = e / (one + e);
+    (x * w, w + x * (one - w * w) * sig)
+}

@@ -1,0 +1,574 @@
+//! The DAC learner: one training step (DAC-SPEC section 4) and acting
+//! (section 5).
+//!
+//! Critic, with targets from the target actor and target critic:
+//!
+//!     a'_k ~ actor_tar(s'), k = 1..N_q;  v_h = reduce_k Q_tar_h(s', a'_k)  (mean, or max)
+//!     v = lcb: mean_h v_h - rho std_h v_h | min_h v_h | rho min + (1 - rho) max | random convex
+//!     y = r + gamma mask v;   L_Q = mean_{h, batch} (Q_h(s, a) - y)^2
+//!     clip to global norm, Adam (cosine decay), critic_tar <- tau critic + (1 - tau) critic_tar
+//!
+//! Actor, with the critic target just updated:
+//!
+//!     t ~ U{1..T}, eps ~ N(0, I), x_t = sqrt(abar_t) a + sqrt(1 - abar_t) eps
+//!     q_norm = mean_{h, batch} |Q_tar_h(s, a)|
+//!     g = grad_{x_t} mean_h Q_tar_h(s, x_t) / (q_norm + 1e-6)          (held constant)
+//!     bc = mean (eps_theta(s, x_t, t) - eps)^2
+//!     guidance = soft: mean sqrt(1 - abar_t) g p | hard: mean g p
+//!              | denoised: -mean_h Q_tar_h(s, a0) / (q_norm + 1e-6), a0 ~ actor (through the chain)
+//!     L_pi = eta bc + guidance; clip, Adam (cosine)
+//!     eta <- clip(eta + eta_lr clip(bc' - b, -1, 1), eta_min, eta_max)
+//!     every `actor_ema_every` steps once `actor_ema_start` steps are done:
+//!         actor_tar <- tau actor + (1 - tau) actor_tar
+//!
+//! When every mask of a batch is 0 the target is y = r whatever the next
+//! actions are, so they are not sampled (exact).
+
+use serde::{Deserialize, Serialize};
+
+use super::config::{DacConfig, EtaUpdate, Guidance, QTarget, SampleReduce};
+use super::nets::{Actor, Critic, mean_of, mean_vars};
+use super::sampler::{Guide, SamplerOpts, sample, sample_tape};
+use super::schedule::NoiseSchedule;
+use crate::autograd::Tape;
+use crate::nn::ParamSet;
+use crate::nn::optim::{Adam, AdamState, Schedule, clip_by_global_norm, polyak_update};
+use crate::tensor::{Float, Rng, Tensor};
+
+/// One batch of transitions; every tensor has B rows.
+#[derive(Clone, Debug)]
+pub struct Batch<T> {
+    /// States, B x obs.
+    pub s: Tensor<T>,
+    /// Actions, B x d.
+    pub a: Tensor<T>,
+    /// Rewards, B x 1.
+    pub r: Tensor<T>,
+    /// Next states, B x obs.
+    pub s2: Tensor<T>,
+    /// 1 - terminal, B x 1.
+    pub mask: Tensor<T>,
+}
+
+/// Training statistics of one step, like the official logs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StepStats {
+    /// mean_{h, batch} (Q_h(s, a) - y)^2 before the update.
+    pub critic_loss: f64,
+    /// mean_{h, batch} Q_h(s, a) of the online critic.
+    pub q_mean: f64,
+    /// mean over the batch of the ensemble's population std of Q_h(s, a).
+    pub q_std: f64,
+    /// Mean of the critic targets y.
+    pub target_mean: f64,
+    /// The noise-regression loss bc.
+    pub bc_loss: f64,
+    /// The guidance term's value.
+    pub guidance_loss: f64,
+    /// eta after this step's dual ascent.
+    pub eta: f64,
+    /// q_norm = mean_{h, batch} |Q_tar_h(s, a)|.
+    pub q_norm: f64,
+    /// mean |g| of the normalised guidance gradient.
+    pub grad_abs_mean: f64,
+    /// Global gradient norm of the critic before clipping.
+    pub critic_grad_norm: f64,
+    /// Global gradient norm of the actor before clipping.
+    pub actor_grad_norm: f64,
+}
+
+impl StepStats {
+    /// Whether every statistic is finite (the divergence guard).
+    pub fn all_finite(&self) -> bool {
+        [
+            self.critic_loss,
+            self.q_mean,
+            self.q_std,
+            self.target_mean,
+            self.bc_loss,
+            self.guidance_loss,
+            self.eta,
+            self.q_norm,
+            self.grad_abs_mean,
+            self.critic_grad_norm,
+            self.actor_grad_norm,
+        ]
+        .iter()
+        .all(|v| v.is_finite())
+    }
+}
+
+/// The whole state of a DAC learner: networks, targets, optimiser moments,
+/// eta, the step counter and the RNG. Serialising it and loading it back
+/// resumes training bit-exactly.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "T: Float")]
+pub struct Agent<T> {
+    /// The settings.
+    pub cfg: DacConfig,
+    /// The online actor eps_theta.
+    pub actor: Actor<T>,
+    /// The actor target (used for critic targets).
+    pub actor_tar: Actor<T>,
+    /// The online critic ensemble.
+    pub critic: Critic<T>,
+    /// The critic target ensemble (guidance, q_norm, acting).
+    pub critic_tar: Critic<T>,
+    /// Adam moments of the actor.
+    pub actor_opt: AdamState<T>,
+    /// Adam moments of the critic.
+    pub critic_opt: AdamState<T>,
+    /// The current eta.
+    pub eta: f64,
+    /// Training steps taken.
+    pub step: u64,
+    /// The training RNG.
+    pub rng: Rng,
+}
+
+/// A check of the settings failed.
+#[derive(Debug)]
+pub struct ConfigError(pub String);
+
+impl std::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+impl<T: Float> Agent<T> {
+    /// A fresh learner: networks from `seed`, targets equal to them.
+    pub fn new(cfg: DacConfig, seed: u64) -> Result<Self, ConfigError> {
+        cfg.validate().map_err(ConfigError)?;
+        let mut rng = Rng::new(seed);
+        let mut init = rng.fork();
+        let actor = Actor::new(&cfg, &mut init);
+        let critic = Critic::new(&cfg, &mut init);
+        let actor_opt = Self::adam(&cfg, cfg.actor_lr).init(&actor.shapes());
+        let critic_opt = Self::adam(&cfg, cfg.critic_lr).init(&critic.shapes());
+        Ok(Agent {
+            eta: cfg.eta,
+            actor_tar: actor.clone(),
+            critic_tar: critic.clone(),
+            actor,
+            critic,
+            actor_opt,
+            critic_opt,
+            step: 0,
+            rng,
+            cfg,
+        })
+    }
+
+    fn adam(cfg: &DacConfig, lr: f64) -> Adam {
+        Adam::new(if cfg.cosine_decay {
+            Schedule::Cosine {
+                lr,
+                decay_steps: cfg.total_steps,
+            }
+        } else {
+            Schedule::Constant { lr }
+        })
+    }
+
+    /// The noise schedule of the settings.
+    pub fn schedule(&self) -> NoiseSchedule {
+        NoiseSchedule::new(self.cfg.schedule, self.cfg.diffusion_steps)
+    }
+
+    /// The sampler settings.
+    pub fn sampler_opts(&self) -> SamplerOpts {
+        SamplerOpts {
+            kind: self.cfg.sampler,
+            clip: self.cfg.clip_sample,
+            temperature: self.cfg.temperature,
+        }
+    }
+
+    /// One training step: critic, then actor.
+    pub fn update(&mut self, batch: &Batch<T>) -> StepStats {
+        let mut st = StepStats::default();
+        self.update_critic(batch, &mut st);
+        self.update_actor(batch, &mut st);
+        self.step += 1;
+        st
+    }
+
+    /// The critic targets y (B x 1) from the target networks.
+    pub fn critic_target(&mut self, batch: &Batch<T>) -> Tensor<T> {
+        let b = batch.s.rows();
+        let mut y = batch.r.clone();
+        if batch.mask.data().iter().all(|&m| m == T::ZERO) {
+            return y;
+        }
+        let nq = self.cfg.n_q;
+        let s2 = batch.s2.repeat_rows(nq);
+        let sched = self.schedule();
+        let opts = self.sampler_opts();
+        let a2 = sample(&self.actor_tar, &sched, &s2, opts, &mut self.rng, None);
+        let qs = self.critic_tar.q_values(&s2, &a2);
+        // v[h][i]: reduce over the N_q samples of row i (rows k * B + i).
+        let v: Vec<Vec<f64>> = qs
+            .iter()
+            .map(|q| reduce_samples(q, nq, self.cfg.sample_reduce))
+            .collect();
+        for i in 0..b {
+            let vals: Vec<f64> = v.iter().map(|vh| vh[i]).collect();
+            let vi = reduce_ensemble(&vals, self.cfg.q_target, self.cfg.rho, &mut self.rng);
+            let yi =
+                batch.r.get(i, 0).to_f64() + self.cfg.gamma * batch.mask.get(i, 0).to_f64() * vi;
+            y.set(i, 0, T::from_f64(yi));
+        }
+        y
+    }
+
+    fn update_critic(&mut self, batch: &Batch<T>, st: &mut StepStats) {
+        let y = self.critic_target(batch);
+        let h = self.critic.len();
+        let mut tape = Tape::new();
+        let sv = tape.leaf_ref(&batch.s, false);
+        let av = tape.leaf_ref(&batch.a, false);
+        let yv = tape.leaf_ref(&y, false);
+        let (outs, vars) = self.critic.forward_tape(&mut tape, sv, av, true);
+        let mut per_member = Vec::with_capacity(h);
+        for &q in &outs {
+            let d = tape.sub(q, yv);
+            let sq = tape.square(d);
+            per_member.push(tape.mean(sq));
+        }
+        let loss = mean_vars(&mut tape, &per_member);
+        let qvals: Vec<Tensor<T>> = outs.iter().map(|&o| tape.value(o).clone()).collect();
+        st.critic_loss = tape.value(loss).get(0, 0).to_f64();
+        let mut grads = tape.backward(loss);
+        let mut g = grads.take_or_zeros(&vars, &self.critic.shapes());
+        drop(tape);
+        st.critic_grad_norm = clip_by_global_norm(&mut g, self.cfg.grad_clip);
+        Self::adam(&self.cfg, self.cfg.critic_lr).step(
+            &mut self.critic_opt,
+            self.critic.params_mut(),
+            &g,
+        );
+        polyak_update(
+            self.critic_tar.params_mut(),
+            self.critic.params(),
+            self.cfg.tau,
+        );
+
+        let (qm, qs) = ensemble_mean_std(&qvals);
+        st.q_mean = qm;
+        st.q_std = qs;
+        st.target_mean = y.mean().to_f64();
+    }
+
+    /// Draws the actor step's diffusion inputs for actions `a`:
+    /// t ~ U{1..T} per row, eps ~ N(0, I), x_t = sqrt(abar_t) a + sqrt(1 - abar_t) eps.
+    pub fn draw_actor_inputs(&mut self, a: &Tensor<T>) -> ActorInputs<T> {
+        let sched = self.schedule();
+        let (b, d) = a.shape();
+        let t: Vec<usize> = (0..b)
+            .map(|_| 1 + self.rng.below(self.cfg.diffusion_steps))
+            .collect();
+        let eps = Tensor::<T>::randn(b, d, &mut self.rng);
+        let x_t = Tensor::from_fn(b, d, |i, j| {
+            let ab = sched.alpha_bar[t[i]];
+            T::from_f64(
+                ab.sqrt() * a.get(i, j).to_f64() + (1.0 - ab).sqrt() * eps.get(i, j).to_f64(),
+            )
+        });
+        ActorInputs { t, eps, x_t }
+    }
+
+    /// The actor's loss eta bc + guidance at the current parameters and its
+    /// gradient with respect to the actor's parameters (the critic target
+    /// only supplies constants: g, q_norm, and for `denoised` a critic
+    /// whose weights need no gradient). `chain_rng` draws the `denoised`
+    /// sampling chain's noise.
+    pub fn actor_loss(
+        &self,
+        batch: &Batch<T>,
+        inp: &ActorInputs<T>,
+        chain_rng: &mut Rng,
+    ) -> ActorLoss<T> {
+        let cfg = &self.cfg;
+        let sched = self.schedule();
+        let (b, d) = batch.a.shape();
+        let tf: Vec<f64> = inp.t.iter().map(|&t| t as f64).collect();
+
+        let q_data = self.critic_tar.q_values(&batch.s, &batch.a);
+        let q_norm = q_data
+            .iter()
+            .map(|q| q.data().iter().map(|v| v.to_f64().abs()).sum::<f64>())
+            .sum::<f64>()
+            / (q_data.len() * b) as f64;
+        let norm = 1.0 / (q_norm + 1e-6);
+
+        // g: the input gradient of the mean target ensemble at x_t, normalised;
+        // the soft term's constant is sqrt(1 - abar_t) g.
+        let mut grad_abs_mean = 0.0;
+        let coef = match cfg.guidance {
+            Guidance::Soft | Guidance::Hard => {
+                let (mut g, _) = self.critic_tar.mean_q_input_grad(&batch.s, &inp.x_t);
+                g.scale_inplace(T::from_f64(norm));
+                grad_abs_mean =
+                    g.data().iter().map(|v| v.to_f64().abs()).sum::<f64>() / g.len() as f64;
+                if cfg.guidance == Guidance::Soft {
+                    for i in 0..b {
+                        let c = T::from_f64((1.0 - sched.alpha_bar[inp.t[i]]).sqrt());
+                        for j in 0..d {
+                            g.set(i, j, g.get(i, j) * c);
+                        }
+                    }
+                }
+                Some(g)
+            }
+            Guidance::Denoised | Guidance::None => None,
+        };
+
+        let mut tape = Tape::new();
+        let sv = tape.leaf_ref(&batch.s, false);
+        let xv = tape.leaf_ref(&inp.x_t, false);
+        let ev = tape.leaf_ref(&inp.eps, false);
+        let vars = self.actor.bind(&mut tape, true);
+        let p = self.actor.apply(&mut tape, sv, xv, &tf, &vars);
+        let diff = tape.sub(p, ev);
+        let sq = tape.square(diff);
+        let bc = tape.mean(sq);
+        let guidance = match (&coef, cfg.guidance) {
+            (Some(c), _) => {
+                let cv = tape.leaf_ref(c, false);
+                let gp = tape.mul(cv, p);
+                Some(tape.mean(gp))
+            }
+            (None, Guidance::Denoised) => {
+                let opts = self.sampler_opts();
+                let a0 = sample_tape(&self.actor, &mut tape, &vars, &sched, sv, opts, chain_rng);
+                let (outs, _) = self.critic_tar.forward_tape(&mut tape, sv, a0, false);
+                let q = mean_vars(&mut tape, &outs);
+                let qm = tape.mean(q);
+                Some(tape.scale(qm, -norm))
+            }
+            _ => None,
+        };
+        let bc_term = tape.scale(bc, self.eta);
+        let loss = match guidance {
+            Some(gd) => tape.add(bc_term, gd),
+            None => bc_term,
+        };
+        let mut grads = tape.backward(loss);
+        ActorLoss {
+            bc: tape.value(bc).get(0, 0).to_f64(),
+            guidance: guidance.map_or(0.0, |g| tape.value(g).get(0, 0).to_f64()),
+            total: tape.value(loss).get(0, 0).to_f64(),
+            q_norm,
+            grad_abs_mean,
+            grads: grads.take_or_zeros(&vars, &self.actor.shapes()),
+        }
+    }
+
+    fn update_actor(&mut self, batch: &Batch<T>, st: &mut StepStats) {
+        let inp = self.draw_actor_inputs(&batch.a);
+        let mut chain_rng = self.rng.fork();
+        let ActorLoss {
+            bc,
+            guidance,
+            q_norm,
+            grad_abs_mean,
+            mut grads,
+            ..
+        } = self.actor_loss(batch, &inp, &mut chain_rng);
+        st.bc_loss = bc;
+        st.guidance_loss = guidance;
+        st.q_norm = q_norm;
+        st.grad_abs_mean = grad_abs_mean;
+        let cfg = self.cfg.clone();
+        st.actor_grad_norm = clip_by_global_norm(&mut grads, cfg.grad_clip);
+        Self::adam(&cfg, cfg.actor_lr).step(&mut self.actor_opt, self.actor.params_mut(), &grads);
+
+        // Dual ascent on eta.
+        if cfg.eta_lr > 0.0 {
+            let bc_prime = match cfg.eta_update {
+                EtaUpdate::PreUpdate => bc,
+                EtaUpdate::PostUpdate => {
+                    let tf: Vec<f64> = inp.t.iter().map(|&t| t as f64).collect();
+                    self.bc_loss(&batch.s, &inp.x_t, &tf, &inp.eps)
+                }
+            };
+            self.eta = dual_ascent(self.eta, bc_prime, &cfg);
+        }
+        st.eta = self.eta;
+
+        // Actor target: every `actor_ema_every` steps once `actor_ema_start` are done
+        // (`self.step` counts the steps completed before this one).
+        if self.step >= cfg.actor_ema_start && self.step % cfg.actor_ema_every == 0 {
+            polyak_update(self.actor_tar.params_mut(), self.actor.params(), cfg.tau);
+        }
+    }
+
+    /// The noise-regression loss mean (eps_theta(s, x_t, t) - eps)^2 under
+    /// the current online actor.
+    pub fn bc_loss(&self, s: &Tensor<T>, x_t: &Tensor<T>, t: &[f64], eps: &Tensor<T>) -> f64 {
+        let mut tape = Tape::new();
+        let sv = tape.leaf_ref(s, false);
+        let xv = tape.leaf_ref(x_t, false);
+        let (p, _) = self.actor.forward_tape(&mut tape, sv, xv, t, false);
+        let pv = tape.value(p);
+        pv.data()
+            .iter()
+            .zip(eps.data())
+            .map(|(a, b)| (a.to_f64() - b.to_f64()).powi(2))
+            .sum::<f64>()
+            / pv.len() as f64
+    }
+
+    /// Actions for a batch of states (N x obs): N_a candidates each from the
+    /// online actor, scored by the mean target Q; the argmax, or a softmax
+    /// draw at `act_temperature > 0`. Not clipped (the environment clips).
+    pub fn act(&self, states: &Tensor<T>, rng: &mut Rng) -> Tensor<T> {
+        let n = states.rows();
+        let na = self.cfg.n_a;
+        let rep = states.repeat_rows(na);
+        let sched = self.schedule();
+        let guide = self.cfg.guided_sampling.then_some(Guide {
+            critic: &self.critic_tar,
+            eta: self.eta,
+        });
+        let cands = sample(&self.actor, &sched, &rep, self.sampler_opts(), rng, guide);
+        if na == 1 {
+            return cands;
+        }
+        let q = self.critic_tar.mean_q(&rep, &cands);
+        let d = cands.cols();
+        let mut out = Tensor::zeros(n, d);
+        for i in 0..n {
+            let qs: Vec<f64> = (0..na).map(|k| q.get(k * n + i, 0).to_f64()).collect();
+            let k = choose_candidate(&qs, self.cfg.act_temperature, rng);
+            for j in 0..d {
+                out.set(i, j, cands.get(k * n + i, j));
+            }
+        }
+        out
+    }
+}
+
+/// The diffusion inputs of one actor step.
+#[derive(Clone, Debug)]
+pub struct ActorInputs<T> {
+    /// The diffusion step of each row, 1..=T.
+    pub t: Vec<usize>,
+    /// The noise, B x d.
+    pub eps: Tensor<T>,
+    /// x_t = sqrt(abar_t) a + sqrt(1 - abar_t) eps.
+    pub x_t: Tensor<T>,
+}
+
+/// The actor's loss terms and gradient.
+#[derive(Clone, Debug)]
+pub struct ActorLoss<T> {
+    /// The noise-regression loss bc.
+    pub bc: f64,
+    /// The guidance term.
+    pub guidance: f64,
+    /// eta bc + guidance.
+    pub total: f64,
+    /// q_norm.
+    pub q_norm: f64,
+    /// mean |g| (0 for `denoised` and `none`).
+    pub grad_abs_mean: f64,
+    /// d total / d actor parameters, in [`ParamSet::params`] order.
+    pub grads: Vec<Tensor<T>>,
+}
+
+/// One dual-ascent step: clip(eta + eta_lr clip(bc' - b, -1, 1), eta_min, eta_max).
+pub fn dual_ascent(eta: f64, bc_prime: f64, cfg: &DacConfig) -> f64 {
+    let step = (bc_prime - cfg.bc_threshold).clamp(-1.0, 1.0);
+    (eta + cfg.eta_lr * step).clamp(cfg.eta_min, cfg.eta_max)
+}
+
+/// Picks a candidate: the argmax of `q` at temperature 0 (first on ties),
+/// otherwise a draw from softmax(z / temperature) with z the candidates'
+/// standardised values (q - mean) / (std + 1e-6).
+pub fn choose_candidate(q: &[f64], temperature: f64, rng: &mut Rng) -> usize {
+    if temperature <= 0.0 {
+        let mut best = 0;
+        for (k, &v) in q.iter().enumerate() {
+            if v > q[best] {
+                best = k;
+            }
+        }
+        return best;
+    }
+    let n = q.len() as f64;
+    let mean = q.iter().sum::<f64>() / n;
+    let std = (q.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
+    let z: Vec<f64> = q
+        .iter()
+        .map(|v| (v - mean) / (std + 1e-6) / temperature)
+        .collect();
+    let zmax = z.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    let w: Vec<f64> = z.iter().map(|v| (v - zmax).exp()).collect();
+    let total: f64 = w.iter().sum();
+    let mut u = rng.uniform01() * total;
+    for (k, wk) in w.iter().enumerate() {
+        if u < *wk {
+            return k;
+        }
+        u -= wk;
+    }
+    q.len() - 1
+}
+
+/// Reduces a member's values at the N_q samples of each next state, laid out
+/// as rows `k * B + i` (sample k of state i), to one value per state.
+pub fn reduce_samples<T: Float>(q: &Tensor<T>, nq: usize, how: SampleReduce) -> Vec<f64> {
+    let b = q.rows() / nq;
+    (0..b)
+        .map(|i| {
+            let it = (0..nq).map(|k| q.get(k * b + i, 0).to_f64());
+            match how {
+                SampleReduce::Mean => it.sum::<f64>() / nq as f64,
+                SampleReduce::Max => it.fold(f64::NEG_INFINITY, f64::max),
+            }
+        })
+        .collect()
+}
+
+/// Reduces the H target values of one transition (section 4, critic 3).
+pub fn reduce_ensemble(v: &[f64], how: QTarget, rho: f64, rng: &mut Rng) -> f64 {
+    let h = v.len() as f64;
+    let min = v.iter().cloned().fold(f64::INFINITY, f64::min);
+    let max = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    match how {
+        QTarget::Lcb => {
+            let mean = v.iter().sum::<f64>() / h;
+            let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / h;
+            mean - rho * var.sqrt()
+        }
+        QTarget::Min => min,
+        QTarget::Convex => rho * min + (1.0 - rho) * max,
+        QTarget::RandConvex => {
+            let w: Vec<f64> = v.iter().map(|_| rng.uniform01()).collect();
+            let total: f64 = w.iter().sum();
+            v.iter().zip(&w).map(|(x, w)| x * w).sum::<f64>() / total
+        }
+    }
+}
+
+/// (mean over members and rows, mean over rows of the members' population std).
+fn ensemble_mean_std<T: Float>(qs: &[Tensor<T>]) -> (f64, f64) {
+    let m = mean_of(qs);
+    let rows = m.rows();
+    let h = qs.len() as f64;
+    let mut std_sum = 0.0;
+    for i in 0..rows {
+        let mu = m.get(i, 0).to_f64();
+        let var = qs
+            .iter()
+            .map(|q| (q.get(i, 0).to_f64() - mu).powi(2))
+            .sum::<f64>()
+            / h;
+        std_sum += var.sqrt();
+    }
+    (m.mean().to_f64(), std_sum / rows as f64)
+}

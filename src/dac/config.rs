@@ -1,0 +1,346 @@
+//! DAC's settings: defaults are DAC-SPEC's (sections 2-5), and
+//! [`DacConfig::preset`] gives the per-dataset rows of section 7.
+
+use serde::{Deserialize, Serialize};
+
+use super::schedule::ScheduleKind;
+
+/// How the N_q target values of one next state are reduced (section 4, critic 2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum SampleReduce {
+    /// Mean over the samples (default).
+    #[default]
+    Mean,
+    /// Max over the samples (antmaze's `maxQ`).
+    Max,
+}
+
+/// How the H target values are reduced to one (section 4, critic 3).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum QTarget {
+    /// Lower confidence bound mean_h - rho std_h (population std); default.
+    #[default]
+    Lcb,
+    /// min_h.
+    Min,
+    /// rho min_h + (1 - rho) max_h.
+    Convex,
+    /// A random convex combination: weights u_h / sum u, u_h ~ U(0, 1),
+    /// drawn per transition.
+    RandConvex,
+}
+
+/// The actor's guidance term (section 4, actor 4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Guidance {
+    /// mean of sqrt(1 - abar_t) g p (default).
+    #[default]
+    Soft,
+    /// mean of g p.
+    Hard,
+    /// -mean_h Q_tar_h(s, a0) / (q_norm + 1e-6), a0 sampled by the online
+    /// actor, gradient through the whole chain.
+    Denoised,
+    /// No guidance: diffusion behaviour cloning.
+    None,
+}
+
+/// When dual ascent evaluates the noise-regression loss bc' (section 4, actor 6).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum EtaUpdate {
+    /// With this step's pre-update parameters, so bc' = bc (authors' code).
+    #[default]
+    PreUpdate,
+    /// With the parameters after this step's Adam update.
+    PostUpdate,
+}
+
+/// The sampler (section 3).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum SamplerKind {
+    /// DDPM with x0 clipping (default).
+    #[default]
+    Ddpm,
+    /// Deterministic DDIM over the same T steps.
+    Ddim,
+}
+
+/// Every setting of a DAC learner.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DacConfig {
+    /// Observation size (taken from the dataset).
+    pub obs_dim: usize,
+    /// Action size (taken from the dataset).
+    pub act_dim: usize,
+    /// Hidden width of actor and critic.
+    pub hidden: usize,
+    /// Number of hidden layers of actor and critic.
+    pub layers: usize,
+    /// LayerNorm in the critic's hidden layers (off in the spec).
+    pub critic_layer_norm: bool,
+    /// Diffusion steps T.
+    pub diffusion_steps: usize,
+    /// Noise schedule.
+    pub schedule: ScheduleKind,
+    /// Critic ensemble size H.
+    pub ensemble: usize,
+    /// Target samples per next state N_q.
+    pub n_q: usize,
+    /// Reduction over the N_q samples.
+    pub sample_reduce: SampleReduce,
+    /// Reduction over the ensemble.
+    pub q_target: QTarget,
+    /// rho of `lcb` and `convex`.
+    pub rho: f64,
+    /// Discount.
+    pub gamma: f64,
+    /// Polyak rate of both targets.
+    pub tau: f64,
+    /// Actor learning rate.
+    pub actor_lr: f64,
+    /// Critic learning rate.
+    pub critic_lr: f64,
+    /// Decay both learning rates to 0 by a cosine over `total_steps`.
+    pub cosine_decay: bool,
+    /// Global-norm clip of each gradient.
+    pub grad_clip: f64,
+    /// The guidance term.
+    pub guidance: Guidance,
+    /// Initial eta (weight of the noise-regression loss).
+    pub eta: f64,
+    /// Dual-ascent rate of eta; 0 keeps eta fixed.
+    pub eta_lr: f64,
+    /// Noise-regression threshold b of dual ascent.
+    pub bc_threshold: f64,
+    /// Lower clip of eta.
+    pub eta_min: f64,
+    /// Upper clip of eta.
+    pub eta_max: f64,
+    /// Which parameters bc' is evaluated with.
+    pub eta_update: EtaUpdate,
+    /// Actor-target Polyak update every this many steps ...
+    pub actor_ema_every: u64,
+    /// ... once this many steps have been taken.
+    pub actor_ema_start: u64,
+    /// Sampler for targets and acting.
+    pub sampler: SamplerKind,
+    /// Clip x0_hat to [-1, 1] in the sampler.
+    pub clip_sample: bool,
+    /// Temperature of the sampler's noise.
+    pub temperature: f64,
+    /// Q-guidance inside the sampling loop when acting.
+    pub guided_sampling: bool,
+    /// Candidates per state when acting, N_a.
+    pub n_a: usize,
+    /// 0: argmax of the mean target Q; > 0: softmax temperature over the
+    /// candidates' standardised Q values.
+    pub act_temperature: f64,
+    /// Batch size B.
+    pub batch_size: usize,
+    /// Gradient steps of the run (the cosine decay horizon).
+    pub total_steps: u64,
+}
+
+impl Default for DacConfig {
+    fn default() -> Self {
+        DacConfig {
+            obs_dim: 17,
+            act_dim: 6,
+            hidden: 256,
+            layers: 3,
+            critic_layer_norm: false,
+            diffusion_steps: 5,
+            schedule: ScheduleKind::Vp,
+            ensemble: 10,
+            n_q: 10,
+            sample_reduce: SampleReduce::Mean,
+            q_target: QTarget::Lcb,
+            rho: 1.0,
+            gamma: 0.99,
+            tau: 0.005,
+            actor_lr: 3e-4,
+            critic_lr: 3e-4,
+            cosine_decay: true,
+            grad_clip: 1.0,
+            guidance: Guidance::Soft,
+            eta: 1.0,
+            eta_lr: 0.001,
+            bc_threshold: 1.0,
+            eta_min: 0.001,
+            eta_max: 100.0,
+            eta_update: EtaUpdate::PreUpdate,
+            actor_ema_every: 5,
+            actor_ema_start: 1000,
+            sampler: SamplerKind::Ddpm,
+            clip_sample: true,
+            temperature: 1.0,
+            guided_sampling: false,
+            n_a: 10,
+            act_temperature: 0.0,
+            batch_size: 256,
+            total_steps: 2_000_000,
+        }
+    }
+}
+
+/// The names of every preset (DAC-SPEC section 7's datasets).
+pub const PRESETS: [&str; 15] = [
+    "halfcheetah-medium",
+    "halfcheetah-medium-replay",
+    "halfcheetah-medium-expert",
+    "hopper-medium",
+    "hopper-medium-replay",
+    "hopper-medium-expert",
+    "walker2d-medium",
+    "walker2d-medium-replay",
+    "walker2d-medium-expert",
+    "antmaze-umaze",
+    "antmaze-umaze-diverse",
+    "antmaze-medium-play",
+    "antmaze-medium-diverse",
+    "antmaze-large-play",
+    "antmaze-large-diverse",
+];
+
+impl DacConfig {
+    /// The published settings of one dataset (section 7), by name such as
+    /// `hopper-medium-replay`; a D4RL file or dataset name
+    /// (`hopper-medium-replay-v2.hdf5`) is accepted too. Observation and
+    /// action sizes are those of the task.
+    pub fn preset(name: &str) -> Option<DacConfig> {
+        let key = preset_key(name)?;
+        let mut c = DacConfig::default();
+        let (task, rest) = key.split_once('-')?;
+        let t = crate::task::Task::parse(task)?;
+        c.obs_dim = t.obs_dim();
+        c.act_dim = t.act_dim();
+        match task {
+            "walker2d" => c.rho = 1.0,
+            "hopper" => {
+                c.rho = 1.5;
+                if rest == "medium-expert" {
+                    c.bc_threshold = 0.05;
+                }
+            }
+            "halfcheetah" => {
+                c.rho = 0.0;
+                if rest == "medium-expert" {
+                    c.bc_threshold = 0.1;
+                }
+            }
+            "antmaze" => {
+                c.eta = 0.1;
+                c.eta_lr = 0.0;
+                c.sample_reduce = SampleReduce::Max;
+                c.rho = if rest == "large-play" { 1.1 } else { 1.0 };
+                if rest.starts_with("large") {
+                    c.critic_lr = 1e-3;
+                }
+            }
+            _ => return None,
+        }
+        Some(c)
+    }
+
+    /// The settings of the paper's 2-D bandit (DAC-SPEC section 8) for one
+    /// guidance kind (`Guidance::None` is the behaviour-cloning learner).
+    pub fn bandit(guidance: Guidance) -> DacConfig {
+        DacConfig {
+            obs_dim: 1,
+            act_dim: 2,
+            hidden: 64,
+            layers: 3,
+            diffusion_steps: 50,
+            ensemble: 5,
+            actor_lr: 1e-3,
+            critic_lr: 1e-3,
+            batch_size: 128,
+            total_steps: 20_000,
+            eta: 1.0,
+            eta_lr: 0.01,
+            bc_threshold: 1.3,
+            clip_sample: false,
+            n_a: 1,
+            actor_ema_start: 10,
+            guidance,
+            ..DacConfig::default()
+        }
+    }
+
+    /// Checks that the settings make sense; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        let pos = [
+            ("obs_dim", self.obs_dim),
+            ("act_dim", self.act_dim),
+            ("hidden", self.hidden),
+            ("layers", self.layers),
+            ("diffusion_steps", self.diffusion_steps),
+            ("ensemble", self.ensemble),
+            ("n_q", self.n_q),
+            ("n_a", self.n_a),
+            ("batch_size", self.batch_size),
+        ];
+        for (k, v) in pos {
+            if v == 0 {
+                return Err(format!("config: `{k}` must be at least 1"));
+            }
+        }
+        let finite = [
+            ("rho", self.rho),
+            ("gamma", self.gamma),
+            ("tau", self.tau),
+            ("actor_lr", self.actor_lr),
+            ("critic_lr", self.critic_lr),
+            ("grad_clip", self.grad_clip),
+            ("eta", self.eta),
+            ("eta_lr", self.eta_lr),
+            ("bc_threshold", self.bc_threshold),
+            ("temperature", self.temperature),
+            ("act_temperature", self.act_temperature),
+        ];
+        for (k, v) in finite {
+            if !v.is_finite() || v < 0.0 {
+                return Err(format!(
+                    "config: `{k}` must be a finite non-negative number, got {v}"
+                ));
+            }
+        }
+        if !(self.eta_min > 0.0 && self.eta_min <= self.eta_max) {
+            return Err(format!(
+                "config: need 0 < eta_min <= eta_max, got {} and {}",
+                self.eta_min, self.eta_max
+            ));
+        }
+        if self.tau > 1.0 {
+            return Err(format!("config: `tau` must be in [0, 1], got {}", self.tau));
+        }
+        if self.actor_ema_every == 0 {
+            return Err("config: `actor_ema_every` must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// Normalises a preset or dataset name: lowercase, no directory, no
+/// `.hdf5`, no `-v0`/`-v2` suffix; `None` if it names no preset.
+pub fn preset_key(name: &str) -> Option<&'static str> {
+    let base = name
+        .rsplit(['/', '\\'])
+        .next()
+        .unwrap_or(name)
+        .to_ascii_lowercase();
+    let base = base.strip_suffix(".hdf5").unwrap_or(&base).to_string();
+    let mut base = base.as_str();
+    for v in ["-v0", "-v1", "-v2", "-v3", "-v4"] {
+        if let Some(b) = base.strip_suffix(v) {
+            base = b;
+        }
+    }
+    PRESETS.iter().copied().find(|p| *p == base)
+}

@@ -1,0 +1,230 @@
+//! Sampling actions from the diffusion policy (DAC-SPEC section 3).
+//!
+//! DDPM with x0 clipping, from x_T ~ N(0, I), for t = T down to 1:
+//!
+//!     e       = eps(s, x_t, t)
+//!     x0_hat  = (x_t - sqrt(1 - abar_t) e) / sqrt(abar_t),  clipped to [-1, 1]
+//!     x_{t-1} = ( sqrt(abar_{t-1}) (1 - alpha_t) x0_hat
+//!               + sqrt(alpha_t) (1 - abar_{t-1}) x_t ) / (1 - abar_t)
+//!     x_{t-1} += sqrt(1 - alpha_t) temperature z,  z ~ N(0, I),  if t > 1
+//!
+//! returning x_0 unclipped. DDIM (deterministic, over the same T steps) uses
+//! the same x0_hat, re-derives the noise it implies,
+//! e' = (x_t - sqrt(abar_t) x0_hat) / sqrt(1 - abar_t), and sets
+//! x_{t-1} = sqrt(abar_{t-1}) x0_hat + sqrt(1 - abar_{t-1}) e'.
+//!
+//! Q-guided sampling (an option) replaces e by
+//! e - (1 / eta) sqrt(1 - abar_t) grad_x mean_h Q_h(s, x_t) before the step.
+//!
+//! [`sample_tape`] builds the same DDPM chain on a tape so a loss on x_0 can
+//! be differentiated through every step (the `denoised` guidance).
+
+use super::config::SamplerKind;
+use super::nets::{Actor, Critic};
+use super::schedule::NoiseSchedule;
+use crate::autograd::{Tape, Var};
+use crate::tensor::{Float, Rng, Tensor};
+
+/// How to sample.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SamplerOpts {
+    /// DDPM or DDIM.
+    pub kind: SamplerKind,
+    /// Clip x0_hat to [-1, 1].
+    pub clip: bool,
+    /// Scale of the noise added at each DDPM step.
+    pub temperature: f64,
+}
+
+/// Q-guidance inside the sampling loop.
+#[derive(Clone, Copy)]
+pub struct Guide<'a, T> {
+    /// The critic whose mean Q guides.
+    pub critic: &'a Critic<T>,
+    /// The guidance is scaled by 1 / eta.
+    pub eta: f64,
+}
+
+/// The coefficients of one step: x0_hat = a x_t - b e; DDPM mean
+/// = c0 x0_hat + ct x_t; noise scale sigma (0 at t = 1).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepCoefs {
+    /// 1 / sqrt(abar_t).
+    pub a: f64,
+    /// sqrt(1 - abar_t) / sqrt(abar_t).
+    pub b: f64,
+    /// sqrt(abar_{t-1}) (1 - alpha_t) / (1 - abar_t).
+    pub c0: f64,
+    /// sqrt(alpha_t) (1 - abar_{t-1}) / (1 - abar_t).
+    pub ct: f64,
+    /// sqrt(1 - alpha_t) for t > 1, else 0.
+    pub sigma: f64,
+}
+
+impl StepCoefs {
+    /// The coefficients of step `t` (1..=T).
+    pub fn new(s: &NoiseSchedule, t: usize) -> Self {
+        assert!(
+            (1..=s.steps).contains(&t),
+            "step {t} outside 1..={}",
+            s.steps
+        );
+        let (ab, ab1, al) = (s.alpha_bar[t], s.alpha_bar[t - 1], s.alpha[t]);
+        StepCoefs {
+            a: 1.0 / ab.sqrt(),
+            b: (1.0 - ab).sqrt() / ab.sqrt(),
+            c0: ab1.sqrt() * (1.0 - al) / (1.0 - ab),
+            ct: al.sqrt() * (1.0 - ab1) / (1.0 - ab),
+            sigma: if t > 1 { (1.0 - al).sqrt() } else { 0.0 },
+        }
+    }
+}
+
+/// x0_hat = (x_t - sqrt(1 - abar_t) e) / sqrt(abar_t), optionally clipped.
+pub fn x0_hat<T: Float>(
+    s: &NoiseSchedule,
+    t: usize,
+    x_t: &Tensor<T>,
+    e: &Tensor<T>,
+    clip: bool,
+) -> Tensor<T> {
+    let c = StepCoefs::new(s, t);
+    let mut x0 = Tensor::zeros(x_t.rows(), x_t.cols());
+    T::k_scale(x0.data_mut(), x_t.data(), T::from_f64(c.a));
+    T::k_axpy(x0.data_mut(), T::from_f64(-c.b), e.data());
+    if clip {
+        let tmp = x0.clone();
+        T::k_clip(x0.data_mut(), tmp.data(), -T::ONE, T::ONE);
+    }
+    x0
+}
+
+/// The DDPM posterior mean of step `t` (no noise added).
+pub fn ddpm_mean<T: Float>(
+    s: &NoiseSchedule,
+    t: usize,
+    x_t: &Tensor<T>,
+    e: &Tensor<T>,
+    clip: bool,
+) -> Tensor<T> {
+    let c = StepCoefs::new(s, t);
+    let mut out = x0_hat(s, t, x_t, e, clip);
+    out.scale_inplace(T::from_f64(c.c0));
+    T::k_axpy(out.data_mut(), T::from_f64(c.ct), x_t.data());
+    out
+}
+
+/// One deterministic DDIM step from `t` to `t - 1`.
+pub fn ddim_step<T: Float>(
+    s: &NoiseSchedule,
+    t: usize,
+    x_t: &Tensor<T>,
+    e: &Tensor<T>,
+    clip: bool,
+) -> Tensor<T> {
+    let x0 = x0_hat(s, t, x_t, e, clip);
+    let (ab, ab1) = (s.alpha_bar[t], s.alpha_bar[t - 1]);
+    // e' = (x_t - sqrt(abar_t) x0) / sqrt(1 - abar_t)
+    let mut e2 = Tensor::zeros(x_t.rows(), x_t.cols());
+    T::k_scale(
+        e2.data_mut(),
+        x_t.data(),
+        T::from_f64(1.0 / (1.0 - ab).sqrt()),
+    );
+    T::k_axpy(
+        e2.data_mut(),
+        T::from_f64(-ab.sqrt() / (1.0 - ab).sqrt()),
+        x0.data(),
+    );
+    let mut out = Tensor::zeros(x_t.rows(), x_t.cols());
+    T::k_scale(out.data_mut(), x0.data(), T::from_f64(ab1.sqrt()));
+    T::k_axpy(out.data_mut(), T::from_f64((1.0 - ab1).sqrt()), e2.data());
+    out
+}
+
+/// Samples one action per row of `s` from `actor`.
+pub fn sample<T: Float>(
+    actor: &Actor<T>,
+    sched: &NoiseSchedule,
+    s: &Tensor<T>,
+    opts: SamplerOpts,
+    rng: &mut Rng,
+    guide: Option<Guide<'_, T>>,
+) -> Tensor<T> {
+    let d = actor.act_dim();
+    let mut x = Tensor::randn(s.rows(), d, rng);
+    let mut z = Tensor::zeros(s.rows(), d);
+    for t in (1..=sched.steps).rev() {
+        let mut e = actor.forward(s, &x, t);
+        if let Some(g) = guide {
+            let (grad, _) = g.critic.mean_q_input_grad(s, &x);
+            let c = -(1.0 - sched.alpha_bar[t]).sqrt() / g.eta;
+            T::k_axpy(e.data_mut(), T::from_f64(c), grad.data());
+        }
+        x = match opts.kind {
+            SamplerKind::Ddpm => {
+                let mut m = ddpm_mean(sched, t, &x, &e, opts.clip);
+                if t > 1 {
+                    z.fill_normal(rng);
+                    let sigma = StepCoefs::new(sched, t).sigma * opts.temperature;
+                    T::k_axpy(m.data_mut(), T::from_f64(sigma), z.data());
+                }
+                m
+            }
+            SamplerKind::Ddim => ddim_step(sched, t, &x, &e, opts.clip),
+        };
+    }
+    x
+}
+
+/// The DDPM chain on a tape, with the actor's parameters bound once as
+/// `actor_vars` (so gradients from every step accumulate into them). The
+/// starting noise and per-step noises are drawn from `rng` as in [`sample`].
+pub fn sample_tape<T: Float>(
+    actor: &Actor<T>,
+    tape: &mut Tape<'_, T>,
+    actor_vars: &[Var],
+    sched: &NoiseSchedule,
+    s: Var,
+    opts: SamplerOpts,
+    rng: &mut Rng,
+) -> Var {
+    let b = tape.value(s).rows();
+    let d = actor.act_dim();
+    let mut x = tape.leaf(Tensor::randn(b, d, rng), false);
+    for t in (1..=sched.steps).rev() {
+        let e = actor.apply_same_t(tape, s, x, t, actor_vars);
+        let c = StepCoefs::new(sched, t);
+        let xa = tape.scale(x, c.a);
+        let eb = tape.scale(e, c.b);
+        let mut x0 = tape.sub(xa, eb);
+        if opts.clip {
+            x0 = tape.clip(x0, -1.0, 1.0);
+        }
+        let next = match opts.kind {
+            SamplerKind::Ddpm => {
+                let p0 = tape.scale(x0, c.c0);
+                let pt = tape.scale(x, c.ct);
+                let mut m = tape.add(p0, pt);
+                if t > 1 {
+                    let mut z = Tensor::randn(b, d, rng);
+                    z.scale_inplace(T::from_f64(c.sigma * opts.temperature));
+                    let zv = tape.leaf(z, false);
+                    m = tape.add(m, zv);
+                }
+                m
+            }
+            SamplerKind::Ddim => {
+                let (ab, ab1) = (sched.alpha_bar[t], sched.alpha_bar[t - 1]);
+                let e1 = tape.scale(x, 1.0 / (1.0 - ab).sqrt());
+                let e2 = tape.scale(x0, -ab.sqrt() / (1.0 - ab).sqrt());
+                let e_implied = tape.add(e1, e2);
+                let p0 = tape.scale(x0, ab1.sqrt());
+                let pe = tape.scale(e_implied, (1.0 - ab1).sqrt());
+                tape.add(p0, pe)
+            }
+        };
+        x = next;
+    }
+    x
+}
