@@ -8,5 +8,6 @@
 pub mod autograd;
 pub mod dac;
 pub mod nn;
+pub mod plot;
 pub mod task;
 pub mod tensor;
