@@ -109,7 +109,10 @@ fn bandit_example_has_requested_size_and_ink() {
     let (size, inked) = inspect(&path);
     assert_eq!(size, (fig.width, fig.height));
     // 1200 behaviour dots, 4 panels of axes and text: far more than 5 % ink.
-    assert!(inked > (size.0 * size.1 / 20) as usize, "only {inked} inked pixels");
+    assert!(
+        inked > (size.0 * size.1 / 20) as usize,
+        "only {inked} inked pixels"
+    );
 }
 
 fn curves_example() -> CurvesFigure {
@@ -204,7 +207,10 @@ fn bar_example_has_requested_size_and_ink() {
     bar_chart(&path, &fig).unwrap();
     let (size, inked) = inspect(&path);
     assert_eq!(size, (fig.width, fig.height));
-    assert!(inked > (size.0 * size.1 / 10) as usize, "only {inked} inked pixels");
+    assert!(
+        inked > (size.0 * size.1 / 10) as usize,
+        "only {inked} inked pixels"
+    );
 }
 
 fn sweep_example() -> LineGrid {
@@ -228,7 +234,12 @@ fn sweep_example() -> LineGrid {
                 &|b| 4.0e4 / b,
                 true,
             ),
-            sweep("H", &[1.0, 2.0, 5.0, 10.0], &|h| 300.0 / (1.0 + 0.2 * h), false),
+            sweep(
+                "H",
+                &[1.0, 2.0, 5.0, 10.0],
+                &|h| 300.0 / (1.0 + 0.2 * h),
+                false,
+            ),
             sweep("N_q", &[2.0, 4.0, 6.0, 10.0], &|n| 400.0 / n, false),
             sweep("T", &[5.0, 10.0, 20.0, 50.0, 100.0], &|t| 5000.0 / t, true),
         ],

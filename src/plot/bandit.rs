@@ -9,7 +9,8 @@
 //! finite rewards, so a few noisy rewards do not wash the map out.
 
 use super::{
-    Drawn, Frame, MarkFn, canvas, colormap, contour_levels, contour_lines, font, grid_shape, legend_row, tick,
+    Drawn, Frame, MarkFn, canvas, colormap, contour_levels, contour_lines, font, grid_shape,
+    legend_row, tick,
 };
 use crate::plot::Grid;
 use anyhow::{Result, bail};
@@ -196,12 +197,7 @@ fn draw_panel(
         for level in contour_levels(grid, fig.contour_levels) {
             for line in contour_lines(grid, level) {
                 chart
-                    .draw_series(DashedLineSeries::new(
-                        line,
-                        6,
-                        4,
-                        CONTOUR.stroke_width(1),
-                    ))
+                    .draw_series(DashedLineSeries::new(line, 6, 4, CONTOUR.stroke_width(1)))
                     .at(path)?;
             }
         }
@@ -250,7 +246,10 @@ fn star(r: f64) -> Polygon<(i32, i32)> {
         .map(|i| {
             let rad = if i % 2 == 0 { r } else { 0.42 * r };
             let a = std::f64::consts::PI * (i as f64 / 5.0 - 0.5);
-            ((rad * a.cos()).round() as i32, (rad * a.sin()).round() as i32)
+            (
+                (rad * a.cos()).round() as i32,
+                (rad * a.sin()).round() as i32,
+            )
         })
         .collect();
     Polygon::new(pts, BLACK.filled())

@@ -115,12 +115,7 @@ pub(crate) fn render(path: &Path, fig: &BarChart) -> Result<Frame> {
     };
     let (legend, body) = area.split_vertically(36);
 
-    let std = |g: usize, s: usize| {
-        fig.stds
-            .get(g)
-            .map_or(f64::NAN, |r| r[s])
-            .abs()
-    };
+    let std = |g: usize, s: usize| fig.stds.get(g).map_or(f64::NAN, |r| r[s]).abs();
     let ends = (0..ng).flat_map(|g| {
         (0..ns).flat_map(move |s| {
             let (m, d) = (fig.means[g][s], std(g, s));
@@ -130,7 +125,10 @@ pub(crate) fn render(path: &Path, fig: &BarChart) -> Result<Frame> {
     });
     let (lo, hi) = finite_range(ends.chain([0.0]), false).unwrap_or((0.0, 1.0));
     let (y0, y1) = axis_range(Some((lo, hi)), false, 0.05);
-    let (y0, y1) = (if lo >= 0.0 { 0.0 } else { y0 }, if hi <= 0.0 { 0.0 } else { y1 });
+    let (y0, y1) = (
+        if lo >= 0.0 { 0.0 } else { y0 },
+        if hi <= 0.0 { 0.0 } else { y1 },
+    );
 
     let label_lines: i32 = 3;
     let mut chart = ChartBuilder::on(&body)

@@ -134,6 +134,8 @@ pub fn contour_segments(grid: &Grid, level: f64) -> Vec<Segment> {
                 _ => {
                     let pts: Vec<(f64, f64)> =
                         [bottom, right, top, left].into_iter().flatten().collect();
+                    // A vertex exactly at the level makes crossings at the
+                    // vertex itself; a zero-length segment carries nothing.
                     if let [a, b] = pts[..] {
                         out.push((a, b));
                     }
@@ -141,6 +143,9 @@ pub fn contour_segments(grid: &Grid, level: f64) -> Vec<Segment> {
             }
         }
     }
+    // A vertex exactly at the level puts crossings on the vertex itself;
+    // the zero-length segments this makes carry nothing.
+    out.retain(|(a, b)| a != b);
     out
 }
 

@@ -227,7 +227,11 @@ fn draw_panel(
 /// values at least 1 (sweeps over batch sizes, step counts), so the axis has
 /// several integer ticks; powers of 10 otherwise.
 fn log_base(lo: f64, hi: f64) -> f64 {
-    if lo >= 0.9 && hi / lo < 200.0 { 2.0 } else { 10.0 }
+    if lo >= 0.9 && hi / lo < 200.0 {
+        2.0
+    } else {
+        10.0
+    }
 }
 
 /// Draws one panel on the given coordinate ranges.
@@ -350,5 +354,5 @@ where
         SeriesLabelPosition::LowerRight,
         SeriesLabelPosition::LowerLeft,
     ][best]
-    .clone()
+        .clone()
 }

@@ -115,7 +115,11 @@ fn colormap(t: f64) -> RGBColor {
         (94.0, 201.0, 98.0),
         (253.0, 231.0, 37.0),
     ];
-    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     let s = t * (STOPS.len() - 1) as f64;
     let k = (s.floor() as usize).min(STOPS.len() - 2);
     let u = s - k as f64;
@@ -300,7 +304,8 @@ impl<T, E: std::fmt::Display> Drawn<T> for std::result::Result<T, E> {
 }
 
 /// Draws a legend mark with its centre at a pixel of the legend area.
-type MarkFn<'a> = Box<dyn Fn(&DrawingArea<BitMapBackend<'_>, Shift>, (i32, i32)) -> Result<()> + 'a>;
+type MarkFn<'a> =
+    Box<dyn Fn(&DrawingArea<BitMapBackend<'_>, Shift>, (i32, i32)) -> Result<()> + 'a>;
 
 /// A one-row legend centred in `area`: each entry is a mark and its text.
 fn legend_row(
@@ -322,7 +327,8 @@ fn legend_row(
     for ((mark, text), dx) in entries.iter().zip(widths) {
         mark(area, (x + 11, y))?;
         let st = style.pos(Pos::new(HPos::Left, VPos::Center));
-        area.draw(&Text::new(text.clone(), (x + 28, y), st)).at(path)?;
+        area.draw(&Text::new(text.clone(), (x + 28, y), st))
+            .at(path)?;
         x += dx;
     }
     Ok(())
