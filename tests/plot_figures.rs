@@ -5,13 +5,34 @@
 use dac::plot::*;
 use std::path::PathBuf;
 
-/// Output directory: `$PLOT_EXAMPLES_DIR`, else a fresh temporary one.
-fn out_dir(name: &str) -> PathBuf {
+/// Output directory: `$PLOT_EXAMPLES_DIR` (kept), else a fresh temporary
+/// one removed when the guard drops.
+struct OutDir(PathBuf, bool);
+
+impl Drop for OutDir {
+    fn drop(&mut self) {
+        if self.1 {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+impl std::ops::Deref for OutDir {
+    type Target = std::path::Path;
+    fn deref(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+fn out_dir(name: &str) -> OutDir {
     let dir = match std::env::var_os("PLOT_EXAMPLES_DIR") {
-        Some(d) => PathBuf::from(d),
-        None => std::env::temp_dir().join(format!("dac-plot-{}-{name}", std::process::id())),
+        Some(d) => OutDir(PathBuf::from(d), false),
+        None => OutDir(
+            std::env::temp_dir().join(format!("dac-plot-{}-{name}", std::process::id())),
+            true,
+        ),
     };
-    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::create_dir_all(&dir.0).unwrap();
     dir
 }
 
@@ -99,11 +120,13 @@ fn bandit_example() -> BanditFigure {
         ],
         ..BanditFigure::default()
     }
+    .with_square_panels(300)
 }
 
 #[test]
 fn bandit_example_has_requested_size_and_ink() {
-    let path = out_dir("bandit").join("bandit.png");
+    let dir = out_dir("bandit");
+    let path = dir.join("bandit.png");
     let fig = bandit_example();
     bandit_figure(&path, &fig).unwrap();
     let (size, inked) = inspect(&path);
@@ -158,7 +181,8 @@ fn curves_example() -> CurvesFigure {
 
 #[test]
 fn curves_example_has_requested_size_and_ink() {
-    let path = out_dir("curves").join("curves.png");
+    let dir = out_dir("curves");
+    let path = dir.join("curves.png");
     let fig = curves_example();
     curves_figure(&path, &fig).unwrap();
     let (size, inked) = inspect(&path);
@@ -202,7 +226,8 @@ fn bars_example() -> BarChart {
 
 #[test]
 fn bar_example_has_requested_size_and_ink() {
-    let path = out_dir("bars").join("bars.png");
+    let dir = out_dir("bars");
+    let path = dir.join("bars.png");
     let fig = bars_example();
     bar_chart(&path, &fig).unwrap();
     let (size, inked) = inspect(&path);
@@ -249,10 +274,80 @@ fn sweep_example() -> LineGrid {
 
 #[test]
 fn sweep_example_has_requested_size_and_ink() {
-    let path = out_dir("sweep").join("sweep.png");
+    let dir = out_dir("sweep");
+    let path = dir.join("sweep.png");
     let fig = sweep_example();
     line_plot_grid(&path, &fig).unwrap();
     let (size, inked) = inspect(&path);
     assert_eq!(size, (fig.width, fig.height));
     assert!(inked > 5000, "only {inked} inked pixels");
+}
+
+#[test]
+fn degenerate_inputs_render_without_panicking() {
+    let dir = out_dir("degenerate");
+    let empty = Panel {
+        y_label: "nothing".into(),
+        series: vec![
+            Series::new("empty", vec![]),
+            Series::new("nan", vec![(f64::NAN, f64::NAN), (1.0, f64::INFINITY)]),
+        ],
+        log_y: true,
+        ..Panel::default()
+    };
+    let single = Panel {
+        series: vec![Series::new("one point", vec![(5.0, 5.0)])],
+        log_x: true,
+        ..Panel::default()
+    };
+    let curves = CurvesFigure {
+        panels: vec![empty.clone(), single.clone(), Panel::default()],
+        width: 400,
+        height: 500,
+        ..CurvesFigure::default()
+    };
+    curves_figure(dir.join("degenerate-curves.png"), &curves).unwrap();
+    let grid = LineGrid {
+        panels: vec![empty, single, Panel::default()],
+        columns: 5,
+        width: 600,
+        height: 300,
+        ..LineGrid::default()
+    };
+    line_plot_grid(dir.join("degenerate-grid.png"), &grid).unwrap();
+    let bars = BarChart {
+        groups: vec!["a".into(), "b".into()],
+        settings: vec!["x".into(), "y".into()],
+        means: vec![vec![f64::NAN, -2.0], vec![f64::NAN, f64::NAN]],
+        stds: vec![vec![1.0, f64::NAN], vec![0.0, 0.0]],
+        width: 400,
+        height: 300,
+        ..BarChart::default()
+    };
+    bar_chart(dir.join("degenerate-bars.png"), &bars).unwrap();
+    let bandit = BanditFigure {
+        panels: vec![BanditPanel {
+            title: "empty".into(),
+            samples: vec![],
+            contour: Some(Grid::sample((-1.0, 1.0), (-1.0, 1.0), 3, 3, |_, _| 0.0)),
+        }],
+        width: 500,
+        height: 450,
+        ..BanditFigure::default()
+    };
+    bandit_figure(dir.join("degenerate-bandit.png"), &bandit).unwrap();
+    for (name, size) in [
+        ("degenerate-curves.png", (400, 500)),
+        ("degenerate-grid.png", (600, 300)),
+        ("degenerate-bars.png", (400, 300)),
+        ("degenerate-bandit.png", (500, 450)),
+    ] {
+        assert_eq!(inspect(&dir.join(name)).0, size, "{name}");
+    }
+    // A size plotters cannot draw is an error, not a panic.
+    let tiny = BarChart { width: 10, ..bars };
+    let e = bar_chart(dir.join("degenerate-tiny.png"), &tiny)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("10x300"), "{e}");
 }

@@ -68,6 +68,19 @@ impl Default for BanditFigure {
     }
 }
 
+impl BanditFigure {
+    /// Sets `width` and `height` so that each panel's square is about
+    /// `panel_px` pixels, leaving room for the title, the colour bar and the
+    /// legend.
+    pub fn with_square_panels(mut self, panel_px: u32) -> Self {
+        let (rows, cols) = grid_shape(self.panels.len(), self.columns);
+        let title = if self.title.is_empty() { 0 } else { 34 };
+        self.width = cols as u32 * (panel_px + 50) + 110;
+        self.height = rows as u32 * (panel_px + 60) + 40 + title;
+        self
+    }
+}
+
 /// Marker colours of the learners (kept apart from the reward colour map).
 const LEARNER: [RGBColor; 4] = [
     RGBColor(214, 39, 40),

@@ -143,6 +143,7 @@ pub(crate) fn render_curves(path: &Path, fig: &CurvesFigure) -> Result<Vec<Frame
             log_x: fig.log_x,
             markers: false,
             x_label_area: if last { 48 } else { 28 },
+            y_label_area: y_label_area(&fig.panels),
         };
         frames.push(draw_panel(path, sub, panel, &opts)?);
     }
@@ -176,6 +177,7 @@ pub(crate) fn render_grid(path: &Path, fig: &LineGrid) -> Result<Vec<Frame>> {
             log_x: panel.log_x,
             markers: true,
             x_label_area: 48,
+            y_label_area: y_label_area(&fig.panels),
         };
         frames.push(draw_panel(path, sub, panel, &opts)?);
     }
@@ -194,6 +196,18 @@ struct Opts<'a> {
     markers: bool,
     /// Pixels below the plot for tick labels and the x label.
     x_label_area: u32,
+    /// Pixels left of the plot for tick labels and the y label (the same
+    /// for all panels of a figure, so their plots line up).
+    y_label_area: u32,
+}
+
+/// Width of the y label area: room for a y label if any panel has one.
+fn y_label_area(panels: &[Panel]) -> u32 {
+    if panels.iter().any(|p| !p.y_label.is_empty()) {
+        70
+    } else {
+        50
+    }
 }
 
 /// Draws one panel into `area`, choosing linear or log coordinates.
@@ -254,7 +268,7 @@ where
         .margin(8)
         .margin_right(16)
         .x_label_area_size(opts.x_label_area)
-        .y_label_area_size(if panel.y_label.is_empty() { 50 } else { 70 });
+        .y_label_area_size(opts.y_label_area);
     if !panel.title.is_empty() {
         builder.caption(&panel.title, font(17));
     }

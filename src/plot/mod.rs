@@ -212,7 +212,7 @@ fn tick(v: f64) -> String {
         };
         if t == "-0" { "0".into() } else { t.into() }
     };
-    if a >= 1e9 || a < 1e-3 {
+    if !(1e-3..1e9).contains(&a) {
         let s = format!("{v:.2e}");
         let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
         return format!("{}e{e}", trim(m.to_string()));

@@ -7,10 +7,31 @@ use super::*;
 use image::RgbImage;
 use std::path::PathBuf;
 
-fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("dac-plot-unit-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+/// A temporary output file, removed when dropped.
+struct Tmp(PathBuf);
+
+impl Drop for Tmp {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+impl std::ops::Deref for Tmp {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for Tmp {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+fn tmp(name: &str) -> Tmp {
+    let dir = std::env::temp_dir();
+    Tmp(dir.join(format!("dac-plot-unit-{}-{name}", std::process::id())))
 }
 
 fn load(path: &Path) -> RgbImage {
@@ -346,7 +367,6 @@ fn curves_skip_nan_points_and_share_the_x_axis() {
                 ..Panel::default()
             },
             Panel {
-                y_label: "loss".into(),
                 series: vec![
                     Series::new("empty", vec![]),
                     Series::new("all nan", vec![(1.0, f64::NAN), (f64::NAN, 2.0)]),
@@ -367,6 +387,10 @@ fn curves_skip_nan_points_and_share_the_x_axis() {
     // The shared x axis spans both panels' data, 0..8.
     assert_eq!(frames[0].x, (0.0, 8.0));
     assert_eq!(frames[1].x, (0.0, 8.0));
+    // Stacked plots line up although only the top one has a y label.
+    assert_eq!(frames[0].p0.0, frames[1].p0.0);
+    assert_eq!(frames[0].p1.0, frames[1].p1.0);
+    assert!(frames[1].p0.1 > frames[0].p0.1 + 150, "second panel below");
     let c = palette(0);
     let f = &frames[0];
     assert!(count(&img, f.to_pixel(0.5, 0.5), 2, c) > 0);
