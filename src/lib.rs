@@ -9,5 +9,6 @@ pub mod autograd;
 pub mod cli;
 pub mod dac;
 pub mod nn;
+pub mod plot;
 pub mod task;
 pub mod tensor;
