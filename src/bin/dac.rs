@@ -42,6 +42,9 @@ struct BanditArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Train only these learners (comma-separated: bc,hard,denoised,soft).
+    #[arg(long, value_delimiter = ',')]
+    learners: Vec<String>,
 }
 
 fn main() -> ExitCode {
@@ -52,6 +55,7 @@ fn main() -> ExitCode {
         seed: 0,
         out: PathBuf::from("runs/bandit"),
         threads: None,
+        learners: Vec::new(),
     })) {
         Cmd::Bandit(a) => cli::bandit(cli::BanditOpts {
             dataset: a.dataset as usize,
@@ -59,6 +63,7 @@ fn main() -> ExitCode {
             seed: a.seed,
             out: a.out,
             threads: a.threads,
+            learners: a.learners,
         }),
     };
     match res {

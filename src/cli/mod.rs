@@ -8,6 +8,8 @@ use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crate::dac::Agent;
+use crate::plot::{self, BanditFigure, BanditPanel};
 use crate::dac::bandit::{self, LEARNERS, LearnerResult};
 use crate::tensor::Rng;
 
@@ -24,6 +26,8 @@ pub struct BanditOpts {
     pub out: PathBuf,
     /// Worker threads (None: all cores).
     pub threads: Option<usize>,
+    /// Which learners to train (names of [`LEARNERS`]); all when empty.
+    pub learners: Vec<String>,
 }
 
 /// `bandit.json`: one entry per learner.
@@ -36,13 +40,17 @@ pub struct BanditReport {
     /// The seed.
     pub seed: u64,
     /// Behaviour-cloning learner.
-    pub bc: LearnerResult,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bc: Option<LearnerResult>,
     /// Hard guidance.
-    pub hard: LearnerResult,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hard: Option<LearnerResult>,
     /// Denoised guidance.
-    pub denoised: LearnerResult,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub denoised: Option<LearnerResult>,
     /// Soft guidance.
-    pub soft: LearnerResult,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub soft: Option<LearnerResult>,
 }
 
 /// Samples drawn from each learner for the report.
@@ -66,38 +74,48 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
         .with_context(|| format!("--dataset must be 0, 1, 2 or 3, got {}", opts.dataset))?;
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("creating {}", opts.out.display()))?;
+    for l in &opts.learners {
+        anyhow::ensure!(
+            LEARNERS.iter().any(|(n, _)| n == l),
+            "unknown learner `{l}` (choose from bc, hard, denoised, soft)"
+        );
+    }
+    let chosen: Vec<usize> = (0..LEARNERS.len())
+        .filter(|&k| opts.learners.is_empty() || opts.learners.iter().any(|l| l == LEARNERS[k].0))
+        .collect();
+    // The denoised learner is by far the slowest (gradient through the whole
+    // T = 50 chain): start it first so the others share the remaining cores.
+    let mut order = chosen.clone();
+    order.sort_by_key(|&k| LEARNERS[k].0 != "denoised");
     let pool = thread_pool(opts.threads)?;
     let mp = MultiProgress::new();
-    let style = ProgressStyle::with_template(
-        "{prefix:>9} [{bar:30}] {pos}/{len} steps, {per_sec}, eta {eta}",
-    )
-    .expect("valid template")
-    .progress_chars("=> ");
-    let bars: Vec<ProgressBar> = LEARNERS
+    let style = ProgressStyle::with_template("{prefix:>9} [{bar:30}] {pos}/{len} steps, {per_sec}, eta {eta}")
+        .expect("valid template")
+        .progress_chars("=> ");
+    let bars: Vec<ProgressBar> = order
         .iter()
-        .map(|(name, _)| {
+        .map(|&k| {
             let pb = mp.add(ProgressBar::new(opts.steps));
             pb.set_style(style.clone());
-            pb.set_prefix(name.to_string());
+            pb.set_prefix(LEARNERS[k].0.to_string());
             pb
         })
         .collect();
     let start = Instant::now();
-    let results: Vec<(LearnerResult, Option<crate::dac::Agent<f32>>)> = pool.install(|| {
-        LEARNERS
+    let mut results: Vec<(usize, LearnerResult, Option<Agent<f32>>)> = pool.install(|| {
+        order
             .par_iter()
-            .enumerate()
-            .map(|(k, (name, guidance))| {
+            .zip(&bars)
+            .map(|(&k, pb)| {
+                let (name, guidance) = LEARNERS[k];
                 let seed = opts.seed.wrapping_mul(1000).wrapping_add(k as u64 + 1);
-                let pb = &bars[k];
-                let agent = bandit::train_learner(&data, *guidance, opts.steps, seed, &|s| {
-                    pb.set_position(s)
-                });
+                let agent = bandit::train_learner(&data, guidance, opts.steps, seed, &|s| pb.set_position(s));
                 pb.finish();
                 let samples = bandit::sample_actions(&agent, BANDIT_SAMPLES, seed ^ 0x5a);
                 let (mean_true_reward, in_support) = bandit::score_samples(&data, &samples);
-                let keep = (*name == "soft").then_some(agent);
+                let keep = (name == "soft").then_some(agent);
                 (
+                    k,
                     LearnerResult {
                         mean_true_reward,
                         in_support,
@@ -108,44 +126,73 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
             })
             .collect()
     });
+    results.sort_by_key(|r| r.0);
     let wall = start.elapsed().as_secs_f64();
-    let mut it = results.into_iter();
-    let (bc, _) = it.next().expect("four learners");
-    let (hard, _) = it.next().expect("four learners");
-    let (denoised, _) = it.next().expect("four learners");
-    let (soft, soft_agent) = it.next().expect("four learners");
-    let report = BanditReport {
+    let mut report = BanditReport {
         dataset: opts.dataset,
         steps: opts.steps,
         seed: opts.seed,
-        bc,
-        hard,
-        denoised,
-        soft,
+        bc: None,
+        hard: None,
+        denoised: None,
+        soft: None,
     };
+    let mut soft_agent = None;
+    let mut table = Vec::new();
+    for (k, r, agent) in results {
+        let name = LEARNERS[k].0;
+        table.push((name, r.mean_true_reward, r.in_support));
+        match name {
+            "bc" => report.bc = Some(r),
+            "hard" => report.hard = Some(r),
+            "denoised" => report.denoised = Some(r),
+            _ => {
+                report.soft = Some(r);
+                soft_agent = agent;
+            }
+        }
+    }
     let json_path = opts.out.join("bandit.json");
-    write_atomic(
-        &json_path,
-        serde_json::to_string_pretty(&report)?.as_bytes(),
-    )?;
-    let _ = soft_agent;
-    println!("trained 4 learners x {} steps in {wall:.1} s", opts.steps);
-    println!(
-        "{:>9}  {:>16}  {:>10}",
-        "learner", "mean true reward", "in support"
-    );
-    for (name, r) in [
-        ("bc", &report.bc),
-        ("hard", &report.hard),
-        ("denoised", &report.denoised),
-        ("soft", &report.soft),
-    ] {
-        println!(
-            "{name:>9}  {:>16.3}  {:>10.3}",
-            r.mean_true_reward, r.in_support
-        );
+    write_atomic(&json_path, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    let png_path = opts.out.join("bandit.png");
+    let panel_title = |name: &str| match name {
+        "bc" => "BC (no guidance)".to_string(),
+        n => format!("{n} guidance"),
+    };
+    let mut panels = Vec::new();
+    for (k, (name, _)) in LEARNERS.iter().enumerate() {
+        let r = match *name {
+            "bc" => &report.bc,
+            "hard" => &report.hard,
+            "denoised" => &report.denoised,
+            _ => &report.soft,
+        };
+        if let Some(r) = r {
+            let _ = k;
+            panels.push(BanditPanel {
+                title: panel_title(name),
+                samples: r.samples.iter().map(|a| (a[0], a[1])).collect(),
+                contour: (*name == "soft").then(|| soft_agent.as_ref().map(|a| bandit::critic_grid(a, 61))).flatten(),
+            });
+        }
+    }
+    let fig = BanditFigure {
+        title: format!("2-D bandit, dataset {}, {} steps, seed {}", opts.dataset, opts.steps, opts.seed),
+        behaviour: data.actions.iter().map(|a| (a[0], a[1])).collect(),
+        rewards: data.rewards.clone(),
+        columns: panels.len().max(1),
+        panels,
+        ..BanditFigure::default()
+    }
+    .with_square_panels(420);
+    plot::bandit_figure(&png_path, &fig)?;
+    println!("trained {} learners x {} steps in {wall:.1} s", table.len(), opts.steps);
+    println!("{:>9}  {:>16}  {:>10}", "learner", "mean true reward", "in support");
+    for (name, m, s) in table {
+        println!("{name:>9}  {m:>16.3}  {s:>10.3}");
     }
     println!("wrote {}", json_path.display());
+    println!("wrote {} (the picture)", png_path.display());
     Ok(())
 }
 

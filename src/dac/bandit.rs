@@ -20,6 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use super::agent::{Agent, Batch};
 use super::config::{DacConfig, Guidance};
+use crate::plot::Grid;
 use crate::tensor::{Rng, Tensor};
 
 /// The point the reward is centred on.
@@ -185,24 +186,17 @@ pub fn sample_actions(agent: &Agent<f32>, n: usize, seed: u64) -> Vec<[f64; 2]> 
         .collect()
 }
 
-/// The mean target-critic value on a regular grid over [-1, 1]^2
-/// (`res` points per side); returns (xs, ys, values[iy][ix]).
-pub fn critic_grid(agent: &Agent<f32>, res: usize) -> (Vec<f64>, Vec<f64>, Vec<Vec<f64>>) {
-    let xs: Vec<f64> = (0..res)
-        .map(|i| -1.0 + 2.0 * i as f64 / (res - 1) as f64)
-        .collect();
+/// The mean target-critic value on a regular `res` x `res` grid over
+/// [-1, 1]^2 (row-major: `values[iy * res + ix]`).
+pub fn critic_grid(agent: &Agent<f32>, res: usize) -> Grid {
+    let xs: Vec<f64> = (0..res).map(|i| -1.0 + 2.0 * i as f64 / (res - 1) as f64).collect();
     let n = res * res;
     let s = Tensor::<f32>::zeros(n, 1);
-    let a = Tensor::from_fn(n, 2, |k, j| {
-        if j == 0 {
-            xs[k % res] as f32
-        } else {
-            xs[k / res] as f32
-        }
-    });
+    let a = Tensor::from_fn(n, 2, |k, j| if j == 0 { xs[k % res] as f32 } else { xs[k / res] as f32 });
     let q = agent.critic_tar.mean_q(&s, &a);
-    let vals = (0..res)
-        .map(|iy| (0..res).map(|ix| q.get(iy * res + ix, 0) as f64).collect())
-        .collect();
-    (xs.clone(), xs, vals)
+    Grid {
+        xs: xs.clone(),
+        ys: xs,
+        values: (0..n).map(|k| q.get(k, 0) as f64).collect(),
+    }
 }
