@@ -1,0 +1,315 @@
+//! D4RL-layout HDF5 files, read and written.
+//!
+//! A D4RL file holds one row per environment step, episodes back to back:
+//!
+//! | key | dtype | shape |
+//! |---|---|---|
+//! | `observations` | float32 | (N, obs_dim) |
+//! | `actions` | float32 | (N, act_dim) |
+//! | `rewards` | float32 | (N,) |
+//! | `terminals` | bool (h5py's enum FALSE=0, TRUE=1) | (N,) |
+//! | `timeouts` | bool | (N,) |
+//! | `next_observations` | float32 | (N, obs_dim), optional |
+//! | `infos/qpos`, `infos/qvel` | float32 | (N, nq), (N, nv), optional |
+//! | `metadata/*` | scalars, strings or arrays | optional |
+//!
+//! [`load`] accepts other numeric dtypes (float64 rewards, 0/1 integer or
+//! float flags) and `(N, 1)` columns; it checks every row count against
+//! `observations` and rejects NaN or infinite values, naming key and row.
+//! [`write`] produces exactly the dtypes above, gzip-compressed (level 4,
+//! h5py's default for `compression="gzip"`).
+
+use std::path::Path;
+
+use anyhow::{Result, bail};
+use hdf5::types::VarLenUnicode;
+
+use super::h5;
+
+/// The per-step arrays of an offline dataset, as stored (row-major).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RawDataset {
+    /// Observation size.
+    pub obs_dim: usize,
+    /// Action size.
+    pub act_dim: usize,
+    /// Number of steps N.
+    pub len: usize,
+    /// (N, obs_dim).
+    pub observations: Vec<f32>,
+    /// (N, act_dim).
+    pub actions: Vec<f32>,
+    /// (N,).
+    pub rewards: Vec<f32>,
+    /// (N,): the episode ended in a terminal state (no bootstrap).
+    pub terminals: Vec<bool>,
+    /// (N,): the episode was cut by the time limit after this step.
+    pub timeouts: Vec<bool>,
+    /// (N, obs_dim) when the file stores it.
+    pub next_observations: Option<Vec<f32>>,
+    /// Where the next state of step i comes from in the Q-learning view.
+    pub next_obs_source: NextObsSource,
+}
+
+/// Where the Q-learning view takes the next state of step i from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum NextObsSource {
+    /// `observations[i + 1]`, as D4RL's `qlearning_dataset` does (the file's
+    /// `next_observations`, if any, is not used); the last row is dropped.
+    #[default]
+    FollowingRow,
+    /// `next_observations[i]` (Minari episodes, which store the final state).
+    Stored,
+}
+
+/// A matrix with one row per step, for the optional `infos/*` entries.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Columns {
+    /// Columns per row.
+    pub cols: usize,
+    /// Row-major values, `len * cols` of them.
+    pub data: Vec<f32>,
+}
+
+/// A `metadata/*` entry.
+#[derive(Clone, Debug, PartialEq)]
+pub enum MetaValue {
+    /// A UTF-8 string (h5py reads it as `bytes`/`str`).
+    Str(String),
+    /// A float64 scalar.
+    F64(f64),
+    /// An int64 scalar.
+    I64(i64),
+    /// A float32 vector.
+    F32s(Vec<f32>),
+}
+
+/// What the writer adds beside the main arrays.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Extras {
+    /// `infos/qpos`, one row per step.
+    pub qpos: Option<Columns>,
+    /// `infos/qvel`, one row per step.
+    pub qvel: Option<Columns>,
+    /// `metadata/<key>` entries; a key may hold `/` for nested groups.
+    pub metadata: Vec<(String, MetaValue)>,
+}
+
+/// Reads a D4RL-layout file.
+pub fn load(path: &Path) -> Result<RawDataset> {
+    let file = h5::open(path)?;
+    let p = path.display();
+    let key = |k: &str| format!("{p}: key '{k}'");
+
+    let (obs_dim, observations) = h5::read_matrix(&file, "observations", &key("observations"))?;
+    if obs_dim == 0 {
+        bail!("{}: has zero columns", key("observations"));
+    }
+    let len = observations.len() / obs_dim;
+    if len == 0 {
+        bail!("{}: has no rows", key("observations"));
+    }
+    let (act_dim, actions) = h5::read_matrix(&file, "actions", &key("actions"))?;
+    check_rows(&key("actions"), actions.len(), act_dim, len)?;
+    let rewards = h5::read_column(&file, "rewards", &key("rewards"))?;
+    check_rows(&key("rewards"), rewards.len(), 1, len)?;
+    let terminals = h5::read_flag_column(&file, "terminals", &key("terminals"))?;
+    check_rows(&key("terminals"), terminals.len(), 1, len)?;
+    let timeouts = if h5::has(&file, "timeouts") {
+        let t = h5::read_flag_column(&file, "timeouts", &key("timeouts"))?;
+        check_rows(&key("timeouts"), t.len(), 1, len)?;
+        t
+    } else {
+        vec![false; len]
+    };
+    let next_observations = if h5::has(&file, "next_observations") {
+        let (c, v) = h5::read_matrix(&file, "next_observations", &key("next_observations"))?;
+        if c != obs_dim {
+            bail!(
+                "{}: {c} columns, but observations have {obs_dim}",
+                key("next_observations")
+            );
+        }
+        check_rows(&key("next_observations"), v.len(), c, len)?;
+        Some(v)
+    } else {
+        None
+    };
+    let raw = RawDataset {
+        obs_dim,
+        act_dim,
+        len,
+        observations,
+        actions,
+        rewards,
+        terminals,
+        timeouts,
+        next_observations,
+        next_obs_source: NextObsSource::FollowingRow,
+    };
+    check_finite(&raw, &p.to_string())?;
+    Ok(raw)
+}
+
+fn check_rows(what: &str, n: usize, cols: usize, len: usize) -> Result<()> {
+    if cols == 0 {
+        bail!("{what}: has zero columns");
+    }
+    if n / cols != len {
+        bail!("{what}: {} rows, but observations have {len}", n / cols);
+    }
+    Ok(())
+}
+
+/// Rejects NaN or infinite values, naming the key and the first bad row.
+pub fn check_finite(raw: &RawDataset, file: &str) -> Result<()> {
+    let mut arrays = vec![
+        ("observations", raw.obs_dim, &raw.observations),
+        ("actions", raw.act_dim, &raw.actions),
+        ("rewards", 1, &raw.rewards),
+    ];
+    if let Some(n) = &raw.next_observations {
+        arrays.push(("next_observations", raw.obs_dim, n));
+    }
+    for (name, cols, v) in arrays {
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            bail!(
+                "{file}: key '{name}': row {} column {} is {} (expected finite numbers)",
+                i / cols,
+                i % cols,
+                v[i]
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Writes `raw` (and `extras`) as a D4RL-layout file, replacing `path`.
+/// Sizes are checked first; the dtypes are those in the module table.
+pub fn write(path: &Path, raw: &RawDataset, extras: &Extras) -> Result<()> {
+    let p = path.display();
+    let n = raw.len;
+    let sizes = [
+        ("observations", raw.observations.len(), n * raw.obs_dim),
+        ("actions", raw.actions.len(), n * raw.act_dim),
+        ("rewards", raw.rewards.len(), n),
+        ("terminals", raw.terminals.len(), n),
+        ("timeouts", raw.timeouts.len(), n),
+    ];
+    for (name, got, want) in sizes {
+        if got != want {
+            bail!("{p}: cannot write '{name}': {got} values, expected {want}");
+        }
+    }
+    if let Some(v) = &raw.next_observations
+        && v.len() != n * raw.obs_dim
+    {
+        bail!(
+            "{p}: cannot write 'next_observations': {} values, expected {}",
+            v.len(),
+            n * raw.obs_dim
+        );
+    }
+    for (name, c) in [("infos/qpos", &extras.qpos), ("infos/qvel", &extras.qvel)] {
+        if let Some(c) = c
+            && c.data.len() != n * c.cols
+        {
+            bail!(
+                "{p}: cannot write '{name}': {} values, expected {}",
+                c.data.len(),
+                n * c.cols
+            );
+        }
+    }
+
+    hdf5::silence_errors(true);
+    let what = format!("{p}: writing");
+    let err = |e| h5::h5_error(&what, e);
+    let file = hdf5::File::create(path).map_err(err)?;
+    write_f32(&file, "observations", &raw.observations, n, raw.obs_dim).map_err(err)?;
+    write_f32(&file, "actions", &raw.actions, n, raw.act_dim).map_err(err)?;
+    write_f32(&file, "rewards", &raw.rewards, n, 0).map_err(err)?;
+    write_bool(&file, "terminals", &raw.terminals).map_err(err)?;
+    write_bool(&file, "timeouts", &raw.timeouts).map_err(err)?;
+    if let Some(v) = &raw.next_observations {
+        write_f32(&file, "next_observations", v, n, raw.obs_dim).map_err(err)?;
+    }
+    if extras.qpos.is_some() || extras.qvel.is_some() {
+        let infos = file.create_group("infos").map_err(err)?;
+        for (name, c) in [("qpos", &extras.qpos), ("qvel", &extras.qvel)] {
+            if let Some(c) = c {
+                write_f32(&infos, name, &c.data, n, c.cols).map_err(err)?;
+            }
+        }
+    }
+    if !extras.metadata.is_empty() {
+        let meta = file.create_group("metadata").map_err(err)?;
+        for (key, value) in &extras.metadata {
+            write_meta(&meta, key, value)
+                .map_err(|e| h5::h5_error(&format!("{p}: writing metadata/{key}"), e))?;
+        }
+    }
+    file.close().map_err(err)?;
+    Ok(())
+}
+
+/// `cols == 0` writes a rank-1 `(rows,)` dataset.
+fn write_f32(g: &hdf5::Group, name: &str, v: &[f32], rows: usize, cols: usize) -> hdf5::Result<()> {
+    let b = g.new_dataset::<f32>();
+    // A zero-row chunked dataset cannot be made; compress only real data.
+    let b = if rows > 0 { b.deflate(4) } else { b };
+    let ds = if cols == 0 {
+        b.shape(rows).create(name)?
+    } else {
+        b.shape((rows, cols)).create(name)?
+    };
+    if !v.is_empty() {
+        ds.write_raw(v)?;
+    }
+    Ok(())
+}
+
+fn write_bool(g: &hdf5::Group, name: &str, v: &[bool]) -> hdf5::Result<()> {
+    let b = g.new_dataset::<bool>();
+    let b = if v.is_empty() { b } else { b.deflate(4) };
+    let ds = b.shape(v.len()).create(name)?;
+    if !v.is_empty() {
+        ds.write_raw(v)?;
+    }
+    Ok(())
+}
+
+fn write_meta(meta: &hdf5::Group, key: &str, value: &MetaValue) -> hdf5::Result<()> {
+    // Nested keys (`policy/fc0/weight`) get their groups made on the way.
+    let mut group = meta.clone();
+    let mut parts: Vec<&str> = key.split('/').filter(|s| !s.is_empty()).collect();
+    let leaf = parts.pop().unwrap_or("value");
+    for part in parts {
+        group = if group.link_exists(part) {
+            group.group(part)?
+        } else {
+            group.create_group(part)?
+        };
+    }
+    match value {
+        MetaValue::Str(s) => {
+            let v: VarLenUnicode = s
+                .parse()
+                .map_err(|_| hdf5::Error::from("string holds a NUL byte"))?;
+            group
+                .new_dataset::<VarLenUnicode>()
+                .create(leaf)?
+                .write_scalar(&v)
+        }
+        MetaValue::F64(x) => group.new_dataset::<f64>().create(leaf)?.write_scalar(x),
+        MetaValue::I64(x) => group.new_dataset::<i64>().create(leaf)?.write_scalar(x),
+        MetaValue::F32s(v) => {
+            let ds = group.new_dataset::<f32>().shape(v.len()).create(leaf)?;
+            if v.is_empty() {
+                Ok(())
+            } else {
+                ds.write_raw(v)
+            }
+        }
+    }
+}

@@ -1,0 +1,162 @@
+//! Minari datasets (the Gymnasium-era re-creations of D4RL), read into the
+//! same per-step arrays as a D4RL file.
+//!
+//! A Minari dataset is a folder whose `data/main_data.hdf5` holds one group
+//! per episode, `episode_<id>`, each with
+//! `observations` (T + 1 rows: the final state is stored), `actions` (T),
+//! `rewards` (T), `terminations` (T, bool) and `truncations` (T, bool).
+//! Episodes are concatenated in id order; step t of an episode becomes
+//! `observations = obs[t]`, `next_observations = obs[t + 1]`,
+//! `terminals = terminations[t]`, `timeouts = truncations[t]`, and the
+//! Q-learning view takes s' from the stored next observation.
+//!
+//! Dictionary observations (a group instead of a dataset) are flattened to
+//! `[achieved_goal, observation]` when those keys exist, which for the
+//! antmaze datasets gives D4RL's 29-dimensional layout (x, y, then the rest
+//! of qpos and qvel); `desired_goal` is left out, as D4RL left the goal out.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Result, bail};
+
+use super::d4rl::{NextObsSource, RawDataset, check_finite};
+use super::h5;
+
+/// The HDF5 file of a Minari dataset given its folder (or the file itself).
+pub fn data_file(path: &Path) -> PathBuf {
+    if path.is_dir() {
+        let nested = path.join("data").join("main_data.hdf5");
+        if nested.exists() {
+            nested
+        } else {
+            path.join("main_data.hdf5")
+        }
+    } else {
+        path.to_path_buf()
+    }
+}
+
+/// Whether an open file looks like Minari's layout (episode groups, no
+/// top-level `observations`).
+pub fn is_minari(file: &hdf5::File) -> bool {
+    !h5::has(file, "observations")
+        && file
+            .member_names()
+            .map(|names| names.iter().any(|n| n.starts_with("episode_")))
+            .unwrap_or(false)
+}
+
+/// Reads a Minari dataset (folder or `main_data.hdf5`).
+pub fn load(path: &Path) -> Result<RawDataset> {
+    let path = data_file(path);
+    let file = h5::open(&path)?;
+    let p = path.display().to_string();
+    let names = file.member_names().map_err(|e| h5::h5_error(&p, e))?;
+    let mut episodes: Vec<(u64, String)> = names
+        .into_iter()
+        .filter_map(|n| {
+            n.strip_prefix("episode_")
+                .and_then(|id| id.parse().ok())
+                .map(|id| (id, n.clone()))
+        })
+        .collect();
+    if episodes.is_empty() {
+        bail!("{p}: no episode_* groups (not a Minari dataset?)");
+    }
+    episodes.sort();
+
+    let mut raw = RawDataset {
+        next_obs_source: NextObsSource::Stored,
+        ..Default::default()
+    };
+    let mut next = Vec::new();
+    for (_, name) in &episodes {
+        let g = file
+            .group(name)
+            .map_err(|e| h5::h5_error(&format!("{p}: {name}"), e))?;
+        let what = |k: &str| format!("{p}: {name}/{k}");
+        let (od, obs) = read_observations(&g, &what("observations"))?;
+        let (ad, actions) = h5::read_matrix(&g, "actions", &what("actions"))?;
+        let t = if ad == 0 { 0 } else { actions.len() / ad };
+        if od == 0 || ad == 0 || t == 0 {
+            bail!("{}: empty episode", what("actions"));
+        }
+        if obs.len() / od != t + 1 {
+            bail!(
+                "{}: {} rows, expected {} (one more than actions)",
+                what("observations"),
+                obs.len() / od,
+                t + 1
+            );
+        }
+        if raw.len == 0 {
+            raw.obs_dim = od;
+            raw.act_dim = ad;
+        } else if (od, ad) != (raw.obs_dim, raw.act_dim) {
+            bail!(
+                "{p}: {name} has sizes ({od}, {ad}), earlier episodes ({}, {})",
+                raw.obs_dim,
+                raw.act_dim
+            );
+        }
+        let rewards = h5::read_column(&g, "rewards", &what("rewards"))?;
+        let terms = h5::read_flag_column(&g, "terminations", &what("terminations"))?;
+        let truncs = h5::read_flag_column(&g, "truncations", &what("truncations"))?;
+        for (k, n) in [
+            ("rewards", rewards.len()),
+            ("terminations", terms.len()),
+            ("truncations", truncs.len()),
+        ] {
+            if n != t {
+                bail!("{}: {n} rows, but actions have {t}", what(k));
+            }
+        }
+        raw.observations.extend_from_slice(&obs[..t * od]);
+        next.extend_from_slice(&obs[od..]);
+        raw.actions.extend_from_slice(&actions);
+        raw.rewards.extend_from_slice(&rewards);
+        raw.terminals.extend_from_slice(&terms);
+        raw.timeouts.extend_from_slice(&truncs);
+        raw.len += t;
+    }
+    raw.next_observations = Some(next);
+    check_finite(&raw, &p)?;
+    Ok(raw)
+}
+
+/// `observations` of one episode: a dataset, or a dictionary group.
+fn read_observations(g: &hdf5::Group, what: &str) -> Result<(usize, Vec<f32>)> {
+    if g.dataset("observations").is_ok() {
+        return h5::read_matrix(g, "observations", what);
+    }
+    if !h5::has(g, "observations") {
+        bail!("{what}: missing");
+    }
+    let keys: Vec<&str> = ["achieved_goal", "observation"]
+        .into_iter()
+        .filter(|k| h5::has(g, &format!("observations/{k}")))
+        .collect();
+    if !keys.contains(&"observation") {
+        let found = g
+            .group("observations")
+            .and_then(|o| o.member_names())
+            .unwrap_or_default();
+        bail!("{what}: a dictionary without an 'observation' entry (has {found:?})");
+    }
+    let parts: Vec<(usize, Vec<f32>)> = keys
+        .iter()
+        .map(|k| h5::read_matrix(g, &format!("observations/{k}"), &format!("{what}/{k}")))
+        .collect::<Result<_>>()?;
+    let rows = parts[0].1.len() / parts[0].0;
+    if parts.iter().any(|(c, v)| v.len() / c != rows) {
+        bail!("{what}: entries have different row counts");
+    }
+    let cols: usize = parts.iter().map(|(c, _)| c).sum();
+    let mut out = Vec::with_capacity(rows * cols);
+    for r in 0..rows {
+        for (c, v) in &parts {
+            out.extend_from_slice(&v[r * c..(r + 1) * c]);
+        }
+    }
+    Ok((cols, out))
+}

@@ -1,0 +1,71 @@
+//! Offline datasets: D4RL and Minari HDF5 files, the Q-learning view the
+//! learner trains on, and mini-batch sampling (DAC-SPEC section 6).
+//!
+//! - [`d4rl`]: the D4RL file layout, read ([`d4rl::load`]) and written
+//!   ([`d4rl::write`]), into and from [`RawDataset`] (one row per step).
+//! - [`minari`]: Minari's one-group-per-episode layout, read into the same.
+//! - [`qlearning`]: [`Transitions`], the `(s, a, r, s', mask)` view, with
+//!   action clipping, trajectory boundaries and [`RewardShaping`].
+//! - [`batch`]: [`Batcher`], shuffled passes or sampling with replacement,
+//!   resumable bit-exactly.
+//! - [`cli`]: `dac dataset info`.
+
+pub mod batch;
+pub mod cli;
+pub mod d4rl;
+mod h5;
+pub mod minari;
+pub mod qlearning;
+
+use std::path::Path;
+
+use anyhow::Result;
+
+pub use batch::{Batcher, Sampling};
+pub use d4rl::{Columns, Extras, MetaValue, NextObsSource, RawDataset};
+pub use h5::TRUNCATED_HINT;
+pub use qlearning::{Batch, RewardShaping, Transitions, ViewOptions, check_task};
+
+/// The two file layouts understood.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// Flat arrays, one row per step (D4RL).
+    D4rl,
+    /// One group per episode (Minari).
+    Minari,
+}
+
+/// Tells the layout of `path` (a file, or a Minari dataset folder).
+pub fn detect_format(path: &Path) -> Result<Format> {
+    let file = minari::data_file(path);
+    let f = h5::open(&file)?;
+    Ok(if minari::is_minari(&f) {
+        Format::Minari
+    } else {
+        Format::D4rl
+    })
+}
+
+/// Reads a D4RL file or a Minari dataset, whichever `path` is.
+pub fn load(path: &Path) -> Result<RawDataset> {
+    match detect_format(path)? {
+        Format::D4rl => d4rl::load(path),
+        Format::Minari => minari::load(path),
+    }
+}
+
+/// Reads `path` and builds its Q-learning view; with a task, checks the
+/// sizes against it. Errors name the file.
+pub fn load_transitions(
+    path: &Path,
+    opts: &ViewOptions,
+    task: Option<crate::task::Task>,
+) -> Result<Transitions> {
+    let raw = load(path)?;
+    let t = Transitions::from_raw(&raw, opts)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    if let Some(task) = task {
+        check_task(&t, task).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    }
+    Ok(t)
+}

@@ -1,0 +1,326 @@
+//! The Q-learning view of a step dataset (DAC-SPEC section 6), the
+//! transitions `(s, a, r, s', mask)` the critic and actor train on.
+//!
+//! From the N rows of a [`RawDataset`], as D4RL's `qlearning_dataset` does:
+//! - row i becomes the transition `s = obs[i]`, `s' = obs[i + 1]` (or the
+//!   stored `next_observations[i]` for Minari episodes), `r = rewards[i]`,
+//!   `mask = 1 - terminals[i]`;
+//! - a row with `timeouts[i]` set is dropped (its successor belongs to
+//!   another episode and it is not terminal, so there is no target), and so
+//!   is the last row when `s'` comes from the following row;
+//! - terminal rows are kept, with mask 0.
+//!
+//! Actions are clipped to `[-(1 - 1e-5), 1 - 1e-5]`. A transition k ends a
+//! trajectory when `||obs[k + 1] - next_obs[k]||_2 > 1e-6` or it is terminal,
+//! and the last one always does; trajectory returns are sums of the raw
+//! rewards between those ends. Reward shaping ([`RewardShaping`]) is then
+//! applied; the default, IQL's locomotion rule, is
+//!
+//!     r <- r * 1000 / (max_return - min_return).
+
+use std::fmt;
+use std::str::FromStr;
+
+use anyhow::{Result, bail};
+use serde::{Deserialize, Serialize};
+
+use super::d4rl::{NextObsSource, RawDataset};
+use crate::task::Task;
+
+/// Bound on action magnitude after clipping: `1 - 1e-5`.
+pub const ACTION_CLIP: f32 = 1.0 - 1e-5;
+
+/// Distance between `obs[k + 1]` and `next_obs[k]` above which a
+/// trajectory is taken to end at k.
+pub const BOUNDARY_TOL: f32 = 1e-6;
+
+/// How rewards are transformed when building the view.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RewardShaping {
+    /// `r * 1000 / (max trajectory return - min trajectory return)` (IQL's
+    /// locomotion rule; DAC's default on locomotion).
+    #[default]
+    IqlLocomotion,
+    /// `r - 1` (IQL's antmaze rule).
+    AntmazeMinusOne,
+    /// `(r - 0.5) * 4`.
+    AntmazeScaled,
+    /// `r * 100`.
+    AntmazeX100,
+    /// Rewards as stored.
+    None,
+}
+
+impl RewardShaping {
+    /// Every rule, in a fixed order.
+    pub const ALL: [RewardShaping; 5] = [
+        RewardShaping::IqlLocomotion,
+        RewardShaping::AntmazeMinusOne,
+        RewardShaping::AntmazeScaled,
+        RewardShaping::AntmazeX100,
+        RewardShaping::None,
+    ];
+
+    /// The name used on the command line and in configs.
+    pub fn name(self) -> &'static str {
+        match self {
+            RewardShaping::IqlLocomotion => "iql_locomotion",
+            RewardShaping::AntmazeMinusOne => "antmaze_minus_one",
+            RewardShaping::AntmazeScaled => "antmaze_scaled",
+            RewardShaping::AntmazeX100 => "antmaze_x100",
+            RewardShaping::None => "none",
+        }
+    }
+
+    /// The rule DAC uses for a task: `antmaze_minus_one` on antmaze, `none`
+    /// on the bandit, `iql_locomotion` otherwise.
+    pub fn default_for(task: Task) -> RewardShaping {
+        match task {
+            Task::Antmaze => RewardShaping::AntmazeMinusOne,
+            Task::Bandit => RewardShaping::None,
+            Task::Hopper | Task::Walker2d | Task::Halfcheetah => RewardShaping::IqlLocomotion,
+        }
+    }
+
+    /// Applies the rule in place; `returns` are the raw trajectory returns
+    /// (used by `iql_locomotion` only).
+    pub fn apply(self, rewards: &mut [f32], returns: &[f64]) -> Result<()> {
+        let f: Box<dyn Fn(f32) -> f32> = match self {
+            RewardShaping::IqlLocomotion => {
+                let lo = returns.iter().copied().fold(f64::INFINITY, f64::min);
+                let hi = returns.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                let span = hi - lo;
+                if !(span > 0.0 && span.is_finite()) {
+                    bail!(
+                        "reward shaping iql_locomotion needs trajectories with different returns, \
+                         but all {} have return {lo}; choose another --reward-shaping (e.g. none)",
+                        returns.len()
+                    );
+                }
+                let scale = (1000.0 / span) as f32;
+                Box::new(move |r| r * scale)
+            }
+            RewardShaping::AntmazeMinusOne => Box::new(|r| r - 1.0),
+            RewardShaping::AntmazeScaled => Box::new(|r| (r - 0.5) * 4.0),
+            RewardShaping::AntmazeX100 => Box::new(|r| r * 100.0),
+            RewardShaping::None => return Ok(()),
+        };
+        for r in rewards.iter_mut() {
+            *r = f(*r);
+        }
+        Ok(())
+    }
+}
+
+impl fmt::Display for RewardShaping {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for RewardShaping {
+    type Err = anyhow::Error;
+    fn from_str(s: &str) -> Result<Self> {
+        let s = s.trim().to_ascii_lowercase().replace('-', "_");
+        RewardShaping::ALL
+            .into_iter()
+            .find(|r| r.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<_> = RewardShaping::ALL.iter().map(|r| r.name()).collect();
+                anyhow::anyhow!(
+                    "unknown reward shaping '{s}'; choose one of {}",
+                    names.join(", ")
+                )
+            })
+    }
+}
+
+/// Choices made when building the view.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ViewOptions {
+    /// Reward transform.
+    pub shaping: RewardShaping,
+    /// Clip actions to `+-ACTION_CLIP`.
+    pub clip_actions: bool,
+}
+
+impl Default for ViewOptions {
+    fn default() -> Self {
+        ViewOptions {
+            shaping: RewardShaping::default(),
+            clip_actions: true,
+        }
+    }
+}
+
+/// The Q-learning view: `len` transitions as row-major f32 buffers.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Transitions {
+    /// Observation size.
+    pub obs_dim: usize,
+    /// Action size.
+    pub act_dim: usize,
+    /// Number of transitions.
+    pub len: usize,
+    /// (len, obs_dim): s.
+    pub obs: Vec<f32>,
+    /// (len, act_dim): a, clipped unless the options said not to.
+    pub actions: Vec<f32>,
+    /// (len,): shaped r.
+    pub rewards: Vec<f32>,
+    /// (len, obs_dim): s'.
+    pub next_obs: Vec<f32>,
+    /// (len,): 1 - terminal.
+    pub masks: Vec<f32>,
+    /// (len,): transition k is the last of its trajectory.
+    pub trajectory_ends: Vec<bool>,
+    /// Raw (unshaped) return of each trajectory, in order.
+    pub trajectory_returns: Vec<f64>,
+    /// (len,): the dataset row each transition came from.
+    pub rows: Vec<usize>,
+    /// The reward rule that was applied.
+    pub shaping: RewardShaping,
+}
+
+/// A gathered mini-batch, buffers reused from call to call.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Batch {
+    /// Rows in the batch.
+    pub len: usize,
+    /// (len, obs_dim).
+    pub obs: Vec<f32>,
+    /// (len, act_dim).
+    pub actions: Vec<f32>,
+    /// (len,).
+    pub rewards: Vec<f32>,
+    /// (len, obs_dim).
+    pub next_obs: Vec<f32>,
+    /// (len,).
+    pub masks: Vec<f32>,
+}
+
+impl Transitions {
+    /// Builds the view of `raw` (see the module docs).
+    pub fn from_raw(raw: &RawDataset, opts: &ViewOptions) -> Result<Transitions> {
+        let (od, ad, n) = (raw.obs_dim, raw.act_dim, raw.len);
+        let stored = match raw.next_obs_source {
+            NextObsSource::FollowingRow => None,
+            NextObsSource::Stored => match &raw.next_observations {
+                Some(v) => Some(v.as_slice()),
+                None => bail!("the dataset has no next_observations to take s' from"),
+            },
+        };
+        let mut t = Transitions {
+            obs_dim: od,
+            act_dim: ad,
+            len: 0,
+            obs: Vec::with_capacity(n * od),
+            actions: Vec::with_capacity(n * ad),
+            rewards: Vec::with_capacity(n),
+            next_obs: Vec::with_capacity(n * od),
+            masks: Vec::with_capacity(n),
+            trajectory_ends: Vec::with_capacity(n),
+            trajectory_returns: Vec::new(),
+            rows: Vec::with_capacity(n),
+            shaping: opts.shaping,
+        };
+        for i in 0..n {
+            if raw.timeouts[i] {
+                continue;
+            }
+            let next = match stored {
+                Some(v) => &v[i * od..(i + 1) * od],
+                None if i + 1 < n => &raw.observations[(i + 1) * od..(i + 2) * od],
+                None => continue,
+            };
+            t.obs
+                .extend_from_slice(&raw.observations[i * od..(i + 1) * od]);
+            t.next_obs.extend_from_slice(next);
+            let a = &raw.actions[i * ad..(i + 1) * ad];
+            if opts.clip_actions {
+                t.actions
+                    .extend(a.iter().map(|x| x.clamp(-ACTION_CLIP, ACTION_CLIP)));
+            } else {
+                t.actions.extend_from_slice(a);
+            }
+            t.rewards.push(raw.rewards[i]);
+            t.masks.push(if raw.terminals[i] { 0.0 } else { 1.0 });
+            t.rows.push(i);
+        }
+        t.len = t.rows.len();
+        if t.len == 0 {
+            bail!("the dataset has no transitions (every step is a timeout or the last row)");
+        }
+        for k in 0..t.len {
+            let end = k + 1 == t.len
+                || t.masks[k] == 0.0
+                || l2_distance(
+                    &t.obs[(k + 1) * od..(k + 2) * od],
+                    &t.next_obs[k * od..(k + 1) * od],
+                ) > BOUNDARY_TOL;
+            t.trajectory_ends.push(end);
+        }
+        let mut ret = 0.0f64;
+        for k in 0..t.len {
+            ret += t.rewards[k] as f64;
+            if t.trajectory_ends[k] {
+                t.trajectory_returns.push(ret);
+                ret = 0.0;
+            }
+        }
+        opts.shaping.apply(&mut t.rewards, &t.trajectory_returns)?;
+        Ok(t)
+    }
+
+    /// Number of trajectories.
+    pub fn num_trajectories(&self) -> usize {
+        self.trajectory_returns.len()
+    }
+
+    /// Copies the transitions at `indices` into `out`, reusing its buffers.
+    pub fn gather(&self, indices: &[usize], out: &mut Batch) {
+        let (od, ad) = (self.obs_dim, self.act_dim);
+        out.len = indices.len();
+        for v in [
+            &mut out.obs,
+            &mut out.actions,
+            &mut out.rewards,
+            &mut out.next_obs,
+            &mut out.masks,
+        ] {
+            v.clear();
+        }
+        for &i in indices {
+            out.obs.extend_from_slice(&self.obs[i * od..(i + 1) * od]);
+            out.actions
+                .extend_from_slice(&self.actions[i * ad..(i + 1) * ad]);
+            out.rewards.push(self.rewards[i]);
+            out.next_obs
+                .extend_from_slice(&self.next_obs[i * od..(i + 1) * od]);
+            out.masks.push(self.masks[i]);
+        }
+    }
+}
+
+fn l2_distance(a: &[f32], b: &[f32]) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f32>()
+        .sqrt()
+}
+
+/// Checks that the view's sizes are those of `task`.
+pub fn check_task(t: &Transitions, task: Task) -> Result<()> {
+    if t.obs_dim != task.obs_dim() || t.act_dim != task.act_dim() {
+        bail!(
+            "the dataset has observations of size {} and actions of size {}, but {task} needs {} and {}",
+            t.obs_dim,
+            t.act_dim,
+            task.obs_dim(),
+            task.act_dim()
+        );
+    }
+    Ok(())
+}
