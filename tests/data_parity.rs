@@ -8,7 +8,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use dac::data::{self, Columns, Extras, MetaValue, RawDataset, RewardShaping, Transitions, ViewOptions};
+use dac::data::{
+    self, Columns, Extras, MetaValue, RawDataset, RewardShaping, Transitions, ViewOptions,
+};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -48,12 +50,18 @@ fn python(args: &[&str]) {
 fn synthetic(seed: u64) -> RawDataset {
     let mut rng = Pcg64::seed_from_u64(seed);
     let (od, ad) = (4, 3);
-    let mut raw = RawDataset { obs_dim: od, act_dim: ad, ..Default::default() };
+    let mut raw = RawDataset {
+        obs_dim: od,
+        act_dim: ad,
+        ..Default::default()
+    };
     for e in 0..10 {
         let t = rng.random_range(2..9);
         for s in 0..t {
-            raw.observations.extend((0..od).map(|_| rng.random_range(-2.0f32..2.0)));
-            raw.actions.extend((0..ad).map(|_| rng.random_range(-1.3f32..1.3)));
+            raw.observations
+                .extend((0..od).map(|_| rng.random_range(-2.0f32..2.0)));
+            raw.actions
+                .extend((0..ad).map(|_| rng.random_range(-1.3f32..1.3)));
             raw.rewards.push(rng.random_range(-1.0f32..1.0) + e as f32);
             let last = s + 1 == t;
             raw.terminals.push(last && e % 3 == 0);
@@ -71,7 +79,10 @@ fn read_f32(f: &hdf5::File, key: &str) -> Vec<f32> {
 fn assert_close(what: &str, got: &[f32], want: &[f32], tol: f32) {
     assert_eq!(got.len(), want.len(), "{what}: lengths differ");
     for (i, (g, w)) in got.iter().zip(want).enumerate() {
-        assert!((g - w).abs() <= tol * (1.0 + w.abs()), "{what}[{i}]: {g} vs {w}");
+        assert!(
+            (g - w).abs() <= tol * (1.0 + w.abs()),
+            "{what}[{i}]: {g} vs {w}"
+        );
     }
 }
 
@@ -79,14 +90,22 @@ fn assert_close(what: &str, got: &[f32], want: &[f32], tol: f32) {
 fn assert_matches_reference(t: &Transitions, reference: &Path) {
     let f = hdf5::File::open(reference).unwrap();
     assert_eq!(read_f32(&f, "observations"), t.obs, "observations");
-    assert_eq!(read_f32(&f, "next_observations"), t.next_obs, "next_observations");
+    assert_eq!(
+        read_f32(&f, "next_observations"),
+        t.next_obs,
+        "next_observations"
+    );
     assert_eq!(read_f32(&f, "actions"), t.actions, "actions (clipped)");
     assert_eq!(read_f32(&f, "masks"), t.masks, "masks");
     assert_close("rewards", &t.rewards, &read_f32(&f, "rewards"), 1e-6);
     let ends = f.dataset("ends").unwrap().read_raw::<bool>().unwrap();
     assert_eq!(ends, t.trajectory_ends, "trajectory ends");
     let returns = f.dataset("returns").unwrap().read_raw::<f64>().unwrap();
-    assert_eq!(returns.len(), t.trajectory_returns.len(), "number of trajectories");
+    assert_eq!(
+        returns.len(),
+        t.trajectory_returns.len(),
+        "number of trajectories"
+    );
     for (g, w) in t.trajectory_returns.iter().zip(&returns) {
         assert!((g - w).abs() < 1e-9, "trajectory return {g} vs {w}");
     }
@@ -97,10 +116,19 @@ fn written_file_has_d4rl_dtypes_and_view_matches_python() {
     let raw = synthetic(7);
     let n = raw.len;
     let extras = Extras {
-        qpos: Some(Columns { cols: 2, data: (0..2 * n).map(|i| i as f32 * 0.5).collect() }),
-        qvel: Some(Columns { cols: 1, data: (0..n).map(|i| -(i as f32)).collect() }),
+        qpos: Some(Columns {
+            cols: 2,
+            data: (0..2 * n).map(|i| i as f32 * 0.5).collect(),
+        }),
+        qvel: Some(Columns {
+            cols: 1,
+            data: (0..n).map(|i| -(i as f32)).collect(),
+        }),
         metadata: vec![
-            ("algorithm".into(), MetaValue::Str("behaviour policy".into())),
+            (
+                "algorithm".into(),
+                MetaValue::Str("behaviour policy".into()),
+            ),
             ("seed".into(), MetaValue::I64(7)),
         ],
     };
@@ -109,16 +137,45 @@ fn written_file_has_d4rl_dtypes_and_view_matches_python() {
 
     for shaping in RewardShaping::ALL {
         let reference = tmp(&format!("rust_written_ref_{shaping}.hdf5"));
-        python(&["reference", file.to_str().unwrap(), reference.to_str().unwrap(), shaping.name()]);
-        let t = data::load_transitions(&file, &ViewOptions { shaping, clip_actions: true }, None).unwrap();
+        python(&[
+            "reference",
+            file.to_str().unwrap(),
+            reference.to_str().unwrap(),
+            shaping.name(),
+        ]);
+        let t = data::load_transitions(
+            &file,
+            &ViewOptions {
+                shaping,
+                clip_actions: true,
+            },
+            None,
+        )
+        .unwrap();
         assert_matches_reference(&t, &reference);
         if shaping == RewardShaping::None {
             let f = hdf5::File::open(&reference).unwrap();
-            assert_eq!(read_f32(&f, "infos_qpos"), extras.qpos.as_ref().unwrap().data);
-            assert_eq!(read_f32(&f, "infos_qvel"), extras.qvel.as_ref().unwrap().data);
-            let alg: hdf5::types::VarLenUnicode = f.dataset("metadata_algorithm").unwrap().read_scalar().unwrap();
+            assert_eq!(
+                read_f32(&f, "infos_qpos"),
+                extras.qpos.as_ref().unwrap().data
+            );
+            assert_eq!(
+                read_f32(&f, "infos_qvel"),
+                extras.qvel.as_ref().unwrap().data
+            );
+            let alg: hdf5::types::VarLenUnicode = f
+                .dataset("metadata_algorithm")
+                .unwrap()
+                .read_scalar()
+                .unwrap();
             assert_eq!(alg.as_str(), "behaviour policy");
-            assert_eq!(f.dataset("metadata_seed").unwrap().read_scalar::<i64>().unwrap(), 7);
+            assert_eq!(
+                f.dataset("metadata_seed")
+                    .unwrap()
+                    .read_scalar::<i64>()
+                    .unwrap(),
+                7
+            );
         }
     }
     // The synthetic data exercises what it is meant to.
@@ -137,7 +194,12 @@ fn h5py_written_file_reads_back_and_round_trips() {
     assert!(raw.next_observations.is_some());
 
     let reference = tmp("h5py_written_ref.hdf5");
-    python(&["reference", file.to_str().unwrap(), reference.to_str().unwrap(), "iql_locomotion"]);
+    python(&[
+        "reference",
+        file.to_str().unwrap(),
+        reference.to_str().unwrap(),
+        "iql_locomotion",
+    ]);
     let t = Transitions::from_raw(&raw, &ViewOptions::default()).unwrap();
     assert_matches_reference(&t, &reference);
 
@@ -153,7 +215,12 @@ fn minari_file_matches_python() {
     python(&["write-minari", file.to_str().unwrap(), "5"]);
     assert_eq!(data::detect_format(&file).unwrap(), data::Format::Minari);
     let reference = tmp("minari_ref.hdf5");
-    python(&["reference-minari", file.to_str().unwrap(), reference.to_str().unwrap(), "iql_locomotion"]);
+    python(&[
+        "reference-minari",
+        file.to_str().unwrap(),
+        reference.to_str().unwrap(),
+        "iql_locomotion",
+    ]);
     let t = data::load_transitions(&file, &ViewOptions::default(), None).unwrap();
     assert_matches_reference(&t, &reference);
     assert_eq!(t.num_trajectories(), 11, "one trajectory per episode");
