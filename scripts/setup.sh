@@ -14,6 +14,10 @@ want_tests=0
 [ "${1:-}" = "--tests" ] && want_tests=1
 
 # --- Debian packages --------------------------------------------------------
+# libhdf5-dev: the `hdf5` crate (hdf5-metno) finds Debian's serial HDF5 1.10
+# through pkg-config (hdf5.pc -> /usr/include/hdf5/serial) and links
+# libhdf5_serial.so.103 from the default library path, so neither HDF5_DIR
+# nor an rpath is needed.
 apt_pkgs=(pkg-config fonts-dejavu-core libhdf5-dev python3-venv unzip)
 missing=()
 for p in "${apt_pkgs[@]}"; do

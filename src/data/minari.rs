@@ -77,7 +77,7 @@ pub fn load(path: &Path) -> Result<RawDataset> {
         let what = |k: &str| format!("{p}: {name}/{k}");
         let (od, obs) = read_observations(&g, &what("observations"))?;
         let (ad, actions) = h5::read_matrix(&g, "actions", &what("actions"))?;
-        let t = if ad == 0 { 0 } else { actions.len() / ad };
+        let t = actions.len().checked_div(ad).unwrap_or(0);
         if od == 0 || ad == 0 || t == 0 {
             bail!("{}: empty episode", what("actions"));
         }
