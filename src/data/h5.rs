@@ -49,26 +49,25 @@ pub fn open(path: &Path) -> Result<hdf5::File> {
     if meta.is_dir() {
         bail!("{shown}: is a directory, expected an HDF5 file");
     }
-    // Every HDF5 file starts with this 8-byte signature (superblock at 0
-    // in everything h5py and the C library write by default).
-    let mut head = [0u8; 8];
-    {
-        use std::io::Read;
-        let mut f = std::fs::File::open(path).with_context(|| format!("{shown}: cannot open"))?;
-        let n = f
-            .read(&mut head)
-            .with_context(|| format!("{shown}: cannot read"))?;
-        if n < 8 && meta.len() > 0 {
-            bail!("{shown}: only {n} bytes long; {TRUNCATED_HINT}");
-        }
-    }
     if meta.len() == 0 {
         bail!("{shown}: the file is empty; it may be an incomplete download");
     }
-    if &head != b"\x89HDF\r\n\x1a\n" {
-        bail!("{shown}: not an HDF5 file (no HDF5 signature at the start)");
-    }
-    hdf5::File::open(path).map_err(|e| h5_error(&shown.to_string(), e))
+    hdf5::File::open(path).map_err(|e| {
+        let msg = e.to_string();
+        // HDF5 files start with this 8-byte signature (at offset 0 unless a
+        // user block precedes it, which HDF5 itself then finds).
+        let mut head = [0u8; 8];
+        let n = std::fs::File::open(path)
+            .and_then(|mut f| std::io::Read::read(&mut f, &mut head))
+            .unwrap_or(0);
+        if looks_truncated(&msg) || (n < 8 && b"\x89HDF\r\n\x1a\n".starts_with(&head[..n])) {
+            anyhow!("{shown}: {TRUNCATED_HINT} (HDF5: {msg})")
+        } else if &head != b"\x89HDF\r\n\x1a\n" {
+            anyhow!("{shown}: not an HDF5 file (no HDF5 signature at the start)")
+        } else {
+            anyhow!("{shown}: {msg}")
+        }
+    })
 }
 
 /// Whether `group` holds a link called `name`; `name` may be a path
