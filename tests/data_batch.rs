@@ -13,7 +13,7 @@ fn draw(b: &mut Batcher, batches: usize, size: usize) -> Vec<usize> {
 #[test]
 fn shuffled_passes_cover_every_index_once() {
     let len = 23;
-    let mut b = Batcher::new(len, Sampling::Shuffled, 1);
+    let mut b = Batcher::new(len, Sampling::Shuffled, 1).unwrap();
     // 7 batches of 10 = 70 indices = 3 full passes + 1.
     let idx = draw(&mut b, 7, 10);
     assert_eq!(idx.len(), 70);
@@ -33,9 +33,9 @@ fn shuffled_passes_cover_every_index_once() {
 
 #[test]
 fn same_seed_same_batches_other_seed_other_batches() {
-    let a = draw(&mut Batcher::new(100, Sampling::Shuffled, 9), 5, 32);
-    let b = draw(&mut Batcher::new(100, Sampling::Shuffled, 9), 5, 32);
-    let c = draw(&mut Batcher::new(100, Sampling::Shuffled, 10), 5, 32);
+    let a = draw(&mut Batcher::new(100, Sampling::Shuffled, 9).unwrap(), 5, 32);
+    let b = draw(&mut Batcher::new(100, Sampling::Shuffled, 9).unwrap(), 5, 32);
+    let c = draw(&mut Batcher::new(100, Sampling::Shuffled, 10).unwrap(), 5, 32);
     assert_eq!(a, b);
     assert_ne!(a, c);
 }
@@ -43,10 +43,10 @@ fn same_seed_same_batches_other_seed_other_batches() {
 #[test]
 fn resume_is_bit_exact() {
     for sampling in [Sampling::Shuffled, Sampling::WithReplacement] {
-        let mut whole = Batcher::new(50, sampling, 4);
+        let mut whole = Batcher::new(50, sampling, 4).unwrap();
         let expected = draw(&mut whole, 12, 16);
 
-        let mut first = Batcher::new(50, sampling, 4);
+        let mut first = Batcher::new(50, sampling, 4).unwrap();
         let mut got = draw(&mut first, 5, 16); // stops mid-pass (80 = 50 + 30)
         let saved = serde_json::to_string(&first).unwrap();
         drop(first);
@@ -60,7 +60,7 @@ fn resume_is_bit_exact() {
 #[test]
 fn with_replacement_is_uniform_and_in_range() {
     let len = 10;
-    let mut b = Batcher::new(len, Sampling::WithReplacement, 2);
+    let mut b = Batcher::new(len, Sampling::WithReplacement, 2).unwrap();
     let idx = draw(&mut b, 100, 100);
     let mut counts = vec![0usize; len];
     for &i in &idx {
@@ -104,4 +104,13 @@ fn gather_copies_the_chosen_rows() {
     assert_eq!(batch.masks, vec![1., 1., 0.]);
     t.gather(&[1], &mut batch);
     assert_eq!(batch.obs, vec![10., 11.], "buffers are reset between calls");
+}
+
+#[test]
+fn empty_dataset_is_an_error_not_a_panic() {
+    for sampling in [Sampling::Shuffled, Sampling::WithReplacement] {
+        let err = Batcher::new(0, sampling, 1).unwrap_err().to_string();
+        assert!(err.contains("empty dataset"), "{err}");
+    }
+    assert_eq!(Batcher::new(1, Sampling::Shuffled, 1).unwrap().len(), 1);
 }

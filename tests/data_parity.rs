@@ -32,9 +32,13 @@ fn python(args: &[&str]) {
         "{} is missing: run `bash scripts/setup.sh --tests` to create the test venv",
         py.display()
     );
+    // Test threads write files while others spawn children, which inherit
+    // the open descriptors and their HDF5 locks; h5py in the child must not
+    // wait on those, so it reads and writes without file locks.
     let out = Command::new(&py)
         .arg(root().join("tests/python/data_reference.py"))
         .args(args)
+        .env("HDF5_USE_FILE_LOCKING", "FALSE")
         .output()
         .expect("cannot run the venv python");
     assert!(
@@ -46,7 +50,8 @@ fn python(args: &[&str]) {
 }
 
 /// A small dataset with every kind of episode end: terminal, timeout, an
-/// unflagged cut, actions beyond +-1, and a final row that is not a timeout.
+/// unflagged cut, actions slightly beyond +-1 (within the 1e-3 the view
+/// accepts, so they get clipped), and a final row that is not a timeout.
 fn synthetic(seed: u64) -> RawDataset {
     let mut rng = Pcg64::seed_from_u64(seed);
     let (od, ad) = (4, 3);
@@ -61,7 +66,7 @@ fn synthetic(seed: u64) -> RawDataset {
             raw.observations
                 .extend((0..od).map(|_| rng.random_range(-2.0f32..2.0)));
             raw.actions
-                .extend((0..ad).map(|_| rng.random_range(-1.3f32..1.3)));
+                .extend((0..ad).map(|_| rng.random_range(-1.2f32..1.2).clamp(-1.0008, 1.0008)));
             raw.rewards.push(rng.random_range(-1.0f32..1.0) + e as f32);
             let last = s + 1 == t;
             raw.terminals.push(last && e % 3 == 0);

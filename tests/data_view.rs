@@ -7,14 +7,18 @@ use dac::data::{NextObsSource, RawDataset, RewardShaping, Transitions, ViewOptio
 use dac::task::Task;
 
 /// 1-D observations equal to the row index; rows 2 (terminal) and 5
-/// (timeout) end episodes; row 7 is the last.
+/// (timeout) end episodes; row 7 is the last. Actions: column 0 is
+/// -1.0005, -1, then -0.5; column 1 is 1.
 fn raw() -> RawDataset {
     RawDataset {
         obs_dim: 1,
         act_dim: 2,
         len: 8,
         observations: (0..8).map(|i| i as f32).collect(),
-        actions: (0..8).flat_map(|i| [i as f32 * 0.5 - 1.5, 1.0]).collect(),
+        // Row 0 lies just beyond -1 (within the 1e-3 tolerance: clipped).
+        actions: (0..8)
+            .flat_map(|i| [[-1.0005, -1.0, -0.5][i.min(2)], 1.0])
+            .collect(),
         rewards: vec![1., 2., 3., 4., 5., 6., 7., 8.],
         terminals: vec![false, false, true, false, false, false, false, false],
         timeouts: vec![false, false, false, false, false, true, false, false],
@@ -50,7 +54,7 @@ fn rows_masks_ends_and_returns() {
     assert_eq!(t.rewards, vec![1., 2., 3., 4., 5., 7.]);
     // Actions clipped to 1 - 1e-5 on both sides.
     let lim = 1.0 - 1e-5;
-    assert_eq!(t.actions[0], -lim); // -1.5
+    assert_eq!(t.actions[0], -lim); // -1.0005
     assert_eq!(t.actions[1], lim); // 1.0
     assert_eq!(t.actions[2], -lim); // -1.0
     assert_eq!(t.actions[4], -0.5);
@@ -62,7 +66,7 @@ fn rows_masks_ends_and_returns() {
         },
     )
     .unwrap();
-    assert_eq!(unclipped.actions[0], -1.5);
+    assert_eq!(unclipped.actions[0], -1.0005);
 }
 
 #[test]
@@ -139,7 +143,7 @@ fn nothing_left_is_an_error() {
     let err = Transitions::from_raw(&d, &ViewOptions::default())
         .unwrap_err()
         .to_string();
-    assert!(err.contains("no transitions"), "{err}");
+    assert!(err.contains("view is empty: none of the 8 rows"), "{err}");
 }
 
 #[test]
@@ -167,4 +171,58 @@ fn task_check_and_names() {
         RewardShaping::AntmazeMinusOne
     );
     assert!("antmaze".parse::<RewardShaping>().is_err());
+}
+
+#[test]
+fn actions_far_outside_the_unit_box_are_an_error() {
+    let mut d = raw();
+    d.actions[3 * 2 + 1] = 1.002; // row 3, column 1
+    for clip_actions in [true, false] {
+        let err = Transitions::from_raw(
+            &d,
+            &ViewOptions {
+                shaping: RewardShaping::None,
+                clip_actions,
+            },
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.contains("key 'actions': row 3 column 1 is 1.002")
+                && err.contains("more than 1e-3 outside [-1, 1]"),
+            "{err}"
+        );
+    }
+    // Even a dropped row (5 is a timeout) must be representable.
+    let mut d = raw();
+    d.actions[5 * 2] = -7.0;
+    let err = Transitions::from_raw(&d, &ViewOptions::default()).unwrap_err();
+    assert!(err.to_string().contains("row 5 column 0 is -7"), "{err}");
+    // Just inside the tolerance: accepted and clipped.
+    let mut d = raw();
+    d.actions[3 * 2 + 1] = 1.0009;
+    let t = view(&d, RewardShaping::None);
+    assert_eq!(t.actions[3 * 2 + 1], 1.0 - 1e-5);
+}
+
+#[test]
+fn a_single_row_leaves_an_empty_view() {
+    let d = RawDataset {
+        obs_dim: 1,
+        act_dim: 1,
+        len: 1,
+        observations: vec![0.0],
+        actions: vec![0.0],
+        rewards: vec![1.0],
+        terminals: vec![true],
+        timeouts: vec![false],
+        ..Default::default()
+    };
+    let err = Transitions::from_raw(&d, &ViewOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("the Q-learning view is empty") && err.contains("none of the 1 rows"),
+        "{err}"
+    );
 }

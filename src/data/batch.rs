@@ -13,6 +13,7 @@
 //! it is re-drawn on resume from the generator state saved at the start
 //! of the pass.
 
+use anyhow::{Result, bail};
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
@@ -62,12 +63,14 @@ impl PartialEq for Batcher {
 }
 
 impl Batcher {
-    /// A batcher over `0..len` seeded with `seed`. Panics if `len == 0`
-    /// (an empty dataset is rejected earlier, when the view is built).
-    pub fn new(len: usize, sampling: Sampling, seed: u64) -> Batcher {
-        assert!(len > 0, "Batcher over an empty dataset");
+    /// A batcher over `0..len` seeded with `seed`; an error when `len == 0`
+    /// (there would be nothing to draw).
+    pub fn new(len: usize, sampling: Sampling, seed: u64) -> Result<Batcher> {
+        if len == 0 {
+            bail!("cannot draw batches from an empty dataset (0 transitions)");
+        }
         let rng = Pcg64::seed_from_u64(seed);
-        Batcher {
+        Ok(Batcher {
             len,
             sampling,
             rng_after: rng.clone(),
@@ -76,7 +79,7 @@ impl Batcher {
             passes: 0,
             perm: Vec::new(),
             out: Vec::new(),
-        }
+        })
     }
 
     /// Number of items batched over.

@@ -1,13 +1,25 @@
-//! `dac dataset ...`: the dataset subcommands. `info` prints what a file
-//! holds (keys, dtypes, shapes), what the Q-learning view makes of it
-//! (transitions, trajectories, returns, shaped rewards) and whether its
-//! sizes fit a task.
+//! `dac dataset ...`: the dataset subcommands.
+//!
+//! `dac dataset info FILE [--env NAME] [--json]` reports a [`Summary`]:
+//! `format`, `rows`, `transitions` (size of the Q-learning view),
+//! `episodes` (those ending with a terminal or a timeout), `obs_dim`,
+//! `act_dim`, `terminals`, `timeouts`, `return` {min, mean, max} over those
+//! episodes and, with `--env`, their `normalized_score` {min, mean, max},
+//!
+//!     score = 100 * (R - R_random) / (R_expert - R_random).
+//!
+//! `--json` prints exactly those keys as one object; the text form adds
+//! the file's keys and dtypes, the task check, the view's trajectories and
+//! the reward and action ranges. Any bad input is one error line naming
+//! the file.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Result, bail};
+use anyhow::{Result, anyhow};
+use serde::Serialize;
 
+use super::d4rl::RawDataset;
 use super::qlearning::{ACTION_CLIP, RewardShaping, Transitions, ViewOptions, check_task};
 use super::{Format, detect_format, h5, load};
 use crate::task::Task;
@@ -32,6 +44,9 @@ pub struct InfoArgs {
     /// antmaze_scaled, antmaze_x100, none); the task's default when left out.
     #[arg(long)]
     pub reward_shaping: Option<RewardShaping>,
+    /// Print the summary as one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
 }
 
 fn parse_task(s: &str) -> Result<Task, String> {
@@ -59,46 +74,78 @@ pub fn guess_task(path: &Path) -> Option<Task> {
     s.split(['/', '\\', '-', '.', '_']).find_map(Task::parse)
 }
 
-/// The `dataset info` report as text.
-pub fn info(args: &InfoArgs) -> Result<String> {
-    let path = &args.path;
+/// Minimum, mean and maximum of a set of values.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Stats {
+    /// Smallest value.
+    pub min: f64,
+    /// Arithmetic mean.
+    pub mean: f64,
+    /// Largest value.
+    pub max: f64,
+}
+
+impl Stats {
+    /// The statistics of `v`; `None` when it is empty.
+    pub fn of(v: &[f64]) -> Option<Stats> {
+        if v.is_empty() {
+            return None;
+        }
+        let (min, max) = min_max(v.iter().copied());
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        Some(Stats { min, mean, max })
+    }
+
+    /// Applies an increasing map (such as a normalised score) to each.
+    fn map(self, f: impl Fn(f64) -> f64) -> Stats {
+        Stats {
+            min: f(self.min),
+            mean: f(self.mean),
+            max: f(self.max),
+        }
+    }
+}
+
+/// The fields `dac dataset info` reports, and exactly the keys of its
+/// `--json` object.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Summary {
+    /// `d4rl` or `minari`.
+    pub format: Format,
+    /// Rows in the file: steps (for Minari, action rows summed over
+    /// episodes; observations have one row more per episode).
+    pub rows: usize,
+    /// Size of the Q-learning view.
+    pub transitions: usize,
+    /// Episodes that end with a terminal or a timeout (rows after the last
+    /// such flag form an unfinished episode and are not counted).
+    pub episodes: usize,
+    /// Observation size.
+    pub obs_dim: usize,
+    /// Action size.
+    pub act_dim: usize,
+    /// Rows flagged terminal.
+    pub terminals: usize,
+    /// Rows flagged timeout (Minari: truncation).
+    pub timeouts: usize,
+    /// Undiscounted return over the counted episodes; `null` when there
+    /// are none.
+    #[serde(rename = "return")]
+    pub episode_return: Option<Stats>,
+    /// D4RL normalised score of those returns ([`Task::normalized_score`]);
+    /// present only when `--env` names a task with reference returns
+    /// (every task but the bandit) and there are episodes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub normalized_score: Option<Stats>,
+}
+
+/// Reads `path` and computes its [`Summary`]; with `env`, also checks the
+/// sizes against the task and adds the normalised score. Errors are one
+/// line naming the file.
+pub fn summarize(path: &Path, env: Option<Task>) -> Result<(Summary, RawDataset, Transitions)> {
     let p = path.display();
     let format = detect_format(path)?;
     let raw = load(path)?;
-    let mut out = String::new();
-    let size = std::fs::metadata(super::minari::data_file(path))
-        .map(|m| m.len())
-        .unwrap_or(0);
-    let layout = match format {
-        Format::D4rl => "D4RL layout",
-        Format::Minari => "Minari layout",
-    };
-    writeln!(
-        out,
-        "file          {p} ({layout}, {:.1} MB)",
-        size as f64 / 1e6
-    )?;
-    if format == Format::D4rl {
-        let f = h5::open(path)?;
-        for line in list_keys(&f, "") {
-            writeln!(out, "  {line}")?;
-        }
-    }
-    let count = |v: &[bool]| v.iter().filter(|&&b| b).count();
-    writeln!(
-        out,
-        "steps         {} (observation size {}, action size {}); {} terminals, {} timeouts",
-        raw.len,
-        raw.obs_dim,
-        raw.act_dim,
-        count(&raw.terminals),
-        count(&raw.timeouts)
-    )?;
-
-    let (task, how) = match args.env {
-        Some(t) => (Some(t), "--env"),
-        None => (guess_task(path), "guessed from the path"),
-    };
     let view = Transitions::from_raw(
         &raw,
         &ViewOptions {
@@ -106,43 +153,106 @@ pub fn info(args: &InfoArgs) -> Result<String> {
             clip_actions: false,
         },
     )
-    .map_err(|e| anyhow::anyhow!("{p}: {e}"))?;
-    match task {
-        Some(t) => match check_task(&view, t) {
-            Ok(()) => writeln!(out, "task          {t} ({how}): sizes match")?,
-            Err(e) if args.env.is_some() => bail!("{p}: {e}"),
-            Err(e) => writeln!(out, "task          {t} ({how}): warning: {e}")?,
-        },
-        None => writeln!(out, "task          unknown (pass --env to check sizes)")?,
+    .map_err(|e| anyhow!("{p}: {e}"))?;
+    if let Some(t) = env {
+        check_task(&view, t).map_err(|e| anyhow!("{p}: {e}"))?;
+    }
+    let count = |v: &[bool]| v.iter().filter(|&&b| b).count();
+    let returns = raw.episode_returns();
+    let episode_return = Stats::of(&returns);
+    let normalized_score = match (env, episode_return) {
+        (Some(t), Some(s)) if t.ref_returns().is_some() => {
+            Some(s.map(|r| t.normalized_score(r).unwrap_or(f64::NAN)))
+        }
+        _ => None,
+    };
+    let summary = Summary {
+        format,
+        rows: raw.len,
+        transitions: view.len,
+        episodes: returns.len(),
+        obs_dim: raw.obs_dim,
+        act_dim: raw.act_dim,
+        terminals: count(&raw.terminals),
+        timeouts: count(&raw.timeouts),
+        episode_return,
+        normalized_score,
+    };
+    Ok((summary, raw, view))
+}
+
+/// The `dataset info` report: one JSON object with `--json`, else text
+/// whose first lines are the [`Summary`] fields (`name  value`), followed
+/// by more detail (keys and dtypes, task check, trajectories of the view,
+/// reward and action ranges).
+pub fn info(args: &InfoArgs) -> Result<String> {
+    let path = &args.path;
+    let p = path.display();
+    let (s, raw, view) = summarize(path, args.env)?;
+    if args.json {
+        let mut out = serde_json::to_string(&s)?;
+        out.push('\n');
+        return Ok(out);
+    }
+    let mut out = String::new();
+    let stats = |s: Option<Stats>, prec: usize| match s {
+        Some(s) => format!(
+            "min {:.prec$}, mean {:.prec$}, max {:.prec$}",
+            s.min, s.mean, s.max
+        ),
+        None => "none (no episode ends with a terminal or a timeout)".to_string(),
+    };
+    writeln!(out, "format        {}", s.format.name())?;
+    writeln!(out, "rows          {}", s.rows)?;
+    writeln!(out, "transitions   {}", s.transitions)?;
+    writeln!(out, "episodes      {}", s.episodes)?;
+    writeln!(out, "obs_dim       {}", s.obs_dim)?;
+    writeln!(out, "act_dim       {}", s.act_dim)?;
+    writeln!(out, "terminals     {}", s.terminals)?;
+    writeln!(out, "timeouts      {}", s.timeouts)?;
+    writeln!(out, "return        {}", stats(s.episode_return, 3))?;
+    if let Some(t) = args.env
+        && s.normalized_score.is_some()
+    {
+        writeln!(
+            out,
+            "normalized_score {} ({t} reference returns)",
+            stats(s.normalized_score, 1)
+        )?;
     }
 
+    let size = std::fs::metadata(super::minari::data_file(path))
+        .map(|m| m.len())
+        .unwrap_or(0);
+    writeln!(out, "file          {p} ({:.1} MB)", size as f64 / 1e6)?;
+    if s.format == Format::D4rl {
+        let f = h5::open(path)?;
+        for line in list_keys(&f, "") {
+            writeln!(out, "  {line}")?;
+        }
+    }
+    let task = args.env.or_else(|| guess_task(path));
+    match (args.env, task) {
+        (Some(t), _) => writeln!(out, "task          {t} (--env): sizes match")?,
+        (None, Some(t)) => match check_task(&view, t) {
+            Ok(()) => writeln!(out, "task          {t} (guessed from the path): sizes match")?,
+            Err(e) => writeln!(out, "task          {t} (guessed from the path): warning: {e}")?,
+        },
+        (None, None) => writeln!(out, "task          unknown (pass --env to check sizes)")?,
+    }
     let ret = &view.trajectory_returns;
-    let (lo, hi) = min_max(ret.iter().copied());
-    let mean = ret.iter().sum::<f64>() / ret.len() as f64;
     writeln!(
         out,
-        "view          {} transitions, {} trajectories, {} terminal",
-        view.len,
+        "view          {} trajectories (split at terminals and at gaps between s' and the next s), {} terminal transitions",
         view.num_trajectories(),
         view.masks.iter().filter(|&&m| m == 0.0).count()
     )?;
     writeln!(
         out,
-        "returns       min {lo:.3}, mean {mean:.3}, max {hi:.3}"
+        "trajectory returns {}",
+        stats(Stats::of(ret), 3)
     )?;
-    if let Some(t) = task
-        && let (Some(a), Some(b), Some(c)) = (
-            t.normalized_score(lo),
-            t.normalized_score(mean),
-            t.normalized_score(hi),
-        )
-    {
-        writeln!(
-            out,
-            "normalised    min {a:.1}, mean {b:.1}, max {c:.1} ({t} reference returns)"
-        )?;
-    }
-    let (rlo, rhi) = min_max(view.rewards.iter().map(|&r| r as f64));
+    let (rlo, rhi) = min_max(raw.rewards.iter().map(|&r| r as f64));
     writeln!(out, "rewards       min {rlo:.4}, max {rhi:.4} (as stored)")?;
     let shaping = args
         .reward_shaping

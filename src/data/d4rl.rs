@@ -51,6 +51,24 @@ pub struct RawDataset {
     pub next_obs_source: NextObsSource,
 }
 
+impl RawDataset {
+    /// Undiscounted returns (sums of rewards) of the episodes that end with
+    /// a terminal or a timeout, in order; rows after the last such flag
+    /// belong to an unfinished episode and are left out.
+    pub fn episode_returns(&self) -> Vec<f64> {
+        let mut out = Vec::new();
+        let mut acc = 0.0f64;
+        for i in 0..self.len {
+            acc += self.rewards[i] as f64;
+            if self.terminals[i] || self.timeouts[i] {
+                out.push(acc);
+                acc = 0.0;
+            }
+        }
+        out
+    }
+}
+
 /// Where the Q-learning view takes the next state of step i from.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum NextObsSource {
@@ -107,7 +125,7 @@ pub fn load(path: &Path) -> Result<RawDataset> {
     }
     let len = observations.len() / obs_dim;
     if len == 0 {
-        bail!("{}: has no rows", key("observations"));
+        bail!("{p}: the dataset is empty (key 'observations' has 0 rows)");
     }
     let (act_dim, actions) = h5::read_matrix(&file, "actions", &key("actions"))?;
     check_rows(&key("actions"), actions.len(), act_dim, len)?;

@@ -40,8 +40,8 @@ pub fn h5_error(what: &str, err: hdf5::Error) -> anyhow::Error {
     }
 }
 
-/// Opens an HDF5 file for reading, with a clear message when it is missing,
-/// not HDF5, or truncated.
+/// Opens an HDF5 file for reading (without a file lock), with a clear
+/// message when it is missing, not HDF5, or truncated.
 pub fn open(path: &Path) -> Result<hdf5::File> {
     hdf5::silence_errors(true);
     let shown = path.display();
@@ -52,7 +52,12 @@ pub fn open(path: &Path) -> Result<hdf5::File> {
     if meta.len() == 0 {
         bail!("{shown}: the file is empty; it may be an incomplete download");
     }
-    hdf5::File::open(path).map_err(|e| {
+    // Readers take no file lock: a lock buys nothing when only reading, and
+    // it fails on file systems without locks (some NFS and container
+    // mounts) and against a writer's lock inherited by a child process.
+    let mut builder = hdf5::File::with_options();
+    builder.fapl().file_locking(false);
+    builder.open(path).map_err(|e| {
         let msg = e.to_string();
         // HDF5 files start with this 8-byte signature (at offset 0 unless a
         // user block precedes it, which HDF5 itself then finds).

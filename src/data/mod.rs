@@ -27,12 +27,23 @@ pub use h5::TRUNCATED_HINT;
 pub use qlearning::{Batch, RewardShaping, Transitions, ViewOptions, check_task};
 
 /// The two file layouts understood.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Format {
     /// Flat arrays, one row per step (D4RL).
     D4rl,
     /// One group per episode (Minari).
     Minari,
+}
+
+impl Format {
+    /// `d4rl` or `minari`, as `dataset info` prints it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::D4rl => "d4rl",
+            Format::Minari => "minari",
+        }
+    }
 }
 
 /// Tells the layout of `path` (a file, or a Minari dataset folder).

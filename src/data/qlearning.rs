@@ -10,7 +10,9 @@
 //!   is the last row when `s'` comes from the following row;
 //! - terminal rows are kept, with mask 0.
 //!
-//! Actions are clipped to `[-(1 - 1e-5), 1 - 1e-5]`. A transition k ends a
+//! A stored action more than [`ACTION_RANGE_TOL`] outside `[-1, 1]` is an
+//! error (the policy cannot produce it); the rest are clipped to
+//! `[-(1 - 1e-5), 1 - 1e-5]`. A transition k ends a
 //! trajectory when `||obs[k + 1] - next_obs[k]||_2 > 1e-6` or it is terminal,
 //! and the last one always does; trajectory returns are sums of the raw
 //! rewards between those ends. Reward shaping ([`RewardShaping`]) is then
@@ -29,6 +31,11 @@ use crate::task::Task;
 
 /// Bound on action magnitude after clipping: `1 - 1e-5`.
 pub const ACTION_CLIP: f32 = 1.0 - 1e-5;
+
+/// How far beyond `[-1, 1]` a stored action may lie before the view
+/// refuses the dataset: the policy's actions lie in `[-1, 1]`, so it could
+/// not represent such data (small excesses are only clipped).
+pub const ACTION_RANGE_TOL: f32 = 1e-3;
 
 /// Distance between `obs[k + 1]` and `next_obs[k]` above which a
 /// trajectory is taken to end at k.
@@ -201,9 +208,12 @@ pub struct Batch {
 }
 
 impl Transitions {
-    /// Builds the view of `raw` (see the module docs).
+    /// Builds the view of `raw` (see the module docs). Errors (without the
+    /// file name, which callers add) when an action lies more than
+    /// [`ACTION_RANGE_TOL`] outside `[-1, 1]` or when no transition is left.
     pub fn from_raw(raw: &RawDataset, opts: &ViewOptions) -> Result<Transitions> {
         let (od, ad, n) = (raw.obs_dim, raw.act_dim, raw.len);
+        check_action_range(raw)?;
         let stored = match raw.next_obs_source {
             NextObsSource::FollowingRow => None,
             NextObsSource::Stored => match &raw.next_observations {
@@ -250,7 +260,10 @@ impl Transitions {
         }
         t.len = t.rows.len();
         if t.len == 0 {
-            bail!("the dataset has no transitions (every step is a timeout or the last row)");
+            bail!(
+                "the Q-learning view is empty: none of the {n} rows has a next state \
+                 (each is a timeout or the last row)"
+            );
         }
         for k in 0..t.len {
             let end = k + 1 == t.len
@@ -301,6 +314,23 @@ impl Transitions {
             out.masks.push(self.masks[i]);
         }
     }
+}
+
+/// Rejects actions more than [`ACTION_RANGE_TOL`] outside `[-1, 1]`,
+/// naming the first bad row and column.
+pub fn check_action_range(raw: &RawDataset) -> Result<()> {
+    let ad = raw.act_dim.max(1);
+    let limit = 1.0 + ACTION_RANGE_TOL;
+    if let Some(i) = raw.actions.iter().position(|a| a.abs() > limit) {
+        bail!(
+            "key 'actions': row {} column {} is {}, more than 1e-3 outside [-1, 1]; \
+             the policy's actions lie in [-1, 1], so rescale the actions first",
+            i / ad,
+            i % ad,
+            raw.actions[i]
+        );
+    }
+    Ok(())
 }
 
 fn l2_distance(a: &[f32], b: &[f32]) -> f32 {

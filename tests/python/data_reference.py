@@ -143,7 +143,8 @@ def episodes(rng, n_eps, obs_dim, act_dim):
     for e in range(n_eps):
         t = int(rng.integers(3, 12))
         obs = rng.normal(size=(t + 1, obs_dim)).astype(np.float32)
-        act = (1.2 * rng.uniform(-1, 1, size=(t, act_dim))).astype(np.float32)
+        # up to 1e-3 beyond [-1, 1] is accepted (and clipped) by dac
+        act = np.clip(1.2 * rng.uniform(-1, 1, size=(t, act_dim)), -1.0008, 1.0008).astype(np.float32)
         rew = rng.normal(loc=e, size=t).astype(np.float32)
         term = np.zeros(t, np.bool_)
         tout = np.zeros(t, np.bool_)
