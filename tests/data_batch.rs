@@ -33,9 +33,21 @@ fn shuffled_passes_cover_every_index_once() {
 
 #[test]
 fn same_seed_same_batches_other_seed_other_batches() {
-    let a = draw(&mut Batcher::new(100, Sampling::Shuffled, 9).unwrap(), 5, 32);
-    let b = draw(&mut Batcher::new(100, Sampling::Shuffled, 9).unwrap(), 5, 32);
-    let c = draw(&mut Batcher::new(100, Sampling::Shuffled, 10).unwrap(), 5, 32);
+    let a = draw(
+        &mut Batcher::new(100, Sampling::Shuffled, 9).unwrap(),
+        5,
+        32,
+    );
+    let b = draw(
+        &mut Batcher::new(100, Sampling::Shuffled, 9).unwrap(),
+        5,
+        32,
+    );
+    let c = draw(
+        &mut Batcher::new(100, Sampling::Shuffled, 10).unwrap(),
+        5,
+        32,
+    );
     assert_eq!(a, b);
     assert_ne!(a, c);
 }

@@ -108,7 +108,9 @@ fn keys(m: &serde_json::Map<String, serde_json::Value>) -> Vec<&str> {
 }
 
 fn assert_stats(v: &serde_json::Value, want: [f64; 3]) {
-    let m = v.as_object().unwrap_or_else(|| panic!("not an object: {v}"));
+    let m = v
+        .as_object()
+        .unwrap_or_else(|| panic!("not an object: {v}"));
     assert_eq!(keys(m), ["max", "mean", "min"]);
     for (k, w) in ["min", "mean", "max"].into_iter().zip(want) {
         let g = m[k].as_f64().unwrap();
@@ -194,7 +196,10 @@ fn info_text_has_the_fields_and_more() {
         "task          hopper (--env): sizes match",
         "  terminals: bool [12]",
     ] {
-        assert!(out.lines().any(|l| l == line), "no line {line:?} in:\n{out}");
+        assert!(
+            out.lines().any(|l| l == line),
+            "no line {line:?} in:\n{out}"
+        );
     }
     // The view's trajectories: 0+1+2+3 = 6; 1+2+3 = 6 (timeout row dropped);
     // the third episode loses its last row: 2+3+4 = 9. iql: 1000 / (9 - 6).
@@ -487,7 +492,11 @@ fn empty_dataset_with_no_rows() {
     let p = write("empty.hdf5", &raw);
     assert_fails(
         &[p.to_str().unwrap()],
-        &["empty.hdf5", "the dataset is empty", "'observations' has 0 rows"],
+        &[
+            "empty.hdf5",
+            "the dataset is empty",
+            "'observations' has 0 rows",
+        ],
     );
 }
 
@@ -503,7 +512,11 @@ fn empty_view_from_a_single_row() {
     let p = write("one_row.hdf5", &raw);
     assert_fails(
         &[p.to_str().unwrap(), "--json"],
-        &["one_row.hdf5", "the Q-learning view is empty", "none of the 1 rows"],
+        &[
+            "one_row.hdf5",
+            "the Q-learning view is empty",
+            "none of the 1 rows",
+        ],
     );
     let err = data::load_transitions(&p, &Default::default(), None).unwrap_err();
     assert!(err.to_string().contains("one_row.hdf5"), "{err}");
@@ -523,7 +536,10 @@ fn actions_far_outside_the_unit_box() {
         ],
     );
     let err = data::load_transitions(&p, &Default::default(), None).unwrap_err();
-    assert!(err.to_string().contains("big_actions.hdf5: key 'actions'"), "{err}");
+    assert!(
+        err.to_string().contains("big_actions.hdf5: key 'actions'"),
+        "{err}"
+    );
     // Within 1e-3 of the box: accepted (and clipped in the training view).
     let mut raw = hopper_like();
     raw.actions[4 * 3 + 1] = -1.0009;

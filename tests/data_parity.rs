@@ -3,7 +3,8 @@
 //! files written here are read by h5py with D4RL's dtypes, files h5py
 //! writes are read here, and the Q-learning view matches a Python
 //! re-implementation of D4RL's `qlearning_dataset` plus IQL's
-//! post-processing.
+//! post-processing; `dac dataset info --json` matches the reference's
+//! counts and episode returns on each of these files.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -24,8 +25,9 @@ fn tmp(name: &str) -> PathBuf {
     dir.join(name)
 }
 
-/// Runs the reference script; the venv is required, not optional.
-fn python(args: &[&str]) {
+/// Runs the reference script, returning its stdout; the venv is required,
+/// not optional.
+fn python(args: &[&str]) -> String {
     let py = root().join(".venv/bin/python");
     assert!(
         py.exists(),
@@ -47,6 +49,45 @@ fn python(args: &[&str]) {
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// `dac dataset info --json FILE` equals the Python reference's summary:
+/// the same keys, equal counts, returns within rounding.
+fn assert_info_matches_python(file: &Path) {
+    let want: serde_json::Value =
+        serde_json::from_str(&python(&["info", file.to_str().unwrap()])).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_dac"))
+        .args(["dataset", "info", "--json"])
+        .arg(file)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let got: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let (g, w) = (got.as_object().unwrap(), want.as_object().unwrap());
+    let mut gk: Vec<_> = g.keys().collect();
+    let mut wk: Vec<_> = w.keys().collect();
+    gk.sort();
+    wk.sort();
+    assert_eq!(gk, wk, "keys");
+    for (k, wv) in w {
+        if k == "return" {
+            for s in ["min", "mean", "max"] {
+                let (a, b) = (g[k][s].as_f64().unwrap(), wv[s].as_f64().unwrap());
+                assert!(
+                    (a - b).abs() < 1e-9 * (1.0 + b.abs()),
+                    "return.{s}: {a} vs {b}"
+                );
+            }
+        } else {
+            assert_eq!(&g[k], wv, "{k}");
+        }
+    }
+    assert!(w["episodes"].as_u64().unwrap() > 0 && w["transitions"].as_u64().unwrap() > 0);
 }
 
 /// A small dataset with every kind of episode end: terminal, timeout, an
@@ -188,6 +229,7 @@ fn written_file_has_d4rl_dtypes_and_view_matches_python() {
     assert!(t.masks.contains(&0.0), "no terminal kept");
     assert!(t.len < n - 1, "no timeout dropped");
     assert!(raw.actions.iter().any(|a| a.abs() > 1.0));
+    assert_info_matches_python(&file);
 }
 
 #[test]
@@ -212,6 +254,8 @@ fn h5py_written_file_reads_back_and_round_trips() {
     let copy = tmp("h5py_written_copy.hdf5");
     data::d4rl::write(&copy, &raw, &Extras::default()).unwrap();
     python(&["compare", file.to_str().unwrap(), copy.to_str().unwrap()]);
+    assert_info_matches_python(&file);
+    assert_info_matches_python(&copy);
 }
 
 #[test]
@@ -229,4 +273,5 @@ fn minari_file_matches_python() {
     let t = data::load_transitions(&file, &ViewOptions::default(), None).unwrap();
     assert_matches_reference(&t, &reference);
     assert_eq!(t.num_trajectories(), 11, "one trajectory per episode");
+    assert_info_matches_python(&file);
 }

@@ -235,8 +235,14 @@ pub fn info(args: &InfoArgs) -> Result<String> {
     match (args.env, task) {
         (Some(t), _) => writeln!(out, "task          {t} (--env): sizes match")?,
         (None, Some(t)) => match check_task(&view, t) {
-            Ok(()) => writeln!(out, "task          {t} (guessed from the path): sizes match")?,
-            Err(e) => writeln!(out, "task          {t} (guessed from the path): warning: {e}")?,
+            Ok(()) => writeln!(
+                out,
+                "task          {t} (guessed from the path): sizes match"
+            )?,
+            Err(e) => writeln!(
+                out,
+                "task          {t} (guessed from the path): warning: {e}"
+            )?,
         },
         (None, None) => writeln!(out, "task          unknown (pass --env to check sizes)")?,
     }
@@ -247,11 +253,7 @@ pub fn info(args: &InfoArgs) -> Result<String> {
         view.num_trajectories(),
         view.masks.iter().filter(|&&m| m == 0.0).count()
     )?;
-    writeln!(
-        out,
-        "trajectory returns {}",
-        stats(Stats::of(ret), 3)
-    )?;
+    writeln!(out, "trajectory returns {}", stats(Stats::of(ret), 3))?;
     let (rlo, rhi) = min_max(raw.rewards.iter().map(|&r| r as f64));
     writeln!(out, "rewards       min {rlo:.4}, max {rhi:.4} (as stored)")?;
     let shaping = args

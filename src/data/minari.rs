@@ -8,7 +8,9 @@
 //! Episodes are concatenated in id order; step t of an episode becomes
 //! `observations = obs[t]`, `next_observations = obs[t + 1]`,
 //! `terminals = terminations[t]`, `timeouts = truncations[t]`, and the
-//! Q-learning view takes s' from the stored next observation.
+//! Q-learning view takes s' from the stored next observation. Rows named
+//! in later error messages (NaN, actions out of range) count steps across
+//! the episodes in that order.
 //!
 //! Dictionary observations (a group instead of a dataset) are flattened to
 //! `[achieved_goal, observation]` when those keys exist, which for the

@@ -7,12 +7,15 @@ Modes:
   write-d4rl OUT SEED         write a D4RL-layout file the way D4RL does
   write-minari OUT SEED       write a Minari-layout file
   compare A B                 exit 1 unless two D4RL files hold equal arrays
+  info IN                     print what `dac dataset info --json` should
+                              print for IN (D4RL or Minari), as JSON
 
 The view follows D4RL's qlearning_dataset (terminate_on_end=False), then
 the IQL/jaxrl post-processing: actions clipped to 1 - 1e-5, trajectory ends
 where ||obs[k+1] - next_obs[k]|| > 1e-6 or terminal, and reward shaping.
 """
 
+import json
 import sys
 
 import h5py
@@ -205,7 +208,51 @@ def compare(a, b):
                 fail(f"{k} dtype {fa[k].dtype} vs {fb[k].dtype}")
 
 
+def info(path):
+    with h5py.File(path, "r") as f:
+        if "observations" not in f and any(k.startswith("episode_") for k in f):
+            fmt = "minari"
+            eps = sorted((int(k.split("_")[1]), k) for k in f if k.startswith("episode_"))
+            cols = {k: [] for k in ["obs", "next", "act", "rew", "term", "tout"]}
+            for _, k in eps:
+                e = f[k]
+                ob = e["observations"][:]
+                cols["obs"].append(ob[:-1])
+                cols["next"].append(ob[1:])
+                cols["act"].append(e["actions"][:])
+                cols["rew"].append(e["rewards"][:])
+                cols["term"].append(e["terminations"][:])
+                cols["tout"].append(e["truncations"][:])
+            c = {k: np.concatenate(v) for k, v in cols.items()}
+            obs, nxt, act, rew, term, tout = (c[k] for k in ["obs", "next", "act", "rew", "term", "tout"])
+        else:
+            fmt = "d4rl"
+            obs, act = f["observations"][:], f["actions"][:]
+            rew, term, tout = f["rewards"][:], f["terminals"][:], f["timeouts"][:]
+            nxt = None
+    view = qlearning_view(obs, act, rew, term, tout, nxt)
+    returns, acc = [], 0.0
+    for i in range(len(rew)):
+        acc += float(rew[i])
+        if term[i] or tout[i]:
+            returns.append(acc)
+            acc = 0.0
+    out = {
+        "format": fmt,
+        "rows": int(len(rew)),
+        "transitions": int(len(view[2])),
+        "episodes": len(returns),
+        "obs_dim": int(obs.shape[1]),
+        "act_dim": int(act.shape[1]),
+        "terminals": int(np.sum(term)),
+        "timeouts": int(np.sum(tout)),
+        "return": {"min": min(returns), "mean": float(np.mean(returns)), "max": max(returns)}
+        if returns else None,
+    }
+    print(json.dumps(out))
+
+
 if __name__ == "__main__":
     mode, args = sys.argv[1], sys.argv[2:]
     {"reference": reference, "reference-minari": reference_minari, "write-d4rl": write_d4rl,
-     "write-minari": write_minari, "compare": compare}[mode](*args)
+     "write-minari": write_minari, "compare": compare, "info": info}[mode](*args)
