@@ -8,6 +8,7 @@
 pub mod autograd;
 pub mod cli;
 pub mod dac;
+pub mod data;
 pub mod nn;
 pub mod plot;
 pub mod task;

@@ -23,6 +23,11 @@ enum Cmd {
     /// The paper's 2-D bandit: four learners (bc, hard, denoised, soft
     /// guidance) on the same data; writes bandit.png and bandit.json.
     Bandit(BanditArgs),
+    /// Inspect offline datasets (D4RL HDF5 files, Minari datasets).
+    Dataset {
+        #[command(subcommand)]
+        cmd: dac::data::cli::DatasetCommand,
+    },
 }
 
 #[derive(clap::Args)]
@@ -65,11 +70,12 @@ fn main() -> ExitCode {
             threads: a.threads,
             learners: a.learners,
         }),
+        Cmd::Dataset { cmd } => dac::data::cli::run(&cmd),
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("dac: error: {e:#}");
+            eprintln!("error: {e:#}");
             ExitCode::FAILURE
         }
     }

@@ -1,0 +1,304 @@
+//! `dac dataset ...`: the dataset subcommands.
+//!
+//! `dac dataset info FILE [--env NAME] [--json]` reports a [`Summary`]:
+//! `format`, `rows`, `transitions` (size of the Q-learning view),
+//! `episodes` (those ending with a terminal or a timeout), `obs_dim`,
+//! `act_dim`, `terminals`, `timeouts`, `return` {min, mean, max} over those
+//! episodes and, with `--env`, their `normalized_score` {min, mean, max},
+//!
+//!     score = 100 * (R - R_random) / (R_expert - R_random).
+//!
+//! `--json` prints exactly those keys as one object; the text form adds
+//! the file's keys and dtypes, the task check, the view's trajectories and
+//! the reward and action ranges. Any bad input is one error line naming
+//! the file.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Result, anyhow};
+use serde::Serialize;
+
+use super::d4rl::RawDataset;
+use super::qlearning::{ACTION_CLIP, RewardShaping, Transitions, ViewOptions, check_task};
+use super::{Format, detect_format, h5, load};
+use crate::task::Task;
+
+/// `dac dataset <command>`.
+#[derive(Debug, clap::Subcommand)]
+pub enum DatasetCommand {
+    /// Describe a D4RL HDF5 file or a Minari dataset folder.
+    Info(InfoArgs),
+}
+
+/// Arguments of `dac dataset info`.
+#[derive(Debug, clap::Args)]
+pub struct InfoArgs {
+    /// D4RL `.hdf5` file, or a Minari dataset folder / `main_data.hdf5`.
+    pub path: PathBuf,
+    /// Task whose sizes the data must have (hopper, walker2d, halfcheetah,
+    /// antmaze, bandit); guessed from the file name when left out.
+    #[arg(long, value_parser = parse_task)]
+    pub env: Option<Task>,
+    /// Reward shaping to report (iql_locomotion, antmaze_minus_one,
+    /// antmaze_scaled, antmaze_x100, none); the task's default when left out.
+    #[arg(long)]
+    pub reward_shaping: Option<RewardShaping>,
+    /// Print the summary as one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_task(s: &str) -> Result<Task, String> {
+    Task::parse(s).ok_or_else(|| {
+        let names: Vec<_> = Task::ALL.iter().map(|t| t.name()).collect();
+        format!("unknown task '{s}'; choose one of {}", names.join(", "))
+    })
+}
+
+/// Runs a dataset subcommand, printing to stdout.
+pub fn run(cmd: &DatasetCommand) -> Result<()> {
+    match cmd {
+        DatasetCommand::Info(args) => {
+            print!("{}", info(args)?);
+            Ok(())
+        }
+    }
+}
+
+/// Guesses the task from a path: the first component (split at `-`, `_`
+/// or `/`) that names one, as in `hopper-medium-v2.hdf5` or
+/// `mujoco/hopper/medium-v0`.
+pub fn guess_task(path: &Path) -> Option<Task> {
+    let s = path.to_string_lossy().to_ascii_lowercase();
+    s.split(['/', '\\', '-', '.', '_']).find_map(Task::parse)
+}
+
+/// Minimum, mean and maximum of a set of values.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Stats {
+    /// Smallest value.
+    pub min: f64,
+    /// Arithmetic mean.
+    pub mean: f64,
+    /// Largest value.
+    pub max: f64,
+}
+
+impl Stats {
+    /// The statistics of `v`; `None` when it is empty.
+    pub fn of(v: &[f64]) -> Option<Stats> {
+        if v.is_empty() {
+            return None;
+        }
+        let (min, max) = min_max(v.iter().copied());
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        Some(Stats { min, mean, max })
+    }
+
+    /// Applies an increasing map (such as a normalised score) to each.
+    fn map(self, f: impl Fn(f64) -> f64) -> Stats {
+        Stats {
+            min: f(self.min),
+            mean: f(self.mean),
+            max: f(self.max),
+        }
+    }
+}
+
+/// The fields `dac dataset info` reports, and exactly the keys of its
+/// `--json` object.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Summary {
+    /// `d4rl` or `minari`.
+    pub format: Format,
+    /// Rows in the file: steps (for Minari, action rows summed over
+    /// episodes; observations have one row more per episode).
+    pub rows: usize,
+    /// Size of the Q-learning view.
+    pub transitions: usize,
+    /// Episodes that end with a terminal or a timeout (rows after the last
+    /// such flag form an unfinished episode and are not counted).
+    pub episodes: usize,
+    /// Observation size.
+    pub obs_dim: usize,
+    /// Action size.
+    pub act_dim: usize,
+    /// Rows flagged terminal.
+    pub terminals: usize,
+    /// Rows flagged timeout (Minari: truncation).
+    pub timeouts: usize,
+    /// Undiscounted return over the counted episodes; `null` when there
+    /// are none.
+    #[serde(rename = "return")]
+    pub episode_return: Option<Stats>,
+    /// D4RL normalised score of those returns ([`Task::normalized_score`]);
+    /// present only when `--env` names a task with reference returns
+    /// (every task but the bandit) and there are episodes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub normalized_score: Option<Stats>,
+}
+
+/// Reads `path` and computes its [`Summary`]; with `env`, also checks the
+/// sizes against the task and adds the normalised score. Errors are one
+/// line naming the file.
+pub fn summarize(path: &Path, env: Option<Task>) -> Result<(Summary, RawDataset, Transitions)> {
+    let p = path.display();
+    let format = detect_format(path)?;
+    let raw = load(path)?;
+    let view = Transitions::from_raw(
+        &raw,
+        &ViewOptions {
+            shaping: RewardShaping::None,
+            clip_actions: false,
+        },
+    )
+    .map_err(|e| anyhow!("{p}: {e}"))?;
+    if let Some(t) = env {
+        check_task(&view, t).map_err(|e| anyhow!("{p}: {e}"))?;
+    }
+    let count = |v: &[bool]| v.iter().filter(|&&b| b).count();
+    let returns = raw.episode_returns();
+    let episode_return = Stats::of(&returns);
+    let normalized_score = match (env, episode_return) {
+        (Some(t), Some(s)) if t.ref_returns().is_some() => {
+            Some(s.map(|r| t.normalized_score(r).unwrap_or(f64::NAN)))
+        }
+        _ => None,
+    };
+    let summary = Summary {
+        format,
+        rows: raw.len,
+        transitions: view.len,
+        episodes: returns.len(),
+        obs_dim: raw.obs_dim,
+        act_dim: raw.act_dim,
+        terminals: count(&raw.terminals),
+        timeouts: count(&raw.timeouts),
+        episode_return,
+        normalized_score,
+    };
+    Ok((summary, raw, view))
+}
+
+/// The `dataset info` report: one JSON object with `--json`, else text
+/// whose first lines are the [`Summary`] fields (`name  value`), followed
+/// by more detail (keys and dtypes, task check, trajectories of the view,
+/// reward and action ranges).
+pub fn info(args: &InfoArgs) -> Result<String> {
+    let path = &args.path;
+    let p = path.display();
+    let (s, raw, view) = summarize(path, args.env)?;
+    if args.json {
+        let mut out = serde_json::to_string(&s)?;
+        out.push('\n');
+        return Ok(out);
+    }
+    let mut out = String::new();
+    let stats = |s: Option<Stats>, prec: usize| match s {
+        Some(s) => format!(
+            "min {:.prec$}, mean {:.prec$}, max {:.prec$}",
+            s.min, s.mean, s.max
+        ),
+        None => "none (no episode ends with a terminal or a timeout)".to_string(),
+    };
+    writeln!(out, "format        {}", s.format.name())?;
+    writeln!(out, "rows          {}", s.rows)?;
+    writeln!(out, "transitions   {}", s.transitions)?;
+    writeln!(out, "episodes      {}", s.episodes)?;
+    writeln!(out, "obs_dim       {}", s.obs_dim)?;
+    writeln!(out, "act_dim       {}", s.act_dim)?;
+    writeln!(out, "terminals     {}", s.terminals)?;
+    writeln!(out, "timeouts      {}", s.timeouts)?;
+    writeln!(out, "return        {}", stats(s.episode_return, 3))?;
+    if let Some(t) = args.env
+        && s.normalized_score.is_some()
+    {
+        writeln!(
+            out,
+            "normalized_score {} ({t} reference returns)",
+            stats(s.normalized_score, 1)
+        )?;
+    }
+
+    let size = std::fs::metadata(super::minari::data_file(path))
+        .map(|m| m.len())
+        .unwrap_or(0);
+    writeln!(out, "file          {p} ({:.1} MB)", size as f64 / 1e6)?;
+    if s.format == Format::D4rl {
+        let f = h5::open(path)?;
+        for line in list_keys(&f, "") {
+            writeln!(out, "  {line}")?;
+        }
+    }
+    let task = args.env.or_else(|| guess_task(path));
+    match (args.env, task) {
+        (Some(t), _) => writeln!(out, "task          {t} (--env): sizes match")?,
+        (None, Some(t)) => match check_task(&view, t) {
+            Ok(()) => writeln!(
+                out,
+                "task          {t} (guessed from the path): sizes match"
+            )?,
+            Err(e) => writeln!(
+                out,
+                "task          {t} (guessed from the path): warning: {e}"
+            )?,
+        },
+        (None, None) => writeln!(out, "task          unknown (pass --env to check sizes)")?,
+    }
+    let ret = &view.trajectory_returns;
+    writeln!(
+        out,
+        "view          {} trajectories (split at terminals and at gaps between s' and the next s), {} terminal transitions",
+        view.num_trajectories(),
+        view.masks.iter().filter(|&&m| m == 0.0).count()
+    )?;
+    writeln!(out, "trajectory returns {}", stats(Stats::of(ret), 3))?;
+    let (rlo, rhi) = min_max(raw.rewards.iter().map(|&r| r as f64));
+    writeln!(out, "rewards       min {rlo:.4}, max {rhi:.4} (as stored)")?;
+    let shaping = args
+        .reward_shaping
+        .or(task.map(RewardShaping::default_for))
+        .unwrap_or_default();
+    let mut shaped = view.rewards.clone();
+    match shaping.apply(&mut shaped, ret) {
+        Ok(()) => {
+            let (slo, shi) = min_max(shaped.iter().map(|&r| r as f64));
+            writeln!(out, "shaped        min {slo:.4}, max {shi:.4} ({shaping})")?;
+        }
+        Err(e) => writeln!(out, "shaped        not possible: {e}")?,
+    }
+    let (alo, ahi) = min_max(view.actions.iter().map(|&a| a as f64));
+    let clipped = view
+        .actions
+        .iter()
+        .filter(|a| a.abs() > ACTION_CLIP)
+        .count();
+    writeln!(
+        out,
+        "actions       min {alo:.4}, max {ahi:.4}; {clipped} values beyond +-(1 - 1e-5) get clipped"
+    )?;
+    Ok(out)
+}
+
+fn min_max(v: impl Iterator<Item = f64>) -> (f64, f64) {
+    v.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+        (a.min(x), b.max(x))
+    })
+}
+
+/// `name: dtype shape` for every dataset under `g`, groups expanded.
+fn list_keys(g: &hdf5::Group, prefix: &str) -> Vec<String> {
+    let mut lines = Vec::new();
+    let mut names = g.member_names().unwrap_or_default();
+    names.sort();
+    for n in names {
+        let full = format!("{prefix}{n}");
+        if let Ok(ds) = g.dataset(&n) {
+            lines.push(format!("{full}: {}", h5::describe(&ds)));
+        } else if let Ok(sub) = g.group(&n) {
+            lines.extend(list_keys(&sub, &format!("{full}/")));
+        }
+    }
+    lines
+}
