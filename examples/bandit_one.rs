@@ -14,7 +14,11 @@ fn main() {
         .find(|(n, _)| *n == name)
         .expect("a learner name");
     let t = std::time::Instant::now();
-    train_learner(&data, *g, steps, 1, &|_| {});
+    train_learner(&data, *g, steps, 1, &|k, st| {
+        if k % (steps / 10).max(100) == 0 {
+            eprintln!("{k}: eta {:.4} bc {:.3} guid {:.4} qloss {:.3} qnorm {:.3} |g| {:.4}", st.eta, st.bc_loss, st.guidance_loss, st.critic_loss, st.q_norm, st.grad_abs_mean);
+        }
+    });
     println!(
         "{name}: {:.2} ms/step",
         1e3 * t.elapsed().as_secs_f64() / steps as f64

@@ -11,7 +11,7 @@ fn main() {
     let data = make_dataset(0, &mut Rng::new(0)).unwrap();
     for (name, g) in LEARNERS {
         let t = Instant::now();
-        train_learner(&data, g, steps, 1, &|_| {});
+        train_learner(&data, g, steps, 1, &|_, _| {});
         let dt = t.elapsed().as_secs_f64();
         println!("{name:>9}: {:.2} ms/step", 1e3 * dt / steps as f64);
     }

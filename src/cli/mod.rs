@@ -109,7 +109,7 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
             .map(|(&k, pb)| {
                 let (name, guidance) = LEARNERS[k];
                 let seed = opts.seed.wrapping_mul(1000).wrapping_add(k as u64 + 1);
-                let agent = bandit::train_learner(&data, guidance, opts.steps, seed, &|s| pb.set_position(s));
+                let agent = bandit::train_learner(&data, guidance, opts.steps, seed, &|s, _| pb.set_position(s));
                 pb.finish();
                 let samples = bandit::sample_actions(&agent, BANDIT_SAMPLES, seed ^ 0x5a);
                 let (mean_true_reward, in_support) = bandit::score_samples(&data, &samples);

@@ -18,7 +18,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::agent::{Agent, Batch};
+use super::agent::{Agent, Batch, StepStats};
 use super::config::{DacConfig, Guidance};
 use crate::plot::Grid;
 use crate::tensor::{Rng, Tensor};
@@ -133,14 +133,14 @@ pub fn score_samples(data: &BanditData, samples: &[[f64; 2]]) -> (f64, f64) {
 
 /// Trains one learner for `steps` steps on `data` (batches drawn as
 /// shuffled passes without replacement) and calls `progress(step)` every
-/// 100 steps. The settings are [`DacConfig::bandit`] with `total_steps`
+/// 100 steps with that step's statistics. The settings are [`DacConfig::bandit`] with `total_steps`
 /// set to `steps`.
 pub fn train_learner(
     data: &BanditData,
     guidance: Guidance,
     steps: u64,
     seed: u64,
-    progress: &dyn Fn(u64),
+    progress: &dyn Fn(u64, &StepStats),
 ) -> Agent<f32> {
     let mut cfg = DacConfig::bandit(guidance);
     cfg.total_steps = steps;
@@ -169,9 +169,9 @@ pub fn train_learner(
             batch.a.set(i, 1, data.actions[k][1] as f32);
             batch.r.set(i, 0, data.rewards[k] as f32);
         }
-        agent.update(&batch);
+        let st = agent.update(&batch);
         if (step + 1) % 100 == 0 || step + 1 == steps {
-            progress(step + 1);
+            progress(step + 1, &st);
         }
     }
     agent

@@ -418,6 +418,28 @@ mod tests {
     }
 
     #[test]
+    fn small_products_equal_faer() {
+        let mut rng = Rng::new(9);
+        for (m, k, n) in [(9, 5, 7), (128, 64, 64), (33, 3, 2)] {
+            for (ta, tb) in [(false, false), (false, true), (true, false)] {
+                let a = if ta { Tensor::<f64>::randn(k, m, &mut rng) } else { Tensor::randn(m, k, &mut rng) };
+                let b = if tb { Tensor::<f64>::randn(n, k, &mut rng) } else { Tensor::randn(k, n, &mut rng) };
+                for acc in [false, true] {
+                    let init = Tensor::<f64>::randn(m, n, &mut rng);
+                    let mut fast = init.clone();
+                    matmul(&mut fast, &a, ta, &b, tb, 0.7, acc, Par::Seq);
+                    let mut slow = init.clone();
+                    let av = if ta { a.as_mat().transpose() } else { a.as_mat() };
+                    let bv = if tb { b.as_mat().transpose() } else { b.as_mat() };
+                    let accum = if acc { Accum::Add } else { Accum::Replace };
+                    faer::linalg::matmul::matmul(slow.as_mat_mut(), accum, av, bv, 0.7, Par::Seq);
+                    assert!(fast.max_abs_diff(&slow) < 1e-12, "{m}x{k}x{n} ta={ta} tb={tb} acc={acc}");
+                }
+            }
+        }
+    }
+
+    #[test]
     fn bias_and_axpy() {
         let mut t = Tensor::<f32>::zeros(9, 2);
         t.add_bias(&Tensor::from_row_major(1, 2, &[1.0, -2.0]));
