@@ -7,6 +7,7 @@
 
 pub mod autograd;
 pub mod dac;
+pub mod env;
 pub mod nn;
 pub mod task;
 pub mod tensor;

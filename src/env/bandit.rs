@@ -1,0 +1,112 @@
+//! The paper's 2-D bandit (DAC-SPEC section 8): one state (the constant
+//! observation `[0]`), 2-D actions, and one-step episodes (every step is
+//! terminal, so the critic regresses the reward). The reward is
+//!
+//!     r(a) = -||a - (0.4, -0.4)||_2 + eps,   eps ~ N(0, 0.5^2),
+//!
+//! with the noise drawn from the episode's seeded generator.
+
+use anyhow::{Result, bail};
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64;
+
+use super::{Env, Step, Task, check_action};
+
+/// The action the reward is centred on, `(0.4, -0.4)`.
+pub const BANDIT_TARGET: [f64; 2] = [0.4, -0.4];
+
+/// Standard deviation of the reward noise, 0.5.
+pub const BANDIT_NOISE_STD: f64 = 0.5;
+
+/// The noise-free bandit reward `-||a - (0.4, -0.4)||_2`.
+pub fn bandit_true_reward(a: [f64; 2]) -> f64 {
+    -(a[0] - BANDIT_TARGET[0]).hypot(a[1] - BANDIT_TARGET[1])
+}
+
+/// One standard normal draw by the Box-Muller transform.
+pub(crate) fn standard_normal(rng: &mut Pcg64) -> f64 {
+    // u1 in (0, 1] keeps the logarithm finite.
+    let u1 = 1.0 - rng.random::<f64>();
+    let u2 = rng.random::<f64>();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// The 2-D bandit environment.
+#[derive(Clone, Debug)]
+pub struct Bandit {
+    rng: Pcg64,
+    running: bool,
+    steps: usize,
+}
+
+impl Bandit {
+    /// A bandit that needs a `reset` before its first step.
+    pub fn new() -> Self {
+        Bandit {
+            rng: Pcg64::seed_from_u64(0),
+            running: false,
+            steps: 0,
+        }
+    }
+}
+
+impl Default for Bandit {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Env for Bandit {
+    fn task(&self) -> Task {
+        Task::Bandit
+    }
+    fn obs_dim(&self) -> usize {
+        1
+    }
+    fn act_dim(&self) -> usize {
+        2
+    }
+    fn max_episode_steps(&self) -> usize {
+        1
+    }
+    fn elapsed_steps(&self) -> usize {
+        self.steps
+    }
+
+    fn reset(&mut self, seed: u64) -> Vec<f64> {
+        self.rng = Pcg64::seed_from_u64(seed);
+        self.running = true;
+        self.steps = 0;
+        vec![0.0]
+    }
+
+    fn step(&mut self, action: &[f64]) -> Result<Step> {
+        check_action(Task::Bandit, action, 2)?;
+        if !self.running {
+            bail!("bandit: step without a running episode (every step is terminal: call reset)");
+        }
+        self.running = false;
+        self.steps += 1;
+        let reward = bandit_true_reward([action[0], action[1]])
+            + BANDIT_NOISE_STD * standard_normal(&mut self.rng);
+        Ok(Step {
+            obs: vec![0.0],
+            reward,
+            terminated: true,
+            truncated: false,
+        })
+    }
+
+    fn observation(&self) -> Vec<f64> {
+        vec![0.0]
+    }
+    fn qpos(&self) -> &[f64] {
+        &[]
+    }
+    fn qvel(&self) -> &[f64] {
+        &[]
+    }
+    fn set_state(&mut self, _qpos: &[f64], _qvel: &[f64]) -> Result<Vec<f64>> {
+        bail!("bandit: there is no simulator state to set (the state is the constant 0)")
+    }
+}

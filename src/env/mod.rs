@@ -1,0 +1,122 @@
+//! Environments a policy acts in: the paper's 2-D bandit (DAC-SPEC section 8)
+//! and the MuJoCo locomotion tasks Hopper, Walker2d and HalfCheetah with
+//! Gymnasium v4 semantics (the task definitions behind D4RL's `*-v2` data).
+//!
+//! Every environment implements [`Env`]: `reset(seed)` starts an episode and
+//! returns the first observation; `step(action)` advances it and returns a
+//! [`Step`] `(obs, reward, terminated, truncated)`. An episode ends when
+//! `terminated` (the task's own end, e.g. the hopper fell) or `truncated`
+//! (the time limit, 1000 steps for the locomotion tasks) is set; stepping an
+//! ended episode is an error until the next `reset`.
+//!
+//! Observations and actions are `f64`, and so is the physics. Environments
+//! are `Send` and independent of each other, so an evaluator can keep
+//! `Vec<Box<dyn Env>>` (see [`make_envs`]) and step them in lockstep, from one
+//! thread or several.
+
+pub mod bandit;
+pub mod mujoco;
+
+use anyhow::{Result, bail};
+
+pub use crate::task::Task;
+pub use bandit::{BANDIT_NOISE_STD, BANDIT_TARGET, Bandit, bandit_true_reward};
+pub use mujoco::{Locomotion, LocomotionSpec, MUJOCO_ASSETS_VAR, mujoco_assets_dir};
+
+/// The outcome of one environment step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Step {
+    /// Observation after the step (`obs_dim` entries).
+    pub obs: Vec<f64>,
+    /// Reward of the transition.
+    pub reward: f64,
+    /// The task ended on its own (a terminal state: mask 0 for the critic).
+    pub terminated: bool,
+    /// The time limit cut the episode (not a terminal state).
+    pub truncated: bool,
+}
+
+impl Step {
+    /// `terminated || truncated`: the episode is over and needs a `reset`.
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+}
+
+/// An episodic environment with `f64` observations and actions.
+pub trait Env: Send {
+    /// The task this environment simulates.
+    fn task(&self) -> Task;
+
+    /// Observation length.
+    fn obs_dim(&self) -> usize;
+
+    /// Action length.
+    fn act_dim(&self) -> usize;
+
+    /// Steps after which an episode is truncated (1000 for the locomotion
+    /// tasks; 1 for the bandit, whose every step is terminal).
+    fn max_episode_steps(&self) -> usize;
+
+    /// Steps taken in the current episode.
+    fn elapsed_steps(&self) -> usize;
+
+    /// Starts a new episode with its randomness drawn from `seed` (the same
+    /// seed gives the same episode start) and returns the first observation.
+    fn reset(&mut self, seed: u64) -> Vec<f64>;
+
+    /// Applies `action` (`act_dim` finite entries). Fails if the action has
+    /// the wrong length or a non-finite entry, or if no episode is running
+    /// (before the first `reset`, or after `terminated`/`truncated`).
+    fn step(&mut self, action: &[f64]) -> Result<Step>;
+
+    /// The observation of the current state.
+    fn observation(&self) -> Vec<f64>;
+
+    /// Generalised positions of the simulator (empty for the bandit).
+    fn qpos(&self) -> &[f64];
+
+    /// Generalised velocities of the simulator (empty for the bandit).
+    fn qvel(&self) -> &[f64];
+
+    /// Puts the simulator in the exact state `(qpos, qvel)` and returns the
+    /// observation there. Leaves the step counter and the episode status as
+    /// they are (call it right after `reset` to start an episode from an
+    /// explicit state). Fails for the bandit, which has no such state.
+    fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>>;
+}
+
+/// A fresh environment for `task`. The MuJoCo tasks load their model file
+/// (see [`mujoco_assets_dir`]); antmaze has no simulator in `dac` yet.
+pub fn make_env(task: Task) -> Result<Box<dyn Env>> {
+    Ok(make_envs(task, 1)?.pop().expect("one environment"))
+}
+
+/// `n` independent environments for `task`, for lockstep evaluation. MuJoCo
+/// tasks share one loaded model (read-only) and own their simulation data.
+pub fn make_envs(task: Task, n: usize) -> Result<Vec<Box<dyn Env>>> {
+    match task {
+        Task::Bandit => Ok((0..n).map(|_| Box::new(Bandit::new()) as Box<dyn Env>).collect()),
+        Task::Hopper | Task::Walker2d | Task::Halfcheetah => Ok(Locomotion::many(task, n)?
+            .into_iter()
+            .map(|e| Box::new(e) as Box<dyn Env>)
+            .collect()),
+        Task::Antmaze => bail!(
+            "antmaze has no simulator in dac yet: its datasets can be trained on but not evaluated"
+        ),
+    }
+}
+
+/// Checks an action's length and values; shared by the environments.
+pub(crate) fn check_action(task: Task, action: &[f64], act_dim: usize) -> Result<()> {
+    if action.len() != act_dim {
+        bail!(
+            "{task}: the action has {} entries, the task takes {act_dim}",
+            action.len()
+        );
+    }
+    if let Some(i) = action.iter().position(|a| !a.is_finite()) {
+        bail!("{task}: action entry {i} is {} (not finite)", action[i]);
+    }
+    Ok(())
+}

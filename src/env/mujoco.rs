@@ -1,0 +1,395 @@
+//! MuJoCo locomotion tasks with Gymnasium v4 semantics (Hopper-v4,
+//! Walker2d-v4, HalfCheetah-v4; D4RL's `*-v2` datasets were recorded on the
+//! same definitions), simulated by the MuJoCo 3.17.0 library through
+//! `mujoco-rs`.
+//!
+//! One environment step applies the action as the control for `frame_skip`
+//! MuJoCo steps (hopper 4, walker2d 4, halfcheetah 5), so
+//! `dt = timestep * frame_skip`. With `x` the root's horizontal position,
+//!
+//!     x_velocity = (x_after - x_before) / dt
+//!     reward     = w_fwd * x_velocity + healthy_reward - w_ctrl * sum_i a_i^2
+//!
+//! with `w_fwd = 1` and `w_ctrl = 1e-3` (hopper, walker2d) or `0.1`
+//! (halfcheetah); the healthy reward is 1 on every step, the terminal one
+//! included, for hopper and walker2d and absent for halfcheetah.
+//!
+//! Health (all bounds strict; unhealthy = terminated):
+//! - hopper: every entry of `(qpos, qvel)[2..]` in (-100, 100),
+//!   `z = qpos[1]` in (0.7, inf), `angle = qpos[2]` in (-0.2, 0.2);
+//! - walker2d: `z` in (0.8, 2.0), `angle` in (-1, 1);
+//! - halfcheetah never terminates.
+//!
+//! Observation: `(qpos[1..], qvel)`, the x position left out; hopper and
+//! walker2d clip the velocities to [-10, 10] in the observation (not in the
+//! simulation). Episodes are truncated after 1000 steps.
+//!
+//! Reset: MuJoCo's default data (`mj_resetData`), then
+//! `qpos = qpos0 + U(-c, c)` and `qvel = U(-c, c)` with `c = 5e-3`
+//! (hopper, walker2d), or `qpos = qpos0 + U(-0.1, 0.1)` and
+//! `qvel = 0.1 * N(0, 1)` (halfcheetah); then `mj_forward`.
+//!
+//! Set-up: the MuJoCo library and the model files come from
+//! `bash scripts/setup.sh` (into `.deps/mujoco/{lib,assets}`). The model
+//! files are looked up in `$DAC_MUJOCO_ASSETS` if set, else in the
+//! repository's `.deps/mujoco/assets`.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{Context, Result, bail};
+use mujoco_rs::mujoco_c::{mj_version, mjVERSION_HEADER};
+use mujoco_rs::prelude::{MjData, MjModel};
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64;
+
+use super::bandit::standard_normal;
+use super::{Env, Step, Task, check_action};
+
+/// Environment variable naming the folder that holds hopper.xml,
+/// walker2d.xml and half_cheetah.xml.
+pub const MUJOCO_ASSETS_VAR: &str = "DAC_MUJOCO_ASSETS";
+
+/// The model folder the repository's set-up fills.
+const DEFAULT_ASSETS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/.deps/mujoco/assets");
+
+/// Where the model files are looked up: `$DAC_MUJOCO_ASSETS`, else the
+/// repository's `.deps/mujoco/assets`.
+pub fn mujoco_assets_dir() -> PathBuf {
+    match std::env::var_os(MUJOCO_ASSETS_VAR) {
+        Some(dir) if !dir.is_empty() => PathBuf::from(dir),
+        _ => PathBuf::from(DEFAULT_ASSETS),
+    }
+}
+
+/// How a reset perturbs the initial state `(qpos0, 0)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ResetNoise {
+    /// `qpos += U(-c, c)`, `qvel += U(-c, c)`.
+    Uniform(f64),
+    /// `qpos += U(-c, c)`, `qvel += c * N(0, 1)`.
+    UniformQposNormalQvel(f64),
+}
+
+/// Health rules of hopper and walker2d (open intervals).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HealthRules {
+    /// Bonus added to every step's reward.
+    pub healthy_reward: f64,
+    /// Range of the torso height `qpos[1]`.
+    pub z_range: (f64, f64),
+    /// Range of the torso angle `qpos[2]`.
+    pub angle_range: (f64, f64),
+    /// Range of every entry of `(qpos, qvel)[2..]`, if checked (hopper).
+    pub state_range: Option<(f64, f64)>,
+}
+
+/// The v4 definition of one locomotion task.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LocomotionSpec {
+    /// The task.
+    pub task: Task,
+    /// Model file name inside the assets folder.
+    pub xml: &'static str,
+    /// MuJoCo steps per environment step.
+    pub frame_skip: usize,
+    /// Weight of the forward velocity in the reward.
+    pub forward_reward_weight: f64,
+    /// Weight of the control cost `sum a^2`.
+    pub ctrl_cost_weight: f64,
+    /// Health rules; `None` = never terminates (halfcheetah).
+    pub health: Option<HealthRules>,
+    /// Reset noise.
+    pub reset_noise: ResetNoise,
+    /// Bound of the velocities in the observation, if clipped.
+    pub obs_qvel_clip: Option<f64>,
+    /// Steps after which an episode is truncated.
+    pub max_episode_steps: usize,
+}
+
+impl LocomotionSpec {
+    /// The Gymnasium v4 definition of `task`; `None` for non-MuJoCo tasks.
+    pub fn of(task: Task) -> Option<LocomotionSpec> {
+        let base = LocomotionSpec {
+            task,
+            xml: "",
+            frame_skip: 4,
+            forward_reward_weight: 1.0,
+            ctrl_cost_weight: 1e-3,
+            health: None,
+            reset_noise: ResetNoise::Uniform(5e-3),
+            obs_qvel_clip: Some(10.0),
+            max_episode_steps: 1000,
+        };
+        match task {
+            Task::Hopper => Some(LocomotionSpec {
+                xml: "hopper.xml",
+                health: Some(HealthRules {
+                    healthy_reward: 1.0,
+                    z_range: (0.7, f64::INFINITY),
+                    angle_range: (-0.2, 0.2),
+                    state_range: Some((-100.0, 100.0)),
+                }),
+                ..base
+            }),
+            Task::Walker2d => Some(LocomotionSpec {
+                xml: "walker2d.xml",
+                health: Some(HealthRules {
+                    healthy_reward: 1.0,
+                    z_range: (0.8, 2.0),
+                    angle_range: (-1.0, 1.0),
+                    state_range: None,
+                }),
+                ..base
+            }),
+            Task::Halfcheetah => Some(LocomotionSpec {
+                xml: "half_cheetah.xml",
+                frame_skip: 5,
+                ctrl_cost_weight: 0.1,
+                reset_noise: ResetNoise::UniformQposNormalQvel(0.1),
+                obs_qvel_clip: None,
+                ..base
+            }),
+            Task::Antmaze | Task::Bandit => None,
+        }
+    }
+}
+
+/// Fails with a clear message unless the loaded MuJoCo library is the
+/// version the bindings were generated for (mujoco-rs would panic).
+fn check_library_version() -> Result<()> {
+    // SAFETY: mj_version only reads a constant of the loaded library.
+    let linked = unsafe { mj_version() } as u32;
+    if linked != mjVERSION_HEADER {
+        let v = |n: u32| format!("{}.{}.{}", n / 1_000_000, n / 1000 % 1000, n % 1000);
+        bail!(
+            "the MuJoCo library loaded at run time is version {}, but dac needs {}: \
+             run `bash scripts/setup.sh` and rebuild (check LD_LIBRARY_PATH for another libmujoco)",
+            v(linked),
+            v(mjVERSION_HEADER)
+        );
+    }
+    Ok(())
+}
+
+/// Loads the model of `spec` from the assets folder.
+fn load_model(spec: &LocomotionSpec) -> Result<MjModel> {
+    check_library_version()?;
+    let dir = mujoco_assets_dir();
+    let path = dir.join(spec.xml);
+    if !path.is_file() {
+        let from = if std::env::var_os(MUJOCO_ASSETS_VAR).is_some_and(|d| !d.is_empty()) {
+            format!("${MUJOCO_ASSETS_VAR}")
+        } else {
+            "the repository's .deps (override with $DAC_MUJOCO_ASSETS)".to_string()
+        };
+        bail!(
+            "MuJoCo model file {} is missing (looked in {from}): run `bash scripts/setup.sh`",
+            path.display()
+        );
+    }
+    MjModel::from_xml(&path).map_err(|e| anyhow::anyhow!("{}: cannot load the model: {e}", path.display()))
+}
+
+/// A Hopper, Walker2d or HalfCheetah environment (Gymnasium v4).
+#[derive(Debug)]
+pub struct Locomotion {
+    spec: LocomotionSpec,
+    data: MjData<Arc<MjModel>>,
+    /// `qpos0` of the model: the state every reset perturbs.
+    init_qpos: Vec<f64>,
+    /// Seconds per environment step, `timestep * frame_skip`.
+    dt: f64,
+    rng: Pcg64,
+    steps: usize,
+    running: bool,
+}
+
+impl Locomotion {
+    /// A fresh environment for `task` (needs a `reset` before stepping).
+    pub fn new(task: Task) -> Result<Locomotion> {
+        Ok(Self::many(task, 1)?.pop().expect("one environment"))
+    }
+
+    /// `n` environments sharing one loaded model.
+    pub fn many(task: Task, n: usize) -> Result<Vec<Locomotion>> {
+        let spec = LocomotionSpec::of(task)
+            .with_context(|| format!("{task} is not a MuJoCo locomotion task"))?;
+        let model = Arc::new(load_model(&spec)?);
+        let (nq, nv, nu) = {
+            let m = model.ffi();
+            (m.nq as usize, m.nv as usize, m.nu as usize)
+        };
+        if nq + nv != task.obs_dim() + 1 || nu != task.act_dim() {
+            bail!(
+                "{}: the model has nq {nq}, nv {nv}, nu {nu}, which does not fit {task} \
+                 (observation {}, action {}): is it the Gymnasium v4 model file?",
+                Path::new(spec.xml).display(),
+                task.obs_dim(),
+                task.act_dim()
+            );
+        }
+        let dt = model.ffi().opt.timestep * spec.frame_skip as f64;
+        (0..n)
+            .map(|_| {
+                let data = MjData::try_new(model.clone())
+                    .map_err(|e| anyhow::anyhow!("{task}: cannot allocate MuJoCo data: {e}"))?;
+                let init_qpos = data.qpos().to_vec();
+                Ok(Locomotion {
+                    spec,
+                    data,
+                    init_qpos,
+                    dt,
+                    rng: Pcg64::seed_from_u64(0),
+                    steps: 0,
+                    running: false,
+                })
+            })
+            .collect()
+    }
+
+    /// The task definition this environment follows.
+    pub fn spec(&self) -> &LocomotionSpec {
+        &self.spec
+    }
+
+    /// The initial positions `qpos0` that resets perturb.
+    pub fn init_qpos(&self) -> &[f64] {
+        &self.init_qpos
+    }
+
+    /// Seconds of simulated time per environment step.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Whether the current state is healthy (always true for halfcheetah).
+    pub fn is_healthy(&self) -> bool {
+        let Some(h) = self.spec.health else {
+            return true;
+        };
+        let inside = |x: f64, (lo, hi): (f64, f64)| lo < x && x < hi;
+        let (qpos, qvel) = (self.data.qpos(), self.data.qvel());
+        let state_ok = h.state_range.is_none_or(|r| {
+            qpos[2..].iter().chain(qvel).all(|&s| inside(s, r))
+        });
+        state_ok && inside(qpos[1], h.z_range) && inside(qpos[2], h.angle_range)
+    }
+}
+
+impl Env for Locomotion {
+    fn task(&self) -> Task {
+        self.spec.task
+    }
+    fn obs_dim(&self) -> usize {
+        self.spec.task.obs_dim()
+    }
+    fn act_dim(&self) -> usize {
+        self.spec.task.act_dim()
+    }
+    fn max_episode_steps(&self) -> usize {
+        self.spec.max_episode_steps
+    }
+    fn elapsed_steps(&self) -> usize {
+        self.steps
+    }
+
+    fn reset(&mut self, seed: u64) -> Vec<f64> {
+        self.rng = Pcg64::seed_from_u64(seed);
+        self.data.reset();
+        let uniform = |rng: &mut Pcg64, c: f64| -c + 2.0 * c * rng.random::<f64>();
+        let mut qpos = self.init_qpos.clone();
+        let mut qvel = vec![0.0; self.data.qvel().len()];
+        match self.spec.reset_noise {
+            ResetNoise::Uniform(c) => {
+                qpos.iter_mut().for_each(|q| *q += uniform(&mut self.rng, c));
+                qvel.iter_mut().for_each(|v| *v += uniform(&mut self.rng, c));
+            }
+            ResetNoise::UniformQposNormalQvel(c) => {
+                qpos.iter_mut().for_each(|q| *q += uniform(&mut self.rng, c));
+                qvel.iter_mut().for_each(|v| *v += c * standard_normal(&mut self.rng));
+            }
+        }
+        self.steps = 0;
+        self.running = true;
+        self.put_state(&qpos, &qvel);
+        self.observation()
+    }
+
+    fn step(&mut self, action: &[f64]) -> Result<Step> {
+        let task = self.spec.task;
+        check_action(task, action, self.act_dim())?;
+        if !self.running {
+            bail!("{task}: step without a running episode (call reset first)");
+        }
+        let x_before = self.data.qpos()[0];
+        self.data.ctrl_mut().copy_from_slice(action);
+        for _ in 0..self.spec.frame_skip {
+            self.data.step();
+        }
+        let x_after = self.data.qpos()[0];
+        let x_velocity = (x_after - x_before) / self.dt;
+        let ctrl_cost = self.spec.ctrl_cost_weight * action.iter().fold(0.0, |s, a| s + a * a);
+        let forward_reward = self.spec.forward_reward_weight * x_velocity;
+        let reward = match self.spec.health {
+            Some(h) => (forward_reward + h.healthy_reward) - ctrl_cost,
+            None => forward_reward - ctrl_cost,
+        };
+        let terminated = !self.is_healthy();
+        self.steps += 1;
+        let truncated = self.steps >= self.spec.max_episode_steps;
+        self.running = !(terminated || truncated);
+        Ok(Step {
+            obs: self.observation(),
+            reward,
+            terminated,
+            truncated,
+        })
+    }
+
+    fn observation(&self) -> Vec<f64> {
+        let qpos = &self.data.qpos()[1..];
+        let qvel = self.data.qvel();
+        let mut obs = Vec::with_capacity(qpos.len() + qvel.len());
+        obs.extend_from_slice(qpos);
+        match self.spec.obs_qvel_clip {
+            Some(c) => obs.extend(qvel.iter().map(|v| v.clamp(-c, c))),
+            None => obs.extend_from_slice(qvel),
+        }
+        obs
+    }
+
+    fn qpos(&self) -> &[f64] {
+        self.data.qpos()
+    }
+    fn qvel(&self) -> &[f64] {
+        self.data.qvel()
+    }
+
+    fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>> {
+        let task = self.spec.task;
+        let (nq, nv) = (self.data.qpos().len(), self.data.qvel().len());
+        if qpos.len() != nq || qvel.len() != nv {
+            bail!(
+                "{task}: set_state got qpos of {} and qvel of {} entries, the model has {nq} and {nv}",
+                qpos.len(),
+                qvel.len()
+            );
+        }
+        if qpos.iter().chain(qvel).any(|x| !x.is_finite()) {
+            bail!("{task}: set_state got a non-finite qpos/qvel entry");
+        }
+        self.put_state(qpos, qvel);
+        Ok(self.observation())
+    }
+}
+
+impl Locomotion {
+    /// Writes `(qpos, qvel)` and recomputes the derived quantities
+    /// (`mj_forward`), as Gymnasium's `set_state` does.
+    fn put_state(&mut self, qpos: &[f64], qvel: &[f64]) {
+        self.data.qpos_mut().copy_from_slice(qpos);
+        self.data.qvel_mut().copy_from_slice(qvel);
+        self.data.forward();
+    }
+}
