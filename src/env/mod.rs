@@ -44,7 +44,7 @@ impl Step {
 }
 
 /// An episodic environment with `f64` observations and actions.
-pub trait Env: Send {
+pub trait Env: Send + std::fmt::Debug {
     /// The task this environment simulates.
     fn task(&self) -> Task;
 

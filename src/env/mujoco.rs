@@ -35,10 +35,12 @@
 //! repository's `.deps/mujoco/assets`.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::{Arc, Once};
 
 use anyhow::{Context, Result, bail};
+use mujoco_rs::logging::set_log_handler;
 use mujoco_rs::mujoco_c::{mj_version, mjVERSION_HEADER};
+use mujoco_rs::wrappers::mj_logging::{MjLogMessage, MjtLogLevel};
 use mujoco_rs::prelude::{MjData, MjModel};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
@@ -172,9 +174,37 @@ fn check_library_version() -> Result<()> {
     Ok(())
 }
 
+/// MuJoCo's own message handler prints to stdout and appends to
+/// `MUJOCO_LOG.TXT` in the working directory; route messages to stderr
+/// instead, as one line each.
+fn mujoco_message(message: &MjLogMessage) {
+    let level = match message.level() {
+        MjtLogLevel::mjLOG_ERROR => "error",
+        MjtLogLevel::mjLOG_WARNING => "warning",
+        _ => return,
+    };
+    let subject = message.subject();
+    // Gymnasium's half_cheetah.xml uses this attribute; MuJoCo 3.17 still
+    // applies it and warns on every load.
+    if subject.contains("'settotalmass' is deprecated") {
+        return;
+    }
+    match message.body() {
+        Some(body) if !body.is_empty() => eprintln!("MuJoCo {level}: {subject}: {body}"),
+        _ => eprintln!("MuJoCo {level}: {subject}"),
+    }
+}
+
+static LOG_ROUTING: Once = Once::new();
+
 /// Loads the model of `spec` from the assets folder.
 fn load_model(spec: &LocomotionSpec) -> Result<MjModel> {
     check_library_version()?;
+    // All MuJoCo use in `dac` starts with a model load here, so no other
+    // thread runs MuJoCo while the first caller installs the handler (later
+    // callers wait on the `Once`).
+    // SAFETY: see above; the handler is thread-safe (it only writes stderr).
+    LOG_ROUTING.call_once(|| unsafe { set_log_handler(mujoco_message) });
     let dir = mujoco_assets_dir();
     let path = dir.join(spec.xml);
     if !path.is_file() {
