@@ -14,7 +14,7 @@ want_tests=0
 [ "${1:-}" = "--tests" ] && want_tests=1
 
 # --- Debian packages --------------------------------------------------------
-apt_pkgs=(pkg-config fonts-dejavu-core libhdf5-dev python3-venv unzip)
+apt_pkgs=(pkg-config fonts-dejavu-core libhdf5-dev python3-pip python3-venv unzip)
 missing=()
 for p in "${apt_pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -27,22 +27,36 @@ if [ ${#missing[@]} -gt 0 ]; then
 fi
 
 # --- MuJoCo 3.17.0 library and Gymnasium 1.4.0 model files -------------------
+# mujoco-rs =7.0.0 links libmujoco.so from .deps/mujoco/lib (see the [env]
+# entry in .cargo/config.toml; build.rs adds an rpath to it) and checks at run
+# time that it is 3.17.0. The wheel is the same library for every CPython, so
+# ask pip for the cp311 one whatever python3 is here.
 deps="$root/.deps"
 mj_lib="$deps/mujoco/lib"
 mj_assets="$deps/mujoco/assets"
-if [ ! -e "$mj_lib/libmujoco.so" ] || [ ! -e "$mj_assets/hopper.xml" ]; then
+xmls=(hopper.xml walker2d.xml half_cheetah.xml)
+have_mujoco=1
+[ -f "$mj_lib/libmujoco.so.3.17.0" ] && [ -e "$mj_lib/libmujoco.so" ] || have_mujoco=0
+for x in "${xmls[@]}"; do [ -f "$mj_assets/$x" ] || have_mujoco=0; done
+if [ $have_mujoco -eq 0 ]; then
   echo "setup: fetching mujoco==3.17.0 and gymnasium==1.4.0 wheels from PyPI"
+  case "$(uname -m)" in
+    x86_64) plat=manylinux_2_28_x86_64 ;;
+    aarch64) plat=manylinux_2_28_aarch64 ;;
+    *) echo "setup: no MuJoCo wheel for $(uname -m)" >&2; exit 1 ;;
+  esac
   mkdir -p "$deps/wheels" "$mj_lib" "$mj_assets"
-  python3 -m pip download -q --no-deps --only-binary=:all: -d "$deps/wheels" mujoco==3.17.0 gymnasium==1.4.0
+  python3 -m pip download -q --no-deps --only-binary=:all: -d "$deps/wheels" \
+    --platform "$plat" --python-version 3.11 --implementation cp --abi cp311 mujoco==3.17.0
+  python3 -m pip download -q --no-deps --only-binary=:all: -d "$deps/wheels" gymnasium==1.4.0
+  mj_whl=$(ls "$deps"/wheels/mujoco-3.17.0-cp311-*.whl | head -n 1)
   tmp=$(mktemp -d)
-  unzip -q -o "$deps"/wheels/mujoco-3.17.0-*.whl 'mujoco/libmujoco.so*' -d "$tmp"
+  unzip -q -o "$mj_whl" 'mujoco/libmujoco.so.3.17.0' -d "$tmp"
   cp "$tmp"/mujoco/libmujoco.so.3.17.0 "$mj_lib/"
   ln -sf libmujoco.so.3.17.0 "$mj_lib/libmujoco.so"
-  unzip -q -o "$deps"/wheels/gymnasium-1.4.0-*.whl \
-    'gymnasium/envs/mujoco/assets/hopper.xml' \
-    'gymnasium/envs/mujoco/assets/walker2d.xml' \
-    'gymnasium/envs/mujoco/assets/half_cheetah.xml' -d "$tmp"
-  cp "$tmp"/gymnasium/envs/mujoco/assets/{hopper,walker2d,half_cheetah}.xml "$mj_assets/"
+  unzip -q -o "$deps"/wheels/gymnasium-1.4.0-py3-none-any.whl \
+    "${xmls[@]/#/gymnasium/envs/mujoco/assets/}" -d "$tmp"
+  for x in "${xmls[@]}"; do cp "$tmp/gymnasium/envs/mujoco/assets/$x" "$mj_assets/"; done
   rm -rf "$tmp"
 fi
 

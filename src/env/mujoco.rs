@@ -161,14 +161,18 @@ impl LocomotionSpec {
 /// version the bindings were generated for (mujoco-rs would panic).
 fn check_library_version() -> Result<()> {
     // SAFETY: mj_version only reads a constant of the loaded library.
-    let linked = unsafe { mj_version() } as u32;
-    if linked != mjVERSION_HEADER {
+    check_version(unsafe { mj_version() } as u32, mjVERSION_HEADER)
+}
+
+/// Compares MuJoCo version numbers (`major * 1e6 + minor * 1e3 + patch`).
+fn check_version(linked: u32, wanted: u32) -> Result<()> {
+    if linked != wanted {
         let v = |n: u32| format!("{}.{}.{}", n / 1_000_000, n / 1000 % 1000, n % 1000);
         bail!(
             "the MuJoCo library loaded at run time is version {}, but dac needs {}: \
-             run `bash scripts/setup.sh` and rebuild (check LD_LIBRARY_PATH for another libmujoco)",
+             run `bash scripts/setup.sh` and rebuild (and check LD_LIBRARY_PATH for another libmujoco)",
             v(linked),
-            v(mjVERSION_HEADER)
+            v(wanted)
         );
     }
     Ok(())
@@ -421,5 +425,20 @@ impl Locomotion {
         self.data.qpos_mut().copy_from_slice(qpos);
         self.data.qvel_mut().copy_from_slice(qvel);
         self.data.forward();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn version_mismatch_is_a_clear_error() {
+        assert!(check_version(3_017_000, 3_017_000).is_ok());
+        let err = check_version(4_001_002, 3_017_000).unwrap_err().to_string();
+        assert!(err.contains("version 4.1.2") && err.contains("needs 3.17.0"), "{err}");
+        assert!(err.contains("scripts/setup.sh"), "{err}");
+        // The library this crate was built against is the one loaded.
+        assert!(check_library_version().is_ok());
     }
 }
