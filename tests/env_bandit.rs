@@ -1,6 +1,6 @@
 //! The 2-D bandit of DAC-SPEC section 8: reward, noise, one-step episodes.
 
-use dac::env::{BANDIT_TARGET, Env, Task, bandit_true_reward, make_env};
+use dac::env::{BANDIT_TARGET, Task, bandit_true_reward, make_env};
 
 #[test]
 fn true_reward_is_minus_the_distance_to_the_target() {
@@ -56,10 +56,18 @@ fn bad_use_is_an_error() {
     assert!(err.contains("reset"), "{err}");
     env.reset(0);
     let err = env.step(&[0.0]).unwrap_err().to_string();
-    assert!(err.contains("1 entries") && err.contains("takes 2"), "{err}");
+    assert!(
+        err.contains("1 entries") && err.contains("takes 2"),
+        "{err}"
+    );
     let err = env.step(&[0.0, f64::NAN]).unwrap_err().to_string();
     assert!(err.contains("entry 1"), "{err}");
     assert!(env.set_state(&[], &[]).is_err());
     assert!(env.qpos().is_empty() && env.qvel().is_empty());
-    assert!(make_env(Task::Antmaze).unwrap_err().to_string().contains("antmaze"));
+    assert!(
+        make_env(Task::Antmaze)
+            .unwrap_err()
+            .to_string()
+            .contains("antmaze")
+    );
 }

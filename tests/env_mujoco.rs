@@ -7,8 +7,16 @@ use dac::env::{Env, Locomotion, Task, make_envs};
 const TASKS: [Task; 3] = [Task::Hopper, Task::Walker2d, Task::Halfcheetah];
 
 fn obs_from_state(task: Task, qpos: &[f64], qvel: &[f64]) -> Vec<f64> {
-    let clip = if task == Task::Halfcheetah { f64::INFINITY } else { 10.0 };
-    qpos[1..].iter().copied().chain(qvel.iter().map(|v| v.clamp(-clip, clip))).collect()
+    let clip = if task == Task::Halfcheetah {
+        f64::INFINITY
+    } else {
+        10.0
+    };
+    qpos[1..]
+        .iter()
+        .copied()
+        .chain(qvel.iter().map(|v| v.clamp(-clip, clip)))
+        .collect()
 }
 
 #[test]
@@ -39,19 +47,33 @@ fn reset_noise_stays_in_range_and_varies() {
         let stats = |x: &[f64]| {
             let m = x.iter().sum::<f64>() / x.len() as f64;
             let s = (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / x.len() as f64).sqrt();
-            let (lo, hi) = x.iter().fold((f64::MAX, f64::MIN), |(l, h), &v| (l.min(v), h.max(v)));
+            let (lo, hi) = x
+                .iter()
+                .fold((f64::MAX, f64::MIN), |(l, h), &v| (l.min(v), h.max(v)));
             (m, s, lo, hi)
         };
         let (m, s, lo, hi) = stats(&qpos_dev);
-        assert!(m.abs() < 0.05 * c && (s / (c / 3f64.sqrt()) - 1.0).abs() < 0.05, "{task}: qpos {m} {s}");
-        assert!(lo < -0.99 * c && hi > 0.99 * c, "{task}: qpos range [{lo}, {hi}]");
+        assert!(
+            m.abs() < 0.05 * c && (s / (c / 3f64.sqrt()) - 1.0).abs() < 0.05,
+            "{task}: qpos {m} {s}"
+        );
+        assert!(
+            lo < -0.99 * c && hi > 0.99 * c,
+            "{task}: qpos range [{lo}, {hi}]"
+        );
         let (m, s, _, hi) = stats(&qvel_dev);
         if task == Task::Halfcheetah {
             // 0.1 * N(0, 1): std 0.1, and values beyond 0.1 occur.
-            assert!(m.abs() < 0.01 && (s / 0.1 - 1.0).abs() < 0.05, "{task}: qvel {m} {s}");
+            assert!(
+                m.abs() < 0.01 && (s / 0.1 - 1.0).abs() < 0.05,
+                "{task}: qvel {m} {s}"
+            );
             assert!(hi > 0.2, "{task}: qvel max {hi}");
         } else {
-            assert!(m.abs() < 0.05 * c && (s / (c / 3f64.sqrt()) - 1.0).abs() < 0.05, "{task}: qvel {m} {s}");
+            assert!(
+                m.abs() < 0.05 * c && (s / (c / 3f64.sqrt()) - 1.0).abs() < 0.05,
+                "{task}: qvel {m} {s}"
+            );
         }
         // Same seed, same start; another seed, another start.
         let a = env.reset(3);
@@ -67,7 +89,9 @@ fn observation_layout_and_velocity_clipping() {
         env.reset(0);
         let mut qpos = env.init_qpos().to_vec();
         qpos[0] = 3.5; // the x position is not observed
-        let qvel: Vec<f64> = (0..env.qvel().len()).map(|i| 25.0 * if i % 2 == 0 { 1.0 } else { -1.0 }).collect();
+        let qvel: Vec<f64> = (0..env.qvel().len())
+            .map(|i| 25.0 * if i % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
         let obs = env.set_state(&qpos, &qvel).unwrap();
         assert_eq!(obs.len(), task.obs_dim());
         assert_eq!(obs, obs_from_state(task, &qpos, &qvel), "{task}");
@@ -129,7 +153,11 @@ fn hopper_terminates_when_it_falls_and_rewards_follow_the_definition() {
 #[test]
 fn lockstep_copies_are_independent_and_deterministic() {
     let mut envs = make_envs(Task::Walker2d, 3).unwrap();
-    let starts: Vec<Vec<f64>> = envs.iter_mut().enumerate().map(|(i, e)| e.reset(i as u64)).collect();
+    let starts: Vec<Vec<f64>> = envs
+        .iter_mut()
+        .enumerate()
+        .map(|(i, e)| e.reset(i as u64))
+        .collect();
     assert_ne!(starts[0], starts[1]);
     let action = [0.3, -0.2, 0.1, -0.4, 0.5, 0.0];
     let mut single = Locomotion::new(Task::Walker2d).unwrap();
@@ -151,7 +179,10 @@ fn bad_input_is_an_error() {
     assert!(err.contains("reset"), "{err}");
     env.reset(0);
     let err = env.step(&[0.0; 3]).unwrap_err().to_string();
-    assert!(err.contains("3 entries") && err.contains("takes 6"), "{err}");
+    assert!(
+        err.contains("3 entries") && err.contains("takes 6"),
+        "{err}"
+    );
     assert!(env.step(&[0.0, 0.0, f64::INFINITY, 0.0, 0.0, 0.0]).is_err());
     let err = env.set_state(&[0.0; 9], &[0.0; 8]).unwrap_err().to_string();
     assert!(err.contains("qvel of 8"), "{err}");

@@ -28,13 +28,22 @@ fn python() -> PathBuf {
 }
 
 fn write_f64(path: &Path, rows: &[Vec<f64>]) {
-    let bytes: Vec<u8> = rows.iter().flatten().flat_map(|x| x.to_le_bytes()).collect();
+    let bytes: Vec<u8> = rows
+        .iter()
+        .flatten()
+        .flat_map(|x| x.to_le_bytes())
+        .collect();
     std::fs::write(path, bytes).unwrap();
 }
 
 fn read_rows(path: &Path, width: usize) -> Vec<Vec<f64>> {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    assert_eq!(bytes.len() % (8 * width), 0, "{}: ragged rows", path.display());
+    assert_eq!(
+        bytes.len() % (8 * width),
+        0,
+        "{}: ragged rows",
+        path.display()
+    );
     let vals: Vec<f64> = bytes
         .chunks_exact(8)
         .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
@@ -44,11 +53,18 @@ fn read_rows(path: &Path, width: usize) -> Vec<Vec<f64>> {
 
 fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
     assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
 }
 
 /// Runs the same protocol as env_parity.py on the Rust side.
-fn run_rust(env: &mut dyn Env, states: &[Vec<f64>], actions: &[Vec<f64>]) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+fn run_rust(
+    env: &mut dyn Env,
+    states: &[Vec<f64>],
+    actions: &[Vec<f64>],
+) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
     let nq = env.qpos().len();
     let mut next = 0;
     let mut starts = Vec::new();
@@ -63,7 +79,11 @@ fn run_rust(env: &mut dyn Env, states: &[Vec<f64>], actions: &[Vec<f64>]) -> (Ve
     for a in actions {
         let st = env.step(a).unwrap();
         let mut row = st.obs.clone();
-        row.extend([st.reward, st.terminated as u8 as f64, st.truncated as u8 as f64]);
+        row.extend([
+            st.reward,
+            st.terminated as u8 as f64,
+            st.truncated as u8 as f64,
+        ]);
         row.extend_from_slice(env.qpos());
         row.extend_from_slice(env.qvel());
         steps.push(row);
@@ -98,7 +118,15 @@ fn parity(task: Task) {
     write_f64(&dir.join("states.f64"), &states);
     write_f64(&dir.join("actions.f64"), &actions);
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/env_parity.py");
-    let out = Command::new(&py).arg(&script).arg(task.name()).arg(&dir).output().unwrap();
+    // Run in the scratch folder: Python's MuJoCo appends its warnings to
+    // MUJOCO_LOG.TXT in the working directory.
+    let out = Command::new(&py)
+        .arg(&script)
+        .arg(task.name())
+        .arg(&dir)
+        .current_dir(&dir)
+        .output()
+        .unwrap();
     assert!(
         out.status.success(),
         "{} failed:\n{}",
@@ -112,30 +140,56 @@ fn parity(task: Task) {
 
     let (rs_starts, rs_steps) = run_rust(env.as_mut(), &states, &actions);
     assert_eq!(py_steps.len(), N_ACTIONS);
-    assert_eq!(rs_starts.len(), py_starts.len(), "{task}: number of episodes differs");
+    assert_eq!(
+        rs_starts.len(),
+        py_starts.len(),
+        "{task}: number of episodes differs"
+    );
 
-    let d_start = rs_starts.iter().zip(&py_starts).map(|(a, b)| max_abs_diff(a, b)).fold(0.0, f64::max);
+    let d_start = rs_starts
+        .iter()
+        .zip(&py_starts)
+        .map(|(a, b)| max_abs_diff(a, b))
+        .fold(0.0, f64::max);
     let (mut d_obs, mut d_rew, mut d_state) = (0.0f64, 0.0f64, 0.0f64);
     for (t, (r, p)) in rs_steps.iter().zip(&py_steps).enumerate() {
         d_obs = d_obs.max(max_abs_diff(&r[..obs_dim], &p[..obs_dim]));
         d_rew = d_rew.max((r[obs_dim] - p[obs_dim]).abs());
         d_state = d_state.max(max_abs_diff(&r[obs_dim + 3..], &p[obs_dim + 3..]));
-        assert_eq!(r[obs_dim + 1], p[obs_dim + 1], "{task} step {t}: terminated differs");
-        assert_eq!(r[obs_dim + 2], p[obs_dim + 2], "{task} step {t}: truncated differs");
+        assert_eq!(
+            r[obs_dim + 1],
+            p[obs_dim + 1],
+            "{task} step {t}: terminated differs"
+        );
+        assert_eq!(
+            r[obs_dim + 2],
+            p[obs_dim + 2],
+            "{task} step {t}: truncated differs"
+        );
     }
     let terminations = rs_steps.iter().filter(|r| r[obs_dim + 1] == 1.0).count();
-    let truncations: Vec<usize> = (0..N_ACTIONS).filter(|&t| rs_steps[t][obs_dim + 2] == 1.0).collect();
+    let truncations: Vec<usize> = (0..N_ACTIONS)
+        .filter(|&t| rs_steps[t][obs_dim + 2] == 1.0)
+        .collect();
     println!(
         "{task}: {} episodes ({terminations} terminated, truncated at steps {truncations:?}); max |diff|: \
          start obs {d_start:.3e}, obs {d_obs:.3e}, reward {d_rew:.3e}, qpos/qvel {d_state:.3e} (nq {nq})",
         rs_starts.len()
     );
-    for (what, d) in [("start obs", d_start), ("obs", d_obs), ("reward", d_rew), ("qpos/qvel", d_state)] {
+    for (what, d) in [
+        ("start obs", d_start),
+        ("obs", d_obs),
+        ("reward", d_rew),
+        ("qpos/qvel", d_state),
+    ] {
         assert!(d <= TOL, "{task}: {what} differ by {d:e} > {TOL:e}");
     }
     match task {
         // Random actions topple hopper and walker2d: resets were exercised.
-        Task::Hopper | Task::Walker2d => assert!(terminations >= 3, "{task}: only {terminations} terminations"),
+        Task::Hopper | Task::Walker2d => assert!(
+            terminations >= 3,
+            "{task}: only {terminations} terminations"
+        ),
         // Halfcheetah never terminates: the time limit ends the only episode.
         _ => {
             assert_eq!(terminations, 0);

@@ -96,7 +96,9 @@ pub fn make_env(task: Task) -> Result<Box<dyn Env>> {
 /// tasks share one loaded model (read-only) and own their simulation data.
 pub fn make_envs(task: Task, n: usize) -> Result<Vec<Box<dyn Env>>> {
     match task {
-        Task::Bandit => Ok((0..n).map(|_| Box::new(Bandit::new()) as Box<dyn Env>).collect()),
+        Task::Bandit => Ok((0..n)
+            .map(|_| Box::new(Bandit::new()) as Box<dyn Env>)
+            .collect()),
         Task::Hopper | Task::Walker2d | Task::Halfcheetah => Ok(Locomotion::many(task, n)?
             .into_iter()
             .map(|e| Box::new(e) as Box<dyn Env>)

@@ -40,8 +40,8 @@ use std::sync::{Arc, Once};
 use anyhow::{Context, Result, bail};
 use mujoco_rs::logging::set_log_handler;
 use mujoco_rs::mujoco_c::{mj_version, mjVERSION_HEADER};
-use mujoco_rs::wrappers::mj_logging::{MjLogMessage, MjtLogLevel};
 use mujoco_rs::prelude::{MjData, MjModel};
+use mujoco_rs::wrappers::mj_logging::{MjLogMessage, MjtLogLevel};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -222,7 +222,8 @@ fn load_model(spec: &LocomotionSpec) -> Result<MjModel> {
             path.display()
         );
     }
-    MjModel::from_xml(&path).map_err(|e| anyhow::anyhow!("{}: cannot load the model: {e}", path.display()))
+    MjModel::from_xml(&path)
+        .map_err(|e| anyhow::anyhow!("{}: cannot load the model: {e}", path.display()))
 }
 
 /// A Hopper, Walker2d or HalfCheetah environment (Gymnasium v4).
@@ -304,9 +305,9 @@ impl Locomotion {
         };
         let inside = |x: f64, (lo, hi): (f64, f64)| lo < x && x < hi;
         let (qpos, qvel) = (self.data.qpos(), self.data.qvel());
-        let state_ok = h.state_range.is_none_or(|r| {
-            qpos[2..].iter().chain(qvel).all(|&s| inside(s, r))
-        });
+        let state_ok = h
+            .state_range
+            .is_none_or(|r| qpos[2..].iter().chain(qvel).all(|&s| inside(s, r)));
         state_ok && inside(qpos[1], h.z_range) && inside(qpos[2], h.angle_range)
     }
 }
@@ -336,12 +337,16 @@ impl Env for Locomotion {
         let mut qvel = vec![0.0; self.data.qvel().len()];
         match self.spec.reset_noise {
             ResetNoise::Uniform(c) => {
-                qpos.iter_mut().for_each(|q| *q += uniform(&mut self.rng, c));
-                qvel.iter_mut().for_each(|v| *v += uniform(&mut self.rng, c));
+                qpos.iter_mut()
+                    .for_each(|q| *q += uniform(&mut self.rng, c));
+                qvel.iter_mut()
+                    .for_each(|v| *v += uniform(&mut self.rng, c));
             }
             ResetNoise::UniformQposNormalQvel(c) => {
-                qpos.iter_mut().for_each(|q| *q += uniform(&mut self.rng, c));
-                qvel.iter_mut().for_each(|v| *v += c * standard_normal(&mut self.rng));
+                qpos.iter_mut()
+                    .for_each(|q| *q += uniform(&mut self.rng, c));
+                qvel.iter_mut()
+                    .for_each(|v| *v += c * standard_normal(&mut self.rng));
             }
         }
         self.steps = 0;
@@ -436,7 +441,10 @@ mod tests {
     fn version_mismatch_is_a_clear_error() {
         assert!(check_version(3_017_000, 3_017_000).is_ok());
         let err = check_version(4_001_002, 3_017_000).unwrap_err().to_string();
-        assert!(err.contains("version 4.1.2") && err.contains("needs 3.17.0"), "{err}");
+        assert!(
+            err.contains("version 4.1.2") && err.contains("needs 3.17.0"),
+            "{err}"
+        );
         assert!(err.contains("scripts/setup.sh"), "{err}");
         // The library this crate was built against is the one loaded.
         assert!(check_library_version().is_ok());
