@@ -94,7 +94,7 @@ fn run_rust(
     (starts, steps)
 }
 
-fn parity(task: Task) {
+fn parity(task: Task, action_bound: f64) {
     let py = python();
     let mut env = make_env(task).unwrap();
     let (obs_dim, act_dim) = (env.obs_dim(), env.act_dim());
@@ -110,10 +110,17 @@ fn parity(task: Task) {
     let nq = env.qpos().len();
     let mut rng = Pcg64::seed_from_u64(0xD4C + task as u64);
     let actions: Vec<Vec<f64>> = (0..N_ACTIONS)
-        .map(|_| (0..act_dim).map(|_| rng.random_range(-1.0..1.0)).collect())
+        .map(|_| {
+            (0..act_dim)
+                .map(|_| rng.random_range(-action_bound..action_bound))
+                .collect()
+        })
         .collect();
 
-    let dir = std::env::temp_dir().join(format!("dac-env-parity-{task}-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!(
+        "dac-env-parity-{task}-{action_bound}-{}",
+        std::process::id()
+    ));
     std::fs::create_dir_all(&dir).unwrap();
     write_f64(&dir.join("states.f64"), &states);
     write_f64(&dir.join("actions.f64"), &actions);
@@ -172,7 +179,7 @@ fn parity(task: Task) {
         .filter(|&t| rs_steps[t][obs_dim + 2] == 1.0)
         .collect();
     println!(
-        "{task}: {} episodes ({terminations} terminated, truncated at steps {truncations:?}); max |diff|: \
+        "{task} (actions in +-{action_bound}): {} episodes ({terminations} terminated, truncated at steps {truncations:?}); max |diff|: \
          start obs {d_start:.3e}, obs {d_obs:.3e}, reward {d_rew:.3e}, qpos/qvel {d_state:.3e} (nq {nq})",
         rs_starts.len()
     );
@@ -200,15 +207,24 @@ fn parity(task: Task) {
 
 #[test]
 fn hopper_matches_gymnasium() {
-    parity(Task::Hopper);
+    parity(Task::Hopper, 1.0);
 }
 
 #[test]
 fn walker2d_matches_gymnasium() {
-    parity(Task::Walker2d);
+    parity(Task::Walker2d, 1.0);
 }
 
 #[test]
 fn halfcheetah_matches_gymnasium() {
-    parity(Task::Halfcheetah);
+    parity(Task::Halfcheetah, 1.0);
+}
+
+/// Actions beyond the control range: MuJoCo clamps the controls to [-1, 1]
+/// in the physics while the control cost uses the actions as given, on both
+/// sides.
+#[test]
+fn out_of_range_actions_match_gymnasium() {
+    parity(Task::Halfcheetah, 1.5);
+    parity(Task::Hopper, 1.5);
 }

@@ -2,7 +2,9 @@
 //! observation `[0]`), 2-D actions, and one-step episodes (every step is
 //! terminal, so the critic regresses the reward). The reward is
 //!
-//!     r(a) = -||a - (0.4, -0.4)||_2 + eps,   eps ~ N(0, 0.5^2),
+//! ```text
+//! r(a) = -||a - (0.4, -0.4)||_2 + eps,   eps ~ N(0, 0.5^2),
+//! ```
 //!
 //! with the noise drawn from the episode's seeded generator.
 

@@ -12,7 +12,25 @@
 //! Observations and actions are `f64`, and so is the physics. Environments
 //! are `Send` and independent of each other, so an evaluator can keep
 //! `Vec<Box<dyn Env>>` (see [`make_envs`]) and step them in lockstep, from one
-//! thread or several.
+//! thread or several:
+//!
+//! ```no_run
+//! use dac::env::{Task, make_envs};
+//! # fn main() -> anyhow::Result<()> {
+//! let mut envs = make_envs(Task::Hopper, 10)?;
+//! let mut obs: Vec<Vec<f64>> = envs.iter_mut().zip(0u64..).map(|(e, s)| e.reset(s)).collect();
+//! let mut live = vec![true; envs.len()];
+//! while live.iter().any(|&l| l) {
+//!     for (i, env) in envs.iter_mut().enumerate().filter(|(i, _)| live[*i]) {
+//!         let action = vec![0.0; env.act_dim()]; // one batched policy call in practice
+//!         let step = env.step(&action)?;
+//!         live[i] = !step.done();
+//!         obs[i] = step.obs;
+//!     }
+//! }
+//! # Ok(())
+//! # }
+//! ```
 
 pub mod bandit;
 pub mod mujoco;
@@ -68,6 +86,9 @@ pub trait Env: Send + std::fmt::Debug {
     /// Applies `action` (`act_dim` finite entries). Fails if the action has
     /// the wrong length or a non-finite entry, or if no episode is running
     /// (before the first `reset`, or after `terminated`/`truncated`).
+    /// Actions are not clipped here (as in Gymnasium): MuJoCo clamps the
+    /// controls to the model's range, while the control cost uses the action
+    /// as given, so callers clip to [-1, 1] first.
     fn step(&mut self, action: &[f64]) -> Result<Step>;
 
     /// The observation of the current state.

@@ -7,8 +7,10 @@
 //! MuJoCo steps (hopper 4, walker2d 4, halfcheetah 5), so
 //! `dt = timestep * frame_skip`. With `x` the root's horizontal position,
 //!
-//!     x_velocity = (x_after - x_before) / dt
-//!     reward     = w_fwd * x_velocity + healthy_reward - w_ctrl * sum_i a_i^2
+//! ```text
+//! x_velocity = (x_after - x_before) / dt
+//! reward     = w_fwd * x_velocity + healthy_reward - w_ctrl * sum_i a_i^2
+//! ```
 //!
 //! with `w_fwd = 1` and `w_ctrl = 1e-3` (hopper, walker2d) or `0.1`
 //! (halfcheetah); the healthy reward is 1 on every step, the terminal one
