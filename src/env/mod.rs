@@ -21,7 +21,10 @@
 //! let mut obs: Vec<Vec<f64>> = envs.iter_mut().zip(0u64..).map(|(e, s)| e.reset(s)).collect();
 //! let mut live = vec![true; envs.len()];
 //! while live.iter().any(|&l| l) {
-//!     for (i, env) in envs.iter_mut().enumerate().filter(|(i, _)| live[*i]) {
+//!     for (i, env) in envs.iter_mut().enumerate() {
+//!         if !live[i] {
+//!             continue;
+//!         }
 //!         let action = vec![0.0; env.act_dim()]; // one batched policy call in practice
 //!         let step = env.step(&action)?;
 //!         live[i] = !step.done();
