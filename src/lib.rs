@@ -9,6 +9,7 @@ pub mod autograd;
 pub mod cli;
 pub mod dac;
 pub mod data;
+pub mod env;
 pub mod nn;
 pub mod plot;
 pub mod task;
