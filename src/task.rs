@@ -1,7 +1,9 @@
 //! The tasks `dac` knows: their observation and action sizes and the D4RL
 //! reference returns used for normalised scores,
 //!
-//!     score = 100 * (R - R_random) / (R_expert - R_random)
+//! ```text
+//! score = 100 * (R - R_random) / (R_expert - R_random)
+//! ```
 //!
 //! (DAC-SPEC section 7).
 

@@ -17,21 +17,23 @@
 //!
 //! Vector-Jacobian products, with G the incoming gradient:
 //!
-//!     Y = op(A) op(B)        dA = G op(B)^T (transposed back if op(A) = A^T), dB likewise
-//!     Y = A + B, A - B       dA = G, dB = +-G
-//!     Y = A * B (elementwise) dA = G * B, dB = G * A
-//!     Y = X + 1 b            db = column sums of G
-//!     Y = X diag(g)          dX = G diag(g), dg = column sums of G * X
-//!     Y = mish(X)            dX = G * mish'(X)
-//!     Y = clip(X, lo, hi)    dX = G where lo < X < hi, else 0
-//!     Y = [X1 | X2 | ...]    dXk = the matching columns of G
-//!     Y = X[:, a..b]         dX = G in columns a..b, zero elsewhere
-//!     Y = X repeated n times dX = the sum of G's n row blocks
-//!     Y = sum X, mean X      dX = G (/ n)
-//!     Y = row sums / means   dX[:, j] = G[:, 0] (/ cols)
-//!     Y = X^2, |X|, c X      dX = 2 X G, sign(X) G, c G
-//!     Y = layer_norm(X)      dX = (G - mean_j G - Xhat mean_j(G Xhat)) / sigma   (per row)
-//!     Y = stop_grad(X)       no gradient
+//! ```text
+//! Y = op(A) op(B)        dA = G op(B)^T (transposed back if op(A) = A^T), dB likewise
+//! Y = A + B, A - B       dA = G, dB = +-G
+//! Y = A * B (elementwise) dA = G * B, dB = G * A
+//! Y = X + 1 b            db = column sums of G
+//! Y = X diag(g)          dX = G diag(g), dg = column sums of G * X
+//! Y = mish(X)            dX = G * mish'(X)
+//! Y = clip(X, lo, hi)    dX = G where lo < X < hi, else 0
+//! Y = [X1 | X2 | ...]    dXk = the matching columns of G
+//! Y = X[:, a..b]         dX = G in columns a..b, zero elsewhere
+//! Y = X repeated n times dX = the sum of G's n row blocks
+//! Y = sum X, mean X      dX = G (/ n)
+//! Y = row sums / means   dX[:, j] = G[:, 0] (/ cols)
+//! Y = X^2, |X|, c X      dX = 2 X G, sign(X) G, c G
+//! Y = layer_norm(X)      dX = (G - mean_j G - Xhat mean_j(G Xhat)) / sigma   (per row)
+//! Y = stop_grad(X)       no gradient
+//! ```
 
 use std::borrow::Cow;
 

@@ -3,23 +3,27 @@
 //!
 //! Critic, with targets from the target actor and target critic:
 //!
-//!     a'_k ~ actor_tar(s'), k = 1..N_q;  v_h = reduce_k Q_tar_h(s', a'_k)  (mean, or max)
-//!     v = lcb: mean_h v_h - rho std_h v_h | min_h v_h | rho min + (1 - rho) max | random convex
-//!     y = r + gamma mask v;   L_Q = mean_{h, batch} (Q_h(s, a) - y)^2
-//!     clip to global norm, Adam (cosine decay), critic_tar <- tau critic + (1 - tau) critic_tar
+//! ```text
+//! a'_k ~ actor_tar(s'), k = 1..N_q;  v_h = reduce_k Q_tar_h(s', a'_k)  (mean, or max)
+//! v = lcb: mean_h v_h - rho std_h v_h | min_h v_h | rho min + (1 - rho) max | random convex
+//! y = r + gamma mask v;   L_Q = mean_{h, batch} (Q_h(s, a) - y)^2
+//! clip to global norm, Adam (cosine decay), critic_tar <- tau critic + (1 - tau) critic_tar
+//! ```
 //!
 //! Actor, with the critic target just updated:
 //!
-//!     t ~ U{1..T}, eps ~ N(0, I), x_t = sqrt(abar_t) a + sqrt(1 - abar_t) eps
-//!     q_norm = mean_{h, batch} |Q_tar_h(s, a)|
-//!     g = grad_{x_t} mean_h Q_tar_h(s, x_t) / (q_norm + 1e-6)          (held constant)
-//!     bc = mean (eps_theta(s, x_t, t) - eps)^2
-//!     guidance = soft: mean sqrt(1 - abar_t) g p | hard: mean g p
-//!              | denoised: -mean_h Q_tar_h(s, a0) / (q_norm + 1e-6), a0 ~ actor (through the chain)
-//!     L_pi = eta bc + guidance; clip, Adam (cosine)
-//!     eta <- clip(eta + eta_lr clip(bc' - b, -1, 1), eta_min, eta_max)
-//!     every `actor_ema_every` steps once `actor_ema_start` steps are done:
-//!         actor_tar <- tau actor + (1 - tau) actor_tar
+//! ```text
+//! t ~ U{1..T}, eps ~ N(0, I), x_t = sqrt(abar_t) a + sqrt(1 - abar_t) eps
+//! q_norm = mean_{h, batch} |Q_tar_h(s, a)|
+//! g = grad_{x_t} mean_h Q_tar_h(s, x_t) / (q_norm + 1e-6)          (held constant)
+//! bc = mean (eps_theta(s, x_t, t) - eps)^2
+//! guidance = soft: mean sqrt(1 - abar_t) g p | hard: mean g p
+//!          | denoised: -mean_h Q_tar_h(s, a0) / (q_norm + 1e-6), a0 ~ actor (through the chain)
+//! L_pi = eta bc + guidance; clip, Adam (cosine)
+//! eta <- clip(eta + eta_lr clip(bc' - b, -1, 1), eta_min, eta_max)
+//! every `actor_ema_every` steps once `actor_ema_start` steps are done:
+//!     actor_tar <- tau actor + (1 - tau) actor_tar
+//! ```
 //!
 //! When every mask of a batch is 0 the target is y = r whatever the next
 //! actions are, so they are not sampled (exact).

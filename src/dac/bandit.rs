@@ -4,7 +4,9 @@
 //! The state is a constant 0 (obs dim 1), actions are 2-D, every step is
 //! terminal (mask 0), so the critic regresses the reward
 //!
-//!     r(a) = -||a - (0.4, -0.4)|| + N(0, 0.5^2).
+//! ```text
+//! r(a) = -||a - (0.4, -0.4)|| + N(0, 0.5^2).
+//! ```
 //!
 //! Behaviour data: dataset 0 has 400 points around each of (-0.6, 0.6) and
 //! (0.4, 0.2); dataset 1 around (-0.6, 0.6), (0.4, 0.4) and (-0.4, -0.4);

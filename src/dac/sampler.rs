@@ -2,11 +2,13 @@
 //!
 //! DDPM with x0 clipping, from x_T ~ N(0, I), for t = T down to 1:
 //!
-//!     e       = eps(s, x_t, t)
-//!     x0_hat  = (x_t - sqrt(1 - abar_t) e) / sqrt(abar_t),  clipped to [-1, 1]
-//!     x_{t-1} = ( sqrt(abar_{t-1}) (1 - alpha_t) x0_hat
-//!               + sqrt(alpha_t) (1 - abar_{t-1}) x_t ) / (1 - abar_t)
-//!     x_{t-1} += sqrt(1 - alpha_t) temperature z,  z ~ N(0, I),  if t > 1
+//! ```text
+//! e       = eps(s, x_t, t)
+//! x0_hat  = (x_t - sqrt(1 - abar_t) e) / sqrt(abar_t),  clipped to [-1, 1]
+//! x_{t-1} = ( sqrt(abar_{t-1}) (1 - alpha_t) x0_hat
+//!           + sqrt(alpha_t) (1 - abar_{t-1}) x_t ) / (1 - abar_t)
+//! x_{t-1} += sqrt(1 - alpha_t) temperature z,  z ~ N(0, I),  if t > 1
+//! ```
 //!
 //! returning x_0 unclipped. DDIM (deterministic, over the same T steps) uses
 //! the same x0_hat, re-derives the noise it implies,

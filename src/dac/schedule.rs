@@ -2,8 +2,10 @@
 //!
 //! VP (default), for t = 1..T:
 //!
-//!     alpha_t = exp(-beta_min / T - 0.5 (beta_max - beta_min) (2t - 1) / T^2),
-//!     beta_min = 0.1, beta_max = 10,  beta_t = 1 - alpha_t
+//! ```text
+//! alpha_t = exp(-beta_min / T - 0.5 (beta_max - beta_min) (2t - 1) / T^2),
+//! beta_min = 0.1, beta_max = 10,  beta_t = 1 - alpha_t
+//! ```
 //!
 //! linear: beta_t evenly spaced from 1e-4 to 2e-2 (beta_1 = 1e-4, beta_T = 2e-2).
 //! cosine (s = 0.008): f(u) = cos((u + s) / (1 + s) * pi / 2)^2,

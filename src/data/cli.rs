@@ -6,7 +6,9 @@
 //! `act_dim`, `terminals`, `timeouts`, `return` {min, mean, max} over those
 //! episodes and, with `--env`, their `normalized_score` {min, mean, max},
 //!
-//!     score = 100 * (R - R_random) / (R_expert - R_random).
+//! ```text
+//! score = 100 * (R - R_random) / (R_expert - R_random).
+//! ```
 //!
 //! `--json` prints exactly those keys as one object; the text form adds
 //! the file's keys and dtypes, the task check, the view's trajectories and

@@ -18,7 +18,9 @@
 //! rewards between those ends. Reward shaping ([`RewardShaping`]) is then
 //! applied; the default, IQL's locomotion rule, is
 //!
-//!     r <- r * 1000 / (max_return - min_return).
+//! ```text
+//! r <- r * 1000 / (max_return - min_return).
+//! ```
 
 use std::fmt;
 use std::str::FromStr;

@@ -9,34 +9,17 @@
 //! with the noise drawn from the episode's seeded generator.
 
 use anyhow::{Result, bail};
-use rand::{RngExt, SeedableRng};
-use rand_pcg::Pcg64;
 
 use super::{Env, Step, Task, check_action};
-
-/// The action the reward is centred on, `(0.4, -0.4)`.
-pub const BANDIT_TARGET: [f64; 2] = [0.4, -0.4];
-
-/// Standard deviation of the reward noise, 0.5.
-pub const BANDIT_NOISE_STD: f64 = 0.5;
-
-/// The noise-free bandit reward `-||a - (0.4, -0.4)||_2`.
-pub fn bandit_true_reward(a: [f64; 2]) -> f64 {
-    -(a[0] - BANDIT_TARGET[0]).hypot(a[1] - BANDIT_TARGET[1])
-}
-
-/// One standard normal draw by the Box-Muller transform.
-pub(crate) fn standard_normal(rng: &mut Pcg64) -> f64 {
-    // u1 in (0, 1] keeps the logarithm finite.
-    let u1 = 1.0 - rng.random::<f64>();
-    let u2 = rng.random::<f64>();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-}
+pub use crate::dac::bandit::{
+    REWARD_CENTRE as BANDIT_TARGET, REWARD_NOISE as BANDIT_NOISE_STD, true_reward as bandit_true_reward,
+};
+use crate::tensor::Rng;
 
 /// The 2-D bandit environment.
 #[derive(Clone, Debug)]
 pub struct Bandit {
-    rng: Pcg64,
+    rng: Rng,
     running: bool,
     steps: usize,
 }
@@ -45,7 +28,7 @@ impl Bandit {
     /// A bandit that needs a `reset` before its first step.
     pub fn new() -> Self {
         Bandit {
-            rng: Pcg64::seed_from_u64(0),
+            rng: Rng::new(0),
             running: false,
             steps: 0,
         }
@@ -76,7 +59,7 @@ impl Env for Bandit {
     }
 
     fn reset(&mut self, seed: u64) -> Vec<f64> {
-        self.rng = Pcg64::seed_from_u64(seed);
+        self.rng = Rng::new(seed);
         self.running = true;
         self.steps = 0;
         vec![0.0]
@@ -90,7 +73,7 @@ impl Env for Bandit {
         self.running = false;
         self.steps += 1;
         let reward = bandit_true_reward([action[0], action[1]])
-            + BANDIT_NOISE_STD * standard_normal(&mut self.rng);
+            + BANDIT_NOISE_STD * self.rng.normal();
         Ok(Step {
             obs: vec![0.0],
             reward,

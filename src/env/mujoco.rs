@@ -44,10 +44,8 @@ use mujoco_rs::logging::set_log_handler;
 use mujoco_rs::mujoco_c::{mj_version, mjVERSION_HEADER};
 use mujoco_rs::prelude::{MjData, MjModel};
 use mujoco_rs::wrappers::mj_logging::{MjLogMessage, MjtLogLevel};
-use rand::{RngExt, SeedableRng};
-use rand_pcg::Pcg64;
 
-use super::bandit::standard_normal;
+use crate::tensor::Rng;
 use super::{Env, Step, Task, check_action};
 
 /// Environment variable naming the folder that holds hopper.xml,
@@ -237,7 +235,7 @@ pub struct Locomotion {
     init_qpos: Vec<f64>,
     /// Seconds per environment step, `timestep * frame_skip`.
     dt: f64,
-    rng: Pcg64,
+    rng: Rng,
     steps: usize,
     running: bool,
 }
@@ -277,7 +275,7 @@ impl Locomotion {
                     data,
                     init_qpos,
                     dt,
-                    rng: Pcg64::seed_from_u64(0),
+                    rng: Rng::new(0),
                     steps: 0,
                     running: false,
                 })
@@ -332,9 +330,9 @@ impl Env for Locomotion {
     }
 
     fn reset(&mut self, seed: u64) -> Vec<f64> {
-        self.rng = Pcg64::seed_from_u64(seed);
+        self.rng = Rng::new(seed);
         self.data.reset();
-        let uniform = |rng: &mut Pcg64, c: f64| -c + 2.0 * c * rng.random::<f64>();
+        let uniform = |rng: &mut Rng, c: f64| rng.uniform(-c, c);
         let mut qpos = self.init_qpos.clone();
         let mut qvel = vec![0.0; self.data.qvel().len()];
         match self.spec.reset_noise {
@@ -348,7 +346,7 @@ impl Env for Locomotion {
                 qpos.iter_mut()
                     .for_each(|q| *q += uniform(&mut self.rng, c));
                 qvel.iter_mut()
-                    .for_each(|v| *v += c * standard_normal(&mut self.rng));
+                    .for_each(|v| *v += c * self.rng.normal());
             }
         }
         self.steps = 0;

@@ -4,13 +4,17 @@
 //! Adam (optax `scale_by_adam`, b1 = 0.9, b2 = 0.999, eps = 1e-8, eps_root = 0),
 //! at update number k = 1, 2, ... with learning rate lr_k:
 //!
-//!     m = b1 m + (1 - b1) g,    v = b2 v + (1 - b2) g^2
-//!     p -= lr_k * (m / (1 - b1^k)) / (sqrt(v / (1 - b2^k)) + eps)
+//! ```text
+//! m = b1 m + (1 - b1) g,    v = b2 v + (1 - b2) g^2
+//! p -= lr_k * (m / (1 - b1^k)) / (sqrt(v / (1 - b2^k)) + eps)
+//! ```
 //!
 //! Cosine decay (optax `cosine_decay_schedule`, alpha = 0), evaluated at the
 //! count of updates already applied (0 for the first):
 //!
-//!     lr(c) = lr0 * 0.5 * (1 + cos(pi * min(c, N) / N))
+//! ```text
+//! lr(c) = lr0 * 0.5 * (1 + cos(pi * min(c, N) / N))
+//! ```
 //!
 //! Global-norm clipping (optax `clip_by_global_norm`): with
 //! n = sqrt(sum of all squared gradient entries), gradients are scaled by

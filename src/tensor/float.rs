@@ -7,9 +7,11 @@
 //!
 //! Mish and its derivative use the closed form of tanh(softplus(x)):
 //!
-//!     e = exp(min(x, 20)),  n = e (e + 2),  w = tanh(softplus(x)) = n / (n + 2)
-//!     mish(x)  = x w
-//!     mish'(x) = w + x (1 - w^2) sigmoid(x),   sigmoid(x) = e / (1 + e)
+//! ```text
+//! e = exp(min(x, 20)),  n = e (e + 2),  w = tanh(softplus(x)) = n / (n + 2)
+//! mish(x)  = x w
+//! mish'(x) = w + x (1 - w^2) sigmoid(x),   sigmoid(x) = e / (1 + e)
+//! ```
 //!
 //! Clamping at 20 changes nothing representable: there w = 1 - 2/(n + 2)
 //! rounds to 1 in both precisions.
