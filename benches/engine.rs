@@ -8,8 +8,8 @@ use std::hint::black_box;
 use criterion::{Criterion, criterion_group, criterion_main};
 use dac::autograd::Tape;
 use dac::nn::{EnsembleMlp, Mlp, ParamSet};
-use faer::Par;
 use dac::tensor::{Rng, Tensor, matmul};
+use faer::Par;
 
 fn products(c: &mut Criterion) {
     let mut rng = Rng::new(0);
@@ -21,7 +21,18 @@ fn products(c: &mut Criterion) {
     let mut g = c.benchmark_group("matmul");
     g.throughput(criterion::Throughput::Elements(flops as u64));
     g.bench_function("2560x256 by 256x256 f32", |b| {
-        b.iter(|| matmul(&mut y, black_box(&x), false, black_box(&w), false, 1.0, false, Par::Seq))
+        b.iter(|| {
+            matmul(
+                &mut y,
+                black_box(&x),
+                false,
+                black_box(&w),
+                false,
+                1.0,
+                false,
+                Par::Seq,
+            )
+        })
     });
     g.finish();
 }
@@ -33,36 +44,42 @@ fn mlp_passes(c: &mut Criterion) {
     c.bench_function("mlp forward, batch 256, 23-256x3-1 (tape-free)", |b| {
         b.iter(|| black_box(net.forward(black_box(&x))))
     });
-    c.bench_function("mlp forward+backward, batch 256 (tape, all gradients)", |b| {
-        b.iter(|| {
-            let mut tape = Tape::new();
-            let xv = tape.leaf_ref(&x, false);
-            let (y, vars) = net.forward_tape(&mut tape, xv, true);
-            let l = tape.sum(y);
-            let mut g = tape.backward(l);
-            black_box(g.take_or_zeros(&vars, &net.shapes()))
-        })
-    });
+    c.bench_function(
+        "mlp forward+backward, batch 256 (tape, all gradients)",
+        |b| {
+            b.iter(|| {
+                let mut tape = Tape::new();
+                let xv = tape.leaf_ref(&x, false);
+                let (y, vars) = net.forward_tape(&mut tape, xv, true);
+                let l = tape.sum(y);
+                let mut g = tape.backward(l);
+                black_box(g.take_or_zeros(&vars, &net.shapes()))
+            })
+        },
+    );
 }
 
 fn ensemble_input_grad(c: &mut Criterion) {
     let mut rng = Rng::new(2);
     let ens = EnsembleMlp::<f32>::new(10, &[23, 256, 256, 256, 1], false, &mut rng);
     let x = Tensor::<f32>::randn(256, 23, &mut rng);
-    c.bench_function("ensemble H=10 input gradient, batch 256 (tape, no weight grads)", |b| {
-        b.iter(|| {
-            let mut tape = Tape::new();
-            let xv = tape.leaf_ref(&x, true);
-            let (outs, _) = ens.forward_tape(&mut tape, xv, false);
-            let mut acc = outs[0];
-            for &o in &outs[1..] {
-                acc = tape.add(acc, o);
-            }
-            let l = tape.sum(acc);
-            let mut g = tape.backward(l);
-            black_box(g.take(xv))
-        })
-    });
+    c.bench_function(
+        "ensemble H=10 input gradient, batch 256 (tape, no weight grads)",
+        |b| {
+            b.iter(|| {
+                let mut tape = Tape::new();
+                let xv = tape.leaf_ref(&x, true);
+                let (outs, _) = ens.forward_tape(&mut tape, xv, false);
+                let mut acc = outs[0];
+                for &o in &outs[1..] {
+                    acc = tape.add(acc, o);
+                }
+                let l = tape.sum(acc);
+                let mut g = tape.backward(l);
+                black_box(g.take(xv))
+            })
+        },
+    );
 }
 
 criterion_group! {

@@ -16,7 +16,10 @@ fn main() {
     let t = std::time::Instant::now();
     train_learner(&data, *g, steps, 1, &|k, st| {
         if k % (steps / 10).max(100) == 0 {
-            eprintln!("{k}: eta {:.4} bc {:.3} guid {:.4} qloss {:.3} qnorm {:.3} |g| {:.4}", st.eta, st.bc_loss, st.guidance_loss, st.critic_loss, st.q_norm, st.grad_abs_mean);
+            eprintln!(
+                "{k}: eta {:.4} bc {:.3} guid {:.4} qloss {:.3} qnorm {:.3} |g| {:.4}",
+                st.eta, st.bc_loss, st.guidance_loss, st.critic_loss, st.q_norm, st.grad_abs_mean
+            );
         }
     });
     println!(

@@ -4,9 +4,15 @@
 //! determinism and bit-exact resume.
 
 use dac::autograd::Tape;
-use dac::dac::agent::{ActorInputs, choose_candidate, dual_ascent, reduce_ensemble, reduce_samples};
-use dac::dac::config::{DacConfig, EtaUpdate, Guidance, PRESETS, QTarget, SampleReduce, SamplerKind};
-use dac::dac::sampler::{SamplerOpts, StepCoefs, ddim_step, ddpm_mean, sample, sample_tape, x0_hat};
+use dac::dac::agent::{
+    ActorInputs, choose_candidate, dual_ascent, reduce_ensemble, reduce_samples,
+};
+use dac::dac::config::{
+    DacConfig, EtaUpdate, Guidance, PRESETS, QTarget, SampleReduce, SamplerKind,
+};
+use dac::dac::sampler::{
+    SamplerOpts, StepCoefs, ddim_step, ddpm_mean, sample, sample_tape, x0_hat,
+};
 use dac::dac::schedule::{NoiseSchedule, ScheduleKind};
 use dac::dac::{Agent, Batch};
 use dac::nn::ParamSet;
@@ -28,7 +34,13 @@ fn tiny_cfg(guidance: Guidance) -> DacConfig {
     }
 }
 
-fn batch<T: dac::tensor::Float>(b: usize, obs: usize, act: usize, seed: u64, masks: f64) -> Batch<T> {
+fn batch<T: dac::tensor::Float>(
+    b: usize,
+    obs: usize,
+    act: usize,
+    seed: u64,
+    masks: f64,
+) -> Batch<T> {
     let mut rng = Rng::new(seed);
     let mut a = Tensor::rand_uniform(b, act, -0.9, 0.9, &mut rng);
     a.fill_uniform(&mut rng, -0.9, 0.9);
@@ -76,7 +88,14 @@ fn linear_and_cosine_schedules() {
         assert!((b - w).abs() < 1e-15, "{b} vs {w}");
     }
     let c = NoiseSchedule::new(ScheduleKind::Cosine, 5);
-    let want = [0.0, 0.10129407940049107, 0.27954384598403004, 0.4736353534494311, 0.7240523691082572, 0.999];
+    let want = [
+        0.0,
+        0.10129407940049107,
+        0.27954384598403004,
+        0.4736353534494311,
+        0.7240523691082572,
+        0.999,
+    ];
     for (b, w) in c.beta.iter().zip(want) {
         assert!((b - w).abs() < 1e-14, "{b} vs {w}");
     }
@@ -93,12 +112,17 @@ fn ddpm_step_closed_form() {
     let m = ddpm_mean(&s, t, &x, &e, false);
     for j in 0..2 {
         let x0 = (x.get(0, j) - (1.0 - ab).sqrt() * e.get(0, j)) / ab.sqrt();
-        let want = (ab1.sqrt() * (1.0 - al) * x0 + al.sqrt() * (1.0 - ab1) * x.get(0, j)) / (1.0 - ab);
+        let want =
+            (ab1.sqrt() * (1.0 - al) * x0 + al.sqrt() * (1.0 - ab1) * x.get(0, j)) / (1.0 - ab);
         assert!((m.get(0, j) - want).abs() < 1e-14);
     }
     let c = StepCoefs::new(&s, 3);
     assert!((c.sigma - (1.0 - al).sqrt()).abs() < 1e-15);
-    assert_eq!(StepCoefs::new(&s, 1).sigma, 0.0, "no noise at the last step");
+    assert_eq!(
+        StepCoefs::new(&s, 1).sigma,
+        0.0,
+        "no noise at the last step"
+    );
 }
 
 #[test]
@@ -146,7 +170,15 @@ fn tape_chain_equals_the_sampler() {
         let mut tape = Tape::new();
         let sv = tape.leaf(s.clone(), false);
         let vars = agent.actor.bind(&mut tape, true);
-        let av = sample_tape(&agent.actor, &mut tape, &vars, &sched, sv, opts, &mut Rng::new(5));
+        let av = sample_tape(
+            &agent.actor,
+            &mut tape,
+            &vars,
+            &sched,
+            sv,
+            opts,
+            &mut Rng::new(5),
+        );
         assert!(tape.value(av).max_abs_diff(&a) < 1e-12, "{kind:?}");
     }
 }
@@ -209,7 +241,11 @@ fn critic_target_lcb_min_convex_and_masks() {
         for i in 0..5 {
             let m = if i == 3 { 0.0 } else { 1.0 };
             let want = b.r.get(i, 0) + 0.99 * m * v;
-            assert!((y.get(i, 0) - want).abs() < 1e-12, "{how:?} row {i}: {} vs {want}", y.get(i, 0));
+            assert!(
+                (y.get(i, 0) - want).abs() < 1e-12,
+                "{how:?} row {i}: {} vs {want}",
+                y.get(i, 0)
+            );
         }
     }
 }
@@ -225,7 +261,10 @@ fn all_terminal_batches_skip_next_action_sampling() {
     let mut b1 = b.clone();
     b1.mask.set(0, 0, 1.0);
     agent.critic_target(&b1);
-    assert_ne!(agent.rng, before, "with a live mask the target actor samples");
+    assert_ne!(
+        agent.rng, before,
+        "with a live mask the target actor samples"
+    );
 }
 
 fn inputs(agent: &mut Agent<f64>, b: &Batch<f64>) -> ActorInputs<f64> {
@@ -247,7 +286,11 @@ fn soft_and_hard_terms_equal_their_definitions() {
         let loss = agent.actor_loss(&b, &inp, &mut Rng::new(0));
         // Recompute by hand: q_norm, g, p.
         let qs = agent.critic_tar.q_values(&b.s, &b.a);
-        let q_norm = qs.iter().flat_map(|q| q.data().iter().map(|v| v.abs())).sum::<f64>() / 15.0;
+        let q_norm = qs
+            .iter()
+            .flat_map(|q| q.data().iter().map(|v| v.abs()))
+            .sum::<f64>()
+            / 15.0;
         assert!((loss.q_norm - q_norm).abs() < 1e-14);
         let (graw, _) = agent.critic_tar.mean_q_input_grad(&b.s, &inp.x_t);
         let sched = agent.schedule();
@@ -260,7 +303,11 @@ fn soft_and_hard_terms_equal_their_definitions() {
         let mut want = 0.0;
         let mut bc = 0.0;
         for i in 0..5 {
-            let c = if g == Guidance::Soft { (1.0 - sched.alpha_bar[inp.t[i]]).sqrt() } else { 1.0 };
+            let c = if g == Guidance::Soft {
+                (1.0 - sched.alpha_bar[inp.t[i]]).sqrt()
+            } else {
+                1.0
+            };
             for j in 0..2 {
                 want += c * graw.get(i, j) / (q_norm + 1e-6) * p.get(i, j);
                 bc += (p.get(i, j) - inp.eps.get(i, j)).powi(2);
@@ -268,7 +315,11 @@ fn soft_and_hard_terms_equal_their_definitions() {
         }
         want /= 10.0;
         bc /= 10.0;
-        assert!((loss.guidance - want).abs() < 1e-13, "{g:?}: {} vs {want}", loss.guidance);
+        assert!(
+            (loss.guidance - want).abs() < 1e-13,
+            "{g:?}: {} vs {want}",
+            loss.guidance
+        );
         assert!((loss.bc - bc).abs() < 1e-13);
         assert!((loss.total - (agent.eta * bc + want)).abs() < 1e-13);
         assert!(loss.grad_abs_mean > 0.0);
@@ -304,7 +355,10 @@ fn fd_check_actor(guidance: Guidance, clip: bool) {
             let got = loss.grads[k].data()[idx];
             let e = (got - fd).abs() / got.abs().max(fd.abs()).max(1e-3);
             worst = worst.max(e);
-            assert!(e < 1e-5, "{guidance:?} clip={clip}: param {k}[{idx}] {got} vs fd {fd}");
+            assert!(
+                e < 1e-5,
+                "{guidance:?} clip={clip}: param {k}[{idx}] {got} vs fd {fd}"
+            );
         }
     }
     eprintln!("{guidance:?} clip={clip}: worst relative error {worst:.2e}");
@@ -335,7 +389,10 @@ fn actor_update_leaves_the_critics_alone() {
         let inp = inputs(&mut agent, &b);
         let loss = agent.actor_loss(&b, &inp, &mut Rng::new(1));
         assert_eq!(loss.grads.len(), agent.actor.params().len());
-        assert!(loss.grads.iter().any(|g| g.sum_sq() > 0.0), "{g:?}: the actor gets a gradient");
+        assert!(
+            loss.grads.iter().any(|g| g.sum_sq() > 0.0),
+            "{g:?}: the actor gets a gradient"
+        );
         assert_eq!(agent.critic_tar, critic_tar_before);
         assert_eq!(agent.actor, actor_before);
         // A full step moves the critic only through its own loss and Polyak.
@@ -384,7 +441,10 @@ fn dual_ascent_pre_update_default_and_post_update_option() {
     let want = (1.0 + 0.5 * pre.bc_loss.clamp(-1.0, 1.0)).clamp(0.001, 100.0);
     assert!((eta_pre - want).abs() < 1e-14);
     // Option: bc' under the updated parameters differs after a real update.
-    assert!((eta_post - eta_pre).abs() > 1e-9, "pre {eta_pre} post {eta_post}");
+    assert!(
+        (eta_post - eta_pre).abs() > 1e-9,
+        "pre {eta_pre} post {eta_post}"
+    );
 }
 
 #[test]
@@ -421,7 +481,13 @@ fn critic_target_polyak_every_step() {
     let old_tar = agent.critic_tar.clone();
     agent.update(&b);
     // critic_tar = tau critic_new + (1 - tau) critic_tar_old
-    for ((t, o), p) in agent.critic_tar.params().iter().zip(old_tar.params()).zip(agent.critic.params()) {
+    for ((t, o), p) in agent
+        .critic_tar
+        .params()
+        .iter()
+        .zip(old_tar.params())
+        .zip(agent.critic.params())
+    {
         for ((t, o), p) in t.data().iter().zip(o.data()).zip(p.data()) {
             assert!((t - (0.005 * p + 0.995 * o)).abs() < 1e-14);
         }
@@ -456,10 +522,19 @@ fn acting_picks_the_argmax_candidate() {
     assert_eq!(acts.shape(), (4, 2));
     // Re-draw the same candidates and check the choice.
     let rep = states.repeat_rows(6);
-    let cands = sample(&agent.actor, &agent.schedule(), &rep, agent.sampler_opts(), &mut Rng::new(23), None);
+    let cands = sample(
+        &agent.actor,
+        &agent.schedule(),
+        &rep,
+        agent.sampler_opts(),
+        &mut Rng::new(23),
+        None,
+    );
     let qm = agent.critic_tar.mean_q(&rep, &cands);
     for i in 0..4 {
-        let best = (0..6).max_by(|&a, &b| qm.get(a * 4 + i, 0).total_cmp(&qm.get(b * 4 + i, 0))).unwrap();
+        let best = (0..6)
+            .max_by(|&a, &b| qm.get(a * 4 + i, 0).total_cmp(&qm.get(b * 4 + i, 0)))
+            .unwrap();
         assert_eq!(acts.get(i, 0), cands.get(best * 4 + i, 0));
         assert_eq!(acts.get(i, 1), cands.get(best * 4 + i, 1));
     }
@@ -488,7 +563,14 @@ fn guided_sampling_moves_samples_uphill() {
         critic: &agent.critic_tar,
         eta: 0.1,
     };
-    let guided = sample(&agent.actor, &sched, &s, opts, &mut Rng::new(26), Some(guide));
+    let guided = sample(
+        &agent.actor,
+        &sched,
+        &s,
+        opts,
+        &mut Rng::new(26),
+        Some(guide),
+    );
     let qp = agent.critic_tar.mean_q(&s, &plain).mean();
     let qg = agent.critic_tar.mean_q(&s, &guided).mean();
     assert!(qg > qp, "guided {qg} vs plain {qp}");
@@ -502,16 +584,38 @@ fn presets_follow_the_table() {
         c.validate().unwrap();
     }
     let h = DacConfig::preset("hopper-medium-replay").unwrap();
-    assert_eq!((h.rho, h.bc_threshold, h.eta, h.eta_lr, h.obs_dim, h.act_dim), (1.5, 1.0, 1.0, 0.001, 11, 3));
-    assert_eq!(DacConfig::preset("hopper-medium-expert").unwrap().bc_threshold, 0.05);
-    assert_eq!(DacConfig::preset("halfcheetah-medium-expert").unwrap().bc_threshold, 0.1);
+    assert_eq!(
+        (h.rho, h.bc_threshold, h.eta, h.eta_lr, h.obs_dim, h.act_dim),
+        (1.5, 1.0, 1.0, 0.001, 11, 3)
+    );
+    assert_eq!(
+        DacConfig::preset("hopper-medium-expert")
+            .unwrap()
+            .bc_threshold,
+        0.05
+    );
+    assert_eq!(
+        DacConfig::preset("halfcheetah-medium-expert")
+            .unwrap()
+            .bc_threshold,
+        0.1
+    );
     assert_eq!(DacConfig::preset("halfcheetah-medium").unwrap().rho, 0.0);
-    assert_eq!(DacConfig::preset("walker2d-medium-expert").unwrap().rho, 1.0);
+    assert_eq!(
+        DacConfig::preset("walker2d-medium-expert").unwrap().rho,
+        1.0
+    );
     let al = DacConfig::preset("antmaze-large-play").unwrap();
-    assert_eq!((al.rho, al.eta, al.eta_lr, al.critic_lr), (1.1, 0.1, 0.0, 1e-3));
+    assert_eq!(
+        (al.rho, al.eta, al.eta_lr, al.critic_lr),
+        (1.1, 0.1, 0.0, 1e-3)
+    );
     assert_eq!(al.sample_reduce, SampleReduce::Max);
     let au = DacConfig::preset("antmaze-umaze").unwrap();
-    assert_eq!((au.rho, au.critic_lr, au.obs_dim, au.act_dim), (1.0, 3e-4, 29, 8));
+    assert_eq!(
+        (au.rho, au.critic_lr, au.obs_dim, au.act_dim),
+        (1.0, 3e-4, 29, 8)
+    );
     // D4RL file names map to presets.
     assert_eq!(
         DacConfig::preset("/data/hopper-medium-replay-v2.hdf5"),
@@ -521,7 +625,9 @@ fn presets_follow_the_table() {
     // TOML round trip, and unknown keys are refused with their name.
     let s = toml::to_string(&h).unwrap();
     assert_eq!(toml::from_str::<DacConfig>(&s).unwrap(), h);
-    let err = toml::from_str::<DacConfig>("rhoo = 1.0").unwrap_err().to_string();
+    let err = toml::from_str::<DacConfig>("rhoo = 1.0")
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("rhoo"), "{err}");
 }
 
@@ -537,7 +643,12 @@ fn invalid_settings_are_refused_with_their_name() {
         gamma: f64::NAN,
         ..DacConfig::default()
     };
-    assert!(Agent::<f32>::new(cfg, 0).unwrap_err().to_string().contains("gamma"));
+    assert!(
+        Agent::<f32>::new(cfg, 0)
+            .unwrap_err()
+            .to_string()
+            .contains("gamma")
+    );
 }
 
 #[test]

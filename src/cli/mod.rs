@@ -9,8 +9,8 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::dac::Agent;
-use crate::plot::{self, BanditFigure, BanditPanel};
 use crate::dac::bandit::{self, LEARNERS, LearnerResult};
+use crate::plot::{self, BanditFigure, BanditPanel};
 use crate::tensor::Rng;
 
 /// Options of `dac bandit`.
@@ -89,9 +89,11 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
     order.sort_by_key(|&k| LEARNERS[k].0 != "denoised");
     let pool = thread_pool(opts.threads)?;
     let mp = MultiProgress::new();
-    let style = ProgressStyle::with_template("{prefix:>9} [{bar:30}] {pos}/{len} steps, {per_sec}, eta {eta}")
-        .expect("valid template")
-        .progress_chars("=> ");
+    let style = ProgressStyle::with_template(
+        "{prefix:>9} [{bar:30}] {pos}/{len} steps, {per_sec}, eta {eta}",
+    )
+    .expect("valid template")
+    .progress_chars("=> ");
     let bars: Vec<ProgressBar> = order
         .iter()
         .map(|&k| {
@@ -109,7 +111,9 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
             .map(|(&k, pb)| {
                 let (name, guidance) = LEARNERS[k];
                 let seed = opts.seed.wrapping_mul(1000).wrapping_add(k as u64 + 1);
-                let agent = bandit::train_learner(&data, guidance, opts.steps, seed, &|s, _| pb.set_position(s));
+                let agent = bandit::train_learner(&data, guidance, opts.steps, seed, &|s, _| {
+                    pb.set_position(s)
+                });
                 pb.finish();
                 let samples = bandit::sample_actions(&agent, BANDIT_SAMPLES, seed ^ 0x5a);
                 let (mean_true_reward, in_support) = bandit::score_samples(&data, &samples);
@@ -153,7 +157,10 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
         }
     }
     let json_path = opts.out.join("bandit.json");
-    write_atomic(&json_path, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    write_atomic(
+        &json_path,
+        serde_json::to_string_pretty(&report)?.as_bytes(),
+    )?;
     let png_path = opts.out.join("bandit.png");
     let panel_title = |name: &str| match name {
         "bc" => "BC (no guidance)".to_string(),
@@ -172,12 +179,17 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
             panels.push(BanditPanel {
                 title: panel_title(name),
                 samples: r.samples.iter().map(|a| (a[0], a[1])).collect(),
-                contour: (*name == "soft").then(|| soft_agent.as_ref().map(|a| bandit::critic_grid(a, 61))).flatten(),
+                contour: (*name == "soft")
+                    .then(|| soft_agent.as_ref().map(|a| bandit::critic_grid(a, 61)))
+                    .flatten(),
             });
         }
     }
     let fig = BanditFigure {
-        title: format!("2-D bandit, dataset {}, {} steps, seed {}", opts.dataset, opts.steps, opts.seed),
+        title: format!(
+            "2-D bandit, dataset {}, {} steps, seed {}",
+            opts.dataset, opts.steps, opts.seed
+        ),
         behaviour: data.actions.iter().map(|a| (a[0], a[1])).collect(),
         rewards: data.rewards.clone(),
         columns: panels.len().max(1),
@@ -186,8 +198,15 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
     }
     .with_square_panels(420);
     plot::bandit_figure(&png_path, &fig)?;
-    println!("trained {} learners x {} steps in {wall:.1} s", table.len(), opts.steps);
-    println!("{:>9}  {:>16}  {:>10}", "learner", "mean true reward", "in support");
+    println!(
+        "trained {} learners x {} steps in {wall:.1} s",
+        table.len(),
+        opts.steps
+    );
+    println!(
+        "{:>9}  {:>16}  {:>10}",
+        "learner", "mean true reward", "in support"
+    );
     for (name, m, s) in table {
         println!("{name:>9}  {m:>16.3}  {s:>10.3}");
     }

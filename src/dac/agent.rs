@@ -37,7 +37,7 @@ use super::schedule::NoiseSchedule;
 use crate::autograd::Tape;
 use crate::nn::ParamSet;
 use crate::nn::optim::{Adam, AdamState, Schedule, clip_by_global_norm, polyak_update};
-use crate::tensor::{Float, Rng, Tensor};
+use crate::tensor::{Float, FlushDenormals, Rng, Tensor};
 
 /// One batch of transitions; every tensor has B rows.
 #[derive(Clone, Debug)]
@@ -193,6 +193,7 @@ impl<T: Float> Agent<T> {
 
     /// One training step: critic, then actor.
     pub fn update(&mut self, batch: &Batch<T>) -> StepStats {
+        let _ftz = FlushDenormals::new();
         let mut st = StepStats::default();
         self.update_critic(batch, &mut st);
         self.update_actor(batch, &mut st);
@@ -430,6 +431,7 @@ impl<T: Float> Agent<T> {
     /// online actor, scored by the mean target Q; the argmax, or a softmax
     /// draw at `act_temperature > 0`. Not clipped (the environment clips).
     pub fn act(&self, states: &Tensor<T>, rng: &mut Rng) -> Tensor<T> {
+        let _ftz = FlushDenormals::new();
         let n = states.rows();
         let na = self.cfg.n_a;
         let rep = states.repeat_rows(na);

@@ -191,10 +191,18 @@ pub fn sample_actions(agent: &Agent<f32>, n: usize, seed: u64) -> Vec<[f64; 2]> 
 /// The mean target-critic value on a regular `res` x `res` grid over
 /// [-1, 1]^2 (row-major: `values[iy * res + ix]`).
 pub fn critic_grid(agent: &Agent<f32>, res: usize) -> Grid {
-    let xs: Vec<f64> = (0..res).map(|i| -1.0 + 2.0 * i as f64 / (res - 1) as f64).collect();
+    let xs: Vec<f64> = (0..res)
+        .map(|i| -1.0 + 2.0 * i as f64 / (res - 1) as f64)
+        .collect();
     let n = res * res;
     let s = Tensor::<f32>::zeros(n, 1);
-    let a = Tensor::from_fn(n, 2, |k, j| if j == 0 { xs[k % res] as f32 } else { xs[k / res] as f32 });
+    let a = Tensor::from_fn(n, 2, |k, j| {
+        if j == 0 {
+            xs[k % res] as f32
+        } else {
+            xs[k / res] as f32
+        }
+    });
     let q = agent.critic_tar.mean_q(&s, &a);
     Grid {
         xs: xs.clone(),

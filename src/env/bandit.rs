@@ -12,7 +12,8 @@ use anyhow::{Result, bail};
 
 use super::{Env, Step, Task, check_action};
 pub use crate::dac::bandit::{
-    REWARD_CENTRE as BANDIT_TARGET, REWARD_NOISE as BANDIT_NOISE_STD, true_reward as bandit_true_reward,
+    REWARD_CENTRE as BANDIT_TARGET, REWARD_NOISE as BANDIT_NOISE_STD,
+    true_reward as bandit_true_reward,
 };
 use crate::tensor::Rng;
 
@@ -72,8 +73,8 @@ impl Env for Bandit {
         }
         self.running = false;
         self.steps += 1;
-        let reward = bandit_true_reward([action[0], action[1]])
-            + BANDIT_NOISE_STD * self.rng.normal();
+        let reward =
+            bandit_true_reward([action[0], action[1]]) + BANDIT_NOISE_STD * self.rng.normal();
         Ok(Step {
             obs: vec![0.0],
             reward,

@@ -45,8 +45,8 @@ use mujoco_rs::mujoco_c::{mj_version, mjVERSION_HEADER};
 use mujoco_rs::prelude::{MjData, MjModel};
 use mujoco_rs::wrappers::mj_logging::{MjLogMessage, MjtLogLevel};
 
-use crate::tensor::Rng;
 use super::{Env, Step, Task, check_action};
+use crate::tensor::Rng;
 
 /// Environment variable naming the folder that holds hopper.xml,
 /// walker2d.xml and half_cheetah.xml.
@@ -345,8 +345,7 @@ impl Env for Locomotion {
             ResetNoise::UniformQposNormalQvel(c) => {
                 qpos.iter_mut()
                     .for_each(|q| *q += uniform(&mut self.rng, c));
-                qvel.iter_mut()
-                    .for_each(|v| *v += c * self.rng.normal());
+                qvel.iter_mut().for_each(|v| *v += c * self.rng.normal());
             }
         }
         self.steps = 0;

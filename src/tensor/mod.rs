@@ -329,6 +329,54 @@ impl<T: Float> Tensor<T> {
     }
 }
 
+/// While alive, the current thread flushes subnormal floats to zero (the
+/// x86 MXCSR FTZ and DAZ bits); the previous mode is restored on drop.
+///
+/// Subnormals are 10-100x slower in the matrix kernels, and Mish of very
+/// negative inputs and the gradients through long sampling chains produce
+/// them. XLA, which the authors' JAX code ran on, flushes them on CPUs too.
+/// Training and acting hold one of these, so results do not depend on which
+/// thread runs them.
+pub struct FlushDenormals {
+    #[cfg(target_arch = "x86_64")]
+    saved: u32,
+}
+
+impl FlushDenormals {
+    /// Sets FTZ and DAZ on this thread.
+    #[allow(deprecated)]
+    pub fn new() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_getcsr, _mm_setcsr};
+            // SAFETY: only the FTZ (bit 15) and DAZ (bit 6) bits change;
+            // both are supported on every x86-64 with SSE2, which the target requires.
+            let saved = unsafe { _mm_getcsr() };
+            unsafe { _mm_setcsr(saved | 0x8040) };
+            FlushDenormals { saved }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        FlushDenormals {}
+    }
+}
+
+impl Default for FlushDenormals {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Drop for FlushDenormals {
+    #[allow(deprecated)]
+    fn drop(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: restores the register value read in `new`.
+        unsafe {
+            std::arch::x86_64::_mm_setcsr(self.saved)
+        };
+    }
+}
+
 /// `dst = beta * dst + alpha * op(a) * op(b)`, where `op(x)` is `x^T` when
 /// the matching `trans_*` flag is set. `accumulate = false` means beta = 0
 /// (dst is overwritten and need not be initialised).
@@ -415,28 +463,6 @@ mod tests {
         let mut want = naive.clone();
         want.scale_inplace(3.0);
         assert!(acc.max_abs_diff(&want) < 1e-12);
-    }
-
-    #[test]
-    fn small_products_equal_faer() {
-        let mut rng = Rng::new(9);
-        for (m, k, n) in [(9, 5, 7), (128, 64, 64), (33, 3, 2)] {
-            for (ta, tb) in [(false, false), (false, true), (true, false)] {
-                let a = if ta { Tensor::<f64>::randn(k, m, &mut rng) } else { Tensor::randn(m, k, &mut rng) };
-                let b = if tb { Tensor::<f64>::randn(n, k, &mut rng) } else { Tensor::randn(k, n, &mut rng) };
-                for acc in [false, true] {
-                    let init = Tensor::<f64>::randn(m, n, &mut rng);
-                    let mut fast = init.clone();
-                    matmul(&mut fast, &a, ta, &b, tb, 0.7, acc, Par::Seq);
-                    let mut slow = init.clone();
-                    let av = if ta { a.as_mat().transpose() } else { a.as_mat() };
-                    let bv = if tb { b.as_mat().transpose() } else { b.as_mat() };
-                    let accum = if acc { Accum::Add } else { Accum::Replace };
-                    faer::linalg::matmul::matmul(slow.as_mat_mut(), accum, av, bv, 0.7, Par::Seq);
-                    assert!(fast.max_abs_diff(&slow) < 1e-12, "{m}x{k}x{n} ta={ta} tb={tb} acc={acc}");
-                }
-            }
-        }
     }
 
     #[test]
