@@ -16,6 +16,13 @@
 //! f64 check asserts agreement to 1e-5 relative (f32 precision after a few
 //! hundred accumulated products).
 
+#![allow(
+    clippy::cloned_ref_to_slice_refs,
+    clippy::type_complexity,
+    clippy::needless_range_loop,
+    clippy::useless_vec
+)]
+
 use dac::autograd::{Tape, Var};
 use dac::nn::optim::{Adam, Schedule, clip_by_global_norm, global_norm, polyak_update};
 use dac::nn::{

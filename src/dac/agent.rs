@@ -406,7 +406,7 @@ impl<T: Float> Agent<T> {
 
         // Actor target: every `actor_ema_every` steps once `actor_ema_start` are done
         // (`self.step` counts the steps completed before this one).
-        if self.step >= cfg.actor_ema_start && self.step % cfg.actor_ema_every == 0 {
+        if self.step >= cfg.actor_ema_start && self.step.is_multiple_of(cfg.actor_ema_every) {
             polyak_update(self.actor_tar.params_mut(), self.actor.params(), cfg.tau);
         }
     }

@@ -257,11 +257,9 @@ impl<T: Float> ParamSet<T> for Mlp<T> {
         for (l, layer) in self.layers.iter().enumerate() {
             out.push(&layer.w);
             out.push(&layer.b);
-            if let Some(norms) = &self.norms {
-                if l < norms.len() {
-                    out.push(&norms[l].scale);
-                    out.push(&norms[l].bias);
-                }
+            if let Some(ln) = self.norms.as_ref().and_then(|n| n.get(l)) {
+                out.push(&ln.scale);
+                out.push(&ln.bias);
             }
         }
         out
@@ -273,11 +271,9 @@ impl<T: Float> ParamSet<T> for Mlp<T> {
         for layer in self.layers.iter_mut() {
             out.push(&mut layer.w);
             out.push(&mut layer.b);
-            if let Some(it) = norms.as_mut() {
-                if let Some(ln) = it.next() {
-                    out.push(&mut ln.scale);
-                    out.push(&mut ln.bias);
-                }
+            if let Some(ln) = norms.as_mut().and_then(|it| it.next()) {
+                out.push(&mut ln.scale);
+                out.push(&mut ln.bias);
             }
         }
         out
