@@ -167,7 +167,7 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
         n => format!("{n} guidance"),
     };
     let mut panels = Vec::new();
-    for (k, (name, _)) in LEARNERS.iter().enumerate() {
+    for (name, _) in LEARNERS.iter() {
         let r = match *name {
             "bc" => &report.bc,
             "hard" => &report.hard,
@@ -175,9 +175,17 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
             _ => &report.soft,
         };
         if let Some(r) = r {
-            let _ = k;
+            let outside = r
+                .samples
+                .iter()
+                .filter(|a| a[0].abs() > 1.0 || a[1].abs() > 1.0)
+                .count();
+            let mut title = panel_title(name);
+            if outside > 0 {
+                title = format!("{title} ({outside} of {} off the plot)", r.samples.len());
+            }
             panels.push(BanditPanel {
-                title: panel_title(name),
+                title,
                 samples: r.samples.iter().map(|a| (a[0], a[1])).collect(),
                 contour: (*name == "soft")
                     .then(|| soft_agent.as_ref().map(|a| bandit::critic_grid(a, 61)))

@@ -32,7 +32,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{DacConfig, EtaUpdate, Guidance, QTarget, SampleReduce};
 use super::nets::{Actor, Critic, mean_of, mean_vars};
-use super::sampler::{Guide, SamplerOpts, sample, sample_tape};
+use super::sampler::{ChainNoise, Guide, SamplerOpts, sample, sample_tape_with};
 use super::schedule::NoiseSchedule;
 use crate::autograd::Tape;
 use crate::nn::ParamSet;
@@ -346,14 +346,6 @@ impl<T: Float> Agent<T> {
                 let gp = tape.mul(cv, p);
                 Some(tape.mean(gp))
             }
-            (None, Guidance::Denoised) => {
-                let opts = self.sampler_opts();
-                let a0 = sample_tape(&self.actor, &mut tape, &vars, &sched, sv, opts, chain_rng);
-                let (outs, _) = self.critic_tar.forward_tape(&mut tape, sv, a0, false);
-                let q = mean_vars(&mut tape, &outs);
-                let qm = tape.mean(q);
-                Some(tape.scale(qm, -norm))
-            }
             _ => None,
         };
         let bc_term = tape.scale(bc, self.eta);
@@ -361,15 +353,63 @@ impl<T: Float> Agent<T> {
             Some(gd) => tape.add(bc_term, gd),
             None => bc_term,
         };
-        let mut grads = tape.backward(loss);
+        let mut g = tape.backward(loss);
+        let mut grads = g.take_or_zeros(&vars, &self.actor.shapes());
+        let mut guidance = guidance.map_or(0.0, |g| tape.value(g).get(0, 0).to_f64());
+        if cfg.guidance == Guidance::Denoised {
+            let (value, chain_grads) = self.denoised_guidance(&batch.s, norm, chain_rng);
+            guidance = value;
+            for (g, c) in grads.iter_mut().zip(&chain_grads) {
+                T::k_add_assign(g.data_mut(), c.data());
+            }
+        }
+        let bc = tape.value(bc).get(0, 0).to_f64();
         ActorLoss {
-            bc: tape.value(bc).get(0, 0).to_f64(),
-            guidance: guidance.map_or(0.0, |g| tape.value(g).get(0, 0).to_f64()),
-            total: tape.value(loss).get(0, 0).to_f64(),
+            bc,
+            guidance,
+            total: self.eta * bc + guidance,
             q_norm,
             grad_abs_mean,
-            grads: grads.take_or_zeros(&vars, &self.actor.shapes()),
+            grads,
         }
+    }
+
+    /// The `denoised` guidance -mean_h Q_tar_h(s, a0) / (q_norm + 1e-6), a0
+    /// sampled by the online actor, and its gradient through the whole chain.
+    ///
+    /// The chain's noise is drawn first; the batch is then cut into two row
+    /// halves whose chains run on their own tapes (in parallel when a core
+    /// is free) and whose gradients are summed in a fixed order, so the
+    /// result does not depend on the thread count.
+    fn denoised_guidance(&self, s: &Tensor<T>, norm: f64, rng: &mut Rng) -> (f64, Vec<Tensor<T>>) {
+        let sched = self.schedule();
+        let opts = self.sampler_opts();
+        let b = s.rows();
+        let noise = ChainNoise::draw(b, self.cfg.act_dim, &sched, opts.kind, rng);
+        let part = |lo: usize, hi: usize| -> (f64, Vec<Tensor<T>>) {
+            let s_part = s.rows_range(lo, hi);
+            let noise_part = noise.rows(lo, hi);
+            let mut tape = Tape::new();
+            let sv = tape.leaf(s_part, false);
+            let vars = self.actor.bind(&mut tape, true);
+            let a0 = sample_tape_with(&self.actor, &mut tape, &vars, &sched, sv, opts, &noise_part);
+            let (outs, _) = self.critic_tar.forward_tape(&mut tape, sv, a0, false);
+            let q = mean_vars(&mut tape, &outs);
+            let qs = tape.sum(q);
+            let loss = tape.scale(qs, -norm / b as f64);
+            let mut g = tape.backward(loss);
+            let value = tape.value(loss).get(0, 0).to_f64();
+            (value, g.take_or_zeros(&vars, &self.actor.shapes()))
+        };
+        let half = b / 2;
+        if half == 0 {
+            return part(0, b);
+        }
+        let ((v1, mut g1), (v2, g2)) = rayon::join(|| part(0, half), || part(half, b));
+        for (a, c) in g1.iter_mut().zip(&g2) {
+            T::k_add_assign(a.data_mut(), c.data());
+        }
+        (v1 + v2, g1)
     }
 
     fn update_actor(&mut self, batch: &Batch<T>, st: &mut StepStats) {

@@ -179,6 +179,46 @@ pub fn sample<T: Float>(
     x
 }
 
+/// The noise one sampling chain uses: the start x_T and, for DDPM, the
+/// z of steps t = T, ..., 2 (`z[k]` is step T - k), in the order [`sample`]
+/// draws them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ChainNoise<T> {
+    /// x_T ~ N(0, I).
+    pub start: Tensor<T>,
+    /// Per-step noise (empty for DDIM).
+    pub z: Vec<Tensor<T>>,
+}
+
+impl<T: Float> ChainNoise<T> {
+    /// Draws the noise of a `rows x d` chain.
+    pub fn draw(
+        rows: usize,
+        d: usize,
+        sched: &NoiseSchedule,
+        kind: SamplerKind,
+        rng: &mut Rng,
+    ) -> Self {
+        let start = Tensor::randn(rows, d, rng);
+        let z = match kind {
+            SamplerKind::Ddpm => (2..=sched.steps)
+                .rev()
+                .map(|_| Tensor::randn(rows, d, rng))
+                .collect(),
+            SamplerKind::Ddim => Vec::new(),
+        };
+        ChainNoise { start, z }
+    }
+
+    /// The noise of rows `lo..hi` only.
+    pub fn rows(&self, lo: usize, hi: usize) -> Self {
+        ChainNoise {
+            start: self.start.rows_range(lo, hi),
+            z: self.z.iter().map(|z| z.rows_range(lo, hi)).collect(),
+        }
+    }
+}
+
 /// The DDPM chain on a tape, with the actor's parameters bound once as
 /// `actor_vars` (so gradients from every step accumulate into them). The
 /// starting noise and per-step noises are drawn from `rng` as in [`sample`].
@@ -191,9 +231,21 @@ pub fn sample_tape<T: Float>(
     opts: SamplerOpts,
     rng: &mut Rng,
 ) -> Var {
-    let b = tape.value(s).rows();
-    let d = actor.act_dim();
-    let mut x = tape.leaf(Tensor::randn(b, d, rng), false);
+    let noise = ChainNoise::draw(tape.value(s).rows(), actor.act_dim(), sched, opts.kind, rng);
+    sample_tape_with(actor, tape, actor_vars, sched, s, opts, &noise)
+}
+
+/// [`sample_tape`] with the chain's noise given.
+pub fn sample_tape_with<T: Float>(
+    actor: &Actor<T>,
+    tape: &mut Tape<'_, T>,
+    actor_vars: &[Var],
+    sched: &NoiseSchedule,
+    s: Var,
+    opts: SamplerOpts,
+    noise: &ChainNoise<T>,
+) -> Var {
+    let mut x = tape.leaf(noise.start.clone(), false);
     for t in (1..=sched.steps).rev() {
         let e = actor.apply_same_t(tape, s, x, t, actor_vars);
         let c = StepCoefs::new(sched, t);
@@ -209,7 +261,7 @@ pub fn sample_tape<T: Float>(
                 let pt = tape.scale(x, c.ct);
                 let mut m = tape.add(p0, pt);
                 if t > 1 {
-                    let mut z = Tensor::randn(b, d, rng);
+                    let mut z = noise.z[sched.steps - t].clone();
                     z.scale_inplace(T::from_f64(c.sigma * opts.temperature));
                     let zv = tape.leaf(z, false);
                     m = tape.add(m, zv);

@@ -228,6 +228,24 @@ impl<T: Float> Tensor<T> {
         }
     }
 
+    /// Rows `lo..hi` as a new tensor.
+    pub fn rows_range(&self, lo: usize, hi: usize) -> Self {
+        assert!(
+            lo <= hi && hi <= self.rows,
+            "rows_range: {lo}..{hi} of {} rows",
+            self.rows
+        );
+        let mut data = Vec::with_capacity((hi - lo) * self.cols);
+        for j in 0..self.cols {
+            data.extend_from_slice(&self.col(j)[lo..hi]);
+        }
+        Tensor {
+            rows: hi - lo,
+            cols: self.cols,
+            data,
+        }
+    }
+
     /// Sets every entry to `v`.
     pub fn fill(&mut self, v: T) {
         self.data.fill(v);
