@@ -10,7 +10,10 @@ use dac::dac::bandit::{LEARNERS, make_dataset, train_learner};
 use dac::tensor::Rng;
 
 fn main() {
-    let steps: u64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(1000);
+    let steps: u64 = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1000);
     let data = make_dataset(0, &mut Rng::new(0)).unwrap();
     println!("| learner | ms/step median | min | max |");
     println!("|---|---|---|---|");
@@ -26,6 +29,11 @@ fn main() {
         let mut w = windows.into_inner();
         w.remove(0); // the first window includes start-up
         w.sort_by(f64::total_cmp);
-        println!("| {name} | {:.2} | {:.2} | {:.2} |", w[w.len() / 2], w[0], w[w.len() - 1]);
+        println!(
+            "| {name} | {:.2} | {:.2} | {:.2} |",
+            w[w.len() / 2],
+            w[0],
+            w[w.len() - 1]
+        );
     }
 }

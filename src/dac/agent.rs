@@ -28,6 +28,7 @@
 //! When every mask of a batch is 0 the target is y = r whatever the next
 //! actions are, so they are not sampled (exact).
 
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::config::{DacConfig, EtaUpdate, Guidance, QTarget, SampleReduce};
@@ -232,23 +233,34 @@ impl<T: Float> Agent<T> {
     fn update_critic(&mut self, batch: &Batch<T>, st: &mut StepStats) {
         let y = self.critic_target(batch);
         let h = self.critic.len();
-        let mut tape = Tape::new();
-        let sv = tape.leaf_ref(&batch.s, false);
-        let av = tape.leaf_ref(&batch.a, false);
-        let yv = tape.leaf_ref(&y, false);
-        let (outs, vars) = self.critic.forward_tape(&mut tape, sv, av, true);
-        let mut per_member = Vec::with_capacity(h);
-        for &q in &outs {
-            let d = tape.sub(q, yv);
-            let sq = tape.square(d);
-            per_member.push(tape.mean(sq));
-        }
-        let loss = mean_vars(&mut tape, &per_member);
-        let qvals: Vec<Tensor<T>> = outs.iter().map(|&o| tape.value(o).clone()).collect();
-        st.critic_loss = tape.value(loss).get(0, 0).to_f64();
-        let mut grads = tape.backward(loss);
-        let mut g = grads.take_or_zeros(&vars, &self.critic.shapes());
-        drop(tape);
+        let x = Tensor::hcat(&[&batch.s, &batch.a]);
+        // Each member's (Q_h - y)^2 / H on its own tape, in parallel: the
+        // loss is a sum over members, so the gradients are independent.
+        let per: Vec<(f64, Tensor<T>, Vec<Tensor<T>>)> = self
+            .critic
+            .ens
+            .members
+            .par_iter()
+            .map(|m| {
+                let mut tape = Tape::new();
+                let xv = tape.leaf_ref(&x, false);
+                let yv = tape.leaf_ref(&y, false);
+                let (q, vars) = m.forward_tape(&mut tape, xv, true);
+                let d = tape.sub(q, yv);
+                let sq = tape.square(d);
+                let mse = tape.mean(sq);
+                let loss = tape.scale(mse, 1.0 / h as f64);
+                let mut g = tape.backward(loss);
+                (
+                    tape.value(loss).get(0, 0).to_f64(),
+                    tape.value(q).clone(),
+                    g.take_or_zeros(&vars, &m.shapes()),
+                )
+            })
+            .collect();
+        st.critic_loss = per.iter().map(|p| p.0).sum();
+        let qvals: Vec<Tensor<T>> = per.iter().map(|p| p.1.clone()).collect();
+        let mut g: Vec<Tensor<T>> = per.into_iter().flat_map(|p| p.2).collect();
         st.critic_grad_norm = clip_by_global_norm(&mut g, self.cfg.grad_clip);
         Self::adam(&self.cfg, self.cfg.critic_lr).step(
             &mut self.critic_opt,

@@ -11,6 +11,7 @@ use super::config::DacConfig;
 use crate::autograd::{Tape, Var};
 use crate::nn::{EnsembleMlp, Mlp, ParamSet, TIME_DIM, TimeEmbedding, fourier_features};
 use crate::tensor::{Float, Rng, Tensor};
+use rayon::prelude::*;
 
 fn sizes(input: usize, hidden: usize, layers: usize, out: usize) -> Vec<usize> {
     let mut s = vec![input];
@@ -169,9 +170,12 @@ impl<T: Float> Critic<T> {
         self.ens.forward_tape(tape, inp, requires_grad)
     }
 
-    /// Q_h(s, a) for every member without a tape (B x 1 each).
+    /// Q_h(s, a) for every member without a tape (B x 1 each); members run
+    /// in parallel on the current rayon pool, each on its own thread, so
+    /// the values do not depend on the thread count.
     pub fn q_values(&self, s: &Tensor<T>, a: &Tensor<T>) -> Vec<Tensor<T>> {
-        self.ens.forward(&Tensor::hcat(&[s, a]))
+        let x = Tensor::hcat(&[s, a]);
+        self.ens.members.par_iter().map(|m| m.forward(&x)).collect()
     }
 
     /// mean_h Q_h(s, a) per row (B x 1).
@@ -181,17 +185,37 @@ impl<T: Float> Critic<T> {
 
     /// The input gradient d/da of sum_rows mean_h Q_h(s, a), i.e. each
     /// row's gradient of its own mean Q, with no weight gradient computed;
-    /// also returns the per-member values at `a`.
+    /// also returns the per-member values at `a`. Each member runs forward
+    /// and input-only backward on its own tape (in parallel); the member
+    /// gradients are averaged in member order.
     pub fn mean_q_input_grad(&self, s: &Tensor<T>, a: &Tensor<T>) -> (Tensor<T>, Vec<Tensor<T>>) {
-        let mut tape = Tape::new();
-        let sv = tape.leaf(s.clone(), false);
-        let av = tape.leaf(a.clone(), true);
-        let (outs, _) = self.forward_tape(&mut tape, sv, av, false);
-        let q = mean_vars(&mut tape, &outs);
-        let total = tape.sum(q);
-        let mut g = tape.backward(total);
-        let qs = outs.iter().map(|&o| tape.value(o).clone()).collect();
-        (g.take(av).expect("the action needs a gradient"), qs)
+        let x = Tensor::hcat(&[s, a]);
+        let obs = s.cols();
+        let per: Vec<(Tensor<T>, Tensor<T>)> = self
+            .ens
+            .members
+            .par_iter()
+            .map(|m| {
+                let mut tape = Tape::new();
+                let xv = tape.leaf_ref(&x, true);
+                let (q, _) = m.forward_tape(&mut tape, xv, false);
+                let total = tape.sum(q);
+                let mut g = tape.backward(total);
+                let gx = g.take(xv).expect("the input needs a gradient");
+                let ga = Tensor::from_col_major(
+                    gx.rows(),
+                    gx.cols() - obs,
+                    gx.cols_slice(obs, gx.cols()).to_vec(),
+                );
+                (ga, tape.value(q).clone())
+            })
+            .collect();
+        let inv = T::ONE / T::from_f64(per.len() as f64);
+        let mut grad = Tensor::zeros(a.rows(), a.cols());
+        for (g, _) in &per {
+            T::k_axpy(grad.data_mut(), inv, g.data());
+        }
+        (grad, per.into_iter().map(|(_, q)| q).collect())
     }
 }
 

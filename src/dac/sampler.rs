@@ -26,6 +26,7 @@ use super::nets::{Actor, Critic};
 use super::schedule::NoiseSchedule;
 use crate::autograd::{Tape, Var};
 use crate::tensor::{Float, Rng, Tensor};
+use rayon::prelude::*;
 
 /// How to sample.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -144,7 +145,15 @@ pub fn ddim_step<T: Float>(
     out
 }
 
+/// Rows per block when [`sample`] splits a large batch across threads.
+pub const SAMPLE_BLOCK_ROWS: usize = 1280;
+
 /// Samples one action per row of `s` from `actor`.
+///
+/// The chain's noise is drawn first (x_T, then z_T .. z_2); batches of more
+/// than [`SAMPLE_BLOCK_ROWS`] rows are then cut into blocks of that many
+/// rows that run in parallel. The split depends only on the row count, so
+/// results do not depend on the thread count.
 pub fn sample<T: Float>(
     actor: &Actor<T>,
     sched: &NoiseSchedule,
@@ -153,9 +162,47 @@ pub fn sample<T: Float>(
     rng: &mut Rng,
     guide: Option<Guide<'_, T>>,
 ) -> Tensor<T> {
-    let d = actor.act_dim();
-    let mut x = Tensor::randn(s.rows(), d, rng);
-    let mut z = Tensor::zeros(s.rows(), d);
+    let rows = s.rows();
+    let noise = ChainNoise::draw(rows, actor.act_dim(), sched, opts.kind, rng);
+    if rows <= SAMPLE_BLOCK_ROWS {
+        return sample_with(actor, sched, s, opts, &noise, guide);
+    }
+    let blocks: Vec<(usize, usize)> = (0..rows)
+        .step_by(SAMPLE_BLOCK_ROWS)
+        .map(|lo| (lo, (lo + SAMPLE_BLOCK_ROWS).min(rows)))
+        .collect();
+    let parts: Vec<Tensor<T>> = blocks
+        .par_iter()
+        .map(|&(lo, hi)| {
+            sample_with(
+                actor,
+                sched,
+                &s.rows_range(lo, hi),
+                opts,
+                &noise.rows(lo, hi),
+                guide,
+            )
+        })
+        .collect();
+    let mut out = Tensor::zeros(rows, actor.act_dim());
+    for (&(lo, hi), p) in blocks.iter().zip(&parts) {
+        for j in 0..out.cols() {
+            out.col_mut(j)[lo..hi].copy_from_slice(p.col(j));
+        }
+    }
+    out
+}
+
+/// [`sample`] with the chain's noise given, on the calling thread.
+pub fn sample_with<T: Float>(
+    actor: &Actor<T>,
+    sched: &NoiseSchedule,
+    s: &Tensor<T>,
+    opts: SamplerOpts,
+    noise: &ChainNoise<T>,
+    guide: Option<Guide<'_, T>>,
+) -> Tensor<T> {
+    let mut x = noise.start.clone();
     for t in (1..=sched.steps).rev() {
         let mut e = actor.forward(s, &x, t);
         if let Some(g) = guide {
@@ -167,9 +214,12 @@ pub fn sample<T: Float>(
             SamplerKind::Ddpm => {
                 let mut m = ddpm_mean(sched, t, &x, &e, opts.clip);
                 if t > 1 {
-                    z.fill_normal(rng);
                     let sigma = StepCoefs::new(sched, t).sigma * opts.temperature;
-                    T::k_axpy(m.data_mut(), T::from_f64(sigma), z.data());
+                    T::k_axpy(
+                        m.data_mut(),
+                        T::from_f64(sigma),
+                        noise.z[sched.steps - t].data(),
+                    );
                 }
                 m
             }
