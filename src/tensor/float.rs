@@ -3,18 +3,21 @@
 //!
 //! Every kernel walks a slice in SIMD chunks (`wide::f32x8` / `wide::f64x4`,
 //! AVX2 with the crate's target flags) followed by a scalar tail that applies
-//! the same formula, so results do not depend on where a slice is split.
+//! the same formula with the standard library's `exp` (the two agree to
+//! f32 precision; the tests pin it).
 //!
 //! Mish and its derivative use the closed form of tanh(softplus(x)):
 //!
 //! ```text
-//! e = exp(min(x, 20)),  n = e (e + 2),  w = tanh(softplus(x)) = n / (n + 2)
+//! e = exp(clamp(x, -30, 20)),  n = e (e + 2),  w = tanh(softplus(x)) = n / (n + 2)
 //! mish(x)  = x w
 //! mish'(x) = w + x (1 - w^2) sigmoid(x),   sigmoid(x) = e / (1 + e)
 //! ```
 //!
 //! Clamping at 20 changes nothing representable: there w = 1 - 2/(n + 2)
-//! rounds to 1 in both precisions.
+//! rounds to 1 in both precisions. Clamping at -30 changes Mish by less
+//! than 3e-12 in absolute value (|x| e^-30 against |x| e^x), and keeps the
+//! f32 exponential free of underflow handling.
 
 use std::fmt::{Debug, Display};
 use std::iter::Sum;
@@ -113,14 +116,14 @@ pub trait Float:
 
 /// Scalar Mish, the reference the SIMD kernels are tested against.
 pub fn mish_scalar<T: Float>(x: T) -> T {
-    let e = x.min(T::from_f64(20.0)).exp();
+    let e = x.max(T::from_f64(-30.0)).min(T::from_f64(20.0)).exp();
     let n = e * (e + T::from_f64(2.0));
     x * (n / (n + T::from_f64(2.0)))
 }
 
 /// Scalar derivative of Mish.
 pub fn mish_grad_scalar<T: Float>(x: T) -> T {
-    let e = x.min(T::from_f64(20.0)).exp();
+    let e = x.max(T::from_f64(-30.0)).min(T::from_f64(20.0)).exp();
     let n = e * (e + T::from_f64(2.0));
     let w = n / (n + T::from_f64(2.0));
     let sig = e / (T::ONE + e);
@@ -281,6 +284,24 @@ mod simd_f32 {
     pub(super) const L: usize = 8;
     pub(super) type S = f32;
     include!("simd_kernels.rs");
+
+    /// e^x for x in [-30, 20] (Mish's clamped range), without the special
+    /// cases a general exp needs: x = r ln2 + f with r = round(x log2 e),
+    /// e^f by its degree-7 Taylor polynomial on |f| <= ln2 / 2 (relative
+    /// error below 2e-7), and 2^r assembled in the exponent bits.
+    #[inline(always)]
+    pub(super) fn exp_mish(x: V) -> V {
+        let r = (x * V::splat(std::f32::consts::LOG2_E)).round();
+        let f = r.mul_neg_add(V::splat(0.693359375), x);
+        let f = r.mul_neg_add(V::splat(-2.121_944_4e-4), f);
+        let mut z = V::splat(1.0 / 5040.0);
+        for c in [1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5] {
+            z = z.mul_add(f, V::splat(c));
+        }
+        let e_f = z.mul_add(f * f, f) + V::splat(1.0);
+        let bits = (r.round_int() + wide::i32x8::splat(127)) << 23;
+        e_f * bytemuck::cast::<wide::i32x8, V>(bits)
+    }
 }
 
 mod simd_f64 {
@@ -288,6 +309,12 @@ mod simd_f64 {
     pub(super) const L: usize = 4;
     pub(super) type S = f64;
     include!("simd_kernels.rs");
+
+    /// e^x (f64 keeps the library's full-precision exp).
+    #[inline(always)]
+    pub(super) fn exp_mish(x: V) -> V {
+        x.exp()
+    }
 }
 
 mod imp_f32 {

@@ -63,7 +63,7 @@ pub(super) fn zip3(
 #[inline(always)]
 pub(super) fn mish_simd(x: V) -> V {
     let two = V::splat(2.0);
-    let e = x.min(V::splat(20.0)).exp();
+    let e = exp_mish(x.max(V::splat(-30.0)).min(V::splat(20.0)));
     let n = e * (e + two);
     x * (n / (n + two))
 }
@@ -73,7 +73,7 @@ pub(super) fn mish_simd(x: V) -> V {
 pub(super) fn mish_grad_simd(x: V) -> V {
     let one = V::splat(1.0);
     let two = V::splat(2.0);
-    let e = x.min(V::splat(20.0)).exp();
+    let e = exp_mish(x.max(V::splat(-30.0)).min(V::splat(20.0)));
     let n = e * (e + two);
     let w = n / (n + two);
     let sig = e / (one + e);
@@ -85,7 +85,7 @@ pub(super) fn mish_grad_simd(x: V) -> V {
 pub(super) fn mish_and_grad_simd(x: V) -> (V, V) {
     let one = V::splat(1.0);
     let two = V::splat(2.0);
-    let e = x.min(V::splat(20.0)).exp();
+    let e = exp_mish(x.max(V::splat(-30.0)).min(V::splat(20.0)));
     let n = e * (e + two);
     let w = n / (n + two);
     let sig = e / (one + e);
