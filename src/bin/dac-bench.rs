@@ -1,0 +1,386 @@
+//! `dac-bench`: what this machine does on the official DAC update.
+//!
+//! Runs `Agent::update` at the official settings (B 256, H 10, N_q 10,
+//! N_a 10, T 5, 256 x 3 Mish) on batches drawn from a synthetic
+//! 1M-transition dataset held in memory (as a real run holds its dataset),
+//! measures the machine's own f32 matrix-product throughput at the update's
+//! shapes with the same threads, acting latency for one state and batched
+//! acting throughput, and peak memory.
+//!
+//! FLOPs per update count the matrix products only (2 per multiply-add):
+//! target-actor sampling (B N_q rows x T steps), the target ensemble on
+//! those rows, critic training (forward + both backward products), q_norm,
+//! the guidance gradient (forward + input backward) and actor training.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use faer::{Accum, Par};
+use rayon::prelude::*;
+use serde_json::json;
+
+use dac::dac::{Agent, Batch, DacConfig};
+use dac::tensor::{Rng, Tensor};
+
+#[derive(Parser)]
+#[command(
+    name = "dac-bench",
+    version,
+    about = "Official DAC update throughput on this machine"
+)]
+struct Args {
+    /// Shapes of a task: hopper (11/3), walker2d, halfcheetah (17/6), antmaze (29/8).
+    #[arg(long)]
+    preset: Option<String>,
+    /// Observation size (default 17).
+    #[arg(long)]
+    obs: Option<usize>,
+    /// Action size (default 6).
+    #[arg(long)]
+    act: Option<usize>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Seconds of updates to time.
+    #[arg(long, default_value_t = 20.0)]
+    seconds: f64,
+    /// A run of a few seconds (smaller dataset, short windows).
+    #[arg(long)]
+    quick: bool,
+    /// Also write the results as JSON here.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Transitions in the synthetic dataset (default 1,000,000; 100,000 with --quick).
+    #[arg(long)]
+    dataset_rows: Option<usize>,
+}
+
+/// Multiply-adds of one MLP forward pass per row.
+fn mlp_macs(sizes: &[usize]) -> f64 {
+    sizes.windows(2).map(|w| (w[0] * w[1]) as f64).sum()
+}
+
+/// FLOPs of the matrix products of one update (see the module docs).
+fn flops_per_update(c: &DacConfig) -> f64 {
+    let (o, d, h, l) = (c.obs_dim, c.act_dim, c.hidden, c.layers);
+    let mut actor = vec![o + d + 32];
+    actor.extend(std::iter::repeat_n(h, l));
+    actor.push(d);
+    let mut critic = vec![o + d];
+    critic.extend(std::iter::repeat_n(h, l));
+    critic.push(1);
+    let (a, q) = (mlp_macs(&actor), mlp_macs(&critic));
+    let time = mlp_macs(&[16, 32, 32]);
+    let (b, hh, nq, t) = (
+        c.batch_size as f64,
+        c.ensemble as f64,
+        c.n_q as f64,
+        c.diffusion_steps as f64,
+    );
+    let macs = b * nq * t * a // target-actor sampling
+        + b * nq * hh * q // target ensemble
+        + 3.0 * b * hh * q // critic training
+        + b * hh * q // q_norm
+        + 2.0 * b * hh * q // guidance gradient
+        + 3.0 * b * (a + time); // actor training
+    2.0 * macs
+}
+
+/// Aggregate f32 product throughput at the update's biggest shape
+/// (2560 x 256 by 256 x 256), one sequential product per thread at a time.
+fn gemm_gflops(pool: &rayon::ThreadPool, rows: usize, hidden: usize, seconds: f64) -> f64 {
+    let threads = pool.current_num_threads();
+    let mut rng = Rng::new(3);
+    let a = Tensor::<f32>::randn(rows, hidden, &mut rng);
+    let b = Tensor::<f32>::randn(hidden, hidden, &mut rng);
+    let per = 2.0 * (rows * hidden * hidden) as f64;
+    let start = Instant::now();
+    let mut done = 0usize;
+    while start.elapsed().as_secs_f64() < seconds {
+        pool.install(|| {
+            (0..threads).into_par_iter().for_each(|_| {
+                let mut c = Tensor::<f32>::zeros(rows, hidden);
+                for _ in 0..4 {
+                    faer::linalg::matmul::matmul(
+                        c.as_mat_mut(),
+                        Accum::Replace,
+                        a.as_mat(),
+                        b.as_mat(),
+                        1.0,
+                        Par::Seq,
+                    );
+                }
+            })
+        });
+        done += 4 * threads;
+    }
+    per * done as f64 / start.elapsed().as_secs_f64() / 1e9
+}
+
+fn peak_rss_mib() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| {
+                l.split_whitespace()
+                    .nth(1)
+                    .and_then(|v| v.parse::<f64>().ok())
+            })
+        })
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+fn cpu_model() -> (String, Vec<String>) {
+    let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let model = info
+        .lines()
+        .find(|l| l.starts_with("model name"))
+        .and_then(|l| l.split(':').nth(1))
+        .map_or("unknown".into(), |s| s.trim().to_string());
+    let flags: Vec<String> = info
+        .lines()
+        .find(|l| l.starts_with("flags"))
+        .and_then(|l| l.split(':').nth(1))
+        .map(|f| {
+            f.split_whitespace()
+                .filter(|x| x.starts_with("avx") || *x == "fma")
+                .map(String::from)
+                .collect()
+        })
+        .unwrap_or_default();
+    (model, flags)
+}
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+/// A synthetic dataset: row-major obs, actions, rewards, next obs, masks.
+struct Synthetic {
+    obs: Vec<f32>,
+    act: Vec<f32>,
+    rew: Vec<f32>,
+    next: Vec<f32>,
+    mask: Vec<f32>,
+}
+
+impl Synthetic {
+    fn new(n: usize, o: usize, d: usize, rng: &mut Rng) -> Self {
+        let mut fill = |len: usize, lo: f64, hi: f64| {
+            (0..len)
+                .map(|_| rng.uniform(lo, hi) as f32)
+                .collect::<Vec<_>>()
+        };
+        Synthetic {
+            obs: fill(n * o, -1.0, 1.0),
+            act: fill(n * d, -1.0, 1.0),
+            rew: fill(n, -1.0, 1.0),
+            next: fill(n * o, -1.0, 1.0),
+            mask: vec![1.0; n],
+        }
+    }
+
+    fn bytes(&self) -> usize {
+        4 * (self.obs.len() + self.act.len() + self.rew.len() + self.next.len() + self.mask.len())
+    }
+
+    fn batch(&self, idx: &[usize], o: usize, d: usize, out: &mut Batch<f32>) {
+        for (i, &k) in idx.iter().enumerate() {
+            for j in 0..o {
+                out.s.set(i, j, self.obs[k * o + j]);
+                out.s2.set(i, j, self.next[k * o + j]);
+            }
+            for j in 0..d {
+                out.a.set(i, j, self.act[k * d + j]);
+            }
+            out.r.set(i, 0, self.rew[k]);
+            out.mask.set(i, 0, self.mask[k]);
+        }
+    }
+}
+
+fn run(args: Args) -> Result<()> {
+    let (mut o, mut d) = (17, 6);
+    if let Some(p) = &args.preset {
+        (o, d) = match p.as_str() {
+            "hopper" => (11, 3),
+            "walker2d" | "halfcheetah" => (17, 6),
+            "antmaze" => (29, 8),
+            other => bail!("unknown --preset `{other}` (hopper, walker2d, halfcheetah, antmaze)"),
+        };
+    }
+    o = args.obs.unwrap_or(o);
+    d = args.act.unwrap_or(d);
+    if o == 0 || d == 0 {
+        bail!("--obs and --act must be at least 1");
+    }
+    if !(args.seconds.is_finite() && args.seconds > 0.0) {
+        bail!("--seconds must be a positive number");
+    }
+    let pool = dac::cli::thread_pool(args.threads)?;
+    let threads = pool.current_num_threads();
+    let seconds = if args.quick {
+        args.seconds.min(3.0)
+    } else {
+        args.seconds
+    };
+    let n = args
+        .dataset_rows
+        .unwrap_or(if args.quick { 100_000 } else { 1_000_000 });
+    if n < 256 {
+        bail!("--dataset-rows must be at least the batch size (256)");
+    }
+    let cfg = DacConfig {
+        obs_dim: o,
+        act_dim: d,
+        ..DacConfig::default()
+    };
+    let flops = flops_per_update(&cfg);
+    let mut rng = Rng::new(0);
+    let data = Synthetic::new(n, o, d, &mut rng);
+    let mut agent = Agent::<f32>::new(cfg.clone(), 1).context("the official settings")?;
+    let bsz = cfg.batch_size;
+    let mut batch = Batch {
+        s: Tensor::zeros(bsz, o),
+        a: Tensor::zeros(bsz, d),
+        r: Tensor::zeros(bsz, 1),
+        s2: Tensor::zeros(bsz, o),
+        mask: Tensor::zeros(bsz, 1),
+    };
+    let mut idx = vec![0usize; bsz];
+
+    // Updates, timed over windows.
+    let window = if args.quick { 2 } else { 5 };
+    let mut rates = Vec::new();
+    pool.install(|| {
+        let start = Instant::now();
+        let mut first = true;
+        while first || start.elapsed().as_secs_f64() < seconds {
+            let t = Instant::now();
+            for _ in 0..window {
+                for k in idx.iter_mut() {
+                    *k = rng.below(n);
+                }
+                data.batch(&idx, o, d, &mut batch);
+                agent.update(&batch);
+            }
+            let r = window as f64 / t.elapsed().as_secs_f64();
+            if first {
+                first = false; // the first window warms caches and allocations
+            } else {
+                rates.push(r);
+            }
+        }
+    });
+    if rates.is_empty() {
+        bail!("--seconds too short for one timed window");
+    }
+    rates.sort_by(f64::total_cmp);
+    let med = quantile(&rates, 0.5);
+    let gemm = gemm_gflops(
+        &pool,
+        bsz * cfg.n_q,
+        cfg.hidden,
+        if args.quick { 1.0 } else { 3.0 },
+    );
+
+    // Acting.
+    let one = Tensor::<f32>::randn(1, o, &mut rng);
+    let mut act_rng = Rng::new(5);
+    let mut lat = Vec::new();
+    pool.install(|| {
+        for _ in 0..if args.quick { 30 } else { 200 } {
+            let t = Instant::now();
+            std::hint::black_box(agent.act(&one, &mut act_rng));
+            lat.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+    });
+    lat.sort_by(f64::total_cmp);
+    let many = Tensor::<f32>::randn(256, o, &mut rng);
+    let reps = if args.quick { 3 } else { 10 };
+    let t = Instant::now();
+    pool.install(|| {
+        for _ in 0..reps {
+            std::hint::black_box(agent.act(&many, &mut act_rng));
+        }
+    });
+    let states_per_s = 256.0 * reps as f64 / t.elapsed().as_secs_f64();
+    let rss = peak_rss_mib();
+    let (model, feats) = cpu_model();
+
+    let gflops = med * flops / 1e9;
+    println!(
+        "dac-bench: obs {o}, act {d}, B {bsz}, H {}, N_q {}, N_a {}, T {}, {}x{} Mish, {threads} threads",
+        cfg.ensemble, cfg.n_q, cfg.n_a, cfg.diffusion_steps, cfg.hidden, cfg.layers
+    );
+    println!("cpu: {model} [{}]", feats.join(" "));
+    println!(
+        "dataset: {n} synthetic transitions, {:.1} MiB",
+        data.bytes() as f64 / 1048576.0
+    );
+    println!("{:<34} {:>12} {:>10} {:>10}", "", "median", "min", "max");
+    println!(
+        "{:<34} {:>12.2} {:>10.2} {:>10.2}",
+        "updates/s",
+        med,
+        rates[0],
+        rates[rates.len() - 1]
+    );
+    println!(
+        "{:<34} {:>12.2}",
+        "GFLOP per update (products)",
+        flops / 1e9
+    );
+    println!("{:<34} {:>12.1}", "GFLOP/s achieved", gflops);
+    println!(
+        "{:<34} {:>12.1}",
+        "GFLOP/s of f32 products (same threads)", gemm
+    );
+    println!(
+        "{:<34} {:>12.3}",
+        "fraction of product throughput",
+        gflops / gemm
+    );
+    println!(
+        "{:<34} {:>12.3} {:>10} {:>10}",
+        "act one state, ms (median p10 p90)",
+        quantile(&lat, 0.5),
+        format!("{:.3}", quantile(&lat, 0.1)),
+        format!("{:.3}", quantile(&lat, 0.9))
+    );
+    println!(
+        "{:<34} {:>12.0}",
+        "act 256 states at once, states/s", states_per_s
+    );
+    println!("{:<34} {:>12.1}", "peak RSS, MiB", rss);
+    if let Some(path) = &args.json {
+        let v = json!({
+            "obs": o, "act": d, "threads": threads, "cpu": model, "cpu_features": feats,
+            "dataset_rows": n, "dataset_mib": data.bytes() as f64 / 1048576.0,
+            "updates_per_s": {"median": med, "min": rates[0], "max": rates[rates.len() - 1]},
+            "flops_per_update": flops,
+            "gflops": gflops,
+            "gemm_gflops": gemm,
+            "fraction_of_gemm": gflops / gemm,
+            "act_ms": {"median": quantile(&lat, 0.5), "p10": quantile(&lat, 0.1), "p90": quantile(&lat, 0.9)},
+            "act_batch_states_per_s": states_per_s,
+            "peak_rss_mib": rss,
+        });
+        dac::cli::write_atomic(path, serde_json::to_string_pretty(&v)?.as_bytes())?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
