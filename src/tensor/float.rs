@@ -293,7 +293,7 @@ mod simd_f32 {
     pub(super) fn exp_mish(x: V) -> V {
         let r = (x * V::splat(std::f32::consts::LOG2_E)).round();
         let f = r.mul_neg_add(V::splat(0.693359375), x);
-        let f = r.mul_neg_add(V::splat(-2.121_944_4e-4), f);
+        let f = r.mul_neg_add(V::splat(-2.121_944e-4), f);
         let mut z = V::splat(1.0 / 5040.0);
         for c in [1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5] {
             z = z.mul_add(f, V::splat(c));
