@@ -292,7 +292,7 @@ mod simd_f32 {
     #[inline(always)]
     pub(super) fn exp_mish(x: V) -> V {
         let r = (x * V::splat(std::f32::consts::LOG2_E)).round();
-        let f = r.mul_neg_add(V::splat(0.693359375), x);
+        let f = r.mul_neg_add(V::splat(355.0 / 512.0), x);
         let f = r.mul_neg_add(V::splat(-2.121_944e-4), f);
         let mut z = V::splat(1.0 / 5040.0);
         for c in [1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5] {
