@@ -14,7 +14,7 @@ fn main() {
         .find(|(n, _)| *n == name)
         .expect("a learner name");
     let t = std::time::Instant::now();
-    train_learner(&data, *g, steps, 1, &|k, st| {
+    let _ = train_learner(&data, *g, steps, 1, &|k, st| {
         if k % (steps / 10).max(100) == 0 {
             eprintln!(
                 "{k}: eta {:.4} bc {:.3} guid {:.4} qloss {:.3} qnorm {:.3} |g| {:.4}",

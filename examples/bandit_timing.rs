@@ -20,7 +20,7 @@ fn main() {
     for (name, g) in LEARNERS {
         let last = RefCell::new(Instant::now());
         let windows = RefCell::new(Vec::new());
-        train_learner(&data, g, steps, 1, &|_, _| {
+        let _ = train_learner(&data, g, steps, 1, &|_, _| {
             let now = Instant::now();
             let dt = now.duration_since(*last.borrow()).as_secs_f64();
             windows.borrow_mut().push(1e3 * dt / 100.0);

@@ -111,12 +111,17 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
             .map(|(&k, pb)| {
                 let (name, guidance) = LEARNERS[k];
                 let seed = opts.seed.wrapping_mul(1000).wrapping_add(k as u64 + 1);
-                let agent = bandit::train_learner(&data, guidance, opts.steps, seed, &|s, _| {
-                    pb.set_position(s)
-                });
+                let (agent, diverged_at_step) =
+                    bandit::train_learner(&data, guidance, opts.steps, seed, &|s, _| {
+                        pb.set_position(s)
+                    });
                 pb.finish();
                 let samples = bandit::sample_actions(&agent, BANDIT_SAMPLES, seed ^ 0x5a);
                 let (mean_true_reward, in_support) = bandit::score_samples(&data, &samples);
+                let non_finite_samples = samples
+                    .iter()
+                    .filter(|a| !(a[0].is_finite() && a[1].is_finite()))
+                    .count();
                 let keep = (name == "soft").then_some(agent);
                 (
                     k,
@@ -124,6 +129,8 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
                         mean_true_reward,
                         in_support,
                         samples,
+                        non_finite_samples,
+                        diverged_at_step,
                     },
                     keep,
                 )
@@ -143,9 +150,22 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
     };
     let mut soft_agent = None;
     let mut table = Vec::new();
+    let mut warnings = Vec::new();
     for (k, r, agent) in results {
         let name = LEARNERS[k].0;
         table.push((name, r.mean_true_reward, r.in_support));
+        if let Some(k) = r.diverged_at_step {
+            warnings.push(format!(
+                "{name}: training statistics stopped being finite at step {k}"
+            ));
+        }
+        if r.non_finite_samples > 0 {
+            warnings.push(format!(
+                "{name}: {} of {} samples are NaN or infinite (the learner diverged)",
+                r.non_finite_samples,
+                r.samples.len()
+            ));
+        }
         match name {
             "bc" => report.bc = Some(r),
             "hard" => report.hard = Some(r),
@@ -167,6 +187,7 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
         n => format!("{n} guidance"),
     };
     let mut panels = Vec::new();
+    let mut off_plot = Vec::new();
     for (name, _) in LEARNERS.iter() {
         let r = match *name {
             "bc" => &report.bc,
@@ -180,12 +201,11 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
                 .iter()
                 .filter(|a| a[0].abs() > 1.0 || a[1].abs() > 1.0)
                 .count();
-            let mut title = panel_title(name);
             if outside > 0 {
-                title = format!("{title} ({outside} of {} off the plot)", r.samples.len());
+                off_plot.push(format!("{name} {outside}"));
             }
             panels.push(BanditPanel {
-                title,
+                title: panel_title(name),
                 samples: r.samples.iter().map(|a| (a[0], a[1])).collect(),
                 contour: (*name == "soft")
                     .then(|| soft_agent.as_ref().map(|a| bandit::critic_grid(a, 61)))
@@ -195,8 +215,18 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
     }
     let fig = BanditFigure {
         title: format!(
-            "2-D bandit, dataset {}, {} steps, seed {}",
-            opts.dataset, opts.steps, opts.seed
+            "2-D bandit, dataset {}, {} steps, seed {}{}",
+            opts.dataset,
+            opts.steps,
+            opts.seed,
+            if off_plot.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    " (samples off the plot, of {BANDIT_SAMPLES}: {})",
+                    off_plot.join(", ")
+                )
+            }
         ),
         behaviour: data.actions.iter().map(|a| (a[0], a[1])).collect(),
         rewards: data.rewards.clone(),
@@ -217,6 +247,9 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
     );
     for (name, m, s) in table {
         println!("{name:>9}  {m:>16.3}  {s:>10.3}");
+    }
+    for w in &warnings {
+        println!("warning: {w}");
     }
     println!("wrote {}", json_path.display());
     println!("wrote {} (the picture)", png_path.display());

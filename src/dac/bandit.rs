@@ -117,6 +117,10 @@ pub struct LearnerResult {
     pub in_support: f64,
     /// The sampled actions.
     pub samples: Vec<[f64; 2]>,
+    /// How many samples are NaN or infinite (a diverged learner).
+    pub non_finite_samples: usize,
+    /// The first training step whose statistics were not finite, if any.
+    pub diverged_at_step: Option<u64>,
 }
 
 /// Mean true reward and support fraction of `samples` against `data`.
@@ -134,7 +138,8 @@ pub fn score_samples(data: &BanditData, samples: &[[f64; 2]]) -> (f64, f64) {
 }
 
 /// Trains one learner for `steps` steps on `data` (batches drawn as
-/// shuffled passes without replacement) and calls `progress(step)` every
+/// shuffled passes without replacement); returns it with the first step
+/// whose statistics were not finite, if any. Calls `progress(step)` every
 /// 100 steps with that step's statistics. The settings are [`DacConfig::bandit`] with `total_steps`
 /// set to `steps`.
 pub fn train_learner(
@@ -143,7 +148,8 @@ pub fn train_learner(
     steps: u64,
     seed: u64,
     progress: &dyn Fn(u64, &StepStats),
-) -> Agent<f32> {
+) -> (Agent<f32>, Option<u64>) {
+    let first_bad = std::cell::Cell::new(None);
     let mut cfg = DacConfig::bandit(guidance);
     cfg.total_steps = steps;
     let mut agent = Agent::<f32>::new(cfg, seed).expect("the bandit settings are valid");
@@ -172,11 +178,14 @@ pub fn train_learner(
             batch.r.set(i, 0, data.rewards[k] as f32);
         }
         let st = agent.update(&batch);
+        if first_bad.get().is_none() && !st.all_finite() {
+            first_bad.set(Some(step + 1));
+        }
         if (step + 1) % 100 == 0 || step + 1 == steps {
             progress(step + 1, &st);
         }
     }
-    agent
+    (agent, first_bad.get())
 }
 
 /// Samples `n` actions from a trained learner (N_a = 1: straight from the actor).
