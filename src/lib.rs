@@ -14,3 +14,4 @@ pub mod nn;
 pub mod plot;
 pub mod task;
 pub mod tensor;
+pub mod train;

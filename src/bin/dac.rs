@@ -28,6 +28,70 @@ enum Cmd {
         #[command(subcommand)]
         cmd: dac::data::cli::DatasetCommand,
     },
+    /// Train on a D4RL dataset with the paper's protocol (evaluations,
+    /// checkpoints, logs, curve) into --out DIR.
+    Train(TrainCli),
+    /// Evaluate the newest checkpoint of a run directory.
+    Eval(EvalCli),
+}
+
+#[derive(clap::Args)]
+struct TrainCli {
+    /// The dataset (a D4RL-layout HDF5 file, e.g. hopper-medium-replay-v2.hdf5).
+    #[arg(long)]
+    dataset: Option<PathBuf>,
+    /// The task: hopper, walker2d or halfcheetah.
+    #[arg(long)]
+    env: Option<String>,
+    /// A preset of DAC-SPEC section 7 (default: inferred from the file name).
+    #[arg(long)]
+    preset: Option<String>,
+    /// A TOML file of DacConfig keys overriding the preset (e.g. `hidden = 32`).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Training steps [default: 2000000].
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Evaluate and checkpoint every K steps [default: 10000].
+    #[arg(long)]
+    eval_every: Option<u64>,
+    /// Episodes per evaluation [default: 10].
+    #[arg(long)]
+    eval_episodes: Option<usize>,
+    /// A metrics.csv row every K steps [default: 1000].
+    #[arg(long)]
+    log_every: Option<u64>,
+    /// Random seed [default: 0].
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Output directory [default: runs/<dataset>-s<seed>].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue the run in --out from its newest checkpoint.
+    #[arg(long)]
+    resume: bool,
+    /// Stop once this many steps are done, as if killed (for tests).
+    #[arg(long, hide = true)]
+    halt_at: Option<u64>,
+}
+
+#[derive(clap::Args)]
+struct EvalCli {
+    /// The run directory (the --out of `dac train`).
+    #[arg(long)]
+    run: PathBuf,
+    /// Episodes (default: the run's --eval-episodes).
+    #[arg(long)]
+    episodes: Option<usize>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Print the result as JSON.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args)]
@@ -71,6 +135,31 @@ fn main() -> ExitCode {
             learners: a.learners,
         }),
         Cmd::Dataset { cmd } => dac::data::cli::run(&cmd),
+        Cmd::Train(a) => dac::train::train(&dac::train::TrainArgs {
+            dataset: a.dataset,
+            env: a.env,
+            preset: a.preset,
+            config: a.config,
+            steps: a.steps,
+            eval_every: a.eval_every,
+            eval_episodes: a.eval_episodes,
+            log_every: a.log_every,
+            seed: a.seed,
+            threads: a.threads,
+            out: a.out,
+            resume: a.resume,
+            halt_at: a.halt_at,
+            progress: true,
+        })
+        .map(|_| ()),
+        Cmd::Eval(a) => dac::train::eval_run(&a.run, a.episodes, a.threads).and_then(|r| {
+            if a.json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                dac::train::run::print_eval(&r);
+            }
+            Ok(())
+        }),
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,

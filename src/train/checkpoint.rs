@@ -1,0 +1,391 @@
+//! Checkpoints: the whole state of a training run, so `--resume` continues
+//! it bit-exactly.
+//!
+//! A checkpoint after `step` training steps is a pair of files in
+//! `DIR/checkpoints/`:
+//!
+//! - `step-<step>.safetensors`: every tensor of the agent, f32, shape
+//!   `[rows, cols]` in row-major order, named by where it lives:
+//!   `actor.time.<l>.w|b` (time embedding), `actor.net.<l>.w|b`,
+//!   `critic.<h>.<l>.w|b` (member h, layer l; `critic.<h>.norm<l>.scale|bias`
+//!   with LayerNorm), the same under `actor_tar.` and `critic_tar.`, and the
+//!   Adam moments `actor_opt.m.<i>`, `actor_opt.v.<i>`, `critic_opt.m.<i>`,
+//!   `critic_opt.v.<i>` (i in the networks' parameter order). Python opens it
+//!   with `safetensors.numpy.load_file`.
+//! - `step-<step>.json`: everything else: the agent with its tensors
+//!   emptied (settings, eta, step, Adam counts, RNG state), the batcher
+//!   state and the training loop's own state ([`LoopState`]).
+//!
+//! `DIR/checkpoints/latest` holds the step of the newest complete pair.
+//! Each file is written to a temporary name, fsynced and renamed (atomic),
+//! tensors first, then the JSON, then `latest`; so a run killed at any
+//! moment leaves `latest` naming a complete, readable pair. The previous
+//! pair is kept too; older ones are removed.
+
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use safetensors::{Dtype, SafeTensors, tensor::TensorView};
+use serde::{Deserialize, Serialize};
+
+use crate::dac::{Agent, StepStats};
+use crate::data::Batcher;
+use crate::nn::Mlp;
+use crate::tensor::Tensor;
+
+/// Format version written in the JSON.
+pub const FORMAT: u32 = 1;
+
+/// Environment variable of the fault-injection hook used by the tests:
+/// `STEP:STAGE`, STAGE one of `tensors`, `json`, `latest`, aborts the
+/// process half-way through writing that file of the checkpoint at STEP
+/// (as a kill would).
+pub const FAULT_VAR: &str = "DAC_TEST_CHECKPOINT_FAULT";
+
+/// One row of `eval.csv`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalRow {
+    /// Training steps done.
+    pub step: u64,
+    /// Mean return.
+    pub mean: f64,
+    /// Median return.
+    pub median: f64,
+    /// Standard deviation of the returns.
+    pub std: f64,
+    /// Smallest return.
+    pub min: f64,
+    /// Largest return.
+    pub max: f64,
+    /// Normalised score of the mean return.
+    pub score: f64,
+}
+
+/// Running sums of the statistics since the last `metrics.csv` row.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Accumulator {
+    /// Steps summed.
+    pub count: u64,
+    /// Field-wise sums.
+    pub sum: StepStats,
+}
+
+impl Accumulator {
+    /// Adds one step's statistics.
+    pub fn add(&mut self, s: &StepStats) {
+        let a = &mut self.sum;
+        a.critic_loss += s.critic_loss;
+        a.q_mean += s.q_mean;
+        a.q_std += s.q_std;
+        a.target_mean += s.target_mean;
+        a.bc_loss += s.bc_loss;
+        a.guidance_loss += s.guidance_loss;
+        a.eta += s.eta;
+        a.q_norm += s.q_norm;
+        a.grad_abs_mean += s.grad_abs_mean;
+        a.critic_grad_norm += s.critic_grad_norm;
+        a.actor_grad_norm += s.actor_grad_norm;
+        self.count += 1;
+    }
+
+    /// The field-wise means, and a reset.
+    pub fn take_mean(&mut self) -> StepStats {
+        let n = self.count.max(1) as f64;
+        let s = self.sum;
+        *self = Accumulator::default();
+        StepStats {
+            critic_loss: s.critic_loss / n,
+            q_mean: s.q_mean / n,
+            q_std: s.q_std / n,
+            target_mean: s.target_mean / n,
+            bc_loss: s.bc_loss / n,
+            guidance_loss: s.guidance_loss / n,
+            eta: s.eta / n,
+            q_norm: s.q_norm / n,
+            grad_abs_mean: s.grad_abs_mean / n,
+            critic_grad_norm: s.critic_grad_norm / n,
+            actor_grad_norm: s.actor_grad_norm / n,
+        }
+    }
+}
+
+/// The training loop's state besides agent and batcher.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LoopState {
+    /// Every evaluation so far.
+    pub evals: Vec<EvalRow>,
+    /// (step, mean critic loss) of every `metrics.csv` row so far.
+    pub critic_loss: Vec<(u64, f64)>,
+    /// Statistics not yet logged.
+    pub acc: Accumulator,
+    /// Bytes of `metrics.csv` when the checkpoint was written.
+    pub metrics_len: u64,
+    /// Bytes of `eval.csv` when the checkpoint was written.
+    pub eval_len: u64,
+    /// Wall time of the run so far, seconds.
+    pub wall_s: f64,
+}
+
+/// The JSON side of a checkpoint.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct CheckpointMeta {
+    /// [`FORMAT`].
+    pub format: u32,
+    /// Training steps done.
+    pub step: u64,
+    /// The agent with every tensor emptied (0 x 0).
+    pub agent: Agent<f32>,
+    /// The batch sampler.
+    pub batcher: Batcher,
+    /// The loop's state.
+    pub state: LoopState,
+}
+
+/// A loaded checkpoint.
+#[derive(Clone, Debug)]
+pub struct Checkpoint {
+    /// The agent, exactly as saved.
+    pub agent: Agent<f32>,
+    /// The batch sampler.
+    pub batcher: Batcher,
+    /// The loop's state.
+    pub state: LoopState,
+}
+
+fn visit_mlp(prefix: &str, m: &mut Mlp<f32>, f: &mut dyn FnMut(String, &mut Tensor<f32>)) {
+    for (l, lin) in m.layers.iter_mut().enumerate() {
+        f(format!("{prefix}.{l}.w"), &mut lin.w);
+        f(format!("{prefix}.{l}.b"), &mut lin.b);
+    }
+    if let Some(norms) = &mut m.norms {
+        for (l, n) in norms.iter_mut().enumerate() {
+            f(format!("{prefix}.norm{l}.scale"), &mut n.scale);
+            f(format!("{prefix}.norm{l}.bias"), &mut n.bias);
+        }
+    }
+}
+
+/// Calls `f` on every tensor of `agent` with its checkpoint name (see the
+/// module docs), in a fixed order.
+pub fn visit_tensors(agent: &mut Agent<f32>, f: &mut dyn FnMut(String, &mut Tensor<f32>)) {
+    for (name, actor) in [("actor", &mut agent.actor), ("actor_tar", &mut agent.actor_tar)] {
+        visit_mlp(&format!("{name}.time"), &mut actor.time.mlp, f);
+        visit_mlp(&format!("{name}.net"), &mut actor.net, f);
+    }
+    for (name, critic) in [("critic", &mut agent.critic), ("critic_tar", &mut agent.critic_tar)] {
+        for (h, m) in critic.ens.members.iter_mut().enumerate() {
+            visit_mlp(&format!("{name}.{h}"), m, f);
+        }
+    }
+    for (name, opt) in [("actor_opt", &mut agent.actor_opt), ("critic_opt", &mut agent.critic_opt)] {
+        for (i, t) in opt.m.iter_mut().enumerate() {
+            f(format!("{name}.m.{i}"), t);
+        }
+        for (i, t) in opt.v.iter_mut().enumerate() {
+            f(format!("{name}.v.{i}"), t);
+        }
+    }
+}
+
+/// Splits `agent` into the safetensors bytes of its tensors and the agent
+/// with those tensors emptied.
+pub fn tensors_to_bytes(agent: &Agent<f32>) -> Result<(Vec<u8>, Agent<f32>)> {
+    let mut hollow = agent.clone();
+    let mut named: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
+    visit_tensors(&mut hollow, &mut |name, t| {
+        let bytes: Vec<u8> = t.to_row_major().iter().flat_map(|v| v.to_le_bytes()).collect();
+        named.push((name, vec![t.rows(), t.cols()], bytes));
+        *t = Tensor::zeros(0, 0);
+    });
+    let views = named
+        .iter()
+        .map(|(n, shape, b)| Ok((n.clone(), TensorView::new(Dtype::F32, shape.clone(), b)?)))
+        .collect::<Result<Vec<_>, safetensors::SafeTensorError>>()
+        .context("building the tensor file")?;
+    let mut info = HashMap::new();
+    info.insert("format".to_string(), "dac-checkpoint".to_string());
+    let bytes = safetensors::serialize(views, Some(info)).context("serialising the tensors")?;
+    Ok((bytes, hollow))
+}
+
+/// Fills the emptied tensors of `hollow` from safetensors `bytes`; errors
+/// name `file` and the tensor.
+pub fn tensors_from_bytes(hollow: &mut Agent<f32>, bytes: &[u8], file: &Path) -> Result<()> {
+    let st = SafeTensors::deserialize(bytes)
+        .with_context(|| format!("{}: not a readable safetensors file", file.display()))?;
+    let mut err: Option<anyhow::Error> = None;
+    visit_tensors(hollow, &mut |name, t| {
+        if err.is_some() {
+            return;
+        }
+        let res = (|| -> Result<Tensor<f32>> {
+            let v = st.tensor(&name).map_err(|e| anyhow::anyhow!("{e}"))?;
+            if v.dtype() != Dtype::F32 || v.shape().len() != 2 {
+                bail!("tensor '{name}' is not a 2-D f32 tensor");
+            }
+            let (r, c) = (v.shape()[0], v.shape()[1]);
+            let vals: Vec<f32> = v
+                .data()
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect();
+            Ok(Tensor::from_row_major(r, c, &vals))
+        })();
+        match res {
+            Ok(x) => *t = x,
+            Err(e) => err = Some(e.context(format!("{}: tensor '{name}'", file.display()))),
+        }
+    });
+    err.map_or(Ok(()), Err)
+}
+
+/// Where the checkpoints of a run directory live.
+pub fn checkpoint_dir(run: &Path) -> PathBuf {
+    run.join("checkpoints")
+}
+
+fn pair(dir: &Path, step: u64) -> (PathBuf, PathBuf) {
+    (
+        dir.join(format!("step-{step:010}.safetensors")),
+        dir.join(format!("step-{step:010}.json")),
+    )
+}
+
+fn fault_stage(step: u64) -> Option<String> {
+    let v = std::env::var(FAULT_VAR).ok()?;
+    let (s, stage) = v.split_once(':')?;
+    (s.parse::<u64>().ok()? == step).then(|| stage.to_string())
+}
+
+/// Writes `bytes` to `path` atomically (temp file, fsync, rename, fsync of
+/// the directory). With `fault`, writes half the bytes to the temporary
+/// file and aborts the process instead.
+fn write_atomic(path: &Path, bytes: &[u8], fault: bool) -> Result<()> {
+    let dir = path.parent().context("a checkpoint directory")?;
+    let name = path.file_name().context("a file name")?.to_string_lossy();
+    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    let mut f = std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    if fault {
+        f.write_all(&bytes[..bytes.len() / 2])?;
+        f.sync_all()?;
+        eprintln!("fault injection: aborting while writing {}", path.display());
+        std::process::abort();
+    }
+    f.write_all(bytes)
+        .with_context(|| format!("writing {}", tmp.display()))?;
+    f.sync_all()
+        .with_context(|| format!("syncing {}", tmp.display()))?;
+    drop(f);
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+/// Saves a checkpoint of `agent` (after `agent.step` steps) into the run
+/// directory `run`, then points `latest` at it and removes all but the
+/// newest two.
+pub fn save(run: &Path, agent: &Agent<f32>, batcher: &Batcher, state: &LoopState) -> Result<()> {
+    let dir = checkpoint_dir(run);
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let step = agent.step;
+    let fault = fault_stage(step);
+    let (tpath, jpath) = pair(&dir, step);
+    let (tbytes, hollow) = tensors_to_bytes(agent)?;
+    write_atomic(&tpath, &tbytes, fault.as_deref() == Some("tensors"))?;
+    let meta = CheckpointMeta {
+        format: FORMAT,
+        step,
+        agent: hollow,
+        batcher: batcher.clone(),
+        state: state.clone(),
+    };
+    let json = serde_json::to_vec(&meta).context("serialising the checkpoint")?;
+    write_atomic(&jpath, &json, fault.as_deref() == Some("json"))?;
+    write_atomic(
+        &dir.join("latest"),
+        format!("{step}\n").as_bytes(),
+        fault.as_deref() == Some("latest"),
+    )?;
+    // Keep this pair and the previous one.
+    let mut steps = list_steps(&dir)?;
+    steps.sort_unstable();
+    if steps.len() > 2 {
+        for &s in &steps[..steps.len() - 2] {
+            let (t, j) = pair(&dir, s);
+            let _ = std::fs::remove_file(t);
+            let _ = std::fs::remove_file(j);
+        }
+    }
+    Ok(())
+}
+
+fn list_steps(dir: &Path) -> Result<Vec<u64>> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
+        let name = e?.file_name().to_string_lossy().into_owned();
+        if let Some(s) = name
+            .strip_prefix("step-")
+            .and_then(|r| r.strip_suffix(".json"))
+            .and_then(|s| s.parse().ok())
+        {
+            out.push(s);
+        }
+    }
+    Ok(out)
+}
+
+/// The step of the run's newest complete checkpoint, `None` if there is none.
+pub fn latest_step(run: &Path) -> Result<Option<u64>> {
+    let p = checkpoint_dir(run).join("latest");
+    match std::fs::read_to_string(&p) {
+        Ok(s) => s
+            .trim()
+            .parse()
+            .map(Some)
+            .with_context(|| format!("{}: not a step number", p.display())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e).with_context(|| format!("reading {}", p.display())),
+    }
+}
+
+/// Loads the checkpoint written after `step` steps.
+pub fn load(run: &Path, step: u64) -> Result<Checkpoint> {
+    let (tpath, jpath) = pair(&checkpoint_dir(run), step);
+    let json = std::fs::read(&jpath).with_context(|| format!("reading {}", jpath.display()))?;
+    let meta: CheckpointMeta = serde_json::from_slice(&json)
+        .with_context(|| format!("{}: not a dac checkpoint", jpath.display()))?;
+    if meta.format != FORMAT || meta.step != step {
+        bail!(
+            "{}: format {} step {}, expected format {FORMAT} step {step}",
+            jpath.display(),
+            meta.format,
+            meta.step
+        );
+    }
+    let bytes = std::fs::read(&tpath).with_context(|| format!("reading {}", tpath.display()))?;
+    let mut agent = meta.agent;
+    tensors_from_bytes(&mut agent, &bytes, &tpath)?;
+    Ok(Checkpoint {
+        agent,
+        batcher: meta.batcher,
+        state: meta.state,
+    })
+}
+
+/// Loads the run's newest checkpoint; a clear error when there is none.
+pub fn load_latest(run: &Path) -> Result<Checkpoint> {
+    match latest_step(run)? {
+        Some(s) => load(run, s),
+        None => bail!(
+            "{}: no checkpoint found (expected {}); train first with `dac train --out {}`",
+            run.display(),
+            checkpoint_dir(run).join("latest").display(),
+            run.display()
+        ),
+    }
+}

@@ -1,0 +1,237 @@
+//! The evaluation protocol (DAC-SPEC section 7): N episodes (10 by default)
+//! run in lockstep, one batched policy call per step for all live episodes,
+//! the action clipped to [-1, 1] before the environment; per-episode return
+//! and normalised D4RL score, and their summary statistics.
+//!
+//! Randomness is per episode. Episode i has its own seed `seeds[i]`: the
+//! environment is reset with it, and a policy generator
+//! `Rng::new(seeds[i] ^ POLICY_SALT)` draws that episode's sampling noise
+//! (the N_a candidate chains of each step) and its candidate choice. The
+//! batched call ([`act_per_episode`]) stacks the episodes' noise into one
+//! chain over all live rows and computes the same thing as
+//! [`Agent::act`] would with that noise. So an episode's trajectory depends
+//! only on its seed: evaluating the N episodes in lockstep gives the same
+//! returns as evaluating them one by one (bit-exact, given that the
+//! networks compute each row independently of the other rows of a batch,
+//! which the test `lockstep_equals_one_by_one` checks).
+//!
+//! Statistics: mean, median (mean of the two middle values for an even
+//! count), population standard deviation, min and max of the returns; the
+//! normalised score is `Task::normalized_score` of the mean return (equal
+//! to the mean of the per-episode scores, the map being affine).
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+
+use crate::dac::Agent;
+use crate::dac::config::SamplerKind;
+use crate::dac::sampler::{ChainNoise, ddim_step, ddpm_mean};
+use crate::dac::sampler::StepCoefs;
+use crate::dac::agent::choose_candidate;
+use crate::env::{Env, Task};
+use crate::tensor::{Float, FlushDenormals, Rng, Tensor};
+
+/// Mixed into an episode's seed to seed its policy generator (so the
+/// policy noise is not the environment's reset noise stream).
+pub const POLICY_SALT: u64 = 0x5eed_0f_a0_7105_u64;
+
+/// One evaluated episode.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Episode {
+    /// The episode's seed (environment reset and policy noise).
+    pub seed: u64,
+    /// Undiscounted return.
+    pub ret: f64,
+    /// Steps taken.
+    pub length: usize,
+    /// Normalised D4RL score of the return (`None` for the bandit).
+    pub score: Option<f64>,
+}
+
+/// Summary of an evaluation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalStats {
+    /// The task evaluated in.
+    pub task: Task,
+    /// Every episode, in seed order.
+    pub episodes: Vec<Episode>,
+    /// Mean return.
+    pub mean: f64,
+    /// Median return.
+    pub median: f64,
+    /// Population standard deviation of the returns.
+    pub std: f64,
+    /// Smallest return.
+    pub min: f64,
+    /// Largest return.
+    pub max: f64,
+    /// Normalised score of the mean return (`None` for the bandit).
+    pub score: Option<f64>,
+}
+
+impl EvalStats {
+    /// The statistics of `episodes` (at least one).
+    pub fn from_episodes(task: Task, episodes: Vec<Episode>) -> Result<EvalStats> {
+        if episodes.is_empty() {
+            bail!("an evaluation needs at least one episode");
+        }
+        let r: Vec<f64> = episodes.iter().map(|e| e.ret).collect();
+        let n = r.len() as f64;
+        let mean = r.iter().sum::<f64>() / n;
+        let std = (r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+        let mut sorted = r.clone();
+        sorted.sort_by(f64::total_cmp);
+        let m = sorted.len();
+        let median = if m % 2 == 1 {
+            sorted[m / 2]
+        } else {
+            0.5 * (sorted[m / 2 - 1] + sorted[m / 2])
+        };
+        Ok(EvalStats {
+            task,
+            mean,
+            median,
+            std,
+            min: sorted[0],
+            max: sorted[m - 1],
+            score: task.normalized_score(mean),
+            episodes,
+        })
+    }
+}
+
+/// `n` episode seeds for the evaluation of a run seeded `run_seed` after
+/// `step` training steps: a fixed function of both, so `dac eval` on a
+/// checkpoint repeats the evaluation made when it was written.
+pub fn eval_seeds(run_seed: u64, step: u64, n: usize) -> Vec<u64> {
+    let mut rng = Rng::new(run_seed ^ 0xe7a1_5eed ^ step.rotate_left(32));
+    (0..n).map(|_| rng.next_u64()).collect()
+}
+
+/// The policy generator of the episode seeded `seed`.
+pub fn policy_rng(seed: u64) -> Rng {
+    Rng::new(seed ^ POLICY_SALT)
+}
+
+/// Actions for `n` states (n x obs), row i drawing all its randomness from
+/// `rngs[i]`: the N_a candidate chains of row i take their noise from
+/// `ChainNoise::draw(N_a, d, ..)` on `rngs[i]`, the chains of all rows run
+/// as one batch (candidate k of row i at row `k n + i`, as in
+/// [`Agent::act`]), candidates are scored by the mean target Q and chosen
+/// with [`choose_candidate`] on `rngs[i]`. Not clipped.
+pub fn act_per_episode<T: Float>(agent: &Agent<T>, states: &Tensor<T>, rngs: &mut [Rng]) -> Tensor<T> {
+    let _ftz = FlushDenormals::new();
+    let n = states.rows();
+    assert_eq!(rngs.len(), n, "one generator per state");
+    let na = agent.cfg.n_a;
+    let d = agent.cfg.act_dim;
+    let sched = agent.schedule();
+    let opts = agent.sampler_opts();
+    let noises: Vec<ChainNoise<T>> = rngs
+        .iter_mut()
+        .map(|r| ChainNoise::draw(na, d, &sched, opts.kind, r))
+        .collect();
+    let stack = |pick: &dyn Fn(&ChainNoise<T>) -> &Tensor<T>| {
+        Tensor::from_fn(na * n, d, |row, j| pick(&noises[row % n]).get(row / n, j))
+    };
+    let rep = states.repeat_rows(na);
+    let mut x = stack(&|c| &c.start);
+    for t in (1..=sched.steps).rev() {
+        let mut e = agent.actor.forward(&rep, &x, t);
+        if agent.cfg.guided_sampling {
+            let (grad, _) = agent.critic_tar.mean_q_input_grad(&rep, &x);
+            let c = -(1.0 - sched.alpha_bar[t]).sqrt() / agent.eta;
+            T::k_axpy(e.data_mut(), T::from_f64(c), grad.data());
+        }
+        x = match opts.kind {
+            SamplerKind::Ddpm => {
+                let mut m = ddpm_mean(&sched, t, &x, &e, opts.clip);
+                if t > 1 {
+                    let z = stack(&|c| &c.z[sched.steps - t]);
+                    let sigma = StepCoefs::new(&sched, t).sigma * opts.temperature;
+                    T::k_axpy(m.data_mut(), T::from_f64(sigma), z.data());
+                }
+                m
+            }
+            SamplerKind::Ddim => ddim_step(&sched, t, &x, &e, opts.clip),
+        };
+    }
+    if na == 1 {
+        return x;
+    }
+    let q = agent.critic_tar.mean_q(&rep, &x);
+    let mut out = Tensor::zeros(n, d);
+    for (i, rng) in rngs.iter_mut().enumerate() {
+        let qs: Vec<f64> = (0..na).map(|k| q.get(k * n + i, 0).to_f64()).collect();
+        let k = choose_candidate(&qs, agent.cfg.act_temperature, rng);
+        for j in 0..d {
+            out.set(i, j, x.get(k * n + i, j));
+        }
+    }
+    out
+}
+
+/// Runs one episode per seed in lockstep, episode i in `envs[i]` (at least
+/// as many environments as seeds), and summarises them. Each step makes
+/// one batched policy call ([`act_per_episode`]) for the live episodes,
+/// clips the actions to [-1, 1] and steps those environments.
+pub fn evaluate<T: Float>(
+    agent: &Agent<T>,
+    envs: &mut [Box<dyn Env>],
+    seeds: &[u64],
+) -> Result<EvalStats> {
+    let n = seeds.len();
+    if n == 0 {
+        bail!("an evaluation needs at least one episode");
+    }
+    if envs.len() < n {
+        bail!("{} environments for {n} episodes", envs.len());
+    }
+    let task = envs[0].task();
+    let od = envs[0].obs_dim();
+    if od != agent.cfg.obs_dim || envs[0].act_dim() != agent.cfg.act_dim {
+        bail!(
+            "{task} has observations of size {od} and actions of size {}, the agent {} and {}",
+            envs[0].act_dim(),
+            agent.cfg.obs_dim,
+            agent.cfg.act_dim
+        );
+    }
+    let mut obs: Vec<Vec<f64>> = envs.iter_mut().zip(seeds).map(|(e, &s)| e.reset(s)).collect();
+    let mut rngs: Vec<Rng> = seeds.iter().map(|&s| policy_rng(s)).collect();
+    let mut ret = vec![0.0f64; n];
+    let mut len = vec![0usize; n];
+    let mut live: Vec<usize> = (0..n).collect();
+    while !live.is_empty() {
+        let states = Tensor::from_fn(live.len(), od, |r, j| T::from_f64(obs[live[r]][j]));
+        let mut live_rngs: Vec<Rng> = live.iter().map(|&i| rngs[i].clone()).collect();
+        let actions = act_per_episode(agent, &states, &mut live_rngs);
+        let mut still = Vec::with_capacity(live.len());
+        for (r, &i) in live.iter().enumerate() {
+            rngs[i] = live_rngs[r].clone();
+            let a: Vec<f64> = (0..actions.cols())
+                .map(|j| actions.get(r, j).to_f64().clamp(-1.0, 1.0))
+                .collect();
+            let step = envs[i]
+                .step(&a)
+                .with_context(|| format!("evaluation episode {i} (seed {})", seeds[i]))?;
+            ret[i] += step.reward;
+            len[i] += 1;
+            let done = step.done();
+            obs[i] = step.obs;
+            if !done {
+                still.push(i);
+            }
+        }
+        live = still;
+    }
+    let episodes = (0..n)
+        .map(|i| Episode {
+            seed: seeds[i],
+            ret: ret[i],
+            length: len[i],
+            score: task.normalized_score(ret[i]),
+        })
+        .collect();
+    EvalStats::from_episodes(task, episodes)
+}

@@ -1,0 +1,36 @@
+//! Real runs (DAC-SPEC section 7): the evaluation protocol, `dac train` and
+//! `dac eval`, checkpoints, logs and curves.
+//!
+//! - [`eval`]: N episodes in lockstep with one batched policy call per step,
+//!   actions clipped to [-1, 1], returns and normalised D4RL scores.
+//! - [`checkpoint`]: the whole run state as safetensors (weights, optimiser
+//!   moments) plus JSON (the rest), written atomically every evaluation.
+//! - [`run`]: the training loop and the run directory.
+//!
+//! The protocol's defaults: 2,000,000 gradient steps, an evaluation of 10
+//! episodes every 10,000 steps, final score = the mean normalised score of
+//! the last 5 evaluations. A run directory holds
+//!
+//! | file | content |
+//! |---|---|
+//! | `config.toml` | `[run]` (dataset, env, preset, steps, intervals, seed, reward shaping) and `[dac]` (every [`crate::dac::DacConfig`] field) |
+//! | `metrics.csv` | every `log_every` steps and at each evaluation: the step and every [`crate::dac::StepStats`] field averaged over the steps since the previous row |
+//! | `eval.csv` | step, mean, median, std, min and max return, normalised score |
+//! | `curve.png` | normalised score and critic loss against steps |
+//! | `summary.json` | `final_score`, `best_score`, `steps`, `wall_s`, `updates_per_s` (written at the end) |
+//! | `checkpoints/` | the newest two checkpoints and `latest` |
+//!
+//! `--config FILE.toml` overrides any [`crate::dac::DacConfig`] key of the
+//! preset (e.g. `hidden = 32` for a small test network); `obs_dim` and
+//! `act_dim` always come from the dataset and `total_steps` from `--steps`.
+//!
+//! Evaluation `k` (after `step` steps) uses episode seeds
+//! [`eval::eval_seeds`]`(seed, step, n)`, so `dac eval` on a checkpoint
+//! repeats the evaluation the run logged for it.
+
+pub mod checkpoint;
+pub mod eval;
+pub mod run;
+
+pub use eval::{Episode, EvalStats, act_per_episode, eval_seeds, evaluate};
+pub use run::{EvalReport, RunConfig, RunSettings, Summary, TrainArgs, eval_run, train};

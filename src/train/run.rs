@@ -1,0 +1,651 @@
+//! `dac train` and `dac eval`: the protocol of DAC-SPEC section 7 on one
+//! dataset, with its files (see [`crate::train`]).
+
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use serde::{Deserialize, Serialize};
+
+use super::checkpoint::{self, EvalRow, LoopState};
+use super::eval::{EvalStats, eval_seeds, evaluate};
+use crate::cli::{thread_pool, write_atomic};
+use crate::dac::config::{PRESETS, preset_key};
+use crate::dac::{Agent, Batch, DacConfig, StepStats};
+use crate::data::{self, Batcher, RewardShaping, Sampling, Transitions, ViewOptions};
+use crate::env::{Task, make_envs};
+use crate::plot::{CurvesFigure, Panel, Series, curves_figure};
+use crate::tensor::Tensor;
+
+/// Mixed into the run seed to seed the batch sampler.
+const BATCHER_SALT: u64 = 0xba7c_4e55;
+
+/// The run settings of `config.toml`'s `[run]` table.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSettings {
+    /// The dataset file.
+    pub dataset: PathBuf,
+    /// The task (hopper, walker2d, halfcheetah).
+    pub env: Task,
+    /// The preset used, or `default` for the spec's defaults.
+    pub preset: String,
+    /// Training steps.
+    pub steps: u64,
+    /// Evaluate (and checkpoint) every this many steps.
+    pub eval_every: u64,
+    /// Episodes per evaluation.
+    pub eval_episodes: usize,
+    /// Write a `metrics.csv` row every this many steps.
+    pub log_every: u64,
+    /// The run seed.
+    pub seed: u64,
+    /// Reward shaping of the dataset view.
+    pub reward_shaping: RewardShaping,
+}
+
+/// `config.toml`: the effective settings of a run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// How the run goes.
+    pub run: RunSettings,
+    /// The learner's settings.
+    pub dac: DacConfig,
+}
+
+/// `summary.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Mean normalised score of the last 5 evaluations (fewer if fewer).
+    pub final_score: f64,
+    /// Best normalised score of any evaluation.
+    pub best_score: f64,
+    /// Training steps done.
+    pub steps: u64,
+    /// Wall time of the whole run (over resumes), seconds.
+    pub wall_s: f64,
+    /// steps / wall_s.
+    pub updates_per_s: f64,
+    /// Number of evaluations.
+    pub evaluations: usize,
+    /// The task.
+    pub env: Task,
+    /// The preset used.
+    pub preset: String,
+}
+
+/// Options of `dac train` as typed; `None` means "not given".
+#[derive(Clone, Debug, Default)]
+pub struct TrainArgs {
+    /// `--dataset`.
+    pub dataset: Option<PathBuf>,
+    /// `--env`.
+    pub env: Option<String>,
+    /// `--preset`.
+    pub preset: Option<String>,
+    /// `--config`: a TOML file of [`DacConfig`] keys overriding the preset.
+    pub config: Option<PathBuf>,
+    /// `--steps` (default 2,000,000).
+    pub steps: Option<u64>,
+    /// `--eval-every` (default 10,000).
+    pub eval_every: Option<u64>,
+    /// `--eval-episodes` (default 10).
+    pub eval_episodes: Option<usize>,
+    /// `--log-every` (default 1,000).
+    pub log_every: Option<u64>,
+    /// `--seed` (default 0).
+    pub seed: Option<u64>,
+    /// `--threads` (default all cores).
+    pub threads: Option<usize>,
+    /// `--out` (default `runs/<dataset name>-s<seed>`).
+    pub out: Option<PathBuf>,
+    /// `--resume`.
+    pub resume: bool,
+    /// Stop (as if killed) once this many steps are done; for tests.
+    pub halt_at: Option<u64>,
+    /// Show the progress bar (on a terminal).
+    pub progress: bool,
+}
+
+/// The spec's protocol: 2M steps.
+pub const DEFAULT_STEPS: u64 = 2_000_000;
+/// Evaluate every 10k steps.
+pub const DEFAULT_EVAL_EVERY: u64 = 10_000;
+/// 10 episodes per evaluation.
+pub const DEFAULT_EVAL_EPISODES: usize = 10;
+/// A metrics row every 1k steps.
+pub const DEFAULT_LOG_EVERY: u64 = 1_000;
+/// The final score averages this many last evaluations.
+pub const FINAL_EVALS: usize = 5;
+
+/// Parses `--env`: the three locomotion tasks; antmaze gets a plain "not yet".
+pub fn parse_env(name: &str) -> Result<Task> {
+    match Task::parse(name) {
+        Some(t @ (Task::Hopper | Task::Walker2d | Task::Halfcheetah)) => Ok(t),
+        Some(Task::Antmaze) => bail!(
+            "--env antmaze: antmaze datasets cannot be trained with `dac train` yet, \
+             because dac has no maze environment to evaluate in (the antmaze presets are kept)"
+        ),
+        _ => bail!("unknown --env '{name}' (choose hopper, walker2d or halfcheetah)"),
+    }
+}
+
+/// Applies the keys of the TOML file `path` on top of `base`.
+pub fn apply_overrides(base: &DacConfig, path: &Path) -> Result<DacConfig> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let over: toml::Table =
+        toml::from_str(&text).with_context(|| format!("{}: not valid TOML", path.display()))?;
+    let mut table = toml::Table::try_from(base).context("the base settings as TOML")?;
+    for (k, v) in over {
+        table.insert(k, v);
+    }
+    toml::Value::Table(table)
+        .try_into()
+        .map_err(|e: toml::de::Error| anyhow::anyhow!("{}: {}", path.display(), e.message()))
+}
+
+/// Resolves the settings of a new run from the typed options.
+pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
+    let dataset = args.dataset.clone().context("--dataset FILE is required")?;
+    let env = parse_env(args.env.as_deref().context("--env is required")?)?;
+    let file_name = dataset.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let from_file = preset_key(&file_name);
+    if let Some(k) = from_file {
+        let t = k.split('-').next().unwrap_or("");
+        if t != env.name() {
+            bail!(
+                "{}: the file name says a {t} dataset but --env is {env}",
+                dataset.display()
+            );
+        }
+    }
+    let preset = match &args.preset {
+        Some(p) => {
+            let k = preset_key(p).with_context(|| {
+                format!("unknown --preset '{p}' (choose one of {})", PRESETS.join(", "))
+            })?;
+            if !k.starts_with(env.name()) {
+                bail!("--preset {k} is for another task than --env {env}");
+            }
+            k.to_string()
+        }
+        None => from_file.map_or_else(|| "default".to_string(), |k| k.to_string()),
+    };
+    let mut dac = if preset == "default" {
+        DacConfig::default()
+    } else {
+        DacConfig::preset(&preset).expect("a known preset")
+    };
+    if let Some(c) = &args.config {
+        dac = apply_overrides(&dac, c)?;
+    }
+    let steps = args.steps.unwrap_or(DEFAULT_STEPS);
+    let eval_every = args.eval_every.unwrap_or(DEFAULT_EVAL_EVERY);
+    let eval_episodes = args.eval_episodes.unwrap_or(DEFAULT_EVAL_EPISODES);
+    let log_every = args.log_every.unwrap_or(DEFAULT_LOG_EVERY);
+    if steps == 0 || eval_every == 0 || eval_episodes == 0 || log_every == 0 {
+        bail!("--steps, --eval-every, --eval-episodes and --log-every must be at least 1");
+    }
+    dac.total_steps = steps;
+    Ok(RunConfig {
+        run: RunSettings {
+            dataset,
+            env,
+            preset,
+            steps,
+            eval_every,
+            eval_episodes,
+            log_every,
+            seed: args.seed.unwrap_or(0),
+            reward_shaping: RewardShaping::default_for(env),
+        },
+        dac,
+    })
+}
+
+/// The output directory of the typed options.
+pub fn out_dir(args: &TrainArgs) -> Result<PathBuf> {
+    if let Some(o) = &args.out {
+        return Ok(o.clone());
+    }
+    let d = args.dataset.as_ref().context("--out DIR (or --dataset) is required")?;
+    let stem = preset_key(&d.to_string_lossy()).map(str::to_string).unwrap_or_else(|| {
+        d.file_stem().map_or("run".into(), |s| s.to_string_lossy().into_owned())
+    });
+    Ok(PathBuf::from("runs").join(format!("{stem}-s{}", args.seed.unwrap_or(0))))
+}
+
+/// Reads a run's `config.toml`.
+pub fn read_config(run: &Path) -> Result<RunConfig> {
+    let p = run.join("config.toml");
+    let text = std::fs::read_to_string(&p).with_context(|| {
+        format!("{}: no config.toml here, so this is not a dac run directory", run.display())
+    })?;
+    toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {}", p.display(), e.message()))
+}
+
+/// With `--resume`: the saved settings, checked against any option given.
+fn resolve_resume(args: &TrainArgs, out: &Path) -> Result<RunConfig> {
+    let cfg = read_config(out)?;
+    let r = &cfg.run;
+    let differs = |name: &str| {
+        anyhow::anyhow!(
+            "--resume: {name} differs from the run's {} (leave it out to use the saved value)",
+            out.join("config.toml").display()
+        )
+    };
+    if args.dataset.as_ref().is_some_and(|d| *d != r.dataset) {
+        return Err(differs("--dataset"));
+    }
+    if let Some(e) = &args.env
+        && parse_env(e)? != r.env
+    {
+        return Err(differs("--env"));
+    }
+    let checks = [
+        ("--steps", args.steps.map(|v| v != r.steps)),
+        ("--eval-every", args.eval_every.map(|v| v != r.eval_every)),
+        ("--eval-episodes", args.eval_episodes.map(|v| v != r.eval_episodes)),
+        ("--log-every", args.log_every.map(|v| v != r.log_every)),
+        ("--seed", args.seed.map(|v| v != r.seed)),
+    ];
+    for (name, d) in checks {
+        if d == Some(true) {
+            return Err(differs(name));
+        }
+    }
+    if args.preset.is_some() || args.config.is_some() {
+        bail!("--resume takes the settings from the run's config.toml: leave out --preset and --config");
+    }
+    Ok(cfg)
+}
+
+/// Loads the dataset's Q-learning view, checked against the task.
+pub fn load_data(run: &RunSettings) -> Result<Transitions> {
+    let opts = ViewOptions {
+        shaping: run.reward_shaping,
+        clip_actions: true,
+    };
+    data::load_transitions(&run.dataset, &opts, Some(run.env))
+}
+
+/// Copies a gathered batch into the learner's tensors.
+pub fn to_batch(b: &data::Batch, od: usize, ad: usize) -> Batch<f32> {
+    let n = b.len;
+    Batch {
+        s: Tensor::from_row_major(n, od, &b.obs),
+        a: Tensor::from_row_major(n, ad, &b.actions),
+        r: Tensor::from_row_major(n, 1, &b.rewards),
+        s2: Tensor::from_row_major(n, od, &b.next_obs),
+        mask: Tensor::from_row_major(n, 1, &b.masks),
+    }
+}
+
+const METRICS_HEADER: &str = "step,critic_loss,q_mean,q_std,target_mean,bc_loss,guidance_loss,eta,q_norm,grad_abs_mean,critic_grad_norm,actor_grad_norm\n";
+const EVAL_HEADER: &str = "step,mean_return,median_return,std_return,min_return,max_return,normalized_score\n";
+
+fn metrics_line(step: u64, s: &StepStats) -> String {
+    let v = [
+        s.critic_loss,
+        s.q_mean,
+        s.q_std,
+        s.target_mean,
+        s.bc_loss,
+        s.guidance_loss,
+        s.eta,
+        s.q_norm,
+        s.grad_abs_mean,
+        s.critic_grad_norm,
+        s.actor_grad_norm,
+    ];
+    let mut line = step.to_string();
+    for x in v {
+        write!(line, ",{x}").unwrap();
+    }
+    line.push('\n');
+    line
+}
+
+fn eval_line(e: &EvalRow) -> String {
+    format!(
+        "{},{},{},{},{},{},{}\n",
+        e.step, e.mean, e.median, e.std, e.min, e.max, e.score
+    )
+}
+
+/// An append-only CSV file that can be cut back to a saved length.
+struct Csv {
+    file: std::fs::File,
+    path: PathBuf,
+}
+
+impl Csv {
+    fn create(path: PathBuf, header: &str) -> Result<Csv> {
+        let mut file =
+            std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+        file.write_all(header.as_bytes())?;
+        Ok(Csv { file, path })
+    }
+
+    /// Opens for appending after cutting to `len` bytes (rows written
+    /// after the checkpoint a resumed run starts from are dropped).
+    fn resume(path: PathBuf, len: u64) -> Result<Csv> {
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(&path)
+            .with_context(|| format!("opening {}", path.display()))?;
+        let have = file.metadata()?.len();
+        if have < len {
+            bail!(
+                "{}: {have} bytes, shorter than the {len} recorded in the checkpoint",
+                path.display()
+            );
+        }
+        file.set_len(len)?;
+        let mut c = Csv { file, path };
+        use std::io::Seek;
+        c.file.seek(std::io::SeekFrom::End(0))?;
+        Ok(c)
+    }
+
+    fn append(&mut self, line: &str) -> Result<()> {
+        self.file
+            .write_all(line.as_bytes())
+            .with_context(|| format!("writing {}", self.path.display()))
+    }
+
+    /// Flushes to disk and returns the length.
+    fn sync(&mut self) -> Result<u64> {
+        self.file.sync_data()?;
+        Ok(self.file.metadata()?.len())
+    }
+}
+
+/// The final score: mean of the last [`FINAL_EVALS`] evaluations' scores.
+pub fn final_score(evals: &[EvalRow]) -> f64 {
+    let k = evals.len().min(FINAL_EVALS).max(1);
+    let tail = &evals[evals.len().saturating_sub(FINAL_EVALS)..];
+    tail.iter().map(|e| e.score).sum::<f64>() / k as f64
+}
+
+fn summary(cfg: &RunConfig, state: &LoopState, steps: u64) -> Summary {
+    Summary {
+        final_score: final_score(&state.evals),
+        best_score: state
+            .evals
+            .iter()
+            .map(|e| e.score)
+            .fold(f64::NEG_INFINITY, f64::max),
+        steps,
+        wall_s: state.wall_s,
+        updates_per_s: steps as f64 / state.wall_s.max(1e-9),
+        evaluations: state.evals.len(),
+        env: cfg.run.env,
+        preset: cfg.run.preset.clone(),
+    }
+}
+
+fn write_curve(path: &Path, cfg: &RunConfig, state: &LoopState) -> Result<()> {
+    let score = Series::new(
+        "normalised score",
+        state.evals.iter().map(|e| (e.step as f64, e.score)).collect(),
+    );
+    let loss = Series::new(
+        "critic loss",
+        state.critic_loss.iter().map(|&(s, l)| (s as f64, l)).collect(),
+    );
+    let fig = CurvesFigure {
+        title: format!(
+            "{} ({}), seed {}",
+            cfg.run.dataset.file_name().map_or("".into(), |s| s.to_string_lossy()),
+            cfg.run.preset,
+            cfg.run.seed
+        ),
+        panels: vec![
+            Panel {
+                y_label: "normalised score".into(),
+                series: vec![score],
+                ..Panel::default()
+            },
+            Panel {
+                y_label: "critic loss".into(),
+                series: vec![loss],
+                log_y: true,
+                ..Panel::default()
+            },
+        ],
+        ..CurvesFigure::default()
+    };
+    curves_figure(path, &fig)
+}
+
+/// Evaluates `agent` the way the run does after `agent.step` steps.
+pub fn evaluate_run(agent: &Agent<f32>, run: &RunSettings, episodes: usize) -> Result<EvalStats> {
+    let mut envs = make_envs(run.env, episodes)?;
+    evaluate(agent, &mut envs, &eval_seeds(run.seed, agent.step, episodes))
+}
+
+/// `dac train`: trains (or with `--resume` continues) a run and returns its
+/// summary. See the module docs of [`crate::train`] for the files.
+pub fn train(args: &TrainArgs) -> Result<Summary> {
+    let out = out_dir(args)?;
+    let have_ckpt = checkpoint::latest_step(&out)?.is_some();
+    let cfg = if args.resume {
+        if !have_ckpt {
+            checkpoint::load_latest(&out)?;
+        }
+        resolve_resume(args, &out)?
+    } else {
+        if have_ckpt || out.join("config.toml").exists() {
+            bail!(
+                "{} already holds a run: pass --resume to continue it, or choose another --out",
+                out.display()
+            );
+        }
+        resolve_new(args)?
+    };
+    let run = &cfg.run;
+    let data = load_data(run)?;
+    let mut dac = cfg.dac.clone();
+    dac.obs_dim = data.obs_dim;
+    dac.act_dim = data.act_dim;
+    let cfg = RunConfig { dac, ..cfg.clone() };
+    let run = &cfg.run;
+    // The environments are made before training so a missing MuJoCo set-up
+    // fails now, not at the first evaluation.
+    let mut envs = make_envs(run.env, run.eval_episodes)?;
+
+    let (mut agent, mut batcher, mut state, mut metrics, mut evalf) = if args.resume {
+        let ck = checkpoint::load_latest(&out)?;
+        if ck.agent.cfg != cfg.dac {
+            bail!("{}: the checkpoint's settings differ from config.toml", out.display());
+        }
+        if ck.batcher.len() != data.len {
+            bail!(
+                "{}: the checkpoint was trained on {} transitions, {} has {}",
+                out.display(),
+                ck.batcher.len(),
+                run.dataset.display(),
+                data.len
+            );
+        }
+        println!("resuming {} from step {}", out.display(), ck.agent.step);
+        let m = Csv::resume(out.join("metrics.csv"), ck.state.metrics_len)?;
+        let e = Csv::resume(out.join("eval.csv"), ck.state.eval_len)?;
+        (ck.agent, ck.batcher, ck.state, m, e)
+    } else {
+        println!(
+            "dataset {} ({} transitions), env {}, preset {}{}",
+            run.dataset.display(),
+            data.len,
+            run.env,
+            run.preset,
+            if args.preset.is_some() {
+                " (given)"
+            } else if run.preset == "default" {
+                " (no preset matches the file name: the spec's defaults)"
+            } else {
+                " (from the file name)"
+            }
+        );
+        std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+        let text = toml::to_string(&cfg).context("writing the settings as TOML")?;
+        write_atomic(&out.join("config.toml"), text.as_bytes())?;
+        let agent = Agent::new(cfg.dac.clone(), run.seed).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let batcher = Batcher::new(data.len, Sampling::Shuffled, run.seed ^ BATCHER_SALT)?;
+        let m = Csv::create(out.join("metrics.csv"), METRICS_HEADER)?;
+        let e = Csv::create(out.join("eval.csv"), EVAL_HEADER)?;
+        (agent, batcher, LoopState::default(), m, e)
+    };
+    if agent.step >= run.steps {
+        println!("{}: already trained for {} steps", out.display(), agent.step);
+    }
+
+    let pool = thread_pool(args.threads)?;
+    let pb = ProgressBar::with_draw_target(
+        Some(run.steps),
+        if args.progress {
+            ProgressDrawTarget::stderr()
+        } else {
+            ProgressDrawTarget::hidden()
+        },
+    );
+    pb.set_style(
+        ProgressStyle::with_template(
+            "[{bar:30}] {pos}/{len} steps, {per_sec}, score {msg}, eta {eta}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    pb.set_position(agent.step);
+    pb.reset_eta();
+    pb.set_message(state.evals.last().map_or("-".into(), |e| format!("{:.1}", e.score)));
+    let start = Instant::now();
+    let wall0 = state.wall_s;
+    let (od, ad, bsz) = (data.obs_dim, data.act_dim, cfg.dac.batch_size);
+    let mut gathered = data::Batch::default();
+    let halted = pool.install(|| -> Result<bool> {
+        while agent.step < run.steps {
+            data.gather(batcher.next_indices(bsz), &mut gathered);
+            let st = agent.update(&to_batch(&gathered, od, ad));
+            let step = agent.step;
+            if !st.all_finite() {
+                pb.abandon();
+                let kept = checkpoint::latest_step(&out)?
+                    .map_or("no checkpoint was written yet".to_string(), |s| {
+                        format!("the last good checkpoint (step {s}) is kept in {}", checkpoint::checkpoint_dir(&out).display())
+                    });
+                bail!(
+                    "training diverged at step {step}: non-finite losses (critic_loss {}, bc_loss {}, guidance_loss {}, eta {}); {kept}",
+                    st.critic_loss,
+                    st.bc_loss,
+                    st.guidance_loss,
+                    st.eta
+                );
+            }
+            state.acc.add(&st);
+            let eval_now = step % run.eval_every == 0 || step == run.steps;
+            if step % run.log_every == 0 || eval_now {
+                let m = state.acc.take_mean();
+                metrics.append(&metrics_line(step, &m))?;
+                state.critic_loss.push((step, m.critic_loss));
+            }
+            if eval_now {
+                let ev = evaluate(&agent, &mut envs, &eval_seeds(run.seed, step, run.eval_episodes))?;
+                let row = EvalRow {
+                    step,
+                    mean: ev.mean,
+                    median: ev.median,
+                    std: ev.std,
+                    min: ev.min,
+                    max: ev.max,
+                    score: ev.score.unwrap_or(f64::NAN),
+                };
+                evalf.append(&eval_line(&row))?;
+                state.evals.push(row);
+                pb.set_message(format!("{:.1}", ev.score.unwrap_or(f64::NAN)));
+                write_curve(&out.join("curve.png"), &cfg, &state)?;
+                state.metrics_len = metrics.sync()?;
+                state.eval_len = evalf.sync()?;
+                state.wall_s = wall0 + start.elapsed().as_secs_f64();
+                checkpoint::save(&out, &agent, &batcher, &state)?;
+            }
+            pb.set_position(step);
+            if args.halt_at == Some(step) {
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    })?;
+    pb.finish_and_clear();
+    if halted {
+        bail!("halted at step {} (--halt-at)", agent.step);
+    }
+    state.wall_s = wall0 + start.elapsed().as_secs_f64();
+    let s = summary(&cfg, &state, agent.step);
+    write_atomic(
+        &out.join("summary.json"),
+        serde_json::to_string_pretty(&s)?.as_bytes(),
+    )?;
+    println!(
+        "trained {} steps in {:.1} s ({:.1} steps/s): final score {:.2}, best {:.2}",
+        s.steps, s.wall_s, s.updates_per_s, s.final_score, s.best_score
+    );
+    println!("wrote {}", out.display());
+    Ok(s)
+}
+
+/// The report of `dac eval`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct EvalReport {
+    /// The run directory.
+    pub run: PathBuf,
+    /// Steps of the checkpoint evaluated.
+    pub step: u64,
+    /// The evaluation.
+    pub eval: EvalStats,
+}
+
+/// `dac eval`: evaluates the run's newest checkpoint with `episodes`
+/// episodes (the run's count by default), seeded as the run's own
+/// evaluation at that step.
+pub fn eval_run(run_dir: &Path, episodes: Option<usize>, threads: Option<usize>) -> Result<EvalReport> {
+    let cfg = read_config(run_dir)?;
+    let ck = checkpoint::load_latest(run_dir)?;
+    let n = episodes.unwrap_or(cfg.run.eval_episodes);
+    if n == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let pool = thread_pool(threads)?;
+    let eval = pool.install(|| evaluate_run(&ck.agent, &cfg.run, n))?;
+    Ok(EvalReport {
+        run: run_dir.to_path_buf(),
+        step: ck.agent.step,
+        eval,
+    })
+}
+
+/// Prints an [`EvalReport`] as text.
+pub fn print_eval(r: &EvalReport) {
+    let e = &r.eval;
+    println!(
+        "{}: checkpoint at step {}, {} episodes on {}",
+        r.run.display(),
+        r.step,
+        e.episodes.len(),
+        e.task
+    );
+    println!(
+        "return mean {:.2} median {:.2} std {:.2} min {:.2} max {:.2}",
+        e.mean, e.median, e.std, e.min, e.max
+    );
+    if let Some(s) = e.score {
+        println!("normalised score {s:.2}");
+    }
+}
