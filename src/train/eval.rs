@@ -7,13 +7,11 @@
 //! environment is reset with it, and a policy generator
 //! `Rng::new(seeds[i] ^ POLICY_SALT)` draws that episode's sampling noise
 //! (the N_a candidate chains of each step) and its candidate choice. The
-//! batched call ([`act_per_episode`]) stacks the episodes' noise into one
-//! chain over all live rows and computes the same thing as
-//! [`Agent::act`] would with that noise. So an episode's trajectory depends
-//! only on its seed: evaluating the N episodes in lockstep gives the same
-//! returns as evaluating them one by one (bit-exact, given that the
-//! networks compute each row independently of the other rows of a batch,
-//! which the test `lockstep_equals_one_by_one` checks).
+//! batched call ([`act_per_episode`]) takes all live states and computes
+//! each episode's block of N_a candidates on its own (in parallel), with
+//! that episode's generator. So an episode's trajectory depends only on its
+//! seed, and evaluating the N episodes in lockstep gives bit-identical
+//! returns to evaluating them one by one (tests/train_eval.rs).
 //!
 //! Statistics: mean, median (mean of the two middle values for an even
 //! count), population standard deviation, min and max of the returns; the
@@ -23,13 +21,11 @@
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
+use rayon::prelude::*;
+
 use crate::dac::Agent;
-use crate::dac::config::SamplerKind;
-use crate::dac::sampler::{ChainNoise, ddim_step, ddpm_mean};
-use crate::dac::sampler::StepCoefs;
-use crate::dac::agent::choose_candidate;
 use crate::env::{Env, Task};
-use crate::tensor::{Float, FlushDenormals, Rng, Tensor};
+use crate::tensor::{Float, Rng, Tensor};
 
 /// Mixed into an episode's seed to seed its policy generator (so the
 /// policy noise is not the environment's reset noise stream).
@@ -114,61 +110,22 @@ pub fn policy_rng(seed: u64) -> Rng {
 }
 
 /// Actions for `n` states (n x obs), row i drawing all its randomness from
-/// `rngs[i]`: the N_a candidate chains of row i take their noise from
-/// `ChainNoise::draw(N_a, d, ..)` on `rngs[i]`, the chains of all rows run
-/// as one batch (candidate k of row i at row `k n + i`, as in
-/// [`Agent::act`]), candidates are scored by the mean target Q and chosen
-/// with [`choose_candidate`] on `rngs[i]`. Not clipped.
+/// `rngs[i]`: row i's action is [`Agent::act`] on that state alone with
+/// `rngs[i]` (its N_a candidate chains as one block). The rows' blocks are
+/// computed in parallel; each depends only on its own state and generator,
+/// never on the other rows (a dense product over a batch of rows does not
+/// give bit-identical rows for different batch sizes, so the rows are not
+/// stacked into one product). Not clipped.
 pub fn act_per_episode<T: Float>(agent: &Agent<T>, states: &Tensor<T>, rngs: &mut [Rng]) -> Tensor<T> {
-    let _ftz = FlushDenormals::new();
     let n = states.rows();
     assert_eq!(rngs.len(), n, "one generator per state");
-    let na = agent.cfg.n_a;
-    let d = agent.cfg.act_dim;
-    let sched = agent.schedule();
-    let opts = agent.sampler_opts();
-    let noises: Vec<ChainNoise<T>> = rngs
-        .iter_mut()
-        .map(|r| ChainNoise::draw(na, d, &sched, opts.kind, r))
+    let rows: Vec<Tensor<T>> = rngs
+        .par_iter_mut()
+        .enumerate()
+        .map(|(i, rng)| agent.act(&states.rows_range(i, i + 1), rng))
         .collect();
-    let stack = |pick: &dyn Fn(&ChainNoise<T>) -> &Tensor<T>| {
-        Tensor::from_fn(na * n, d, |row, j| pick(&noises[row % n]).get(row / n, j))
-    };
-    let rep = states.repeat_rows(na);
-    let mut x = stack(&|c| &c.start);
-    for t in (1..=sched.steps).rev() {
-        let mut e = agent.actor.forward(&rep, &x, t);
-        if agent.cfg.guided_sampling {
-            let (grad, _) = agent.critic_tar.mean_q_input_grad(&rep, &x);
-            let c = -(1.0 - sched.alpha_bar[t]).sqrt() / agent.eta;
-            T::k_axpy(e.data_mut(), T::from_f64(c), grad.data());
-        }
-        x = match opts.kind {
-            SamplerKind::Ddpm => {
-                let mut m = ddpm_mean(&sched, t, &x, &e, opts.clip);
-                if t > 1 {
-                    let z = stack(&|c| &c.z[sched.steps - t]);
-                    let sigma = StepCoefs::new(&sched, t).sigma * opts.temperature;
-                    T::k_axpy(m.data_mut(), T::from_f64(sigma), z.data());
-                }
-                m
-            }
-            SamplerKind::Ddim => ddim_step(&sched, t, &x, &e, opts.clip),
-        };
-    }
-    if na == 1 {
-        return x;
-    }
-    let q = agent.critic_tar.mean_q(&rep, &x);
-    let mut out = Tensor::zeros(n, d);
-    for (i, rng) in rngs.iter_mut().enumerate() {
-        let qs: Vec<f64> = (0..na).map(|k| q.get(k * n + i, 0).to_f64()).collect();
-        let k = choose_candidate(&qs, agent.cfg.act_temperature, rng);
-        for j in 0..d {
-            out.set(i, j, x.get(k * n + i, j));
-        }
-    }
-    out
+    let d = agent.cfg.act_dim;
+    Tensor::from_fn(n, d, |i, j| rows[i].get(0, j))
 }
 
 /// Runs one episode per seed in lockstep, episode i in `envs[i]` (at least
