@@ -289,22 +289,26 @@ pub fn to_batch(b: &data::Batch, od: usize, ad: usize) -> Batch<f32> {
 const METRICS_HEADER: &str = "step,critic_loss,q_mean,q_std,target_mean,bc_loss,guidance_loss,eta,q_norm,grad_abs_mean,critic_grad_norm,actor_grad_norm\n";
 const EVAL_HEADER: &str = "step,mean_return,median_return,std_return,min_return,max_return,normalized_score\n";
 
+/// The statistics with their `metrics.csv` names.
+pub fn stat_fields(s: &StepStats) -> [(&'static str, f64); 11] {
+    [
+        ("critic_loss", s.critic_loss),
+        ("q_mean", s.q_mean),
+        ("q_std", s.q_std),
+        ("target_mean", s.target_mean),
+        ("bc_loss", s.bc_loss),
+        ("guidance_loss", s.guidance_loss),
+        ("eta", s.eta),
+        ("q_norm", s.q_norm),
+        ("grad_abs_mean", s.grad_abs_mean),
+        ("critic_grad_norm", s.critic_grad_norm),
+        ("actor_grad_norm", s.actor_grad_norm),
+    ]
+}
+
 fn metrics_line(step: u64, s: &StepStats) -> String {
-    let v = [
-        s.critic_loss,
-        s.q_mean,
-        s.q_std,
-        s.target_mean,
-        s.bc_loss,
-        s.guidance_loss,
-        s.eta,
-        s.q_norm,
-        s.grad_abs_mean,
-        s.critic_grad_norm,
-        s.actor_grad_norm,
-    ];
     let mut line = step.to_string();
-    for x in v {
+    for (_, x) in stat_fields(s) {
         write!(line, ",{x}").unwrap();
     }
     line.push('\n');
@@ -541,12 +545,14 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
                     .map_or("no checkpoint was written yet".to_string(), |s| {
                         format!("the last good checkpoint (step {s}) is kept in {}", checkpoint::checkpoint_dir(&out).display())
                     });
+                let bad: Vec<String> = stat_fields(&st)
+                    .iter()
+                    .filter(|(_, v)| !v.is_finite())
+                    .map(|(k, v)| format!("{k} = {v}"))
+                    .collect();
                 bail!(
-                    "training diverged at step {step}: non-finite losses (critic_loss {}, bc_loss {}, guidance_loss {}, eta {}); {kept}",
-                    st.critic_loss,
-                    st.bc_loss,
-                    st.guidance_loss,
-                    st.eta
+                    "training diverged at step {step}: non-finite statistics ({}); {kept}",
+                    bad.join(", ")
                 );
             }
             state.acc.add(&st);
