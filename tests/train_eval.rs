@@ -52,7 +52,11 @@ fn batched_action_rows_do_not_depend_on_the_other_rows() {
         let mut one = vec![policy_rng(seeds[i])];
         let row = act_per_episode(&a, &states.rows_range(i, i + 1), &mut one);
         for j in 0..3 {
-            assert_eq!(all.get(i, j).to_bits(), row.get(0, j).to_bits(), "row {i} col {j}");
+            assert_eq!(
+                all.get(i, j).to_bits(),
+                row.get(0, j).to_bits(),
+                "row {i} col {j}"
+            );
         }
         // Each generator advanced exactly as the single-row call's did.
         assert_eq!(rngs[i], one[0], "row {i}");
@@ -75,7 +79,10 @@ fn lockstep_equals_one_by_one_for(n_a: usize, temp: f64) {
     // The episodes are not all alike (the seeds matter) and ended on their own
     // or at the limit.
     let lens: Vec<usize> = lock.episodes.iter().map(|e| e.length).collect();
-    assert!(lock.episodes.iter().any(|e| e.ret != lock.episodes[0].ret), "{lens:?}");
+    assert!(
+        lock.episodes.iter().any(|e| e.ret != lock.episodes[0].ret),
+        "{lens:?}"
+    );
     assert!(lens.iter().all(|&l| (1..=1000).contains(&l)));
     // Run again: same result (determinism), in a different episode order too.
     let rev: Vec<u64> = seeds.iter().rev().copied().collect();
@@ -165,9 +172,19 @@ fn statistics_and_normalised_scores_of_known_returns() {
     // Odd count: the middle value.
     let three: Vec<Episode> = [3.0, 1.0, 2.0]
         .iter()
-        .map(|&r| Episode { seed: 0, ret: r, length: 1, score: None })
+        .map(|&r| Episode {
+            seed: 0,
+            ret: r,
+            length: 1,
+            score: None,
+        })
         .collect();
-    assert_eq!(EvalStats::from_episodes(Task::Hopper, three).unwrap().median, 2.0);
+    assert_eq!(
+        EvalStats::from_episodes(Task::Hopper, three)
+            .unwrap()
+            .median,
+        2.0
+    );
     assert!(EvalStats::from_episodes(Task::Hopper, vec![]).is_err());
 }
 
@@ -195,11 +212,19 @@ fn checkpoint_tensors_round_trip_the_agent_exactly() {
     };
     for ln in [false, true] {
         cfg_ln.critic_layer_norm = ln;
-        let a = if ln { Agent::<f32>::new(cfg_ln.clone(), 1).unwrap() } else { agent(10, 0.0, 11) };
+        let a = if ln {
+            Agent::<f32>::new(cfg_ln.clone(), 1).unwrap()
+        } else {
+            agent(10, 0.0, 11)
+        };
         let (bytes, hollow) = tensors_to_bytes(&a).unwrap();
         assert_ne!(hollow, a);
         let json = serde_json::to_string(&hollow).unwrap();
-        assert!(json.len() < 20_000, "the JSON side holds no weights: {} bytes", json.len());
+        assert!(
+            json.len() < 20_000,
+            "the JSON side holds no weights: {} bytes",
+            json.len()
+        );
         let mut back: Agent<f32> = serde_json::from_str(&json).unwrap();
         tensors_from_bytes(&mut back, &bytes, std::path::Path::new("x.safetensors")).unwrap();
         assert_eq!(back, a);
@@ -215,7 +240,11 @@ fn checkpoint_tensors_round_trip_the_agent_exactly() {
         // A corrupted file is refused with the tensor named.
         let mut bad = back.clone();
         let (_, mut hollow2) = tensors_to_bytes(&bad).unwrap();
-        let err = tensors_from_bytes(&mut hollow2, &bytes[..bytes.len() / 2], std::path::Path::new("x.safetensors"));
+        let err = tensors_from_bytes(
+            &mut hollow2,
+            &bytes[..bytes.len() / 2],
+            std::path::Path::new("x.safetensors"),
+        );
         assert!(err.is_err());
         bad.eta += 1.0;
         assert_ne!(bad, a);

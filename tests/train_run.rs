@@ -14,7 +14,9 @@ use dac::train::checkpoint;
 use dac::train::run::{RunConfig, Summary};
 
 fn dir(name: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("train_run").join(name);
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join("train_run")
+        .join(name);
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
@@ -79,12 +81,24 @@ fn text(b: &[u8]) -> String {
 }
 
 fn ok(o: &Output) -> String {
-    assert!(o.status.success(), "failed: {}\n{}", text(&o.stderr), text(&o.stdout));
+    assert!(
+        o.status.success(),
+        "failed: {}\n{}",
+        text(&o.stderr),
+        text(&o.stdout)
+    );
     text(&o.stdout)
 }
 
 /// `dac train` on `data` into `out` with the small settings.
-fn train(data: &Path, cfg: &Path, out: &Path, steps: u64, extra: &[&str], envs: &[(&str, &str)]) -> Output {
+fn train(
+    data: &Path,
+    cfg: &Path,
+    out: &Path,
+    steps: u64,
+    extra: &[&str],
+    envs: &[(&str, &str)],
+) -> Output {
     let steps = steps.to_string();
     let mut args = vec![
         "train",
@@ -130,24 +144,43 @@ fn train_writes_every_file_and_eval_repeats_the_logged_evaluation() {
     let cfg = small_config(&d);
     let out = d.join("run");
     let stdout = ok(&train(&data, &cfg, &out, 200, &[], &[]));
-    assert!(stdout.contains("preset hopper-medium-replay (from the file name)"), "{stdout}");
+    assert!(
+        stdout.contains("preset hopper-medium-replay (from the file name)"),
+        "{stdout}"
+    );
 
-    let rc: RunConfig = toml::from_str(&std::fs::read_to_string(out.join("config.toml")).unwrap()).unwrap();
+    let rc: RunConfig =
+        toml::from_str(&std::fs::read_to_string(out.join("config.toml")).unwrap()).unwrap();
     assert_eq!(rc.run.preset, "hopper-medium-replay");
-    assert_eq!((rc.run.steps, rc.run.eval_every, rc.run.eval_episodes), (200, 100, 3));
-    assert_eq!((rc.dac.hidden, rc.dac.layers, rc.dac.obs_dim, rc.dac.act_dim), (32, 2, 11, 3));
+    assert_eq!(
+        (rc.run.steps, rc.run.eval_every, rc.run.eval_episodes),
+        (200, 100, 3)
+    );
+    assert_eq!(
+        (rc.dac.hidden, rc.dac.layers, rc.dac.obs_dim, rc.dac.act_dim),
+        (32, 2, 11, 3)
+    );
     assert_eq!(rc.dac.rho, 1.5, "the hopper preset's rho");
     assert_eq!(rc.dac.total_steps, 200);
 
     let (h, m) = csv(&out.join("metrics.csv"));
-    assert!(h.starts_with("step,critic_loss,q_mean,q_std,target_mean,bc_loss"), "{h}");
+    assert!(
+        h.starts_with("step,critic_loss,q_mean,q_std,target_mean,bc_loss"),
+        "{h}"
+    );
     let steps: Vec<f64> = m.iter().map(|r| r[0]).collect();
     assert_eq!(steps, [40.0, 80.0, 100.0, 120.0, 160.0, 200.0]);
-    assert!(m.iter().all(|r| r.len() == 12 && r.iter().all(|v| v.is_finite())));
+    assert!(
+        m.iter()
+            .all(|r| r.len() == 12 && r.iter().all(|v| v.is_finite()))
+    );
     assert!(m.iter().all(|r| r[1] > 0.0), "critic losses are positive");
 
     let (h, e) = csv(&out.join("eval.csv"));
-    assert_eq!(h, "step,mean_return,median_return,std_return,min_return,max_return,normalized_score");
+    assert_eq!(
+        h,
+        "step,mean_return,median_return,std_return,min_return,max_return,normalized_score"
+    );
     assert_eq!(e.len(), 2);
     for r in &e {
         assert!(r[4] <= r[1] && r[1] <= r[5] && r[4] <= r[2] && r[2] <= r[5] && r[3] >= 0.0);
@@ -158,7 +191,8 @@ fn train_writes_every_file_and_eval_repeats_the_logged_evaluation() {
     let img = image::load_from_memory(&png).unwrap();
     assert_eq!((img.width(), img.height()), (900, 700));
 
-    let s: Summary = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let s: Summary =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s.steps, 200);
     assert_eq!(s.evaluations, 2);
     assert!((s.final_score - 0.5 * (e[0][6] + e[1][6])).abs() < 1e-9);
@@ -171,17 +205,26 @@ fn train_writes_every_file_and_eval_repeats_the_logged_evaluation() {
     assert_eq!(ck.state.evals.len(), 2);
     let bytes = std::fs::read(out.join("checkpoints/step-0000000200.safetensors")).unwrap();
     let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
-    assert_eq!(st.tensor("actor.net.0.w").unwrap().shape(), &[11 + 3 + 32, 32]);
+    assert_eq!(
+        st.tensor("actor.net.0.w").unwrap().shape(),
+        &[11 + 3 + 32, 32]
+    );
     // The previous checkpoint is kept too.
     assert!(out.join("checkpoints/step-0000000100.json").exists());
 
     // dac eval repeats the evaluation logged at step 200.
-    let j = ok(&dac(&["eval", "--run", out.to_str().unwrap(), "--json"], &[]));
+    let j = ok(&dac(
+        &["eval", "--run", out.to_str().unwrap(), "--json"],
+        &[],
+    ));
     let v: serde_json::Value = serde_json::from_str(&j).unwrap();
     assert_eq!(v["step"], 200);
     assert_eq!(v["eval"]["mean"].as_f64().unwrap(), e[1][1]);
     assert_eq!(v["eval"]["episodes"].as_array().unwrap().len(), 3);
-    let two = ok(&dac(&["eval", "--run", out.to_str().unwrap(), "--episodes", "2"], &[]));
+    let two = ok(&dac(
+        &["eval", "--run", out.to_str().unwrap(), "--episodes", "2"],
+        &[],
+    ));
     assert!(two.contains("2 episodes on hopper"), "{two}");
 
     // A second run into the same directory is refused.
@@ -192,7 +235,11 @@ fn train_writes_every_file_and_eval_repeats_the_logged_evaluation() {
 fn assert_fails(o: &Output, needles: &[&str]) {
     let err = text(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "should fail: {err}");
-    assert_eq!(err.trim_end().lines().count(), 1, "one line expected:\n{err}");
+    assert_eq!(
+        err.trim_end().lines().count(),
+        1,
+        "one line expected:\n{err}"
+    );
     for n in needles {
         assert!(err.contains(n), "'{n}' not in: {err}");
     }
@@ -215,11 +262,24 @@ fn resume_after_a_stop_or_a_kill_mid_checkpoint_equals_the_uninterrupted_run() {
         assert_eq!(got.batcher, want.batcher);
         assert_eq!(got.state.evals, want.state.evals);
         assert_eq!(got.state.critic_loss, want.state.critic_loss);
-        for f in ["metrics.csv", "eval.csv", "checkpoints/step-0000000300.safetensors"] {
-            assert_eq!(std::fs::read(run.join(f)).unwrap(), std::fs::read(full.join(f)).unwrap(), "{f}");
+        for f in [
+            "metrics.csv",
+            "eval.csv",
+            "checkpoints/step-0000000300.safetensors",
+        ] {
+            assert_eq!(
+                std::fs::read(run.join(f)).unwrap(),
+                std::fs::read(full.join(f)).unwrap(),
+                "{f}"
+            );
         }
-        let s: Summary = serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
-        assert_eq!((s.final_score, s.best_score, s.steps), (want_sum.final_score, want_sum.best_score, want_sum.steps));
+        let s: Summary =
+            serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap())
+                .unwrap();
+        assert_eq!(
+            (s.final_score, s.best_score, s.steps),
+            (want_sum.final_score, want_sum.best_score, want_sum.steps)
+        );
     };
 
     // Stopped at 150: rows logged after the step-100 checkpoint are redone.
@@ -228,7 +288,17 @@ fn resume_after_a_stop_or_a_kill_mid_checkpoint_equals_the_uninterrupted_run() {
     assert_fails(&o, &["halted at step 150"]);
     assert_eq!(checkpoint::latest_step(&stopped).unwrap(), Some(100));
     assert!(!stopped.join("summary.json").exists());
-    let o = dac(&["train", "--resume", "--out", stopped.to_str().unwrap(), "--threads", "1"], &[]);
+    let o = dac(
+        &[
+            "train",
+            "--resume",
+            "--out",
+            stopped.to_str().unwrap(),
+            "--threads",
+            "1",
+        ],
+        &[],
+    );
     assert!(ok(&o).contains("resuming"));
     same_as_full(&stopped);
 
@@ -236,19 +306,55 @@ fn resume_after_a_stop_or_a_kill_mid_checkpoint_equals_the_uninterrupted_run() {
     for stage in ["tensors", "json", "latest"] {
         let run = d.join(format!("killed-{stage}"));
         let fault = format!("200:{stage}");
-        let o = train(&data, &cfg, &run, 300, &[], &[(checkpoint::FAULT_VAR, &fault)]);
-        assert!(!o.status.success(), "{stage}: the run should have been aborted");
+        let o = train(
+            &data,
+            &cfg,
+            &run,
+            300,
+            &[],
+            &[(checkpoint::FAULT_VAR, &fault)],
+        );
+        assert!(
+            !o.status.success(),
+            "{stage}: the run should have been aborted"
+        );
         // A half-written temporary file is there, the old checkpoint is intact.
         let tmp = std::fs::read_dir(run.join("checkpoints"))
             .unwrap()
-            .filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().contains(".tmp"))
+            .filter(|e| {
+                e.as_ref()
+                    .unwrap()
+                    .file_name()
+                    .to_string_lossy()
+                    .contains(".tmp")
+            })
             .count();
         assert_eq!(tmp, 1, "{stage}");
         assert_eq!(checkpoint::latest_step(&run).unwrap(), Some(100), "{stage}");
-        let j = ok(&dac(&["eval", "--run", run.to_str().unwrap(), "--json", "--episodes", "1"], &[]));
+        let j = ok(&dac(
+            &[
+                "eval",
+                "--run",
+                run.to_str().unwrap(),
+                "--json",
+                "--episodes",
+                "1",
+            ],
+            &[],
+        ));
         let v: serde_json::Value = serde_json::from_str(&j).unwrap();
         assert_eq!(v["step"], 100, "{stage}");
-        ok(&dac(&["train", "--resume", "--out", run.to_str().unwrap(), "--threads", "1"], &[]));
+        ok(&dac(
+            &[
+                "train",
+                "--resume",
+                "--out",
+                run.to_str().unwrap(),
+                "--threads",
+                "1",
+            ],
+            &[],
+        ));
         same_as_full(&run);
     }
 }
@@ -266,15 +372,44 @@ fn non_finite_losses_stop_the_run_and_keep_the_last_good_checkpoint() {
     let out = d.join("run");
     let o = dac(
         &[
-            "train", "--dataset", data.to_str().unwrap(), "--env", "hopper", "--config",
-            cfg.to_str().unwrap(), "--steps", "100", "--eval-every", "1", "--eval-episodes", "1",
-            "--threads", "1", "--out", out.to_str().unwrap(),
+            "train",
+            "--dataset",
+            data.to_str().unwrap(),
+            "--env",
+            "hopper",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--steps",
+            "100",
+            "--eval-every",
+            "1",
+            "--eval-episodes",
+            "1",
+            "--threads",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
         ],
         &[],
     );
-    assert_fails(&o, &["training diverged at step", "non-finite", "last good checkpoint"]);
+    assert_fails(
+        &o,
+        &[
+            "training diverged at step",
+            "non-finite",
+            "last good checkpoint",
+        ],
+    );
     let err = text(&o.stderr);
-    let at: u64 = err.split("diverged at step ").nth(1).unwrap().split(':').next().unwrap().parse().unwrap();
+    let at: u64 = err
+        .split("diverged at step ")
+        .nth(1)
+        .unwrap()
+        .split(':')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
     let kept = checkpoint::latest_step(&out).unwrap().unwrap();
     assert_eq!(kept + 1, at, "{err}");
     assert!(err.contains(&format!("(step {kept})")), "{err}");
@@ -293,23 +428,88 @@ fn bad_arguments_fail_with_one_clear_line() {
     let out = d.join("run");
     let (ds, o) = (data.to_str().unwrap(), out.to_str().unwrap());
     let base = |env: &str, file: &str| {
-        dac(&["train", "--dataset", file, "--env", env, "--steps", "10", "--out", o], &[])
+        dac(
+            &[
+                "train",
+                "--dataset",
+                file,
+                "--env",
+                env,
+                "--steps",
+                "10",
+                "--out",
+                o,
+            ],
+            &[],
+        )
     };
-    assert_fails(&base("ant", ds), &["unknown --env 'ant'", "hopper, walker2d or halfcheetah"]);
+    assert_fails(
+        &base("ant", ds),
+        &["unknown --env 'ant'", "hopper, walker2d or halfcheetah"],
+    );
     assert_fails(&base("antmaze", ds), &["antmaze", "no maze environment"]);
-    assert_fails(&base("walker2d", ds), &["hopper-medium-v2.hdf5", "hopper dataset", "--env is walker2d"]);
+    assert_fails(
+        &base("walker2d", ds),
+        &[
+            "hopper-medium-v2.hdf5",
+            "hopper dataset",
+            "--env is walker2d",
+        ],
+    );
     assert_fails(
         &base("walker2d", neutral.to_str().unwrap()),
         &["data.hdf5", "observations of size 11", "walker2d needs 17"],
     );
-    assert_fails(&base("hopper", d.join("missing.hdf5").to_str().unwrap()), &["missing.hdf5"]);
-    let o2 = dac(&["train", "--dataset", ds, "--env", "hopper", "--preset", "hopper-hard", "--out", o], &[]);
+    assert_fails(
+        &base("hopper", d.join("missing.hdf5").to_str().unwrap()),
+        &["missing.hdf5"],
+    );
+    let o2 = dac(
+        &[
+            "train",
+            "--dataset",
+            ds,
+            "--env",
+            "hopper",
+            "--preset",
+            "hopper-hard",
+            "--out",
+            o,
+        ],
+        &[],
+    );
     assert_fails(&o2, &["unknown --preset 'hopper-hard'"]);
-    let o2 = dac(&["train", "--dataset", ds, "--env", "hopper", "--preset", "walker2d-medium", "--out", o], &[]);
+    let o2 = dac(
+        &[
+            "train",
+            "--dataset",
+            ds,
+            "--env",
+            "hopper",
+            "--preset",
+            "walker2d-medium",
+            "--out",
+            o,
+        ],
+        &[],
+    );
     assert_fails(&o2, &["--preset walker2d-medium", "--env hopper"]);
     let badcfg = d.join("bad.toml");
     std::fs::write(&badcfg, "hiden = 3\n").unwrap();
-    let o2 = dac(&["train", "--dataset", ds, "--env", "hopper", "--config", badcfg.to_str().unwrap(), "--out", o], &[]);
+    let o2 = dac(
+        &[
+            "train",
+            "--dataset",
+            ds,
+            "--env",
+            "hopper",
+            "--config",
+            badcfg.to_str().unwrap(),
+            "--out",
+            o,
+        ],
+        &[],
+    );
     assert_fails(&o2, &["bad.toml", "hiden"]);
     // Nothing was created by the failures above.
     assert!(!out.exists());
@@ -317,8 +517,14 @@ fn bad_arguments_fail_with_one_clear_line() {
     // Missing checkpoints.
     let empty = dir("bad-empty");
     let e = empty.to_str().unwrap();
-    assert_fails(&dac(&["eval", "--run", e], &[]), &["bad-empty", "config.toml"]);
-    assert_fails(&dac(&["train", "--resume", "--out", e], &[]), &["no checkpoint found"]);
+    assert_fails(
+        &dac(&["eval", "--run", e], &[]),
+        &["bad-empty", "config.toml"],
+    );
+    assert_fails(
+        &dac(&["train", "--resume", "--out", e], &[]),
+        &["no checkpoint found"],
+    );
     // A run directory whose checkpoints are gone.
     ok(&train(&data, &cfg, &out, 100, &[], &[]));
     std::fs::remove_dir_all(out.join("checkpoints")).unwrap();

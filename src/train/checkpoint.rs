@@ -170,16 +170,25 @@ fn visit_mlp(prefix: &str, m: &mut Mlp<f32>, f: &mut dyn FnMut(String, &mut Tens
 /// Calls `f` on every tensor of `agent` with its checkpoint name (see the
 /// module docs), in a fixed order.
 pub fn visit_tensors(agent: &mut Agent<f32>, f: &mut dyn FnMut(String, &mut Tensor<f32>)) {
-    for (name, actor) in [("actor", &mut agent.actor), ("actor_tar", &mut agent.actor_tar)] {
+    for (name, actor) in [
+        ("actor", &mut agent.actor),
+        ("actor_tar", &mut agent.actor_tar),
+    ] {
         visit_mlp(&format!("{name}.time"), &mut actor.time.mlp, f);
         visit_mlp(&format!("{name}.net"), &mut actor.net, f);
     }
-    for (name, critic) in [("critic", &mut agent.critic), ("critic_tar", &mut agent.critic_tar)] {
+    for (name, critic) in [
+        ("critic", &mut agent.critic),
+        ("critic_tar", &mut agent.critic_tar),
+    ] {
         for (h, m) in critic.ens.members.iter_mut().enumerate() {
             visit_mlp(&format!("{name}.{h}"), m, f);
         }
     }
-    for (name, opt) in [("actor_opt", &mut agent.actor_opt), ("critic_opt", &mut agent.critic_opt)] {
+    for (name, opt) in [
+        ("actor_opt", &mut agent.actor_opt),
+        ("critic_opt", &mut agent.critic_opt),
+    ] {
         for (i, t) in opt.m.iter_mut().enumerate() {
             f(format!("{name}.m.{i}"), t);
         }
@@ -195,7 +204,11 @@ pub fn tensors_to_bytes(agent: &Agent<f32>) -> Result<(Vec<u8>, Agent<f32>)> {
     let mut hollow = agent.clone();
     let mut named: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
     visit_tensors(&mut hollow, &mut |name, t| {
-        let bytes: Vec<u8> = t.to_row_major().iter().flat_map(|v| v.to_le_bytes()).collect();
+        let bytes: Vec<u8> = t
+            .to_row_major()
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
         named.push((name, vec![t.rows(), t.cols()], bytes));
         *t = Tensor::zeros(0, 0);
     });
@@ -266,7 +279,8 @@ fn write_atomic(path: &Path, bytes: &[u8], fault: bool) -> Result<()> {
     let dir = path.parent().context("a checkpoint directory")?;
     let name = path.file_name().context("a file name")?.to_string_lossy();
     let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    let mut f = std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    let mut f =
+        std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
     if fault {
         f.write_all(&bytes[..bytes.len() / 2])?;
         f.sync_all()?;

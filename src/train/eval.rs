@@ -29,7 +29,7 @@ use crate::tensor::{Float, Rng, Tensor};
 
 /// Mixed into an episode's seed to seed its policy generator (so the
 /// policy noise is not the environment's reset noise stream).
-pub const POLICY_SALT: u64 = 0x5eed_0f_a0_7105_u64;
+pub const POLICY_SALT: u64 = 0x5eed_0fa0_7105_u64;
 
 /// One evaluated episode.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -116,7 +116,11 @@ pub fn policy_rng(seed: u64) -> Rng {
 /// never on the other rows (a dense product over a batch of rows does not
 /// give bit-identical rows for different batch sizes, so the rows are not
 /// stacked into one product). Not clipped.
-pub fn act_per_episode<T: Float>(agent: &Agent<T>, states: &Tensor<T>, rngs: &mut [Rng]) -> Tensor<T> {
+pub fn act_per_episode<T: Float>(
+    agent: &Agent<T>,
+    states: &Tensor<T>,
+    rngs: &mut [Rng],
+) -> Tensor<T> {
     let n = states.rows();
     assert_eq!(rngs.len(), n, "one generator per state");
     let rows: Vec<Tensor<T>> = rngs
@@ -154,7 +158,11 @@ pub fn evaluate<T: Float>(
             agent.cfg.act_dim
         );
     }
-    let mut obs: Vec<Vec<f64>> = envs.iter_mut().zip(seeds).map(|(e, &s)| e.reset(s)).collect();
+    let mut obs: Vec<Vec<f64>> = envs
+        .iter_mut()
+        .zip(seeds)
+        .map(|(e, &s)| e.reset(s))
+        .collect();
     let mut rngs: Vec<Rng> = seeds.iter().map(|&s| policy_rng(s)).collect();
     let mut ret = vec![0.0f64; n];
     let mut len = vec![0usize; n];

@@ -153,7 +153,10 @@ pub fn apply_overrides(base: &DacConfig, path: &Path) -> Result<DacConfig> {
 pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
     let dataset = args.dataset.clone().context("--dataset FILE is required")?;
     let env = parse_env(args.env.as_deref().context("--env is required")?)?;
-    let file_name = dataset.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let file_name = dataset
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let from_file = preset_key(&file_name);
     if let Some(k) = from_file {
         let t = k.split('-').next().unwrap_or("");
@@ -167,7 +170,10 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
     let preset = match &args.preset {
         Some(p) => {
             let k = preset_key(p).with_context(|| {
-                format!("unknown --preset '{p}' (choose one of {})", PRESETS.join(", "))
+                format!(
+                    "unknown --preset '{p}' (choose one of {})",
+                    PRESETS.join(", ")
+                )
             })?;
             if !k.starts_with(env.name()) {
                 bail!("--preset {k} is for another task than --env {env}");
@@ -213,10 +219,16 @@ pub fn out_dir(args: &TrainArgs) -> Result<PathBuf> {
     if let Some(o) = &args.out {
         return Ok(o.clone());
     }
-    let d = args.dataset.as_ref().context("--out DIR (or --dataset) is required")?;
-    let stem = preset_key(&d.to_string_lossy()).map(str::to_string).unwrap_or_else(|| {
-        d.file_stem().map_or("run".into(), |s| s.to_string_lossy().into_owned())
-    });
+    let d = args
+        .dataset
+        .as_ref()
+        .context("--out DIR (or --dataset) is required")?;
+    let stem = preset_key(&d.to_string_lossy())
+        .map(str::to_string)
+        .unwrap_or_else(|| {
+            d.file_stem()
+                .map_or("run".into(), |s| s.to_string_lossy().into_owned())
+        });
     Ok(PathBuf::from("runs").join(format!("{stem}-s{}", args.seed.unwrap_or(0))))
 }
 
@@ -224,7 +236,10 @@ pub fn out_dir(args: &TrainArgs) -> Result<PathBuf> {
 pub fn read_config(run: &Path) -> Result<RunConfig> {
     let p = run.join("config.toml");
     let text = std::fs::read_to_string(&p).with_context(|| {
-        format!("{}: no config.toml here, so this is not a dac run directory", run.display())
+        format!(
+            "{}: no config.toml here, so this is not a dac run directory",
+            run.display()
+        )
     })?;
     toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {}", p.display(), e.message()))
 }
@@ -250,7 +265,10 @@ fn resolve_resume(args: &TrainArgs, out: &Path) -> Result<RunConfig> {
     let checks = [
         ("--steps", args.steps.map(|v| v != r.steps)),
         ("--eval-every", args.eval_every.map(|v| v != r.eval_every)),
-        ("--eval-episodes", args.eval_episodes.map(|v| v != r.eval_episodes)),
+        (
+            "--eval-episodes",
+            args.eval_episodes.map(|v| v != r.eval_episodes),
+        ),
         ("--log-every", args.log_every.map(|v| v != r.log_every)),
         ("--seed", args.seed.map(|v| v != r.seed)),
     ];
@@ -260,7 +278,9 @@ fn resolve_resume(args: &TrainArgs, out: &Path) -> Result<RunConfig> {
         }
     }
     if args.preset.is_some() || args.config.is_some() {
-        bail!("--resume takes the settings from the run's config.toml: leave out --preset and --config");
+        bail!(
+            "--resume takes the settings from the run's config.toml: leave out --preset and --config"
+        );
     }
     Ok(cfg)
 }
@@ -287,7 +307,8 @@ pub fn to_batch(b: &data::Batch, od: usize, ad: usize) -> Batch<f32> {
 }
 
 const METRICS_HEADER: &str = "step,critic_loss,q_mean,q_std,target_mean,bc_loss,guidance_loss,eta,q_norm,grad_abs_mean,critic_grad_norm,actor_grad_norm\n";
-const EVAL_HEADER: &str = "step,mean_return,median_return,std_return,min_return,max_return,normalized_score\n";
+const EVAL_HEADER: &str =
+    "step,mean_return,median_return,std_return,min_return,max_return,normalized_score\n";
 
 /// The statistics with their `metrics.csv` names.
 pub fn stat_fields(s: &StepStats) -> [(&'static str, f64); 11] {
@@ -373,7 +394,7 @@ impl Csv {
 
 /// The final score: mean of the last [`FINAL_EVALS`] evaluations' scores.
 pub fn final_score(evals: &[EvalRow]) -> f64 {
-    let k = evals.len().min(FINAL_EVALS).max(1);
+    let k = evals.len().clamp(1, FINAL_EVALS);
     let tail = &evals[evals.len().saturating_sub(FINAL_EVALS)..];
     tail.iter().map(|e| e.score).sum::<f64>() / k as f64
 }
@@ -398,16 +419,27 @@ fn summary(cfg: &RunConfig, state: &LoopState, steps: u64) -> Summary {
 fn write_curve(path: &Path, cfg: &RunConfig, state: &LoopState) -> Result<()> {
     let score = Series::new(
         "normalised score",
-        state.evals.iter().map(|e| (e.step as f64, e.score)).collect(),
+        state
+            .evals
+            .iter()
+            .map(|e| (e.step as f64, e.score))
+            .collect(),
     );
     let loss = Series::new(
         "critic loss",
-        state.critic_loss.iter().map(|&(s, l)| (s as f64, l)).collect(),
+        state
+            .critic_loss
+            .iter()
+            .map(|&(s, l)| (s as f64, l))
+            .collect(),
     );
     let fig = CurvesFigure {
         title: format!(
             "{} ({}), seed {}",
-            cfg.run.dataset.file_name().map_or("".into(), |s| s.to_string_lossy()),
+            cfg.run
+                .dataset
+                .file_name()
+                .map_or("".into(), |s| s.to_string_lossy()),
             cfg.run.preset,
             cfg.run.seed
         ),
@@ -432,7 +464,11 @@ fn write_curve(path: &Path, cfg: &RunConfig, state: &LoopState) -> Result<()> {
 /// Evaluates `agent` the way the run does after `agent.step` steps.
 pub fn evaluate_run(agent: &Agent<f32>, run: &RunSettings, episodes: usize) -> Result<EvalStats> {
     let mut envs = make_envs(run.env, episodes)?;
-    evaluate(agent, &mut envs, &eval_seeds(run.seed, agent.step, episodes))
+    evaluate(
+        agent,
+        &mut envs,
+        &eval_seeds(run.seed, agent.step, episodes),
+    )
 }
 
 /// `dac train`: trains (or with `--resume` continues) a run and returns its
@@ -468,7 +504,10 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
     let (mut agent, mut batcher, mut state, mut metrics, mut evalf) = if args.resume {
         let ck = checkpoint::load_latest(&out)?;
         if ck.agent.cfg != cfg.dac {
-            bail!("{}: the checkpoint's settings differ from config.toml", out.display());
+            bail!(
+                "{}: the checkpoint's settings differ from config.toml",
+                out.display()
+            );
         }
         if ck.batcher.len() != data.len {
             bail!(
@@ -508,7 +547,11 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
         (agent, batcher, LoopState::default(), m, e)
     };
     if agent.step >= run.steps {
-        println!("{}: already trained for {} steps", out.display(), agent.step);
+        println!(
+            "{}: already trained for {} steps",
+            out.display(),
+            agent.step
+        );
     }
 
     let pool = thread_pool(args.threads)?;
@@ -529,7 +572,12 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
     );
     pb.set_position(agent.step);
     pb.reset_eta();
-    pb.set_message(state.evals.last().map_or("-".into(), |e| format!("{:.1}", e.score)));
+    pb.set_message(
+        state
+            .evals
+            .last()
+            .map_or("-".into(), |e| format!("{:.1}", e.score)),
+    );
     let start = Instant::now();
     let wall0 = state.wall_s;
     let (od, ad, bsz) = (data.obs_dim, data.act_dim, cfg.dac.batch_size);
@@ -541,10 +589,15 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
             let step = agent.step;
             if !st.all_finite() {
                 pb.abandon();
-                let kept = checkpoint::latest_step(&out)?
-                    .map_or("no checkpoint was written yet".to_string(), |s| {
-                        format!("the last good checkpoint (step {s}) is kept in {}", checkpoint::checkpoint_dir(&out).display())
-                    });
+                let kept = checkpoint::latest_step(&out)?.map_or(
+                    "no checkpoint was written yet".to_string(),
+                    |s| {
+                        format!(
+                            "the last good checkpoint (step {s}) is kept in {}",
+                            checkpoint::checkpoint_dir(&out).display()
+                        )
+                    },
+                );
                 let bad: Vec<String> = stat_fields(&st)
                     .iter()
                     .filter(|(_, v)| !v.is_finite())
@@ -563,7 +616,11 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
                 state.critic_loss.push((step, m.critic_loss));
             }
             if eval_now {
-                let ev = evaluate(&agent, &mut envs, &eval_seeds(run.seed, step, run.eval_episodes))?;
+                let ev = evaluate(
+                    &agent,
+                    &mut envs,
+                    &eval_seeds(run.seed, step, run.eval_episodes),
+                )?;
                 let row = EvalRow {
                     step,
                     mean: ev.mean,
@@ -621,7 +678,11 @@ pub struct EvalReport {
 /// `dac eval`: evaluates the run's newest checkpoint with `episodes`
 /// episodes (the run's count by default), seeded as the run's own
 /// evaluation at that step.
-pub fn eval_run(run_dir: &Path, episodes: Option<usize>, threads: Option<usize>) -> Result<EvalReport> {
+pub fn eval_run(
+    run_dir: &Path,
+    episodes: Option<usize>,
+    threads: Option<usize>,
+) -> Result<EvalReport> {
     let cfg = read_config(run_dir)?;
     let ck = checkpoint::load_latest(run_dir)?;
     let n = episodes.unwrap_or(cfg.run.eval_episodes);
