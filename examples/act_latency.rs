@@ -4,7 +4,10 @@ use dac::tensor::{Rng, Tensor};
 use std::time::Instant;
 
 fn main() {
-    let n: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(1000);
+    let n: usize = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1000);
     let agent = Agent::<f32>::new(DacConfig::default(), 0).unwrap();
     let mut rng = Rng::new(1);
     let s = Tensor::<f32>::randn(1, 17, &mut rng);
@@ -16,5 +19,10 @@ fn main() {
         })
         .collect();
     lat.sort_by(f64::total_cmp);
-    println!("act one state: median {:.3} ms, p10 {:.3}, p90 {:.3}", lat[n / 2], lat[n / 10], lat[9 * n / 10]);
+    println!(
+        "act one state: median {:.3} ms, p10 {:.3}, p90 {:.3}",
+        lat[n / 2],
+        lat[n / 10],
+        lat[9 * n / 10]
+    );
 }
