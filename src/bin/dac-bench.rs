@@ -22,8 +22,10 @@ use faer::{Accum, Par};
 use rayon::prelude::*;
 use serde_json::json;
 
-use dac::dac::{Agent, Batch, DacConfig};
+use dac::dac::{Agent, DacConfig};
+use dac::data::{self, Batcher, RewardShaping, Sampling, Transitions};
 use dac::tensor::{Rng, Tensor};
+use dac::train::run::to_batch;
 
 #[derive(Parser)]
 #[command(
@@ -158,48 +160,35 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * q).round() as usize]
 }
 
-/// A synthetic dataset: row-major obs, actions, rewards, next obs, masks.
-struct Synthetic {
-    obs: Vec<f32>,
-    act: Vec<f32>,
-    rew: Vec<f32>,
-    next: Vec<f32>,
-    mask: Vec<f32>,
+/// A synthetic Q-learning view of `n` transitions (uniform values), held
+/// in memory like a loaded dataset and batched by the same code as a run.
+fn synthetic(n: usize, o: usize, d: usize, rng: &mut Rng) -> Transitions {
+    let mut fill = |len: usize| {
+        (0..len)
+            .map(|_| rng.uniform(-1.0, 1.0) as f32)
+            .collect::<Vec<_>>()
+    };
+    Transitions {
+        obs_dim: o,
+        act_dim: d,
+        len: n,
+        obs: fill(n * o),
+        actions: fill(n * d),
+        rewards: fill(n),
+        next_obs: fill(n * o),
+        masks: vec![1.0; n],
+        trajectory_ends: vec![false; n],
+        trajectory_returns: Vec::new(),
+        rows: (0..n).collect(),
+        shaping: RewardShaping::None,
+    }
 }
 
-impl Synthetic {
-    fn new(n: usize, o: usize, d: usize, rng: &mut Rng) -> Self {
-        let mut fill = |len: usize, lo: f64, hi: f64| {
-            (0..len)
-                .map(|_| rng.uniform(lo, hi) as f32)
-                .collect::<Vec<_>>()
-        };
-        Synthetic {
-            obs: fill(n * o, -1.0, 1.0),
-            act: fill(n * d, -1.0, 1.0),
-            rew: fill(n, -1.0, 1.0),
-            next: fill(n * o, -1.0, 1.0),
-            mask: vec![1.0; n],
-        }
-    }
-
-    fn bytes(&self) -> usize {
-        4 * (self.obs.len() + self.act.len() + self.rew.len() + self.next.len() + self.mask.len())
-    }
-
-    fn batch(&self, idx: &[usize], o: usize, d: usize, out: &mut Batch<f32>) {
-        for (i, &k) in idx.iter().enumerate() {
-            for j in 0..o {
-                out.s.set(i, j, self.obs[k * o + j]);
-                out.s2.set(i, j, self.next[k * o + j]);
-            }
-            for j in 0..d {
-                out.a.set(i, j, self.act[k * d + j]);
-            }
-            out.r.set(i, 0, self.rew[k]);
-            out.mask.set(i, 0, self.mask[k]);
-        }
-    }
+/// Bytes of the view's buffers.
+fn view_bytes(t: &Transitions) -> usize {
+    4 * (t.obs.len() + t.actions.len() + t.rewards.len() + t.next_obs.len() + t.masks.len())
+        + t.trajectory_ends.len()
+        + std::mem::size_of::<usize>() * t.rows.len()
 }
 
 fn run(args: Args) -> Result<()> {
@@ -240,17 +229,11 @@ fn run(args: Args) -> Result<()> {
     };
     let flops = flops_per_update(&cfg);
     let mut rng = Rng::new(0);
-    let data = Synthetic::new(n, o, d, &mut rng);
+    let data = synthetic(n, o, d, &mut rng);
+    let mut batcher = Batcher::new(n, Sampling::Shuffled, 2)?;
+    let mut gathered = data::Batch::default();
     let mut agent = Agent::<f32>::new(cfg.clone(), 1).context("the official settings")?;
     let bsz = cfg.batch_size;
-    let mut batch = Batch {
-        s: Tensor::zeros(bsz, o),
-        a: Tensor::zeros(bsz, d),
-        r: Tensor::zeros(bsz, 1),
-        s2: Tensor::zeros(bsz, o),
-        mask: Tensor::zeros(bsz, 1),
-    };
-    let mut idx = vec![0usize; bsz];
 
     // Updates, timed over windows.
     let window = if args.quick { 2 } else { 5 };
@@ -261,11 +244,8 @@ fn run(args: Args) -> Result<()> {
         while first || start.elapsed().as_secs_f64() < seconds {
             let t = Instant::now();
             for _ in 0..window {
-                for k in idx.iter_mut() {
-                    *k = rng.below(n);
-                }
-                data.batch(&idx, o, d, &mut batch);
-                agent.update(&batch);
+                data.gather(batcher.next_indices(bsz), &mut gathered);
+                agent.update(&to_batch(&gathered, o, d));
             }
             let r = window as f64 / t.elapsed().as_secs_f64();
             if first {
@@ -319,7 +299,7 @@ fn run(args: Args) -> Result<()> {
     println!("cpu: {model} [{}]", feats.join(" "));
     println!(
         "dataset: {n} synthetic transitions, {:.1} MiB",
-        data.bytes() as f64 / 1048576.0
+        view_bytes(&data) as f64 / 1048576.0
     );
     println!("{:<34} {:>12} {:>10} {:>10}", "", "median", "min", "max");
     println!(
@@ -359,7 +339,7 @@ fn run(args: Args) -> Result<()> {
     if let Some(path) = &args.json {
         let v = json!({
             "obs": o, "act": d, "threads": threads, "cpu": model, "cpu_features": feats,
-            "dataset_rows": n, "dataset_mib": data.bytes() as f64 / 1048576.0,
+            "dataset_rows": n, "dataset_mib": view_bytes(&data) as f64 / 1048576.0,
             "updates_per_s": {"median": med, "min": rates[0], "max": rates[rates.len() - 1]},
             "flops_per_update": flops,
             "gflops": gflops,
