@@ -257,8 +257,20 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
 }
 
 /// Writes a file atomically: a temporary file in the same directory,
-/// fsync, then rename over the target.
+/// fsync, rename over the target, fsync of the directory. A reader sees the
+/// old file or the new one, never a part.
 pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
+    write_atomic_or_abort(path, bytes, false)
+}
+
+/// [`write_atomic`], or, with `abort_midway` (a test hook simulating a
+/// kill), half the bytes written to the temporary file and the process
+/// aborted before the rename.
+pub fn write_atomic_or_abort(
+    path: &std::path::Path,
+    bytes: &[u8],
+    abort_midway: bool,
+) -> Result<()> {
     use std::io::Write;
     let dir = path
         .parent()
@@ -268,6 +280,12 @@ pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
     let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
     let mut f =
         std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    if abort_midway {
+        f.write_all(&bytes[..bytes.len() / 2])?;
+        f.sync_all()?;
+        eprintln!("fault injection: aborting while writing {}", path.display());
+        std::process::abort();
+    }
     f.write_all(bytes)
         .with_context(|| format!("writing {}", tmp.display()))?;
     f.sync_all()
@@ -275,5 +293,8 @@ pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
     drop(f);
     std::fs::rename(&tmp, path)
         .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
     Ok(())
 }

@@ -23,7 +23,6 @@
 //! pair is kept too; older ones are removed.
 
 use std::collections::HashMap;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -272,33 +271,7 @@ fn fault_stage(step: u64) -> Option<String> {
     (s.parse::<u64>().ok()? == step).then(|| stage.to_string())
 }
 
-/// Writes `bytes` to `path` atomically (temp file, fsync, rename, fsync of
-/// the directory). With `fault`, writes half the bytes to the temporary
-/// file and aborts the process instead.
-fn write_atomic(path: &Path, bytes: &[u8], fault: bool) -> Result<()> {
-    let dir = path.parent().context("a checkpoint directory")?;
-    let name = path.file_name().context("a file name")?.to_string_lossy();
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    let mut f =
-        std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-    if fault {
-        f.write_all(&bytes[..bytes.len() / 2])?;
-        f.sync_all()?;
-        eprintln!("fault injection: aborting while writing {}", path.display());
-        std::process::abort();
-    }
-    f.write_all(bytes)
-        .with_context(|| format!("writing {}", tmp.display()))?;
-    f.sync_all()
-        .with_context(|| format!("syncing {}", tmp.display()))?;
-    drop(f);
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
-    if let Ok(d) = std::fs::File::open(dir) {
-        let _ = d.sync_all();
-    }
-    Ok(())
-}
+use crate::cli::write_atomic_or_abort as write_atomic;
 
 /// Saves a checkpoint of `agent` (after `agent.step` steps) into the run
 /// directory `run`, then points `latest` at it and removes all but the
