@@ -71,13 +71,7 @@ pub(super) fn mish_simd(x: V) -> V {
 /// Mish' on a vector.
 #[inline(always)]
 pub(super) fn mish_grad_simd(x: V) -> V {
-    let one = V::splat(1.0);
-    let two = V::splat(2.0);
-    let e = exp_mish(x.max(V::splat(-30.0)).min(V::splat(20.0)));
-    let n = e * (e + two);
-    let w = n / (n + two);
-    let sig = e / (one + e);
-    w + x * (one - w * w) * sig
+    mish_and_grad_simd(x).1
 }
 
 /// Mish and Mish' on a vector, sharing the exponential.
