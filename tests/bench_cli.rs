@@ -71,3 +71,43 @@ fn bad_arguments_fail_clearly() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--seconds"));
 }
+
+#[test]
+fn quick_sweep_writes_table_and_plot() {
+    let dir = std::env::temp_dir().join(format!("dac-sweep-{}", std::process::id()));
+    let o = Command::new(env!("CARGO_BIN_EXE_dac-bench"))
+        .args(["--sweep", "--quick", "--sweep-out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(dir.join("sweep.md")).unwrap();
+    // One row per (axis, value) of the quick sweep, each with a positive rate.
+    let rows: Vec<&str> = md.lines().skip(2).collect();
+    assert_eq!(rows.len(), 8, "{md}");
+    for (axis, value) in [
+        ("batch", "64"),
+        ("H (critics)", "2"),
+        ("N_q (target samples)", "1"),
+        ("T (diffusion steps)", "10"),
+    ] {
+        let row = rows
+            .iter()
+            .find(|r| r.starts_with(&format!("| {axis} | {value} |")))
+            .unwrap_or_else(|| panic!("no row for {axis} = {value}: {md}"));
+        let rate: f64 = row.split('|').nth(3).unwrap().trim().parse().unwrap();
+        assert!(rate > 0.0);
+    }
+    // The FLOP column follows the settings: batch 64 is a quarter of batch 256.
+    let gflop = |axis: &str, v: &str| -> f64 {
+        let r = rows
+            .iter()
+            .find(|r| r.starts_with(&format!("| {axis} | {v} |")))
+            .unwrap();
+        r.split('|').nth(6).unwrap().trim().parse().unwrap()
+    };
+    assert!((gflop("batch", "64") * 4.0 - gflop("batch", "256")).abs() < 0.02);
+    let png = std::fs::read(dir.join("sweep.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -24,6 +24,7 @@ use serde_json::json;
 
 use dac::dac::{Agent, DacConfig};
 use dac::data::{self, Batcher, RewardShaping, Sampling, Transitions};
+use dac::plot::{LineGrid, Panel, Series, line_plot_grid};
 use dac::tensor::{Rng, Tensor};
 use dac::train::run::to_batch;
 
@@ -58,6 +59,125 @@ struct Args {
     /// Transitions in the synthetic dataset (default 1,000,000; 100,000 with --quick).
     #[arg(long)]
     dataset_rows: Option<usize>,
+    /// Instead: updates/s against batch (64..1024), H (2..20), N_q (1..20)
+    /// and T (5..50), one varied at a time around the official settings;
+    /// writes DIR/sweep.md and DIR/sweep.png.
+    #[arg(long)]
+    sweep: bool,
+    /// Where --sweep writes its table and plot.
+    #[arg(long, default_value = "bench-sweep")]
+    sweep_out: PathBuf,
+}
+
+/// The sweep's axes: name, values, and how a value changes the settings.
+type Axis = (&'static str, Vec<usize>, fn(&mut DacConfig, usize));
+
+fn sweep(args: &Args, o: usize, d: usize, pool: &rayon::ThreadPool) -> Result<()> {
+    let q = args.quick;
+    let axes: Vec<Axis> = vec![
+        (
+            "batch",
+            if q {
+                vec![64, 256]
+            } else {
+                vec![64, 128, 256, 512, 1024]
+            },
+            |c, v| c.batch_size = v,
+        ),
+        (
+            "H (critics)",
+            if q { vec![2, 10] } else { vec![2, 5, 10, 20] },
+            |c, v| c.ensemble = v,
+        ),
+        (
+            "N_q (target samples)",
+            if q { vec![1, 10] } else { vec![1, 5, 10, 20] },
+            |c, v| c.n_q = v,
+        ),
+        (
+            "T (diffusion steps)",
+            if q { vec![5, 10] } else { vec![5, 10, 20, 50] },
+            |c, v| c.diffusion_steps = v,
+        ),
+    ];
+    let (windows, per) = if q { (1, 1) } else { (3, 2) };
+    let n = args
+        .dataset_rows
+        .unwrap_or(if q { 20_000 } else { 200_000 });
+    let mut rng = Rng::new(0);
+    let data = synthetic(n, o, d, &mut rng);
+    let mut batcher = Batcher::new(n, Sampling::Shuffled, 2)?;
+    let mut gathered = data::Batch::default();
+    let mut table = String::from(
+        "| setting | value | updates/s median | min | max | GFLOP/update |\n|---|---|---|---|---|---|\n",
+    );
+    let mut panels = Vec::new();
+    for (name, values, set) in &axes {
+        let mut pts = Vec::new();
+        for &v in values {
+            let mut cfg = DacConfig {
+                obs_dim: o,
+                act_dim: d,
+                ..DacConfig::default()
+            };
+            set(&mut cfg, v);
+            if cfg.batch_size > n {
+                bail!(
+                    "--dataset-rows must be at least the largest batch ({})",
+                    cfg.batch_size
+                );
+            }
+            let mut agent = Agent::<f32>::new(cfg.clone(), 1).context("sweep settings")?;
+            let mut rates = Vec::new();
+            pool.install(|| {
+                for w in 0..=windows {
+                    let t = Instant::now();
+                    for _ in 0..per {
+                        data.gather(batcher.next_indices(cfg.batch_size), &mut gathered);
+                        agent.update(&to_batch(&gathered, o, d));
+                    }
+                    if w > 0 {
+                        rates.push(per as f64 / t.elapsed().as_secs_f64());
+                    }
+                }
+            });
+            rates.sort_by(f64::total_cmp);
+            let med = quantile(&rates, 0.5);
+            table.push_str(&format!(
+                "| {name} | {v} | {med:.2} | {:.2} | {:.2} | {:.2} |\n",
+                rates[0],
+                rates[rates.len() - 1],
+                flops_per_update(&cfg) / 1e9
+            ));
+            pts.push((v as f64, med));
+        }
+        panels.push(Panel {
+            title: format!("updates/s against {name}"),
+            x_label: name.to_string(),
+            y_label: "updates/s".into(),
+            series: vec![Series::new("dac-bench", pts)],
+            log_x: true,
+            log_y: false,
+        });
+    }
+    print!("{table}");
+    std::fs::create_dir_all(&args.sweep_out)
+        .with_context(|| format!("creating {}", args.sweep_out.display()))?;
+    let md = args.sweep_out.join("sweep.md");
+    dac::cli::write_atomic(&md, table.as_bytes())?;
+    let png = args.sweep_out.join("sweep.png");
+    let fig = LineGrid {
+        title: format!(
+            "dac-bench --sweep: obs {o}, act {d}, {} threads, others at the official settings",
+            pool.current_num_threads()
+        ),
+        panels,
+        columns: 2,
+        ..LineGrid::default()
+    };
+    line_plot_grid(&png, &fig)?;
+    println!("wrote {} and {}", md.display(), png.display());
+    Ok(())
 }
 
 /// Multiply-adds of one MLP forward pass per row.
@@ -210,6 +330,9 @@ fn run(args: Args) -> Result<()> {
         bail!("--seconds must be a positive number");
     }
     let pool = dac::cli::thread_pool(args.threads)?;
+    if args.sweep {
+        return sweep(&args, o, d, &pool);
+    }
     let threads = pool.current_num_threads();
     let seconds = if args.quick {
         args.seconds.min(3.0)
@@ -356,6 +479,7 @@ fn run(args: Args) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    dac::tensor::keep_freed_memory();
     match run(Args::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -117,6 +117,7 @@ struct BanditArgs {
 }
 
 fn main() -> ExitCode {
+    dac::tensor::keep_freed_memory();
     let cli = Cli::parse();
     let res = match cli.cmd.unwrap_or(Cmd::Bandit(BanditArgs {
         dataset: 0,

@@ -347,6 +347,20 @@ impl<T: Float> Tensor<T> {
     }
 }
 
+/// Keeps freed tensor buffers inside the process: glibc's malloc returns
+/// blocks above its mmap threshold (128 KiB at start) to the kernel on every
+/// free, so each 2560 x 256 activation of an update would cost fresh page
+/// faults and zeroing. Raising the mmap and trim thresholds to 1 GiB makes
+/// the steady-state update reuse its memory. Called once by the binaries.
+pub fn keep_freed_memory() {
+    #[cfg(target_env = "gnu")]
+    // SAFETY: mallopt only changes allocator tuning parameters.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 30);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+    }
+}
+
 /// While alive, the current thread flushes subnormal floats to zero (the
 /// x86 MXCSR FTZ and DAZ bits); the previous mode is restored on drop.
 ///
