@@ -119,14 +119,13 @@ struct BanditArgs {
 fn main() -> ExitCode {
     dac::tensor::keep_freed_memory();
     let cli = Cli::parse();
-    let res = match cli.cmd.unwrap_or(Cmd::Bandit(BanditArgs {
-        dataset: 0,
-        steps: 20_000,
-        seed: 0,
-        out: PathBuf::from("runs/bandit"),
-        threads: None,
-        learners: Vec::new(),
-    })) {
+    // No subcommand: `dac bandit` with its own defaults.
+    let cmd = cli.cmd.unwrap_or_else(|| {
+        Cli::parse_from(["dac", "bandit"])
+            .cmd
+            .expect("bandit parses")
+    });
+    let res = match cmd {
         Cmd::Bandit(a) => cli::bandit(cli::BanditOpts {
             dataset: a.dataset as usize,
             steps: a.steps,

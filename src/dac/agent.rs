@@ -83,23 +83,26 @@ pub struct StepStats {
 }
 
 impl StepStats {
+    /// Every statistic with its name (the `metrics.csv` column), in order.
+    pub fn named(&self) -> [(&'static str, f64); 11] {
+        [
+            ("critic_loss", self.critic_loss),
+            ("q_mean", self.q_mean),
+            ("q_std", self.q_std),
+            ("target_mean", self.target_mean),
+            ("bc_loss", self.bc_loss),
+            ("guidance_loss", self.guidance_loss),
+            ("eta", self.eta),
+            ("q_norm", self.q_norm),
+            ("grad_abs_mean", self.grad_abs_mean),
+            ("critic_grad_norm", self.critic_grad_norm),
+            ("actor_grad_norm", self.actor_grad_norm),
+        ]
+    }
+
     /// Whether every statistic is finite (the divergence guard).
     pub fn all_finite(&self) -> bool {
-        [
-            self.critic_loss,
-            self.q_mean,
-            self.q_std,
-            self.target_mean,
-            self.bc_loss,
-            self.guidance_loss,
-            self.eta,
-            self.q_norm,
-            self.grad_abs_mean,
-            self.critic_grad_norm,
-            self.actor_grad_norm,
-        ]
-        .iter()
-        .all(|v| v.is_finite())
+        self.named().iter().all(|(_, v)| v.is_finite())
     }
 }
 

@@ -96,8 +96,7 @@ pub fn x0_hat<T: Float>(
     T::k_scale(x0.data_mut(), x_t.data(), T::from_f64(c.a));
     T::k_axpy(x0.data_mut(), T::from_f64(-c.b), e.data());
     if clip {
-        let tmp = x0.clone();
-        T::k_clip(x0.data_mut(), tmp.data(), -T::ONE, T::ONE);
+        T::k_clip_inplace(x0.data_mut(), -T::ONE, T::ONE);
     }
     x0
 }

@@ -100,6 +100,8 @@ pub trait Float:
     fn k_abs(dst: &mut [Self], x: &[Self]);
     /// `dst[i] = clamp(x[i], lo, hi)`.
     fn k_clip(dst: &mut [Self], x: &[Self], lo: Self, hi: Self);
+    /// `x[i] = clamp(x[i], lo, hi)`.
+    fn k_clip_inplace(x: &mut [Self], lo: Self, hi: Self);
     /// `dst[i] = mish(x[i])`.
     fn k_mish(dst: &mut [Self], x: &[Self]);
     /// `x[i] = mish(x[i] + c)`: the fused bias + Mish of one column.
@@ -218,6 +220,10 @@ macro_rules! impl_float {
             fn k_clip(dst: &mut [Self], x: &[Self], lo: Self, hi: Self) {
                 let (vl, vh) = (V::splat(lo), V::splat(hi));
                 map2(dst, x, |x| x.max(vl).min(vh), |x| x.max(lo).min(hi));
+            }
+            fn k_clip_inplace(x: &mut [Self], lo: Self, hi: Self) {
+                let (vl, vh) = (V::splat(lo), V::splat(hi));
+                map_inplace(x, |x| x.max(vl).min(vh), |x| x.max(lo).min(hi));
             }
             fn k_mish(dst: &mut [Self], x: &[Self]) {
                 map2(dst, x, mish_simd, mish_scalar);

@@ -306,30 +306,22 @@ pub fn to_batch(b: &data::Batch, od: usize, ad: usize) -> Batch<f32> {
     }
 }
 
-const METRICS_HEADER: &str = "step,critic_loss,q_mean,q_std,target_mean,bc_loss,guidance_loss,eta,q_norm,grad_abs_mean,critic_grad_norm,actor_grad_norm\n";
+/// `metrics.csv`'s header: the step, then [`StepStats::named`]'s names.
+fn metrics_header() -> String {
+    let mut h = String::from("step");
+    for (name, _) in StepStats::default().named() {
+        h.push(',');
+        h.push_str(name);
+    }
+    h.push('\n');
+    h
+}
 const EVAL_HEADER: &str =
     "step,mean_return,median_return,std_return,min_return,max_return,normalized_score\n";
 
-/// The statistics with their `metrics.csv` names.
-pub fn stat_fields(s: &StepStats) -> [(&'static str, f64); 11] {
-    [
-        ("critic_loss", s.critic_loss),
-        ("q_mean", s.q_mean),
-        ("q_std", s.q_std),
-        ("target_mean", s.target_mean),
-        ("bc_loss", s.bc_loss),
-        ("guidance_loss", s.guidance_loss),
-        ("eta", s.eta),
-        ("q_norm", s.q_norm),
-        ("grad_abs_mean", s.grad_abs_mean),
-        ("critic_grad_norm", s.critic_grad_norm),
-        ("actor_grad_norm", s.actor_grad_norm),
-    ]
-}
-
 fn metrics_line(step: u64, s: &StepStats) -> String {
     let mut line = step.to_string();
-    for (_, x) in stat_fields(s) {
+    for (_, x) in s.named() {
         write!(line, ",{x}").unwrap();
     }
     line.push('\n');
@@ -542,7 +534,7 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
         write_atomic(&out.join("config.toml"), text.as_bytes())?;
         let agent = Agent::new(cfg.dac.clone(), run.seed).map_err(|e| anyhow::anyhow!("{e}"))?;
         let batcher = Batcher::new(data.len, Sampling::Shuffled, run.seed ^ BATCHER_SALT)?;
-        let m = Csv::create(out.join("metrics.csv"), METRICS_HEADER)?;
+        let m = Csv::create(out.join("metrics.csv"), &metrics_header())?;
         let e = Csv::create(out.join("eval.csv"), EVAL_HEADER)?;
         (agent, batcher, LoopState::default(), m, e)
     };
@@ -598,7 +590,8 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
                         )
                     },
                 );
-                let bad: Vec<String> = stat_fields(&st)
+                let bad: Vec<String> = st
+                    .named()
                     .iter()
                     .filter(|(_, v)| !v.is_finite())
                     .map(|(k, v)| format!("{k} = {v}"))
