@@ -1,5 +1,6 @@
 //! Times `Agent::update` at the official settings (obs 17, act 6, B 256,
 //! H 10, N_q 10, T 5, 256 x 3) on random data: a profiling aid.
+//! `official_update [N] [reference]`: N updates, on the reference paths if asked.
 use dac::dac::{Agent, Batch, DacConfig};
 use dac::tensor::{Rng, Tensor};
 use std::time::Instant;
@@ -11,6 +12,9 @@ fn main() {
         .unwrap_or(5);
     let cfg = DacConfig::default();
     let mut agent = Agent::<f32>::new(cfg, 0).unwrap();
+    if std::env::args().nth(2).as_deref() == Some("reference") {
+        agent.paths = dac::dac::fused::Paths::Reference;
+    }
     let mut rng = Rng::new(1);
     let b = Batch {
         s: Tensor::randn(256, 17, &mut rng),

@@ -535,8 +535,11 @@ fn acting_picks_the_argmax_candidate() {
         let best = (0..6)
             .max_by(|&a, &b| qm.get(a * 4 + i, 0).total_cmp(&qm.get(b * 4 + i, 0)))
             .unwrap();
-        assert_eq!(acts.get(i, 0), cands.get(best * 4 + i, 0));
-        assert_eq!(acts.get(i, 1), cands.get(best * 4 + i, 1));
+        // `act` takes the fused paths, which round differently (f64).
+        for j in 0..2 {
+            let (a, c) = (acts.get(i, j), cands.get(best * 4 + i, j));
+            assert!((a - c).abs() <= 1e-12, "state {i}: {a} vs {c}");
+        }
     }
 }
 

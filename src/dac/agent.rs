@@ -32,6 +32,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::config::{DacConfig, EtaUpdate, Guidance, QTarget, SampleReduce};
+use super::fused::{self, Paths, Workspaces, fusable};
 use super::nets::{Actor, Critic, mean_of, mean_vars};
 use super::sampler::{ChainNoise, Guide, SamplerOpts, sample, sample_tape_with};
 use super::schedule::NoiseSchedule;
@@ -132,6 +133,13 @@ pub struct Agent<T> {
     pub step: u64,
     /// The training RNG.
     pub rng: Rng,
+    /// Fused or reference paths for the no-gradient work (not saved: a
+    /// loaded agent takes the fused paths).
+    #[serde(skip)]
+    pub paths: Paths,
+    /// Reusable activation buffers of the fused paths (not state).
+    #[serde(skip)]
+    pub ws: Workspaces<T>,
 }
 
 /// A check of the settings failed.
@@ -167,6 +175,8 @@ impl<T: Float> Agent<T> {
             step: 0,
             rng,
             cfg,
+            paths: Paths::Fused,
+            ws: Workspaces::default(),
         })
     }
 
@@ -179,6 +189,16 @@ impl<T: Float> Agent<T> {
         } else {
             Schedule::Constant { lr }
         })
+    }
+
+    /// Whether `actor` takes the fused paths.
+    fn fused_actor(&self, actor: &Actor<T>) -> bool {
+        self.paths == Paths::Fused && fusable(&actor.net)
+    }
+
+    /// Whether `critic` takes the fused paths.
+    fn fused_critic(&self, critic: &Critic<T>) -> bool {
+        self.paths == Paths::Fused && critic.ens.members.iter().all(fusable)
     }
 
     /// The noise schedule of the settings.
@@ -213,11 +233,24 @@ impl<T: Float> Agent<T> {
             return y;
         }
         let nq = self.cfg.n_q;
-        let s2 = batch.s2.repeat_rows(nq);
         let sched = self.schedule();
         let opts = self.sampler_opts();
-        let a2 = sample(&self.actor_tar, &sched, &s2, opts, &mut self.rng, None);
-        let qs = self.critic_tar.q_values(&s2, &a2);
+        let qs = if self.fused_actor(&self.actor_tar) && self.fused_critic(&self.critic_tar) {
+            let a2 = fused::sample_repeated(
+                &self.actor_tar,
+                &sched,
+                &batch.s2,
+                nq,
+                opts,
+                &mut self.rng,
+                &self.ws,
+            );
+            fused::q_values_repeated(&self.critic_tar, &batch.s2, &a2, &self.ws)
+        } else {
+            let s2 = batch.s2.repeat_rows(nq);
+            let a2 = sample(&self.actor_tar, &sched, &s2, opts, &mut self.rng, None);
+            self.critic_tar.q_values(&s2, &a2)
+        };
         // v[h][i]: reduce over the N_q samples of row i (rows k * B + i).
         let v: Vec<Vec<f64>> = qs
             .iter()
@@ -316,7 +349,12 @@ impl<T: Float> Agent<T> {
         let (b, d) = batch.a.shape();
         let tf: Vec<f64> = inp.t.iter().map(|&t| t as f64).collect();
 
-        let q_data = self.critic_tar.q_values(&batch.s, &batch.a);
+        let fuse = self.fused_critic(&self.critic_tar);
+        let q_data = if fuse {
+            fused::q_values_repeated(&self.critic_tar, &batch.s, &batch.a, &self.ws)
+        } else {
+            self.critic_tar.q_values(&batch.s, &batch.a)
+        };
         let q_norm = q_data
             .iter()
             .map(|q| q.data().iter().map(|v| v.to_f64().abs()).sum::<f64>())
@@ -329,7 +367,11 @@ impl<T: Float> Agent<T> {
         let mut grad_abs_mean = 0.0;
         let coef = match cfg.guidance {
             Guidance::Soft | Guidance::Hard => {
-                let (mut g, _) = self.critic_tar.mean_q_input_grad(&batch.s, &inp.x_t);
+                let (mut g, _) = if fuse {
+                    fused::mean_q_input_grad(&self.critic_tar, &batch.s, &inp.x_t, &self.ws)
+                } else {
+                    self.critic_tar.mean_q_input_grad(&batch.s, &inp.x_t)
+                };
                 g.scale_inplace(T::from_f64(norm));
                 grad_abs_mean =
                     g.data().iter().map(|v| v.to_f64().abs()).sum::<f64>() / g.len() as f64;
@@ -489,17 +531,38 @@ impl<T: Float> Agent<T> {
         let _ftz = FlushDenormals::new();
         let n = states.rows();
         let na = self.cfg.n_a;
-        let rep = states.repeat_rows(na);
         let sched = self.schedule();
-        let guide = self.cfg.guided_sampling.then_some(Guide {
-            critic: &self.critic_tar,
-            eta: self.eta,
-        });
-        let cands = sample(&self.actor, &sched, &rep, self.sampler_opts(), rng, guide);
+        let opts = self.sampler_opts();
+        let fuse_actor = !self.cfg.guided_sampling && self.fused_actor(&self.actor);
+        let cands = if fuse_actor {
+            fused::sample_repeated(&self.actor, &sched, states, na, opts, rng, &self.ws)
+        } else {
+            let guide = self.cfg.guided_sampling.then_some(Guide {
+                critic: &self.critic_tar,
+                eta: self.eta,
+            });
+            sample(
+                &self.actor,
+                &sched,
+                &states.repeat_rows(na),
+                opts,
+                rng,
+                guide,
+            )
+        };
         if na == 1 {
             return cands;
         }
-        let q = self.critic_tar.mean_q(&rep, &cands);
+        let q = if self.fused_critic(&self.critic_tar) {
+            mean_of(&fused::q_values_repeated(
+                &self.critic_tar,
+                states,
+                &cands,
+                &self.ws,
+            ))
+        } else {
+            self.critic_tar.mean_q(&states.repeat_rows(na), &cands)
+        };
         let d = cands.cols();
         let mut out = Tensor::zeros(n, d);
         for i in 0..n {

@@ -4,6 +4,8 @@
 //! - [`nets`]: the actor eps_theta(s, x_t, t) and the critic ensemble.
 //! - [`sampler`]: DDPM with x0 clipping, DDIM, Q-guided sampling, and the
 //!   chain on a tape for the `denoised` guidance.
+//! - [`fused`]: tape-free fused paths for the no-gradient work (targets,
+//!   guidance gradient, acting), with reusable workspaces.
 //! - [`agent`]: the whole learner state, one training step, acting.
 //! - [`config`]: settings with the spec's defaults and the published presets.
 //! - [`bandit`]: the paper's 2-D bandit demo.
@@ -11,6 +13,7 @@
 pub mod agent;
 pub mod bandit;
 pub mod config;
+pub mod fused;
 pub mod nets;
 pub mod sampler;
 pub mod schedule;

@@ -202,6 +202,7 @@ pub fn sample_with<T: Float>(
     guide: Option<Guide<'_, T>>,
 ) -> Tensor<T> {
     let mut x = noise.start.clone();
+    let mut x0 = Tensor::zeros(x.rows(), x.cols());
     for t in (1..=sched.steps).rev() {
         let mut e = actor.forward(s, &x, t);
         if let Some(g) = guide {
@@ -209,23 +210,51 @@ pub fn sample_with<T: Float>(
             let c = -(1.0 - sched.alpha_bar[t]).sqrt() / g.eta;
             T::k_axpy(e.data_mut(), T::from_f64(c), grad.data());
         }
-        x = match opts.kind {
-            SamplerKind::Ddpm => {
-                let mut m = ddpm_mean(sched, t, &x, &e, opts.clip);
-                if t > 1 {
-                    let sigma = StepCoefs::new(sched, t).sigma * opts.temperature;
-                    T::k_axpy(
-                        m.data_mut(),
-                        T::from_f64(sigma),
-                        noise.z[sched.steps - t].data(),
-                    );
-                }
-                m
-            }
-            SamplerKind::Ddim => ddim_step(sched, t, &x, &e, opts.clip),
-        };
+        let z = noise.z.get(sched.steps - t).map(|z| z.data());
+        chain_step(sched, t, opts, x.data_mut(), e.data(), x0.data_mut(), z);
     }
     x
+}
+
+/// One step of the chain in place, elementwise: `x` holds x_t on entry
+/// and x_{t-1} on return, `e` is the (possibly guided) noise prediction,
+/// `x0` is scratch of the same length and `z` the step's DDPM noise (used
+/// when t > 1). The same operations in the same order as [`ddpm_mean`]
+/// plus the noise, and [`ddim_step`].
+pub fn chain_step<T: Float>(
+    sched: &NoiseSchedule,
+    t: usize,
+    opts: SamplerOpts,
+    x: &mut [T],
+    e: &[T],
+    x0: &mut [T],
+    z: Option<&[T]>,
+) {
+    let c = StepCoefs::new(sched, t);
+    T::k_scale(x0, x, T::from_f64(c.a));
+    T::k_axpy(x0, T::from_f64(-c.b), e);
+    if opts.clip {
+        T::k_clip_inplace(x0, -T::ONE, T::ONE);
+    }
+    match opts.kind {
+        SamplerKind::Ddpm => {
+            T::k_scale_inplace(x0, T::from_f64(c.c0));
+            T::k_axpy(x0, T::from_f64(c.ct), x);
+            if t > 1 {
+                let z = z.expect("DDPM steps t > 1 need their noise");
+                T::k_axpy(x0, T::from_f64(c.sigma * opts.temperature), z);
+            }
+        }
+        SamplerKind::Ddim => {
+            let (ab, ab1) = (sched.alpha_bar[t], sched.alpha_bar[t - 1]);
+            // x <- e' = (x_t - sqrt(abar_t) x0) / sqrt(1 - abar_t)
+            T::k_scale_inplace(x, T::from_f64(1.0 / (1.0 - ab).sqrt()));
+            T::k_axpy(x, T::from_f64(-ab.sqrt() / (1.0 - ab).sqrt()), x0);
+            T::k_scale_inplace(x0, T::from_f64(ab1.sqrt()));
+            T::k_axpy(x0, T::from_f64((1.0 - ab1).sqrt()), x);
+        }
+    }
+    x.copy_from_slice(x0);
 }
 
 /// The noise one sampling chain uses: the start x_T and, for DDPM, the

@@ -229,10 +229,16 @@ macro_rules! impl_float {
                 map2(dst, x, mish_simd, mish_scalar);
             }
             fn k_bias_mish(x: &mut [Self], c: Self) {
+                if fast_bias_mish(x, c) {
+                    return;
+                }
                 let vc = V::splat(c);
                 map_inplace(x, |x| mish_simd(x + vc), |x| mish_scalar(x + c));
             }
             fn k_mish_with_grad(y: &mut [Self], dydx: &mut [Self], x: &[Self]) {
+                if fast_mish_with_grad(y, dydx, x) {
+                    return;
+                }
                 let n = x.len();
                 assert!(
                     y.len() == n && dydx.len() == n,
@@ -291,6 +297,33 @@ mod simd_f32 {
     pub(super) type S = f32;
     include!("simd_kernels.rs");
 
+    /// The AVX-512 bias + Mish when the CPU has it (`avx512.rs`); false
+    /// when the portable kernel must run.
+    #[inline]
+    pub(super) fn fast_bias_mish(x: &mut [S], c: S) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if crate::tensor::avx512::available() {
+            // SAFETY: the CPU has AVX-512F.
+            unsafe { crate::tensor::avx512::bias_mish(x, c) };
+            return true;
+        }
+        let _ = (x, c);
+        false
+    }
+
+    /// The AVX-512 Mish and Mish' when the CPU has it.
+    #[inline]
+    pub(super) fn fast_mish_with_grad(y: &mut [S], dydx: &mut [S], x: &[S]) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if crate::tensor::avx512::available() {
+            // SAFETY: the CPU has AVX-512F.
+            unsafe { crate::tensor::avx512::mish_with_grad(y, dydx, x) };
+            return true;
+        }
+        let _ = (y, dydx, x);
+        false
+    }
+
     /// e^x for x in [-30, 20] (Mish's clamped range), without the special
     /// cases a general exp needs: x = r ln2 + f with r = round(x log2 e),
     /// e^f by its degree-7 Taylor polynomial on |f| <= ln2 / 2 (relative
@@ -316,6 +349,18 @@ mod simd_f64 {
     pub(super) type S = f64;
     include!("simd_kernels.rs");
 
+    /// f64 has no separate fast kernels.
+    #[inline]
+    pub(super) fn fast_bias_mish(_: &mut [S], _: S) -> bool {
+        false
+    }
+
+    /// f64 has no separate fast kernels.
+    #[inline]
+    pub(super) fn fast_mish_with_grad(_: &mut [S], _: &mut [S], _: &[S]) -> bool {
+        false
+    }
+
     /// e^x (f64 keeps the library's full-precision exp).
     #[inline(always)]
     pub(super) fn exp_mish(x: V) -> V {
@@ -333,4 +378,70 @@ mod imp_f64 {
     use super::simd_f64::*;
     use super::*;
     impl_float!(f64, 4);
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod avx512_tests {
+    //! The AVX-512 kernels against the portable ones they stand in for.
+    use super::simd_f32::{L, load, mish_and_grad_simd, mish_simd};
+    use super::{mish_grad_scalar, mish_scalar};
+    use crate::tensor::Rng;
+    use crate::tensor::avx512;
+
+    fn inputs(n: usize, rng: &mut Rng) -> Vec<f32> {
+        let edges = [-40.0, -30.0, -20.0, -1e-3, 0.0, 1e-3, 0.5, 19.9, 20.0, 35.0];
+        (0..n)
+            .map(|i| {
+                if i < edges.len() && n > 20 {
+                    edges[i]
+                } else {
+                    rng.uniform(-40.0, 30.0) as f32
+                }
+            })
+            .collect()
+    }
+
+    fn close(a: f32, b: f32, what: &str) {
+        assert!(
+            (a - b).abs() <= 1e-6 * (1.0 + b.abs()),
+            "{what}: AVX-512 {a}, portable {b}"
+        );
+    }
+
+    #[test]
+    fn avx512_kernels_equal_the_portable_ones() {
+        if !avx512::available() {
+            eprintln!("no AVX-512F on this CPU: the portable kernels run, nothing to compare");
+            return;
+        }
+        let mut rng = Rng::new(5);
+        for n in (0..50).chain([255, 256, 2560]) {
+            let x = inputs(n, &mut rng);
+            let c = 0.25f32;
+            let mut fast = x.clone();
+            // SAFETY: checked above.
+            unsafe { avx512::bias_mish(&mut fast, c) };
+            let (mut y, mut d) = (vec![0.0; n], vec![0.0; n]);
+            // SAFETY: checked above.
+            unsafe { avx512::mish_with_grad(&mut y, &mut d, &x) };
+            for i in 0..n {
+                // The portable lane computation for this element (tails of
+                // the portable kernels are scalar; compare with both).
+                let mut lane = [0.0f32; L];
+                lane[0] = x[i] + c;
+                let p = mish_simd(load(&lane)).to_array()[0];
+                close(fast[i], p, "bias + mish");
+                close(
+                    fast[i],
+                    mish_scalar((x[i] + c) as f64) as f32,
+                    "bias + mish, scalar",
+                );
+                lane[0] = x[i];
+                let (pm, pd) = mish_and_grad_simd(load(&lane));
+                close(y[i], pm.to_array()[0], "mish");
+                close(d[i], pd.to_array()[0], "mish'");
+                close(d[i], mish_grad_scalar(x[i] as f64) as f32, "mish', scalar");
+            }
+        }
+    }
 }

@@ -12,6 +12,8 @@
 //! with `op` the identity or the transpose, always with `Par::Seq` unless
 //! told otherwise (DESIGN.md: split work across threads at a coarser grain).
 
+#[cfg(target_arch = "x86_64")]
+mod avx512;
 mod float;
 mod rng;
 
@@ -197,6 +199,12 @@ impl<T: Float> Tensor<T> {
         self.rows = rows;
         self.cols = cols;
         self.data.resize(rows * cols, T::ZERO);
+    }
+
+    /// [`Tensor::resize`], returning the tensor (for use as an argument).
+    pub fn resized(&mut self, rows: usize, cols: usize) -> &mut Self {
+        self.resize(rows, cols);
+        self
     }
 
     /// Concatenation along features: `[a | b | ...]` (equal row counts).

@@ -1,0 +1,488 @@
+//! Tape-free fused paths for the work of a DAC step that needs no weight
+//! gradient, and for acting. Each one is pinned by tests against the simple
+//! path it replaces (`tests/fused_paths.rs`); [`Paths::Reference`] keeps the
+//! simple paths selectable at run time.
+//!
+//! **Repeated states.** The critic target evaluates the target actor and
+//! the target ensemble on S' = repeat(s', N_q), whose row k B + i holds
+//! state i (acting does the same with N_a candidates). The first layer of
+//! either network splits by input blocks,
+//!
+//! ```text
+//! z_1 = [s, x, e] W_1 + b_1 = s W_1^s + x W_1^x + (e W_1^e + b_1),
+//! ```
+//!
+//! so P = s W_1^s is computed once per distinct state (B rows, not N_q B),
+//! and for the actor, whose rows share the diffusion step t, the time
+//! embedding's share c_t = emb(t) W_1^e + b_1 is one row per step (for the
+//! critic, whose input is [s, a], c = b_1). Only x W_1^x, with d = act_dim
+//! inputs, runs on every row. Row r then adds P[r mod B] and c, and bias +
+//! Mish run fused in one pass per column; the hidden layers use the fused
+//! bias + Mish kernel too.
+//!
+//! **Input gradient of the ensemble mean.** Guidance needs
+//! g = d/dx mean_h Q_h(s, x) on B rows for all H members. Each member runs
+//! forward keeping Mish'(z_l) of every hidden layer, then the input-only
+//! backward
+//!
+//! ```text
+//! delta_L = (1/H) w_out^T ⊙ Mish'(z_L)           (w_out: the last layer, hidden x 1)
+//! delta_l = (delta_{l+1} W_{l+1}^T) ⊙ Mish'(z_l)
+//! g_h     = delta_1 (W_1^x)^T
+//! ```
+//!
+//! with no weight gradient and no tape; g = sum_h g_h in member order.
+//!
+//! **Workspaces.** The activations (up to N_q B x hidden floats per buffer)
+//! live in a [`Workspaces`] pool owned by the agent: a thread takes a set,
+//! uses it and gives it back, so after the first step the activation
+//! buffers are not allocated again (only per-step outputs of a few
+//! kilobytes are). Every buffer is fully written before it is read, so a
+//! result never depends on which set a thread got; parallel work is split
+//! by ensemble member or by the fixed row blocks of
+//! [`SAMPLE_BLOCK_ROWS`], so results do not depend on the thread count.
+//!
+//! Networks with LayerNorm take the reference paths ([`fusable`]).
+
+use std::sync::Mutex;
+
+use faer::linalg::matmul::matmul as faer_matmul;
+use faer::{Accum, MatRef, Par};
+use rayon::prelude::*;
+
+use super::nets::{Actor, Critic};
+use super::sampler::{ChainNoise, SAMPLE_BLOCK_ROWS, SamplerOpts, chain_step};
+use super::schedule::NoiseSchedule;
+use crate::nn::{Mlp, TIME_DIM, fourier_features};
+use crate::tensor::{Float, Rng, Tensor, matmul};
+
+/// Which implementation of the no-gradient work an agent uses.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Paths {
+    /// The fused, tape-free paths of this module (the default).
+    #[default]
+    Fused,
+    /// The simple paths: concatenated inputs, repeated rows, the tape for
+    /// the guidance gradient. The oracle in tests.
+    Reference,
+}
+
+/// Whether `mlp` can take the fused paths: no LayerNorm, at least one
+/// hidden layer, every hidden layer of the same width.
+pub fn fusable<T: Float>(mlp: &Mlp<T>) -> bool {
+    let n = mlp.layers.len();
+    mlp.norms.is_none()
+        && n >= 2
+        && mlp.layers[..n - 1]
+            .iter()
+            .all(|l| l.fan_out() == mlp.layers[0].fan_out())
+}
+
+/// The scratch buffers one thread uses for one fused pass.
+#[derive(Debug)]
+pub struct Scratch<T> {
+    a: Tensor<T>,
+    b: Tensor<T>,
+    p: Tensor<T>,
+    out: Tensor<T>,
+    x: Tensor<T>,
+    x0: Tensor<T>,
+    d: Vec<Tensor<T>>,
+}
+
+impl<T: Float> Default for Scratch<T> {
+    fn default() -> Self {
+        let e = || Tensor::zeros(0, 0);
+        Scratch {
+            a: e(),
+            b: e(),
+            p: e(),
+            out: e(),
+            x: e(),
+            x0: e(),
+            d: Vec::new(),
+        }
+    }
+}
+
+impl<T: Float> Scratch<T> {
+    /// Total floats held (for tests of reuse).
+    pub fn capacity(&self) -> usize {
+        [&self.a, &self.b, &self.p, &self.out, &self.x, &self.x0]
+            .iter()
+            .map(|t| t.data().len())
+            .sum::<usize>()
+            + self.d.iter().map(|t| t.data().len()).sum::<usize>()
+    }
+}
+
+/// A pool of [`Scratch`] sets shared by the threads of a pass. Not part of
+/// an agent's state: cloning gives an empty pool and any two pools compare
+/// equal.
+#[derive(Debug)]
+pub struct Workspaces<T> {
+    pool: Mutex<Vec<Scratch<T>>>,
+}
+
+impl<T> Default for Workspaces<T> {
+    fn default() -> Self {
+        Workspaces {
+            pool: Mutex::new(Vec::new()),
+        }
+    }
+}
+
+impl<T: Float> Workspaces<T> {
+    /// Takes a set from the pool (a fresh one when the pool is empty).
+    pub fn take(&self) -> Scratch<T> {
+        self.pool
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .pop()
+            .unwrap_or_default()
+    }
+
+    /// Gives a set back.
+    pub fn give(&self, s: Scratch<T>) {
+        self.pool.lock().unwrap_or_else(|e| e.into_inner()).push(s);
+    }
+
+    /// Sets in the pool and the floats they hold, for tests of reuse.
+    pub fn footprint(&self) -> (usize, usize) {
+        let p = self.pool.lock().unwrap_or_else(|e| e.into_inner());
+        (p.len(), p.iter().map(Scratch::capacity).sum())
+    }
+
+    /// Frees every set.
+    pub fn clear(&self) {
+        self.pool.lock().unwrap_or_else(|e| e.into_inner()).clear();
+    }
+}
+
+impl<T> Clone for Workspaces<T> {
+    fn clone(&self) -> Self {
+        Workspaces::default()
+    }
+}
+
+impl<T> PartialEq for Workspaces<T> {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+/// Rows `lo .. lo + n` of the first layer's weights (the block of inputs
+/// that starts at `lo`).
+fn w_rows<T: Float>(mlp: &Mlp<T>, lo: usize, n: usize) -> MatRef<'_, T> {
+    mlp.layers[0].w.as_mat().subrows(lo, n)
+}
+
+/// `dst = lhs rhs` (or `+=` with `accumulate`), sequential.
+fn product<T: Float>(
+    dst: &mut Tensor<T>,
+    lhs: MatRef<'_, T>,
+    rhs: MatRef<'_, T>,
+    accumulate: bool,
+) {
+    let acc = if accumulate {
+        Accum::Add
+    } else {
+        Accum::Replace
+    };
+    dst.resize(lhs.nrows(), rhs.ncols());
+    faer_matmul(dst.as_mat_mut(), acc, lhs, rhs, T::ONE, Par::Seq);
+}
+
+/// `col[r] += p[(row0 + r) mod B]` for B = `p.len()`: the per-state share
+/// of the first layer added to rows of a repeated batch.
+fn add_wrapped<T: Float>(col: &mut [T], p: &[T], row0: usize) {
+    let b = p.len();
+    let (mut r, mut idx) = (0, row0 % b);
+    while r < col.len() {
+        let len = (col.len() - r).min(b - idx);
+        T::k_add_assign(&mut col[r..r + len], &p[idx..idx + len]);
+        r += len;
+        idx = 0;
+    }
+}
+
+/// The first hidden activation of a repeated batch: `z = x W_x`, then per
+/// column j, `z[r, j] += P[(row0 + r) mod B, j]` and `mish(z + c[j])` in
+/// place.
+fn first_layer<T: Float>(
+    z: &mut Tensor<T>,
+    x: &Tensor<T>,
+    w_x: MatRef<'_, T>,
+    p: &Tensor<T>,
+    row0: usize,
+    c: &[T],
+) {
+    product(z, x.as_mat(), w_x, false);
+    for (j, &cj) in c.iter().enumerate() {
+        let col = z.col_mut(j);
+        add_wrapped(col, p.col(j), row0);
+        T::k_bias_mish(col, cj);
+    }
+}
+
+/// Layers 2..L of a fusable MLP from its first hidden activation in `h`
+/// (`tmp` is scratch); the output lands in `out`.
+fn finish<T: Float>(mlp: &Mlp<T>, h: &mut Tensor<T>, tmp: &mut Tensor<T>, out: &mut Tensor<T>) {
+    let n = mlp.layers.len();
+    let (mut cur, mut nxt) = (h, tmp);
+    for layer in &mlp.layers[1..n - 1] {
+        matmul(
+            nxt.resized(cur.rows(), layer.fan_out()),
+            cur,
+            false,
+            &layer.w,
+            false,
+            T::ONE,
+            false,
+            Par::Seq,
+        );
+        for (j, &bj) in layer.b.data().iter().enumerate() {
+            T::k_bias_mish(nxt.col_mut(j), bj);
+        }
+        std::mem::swap(&mut cur, &mut nxt);
+    }
+    let last = &mlp.layers[n - 1];
+    matmul(
+        out.resized(cur.rows(), last.fan_out()),
+        cur,
+        false,
+        &last.w,
+        false,
+        T::ONE,
+        false,
+        Par::Seq,
+    );
+    out.add_bias(&last.b);
+}
+
+/// Copies rows `lo..hi` of `src` into `dst` (resized to `hi - lo` rows).
+fn copy_rows<T: Float>(dst: &mut Tensor<T>, src: &Tensor<T>, lo: usize, hi: usize) {
+    dst.resize(hi - lo, src.cols());
+    for j in 0..src.cols() {
+        dst.col_mut(j).copy_from_slice(&src.col(j)[lo..hi]);
+    }
+}
+
+/// One action per row of repeat(`s`, `reps`) (row k B + i is state i) from
+/// `actor`, equal to [`super::sampler::sample`] on the repeated states with
+/// the same `rng`: the same noise in the same order, the same row blocks.
+pub fn sample_repeated<T: Float>(
+    actor: &Actor<T>,
+    sched: &NoiseSchedule,
+    s: &Tensor<T>,
+    reps: usize,
+    opts: SamplerOpts,
+    rng: &mut Rng,
+    ws: &Workspaces<T>,
+) -> Tensor<T> {
+    let (b, obs) = s.shape();
+    let d = actor.act_dim();
+    let rows = b * reps;
+    let noise = ChainNoise::draw(rows, d, sched, opts.kind, rng);
+    let net = &actor.net;
+    let hidden = net.layers[0].fan_out();
+
+    // Shared by every block and step: P = s W_1^s and c_t = emb(t) W_1^e + b_1.
+    let mut shared = ws.take();
+    product(&mut shared.p, s.as_mat(), w_rows(net, 0, obs), false);
+    let steps: Vec<f64> = (1..=sched.steps).map(|t| t as f64).collect();
+    let emb = actor.time.mlp.forward(&fourier_features(&steps));
+    product(
+        &mut shared.out,
+        emb.as_mat(),
+        w_rows(net, obs + d, TIME_DIM),
+        false,
+    );
+    shared.out.add_bias(&net.layers[0].b);
+    let (p, c) = (&shared.p, &shared.out);
+
+    let blocks: Vec<(usize, usize)> = (0..rows)
+        .step_by(SAMPLE_BLOCK_ROWS)
+        .map(|lo| (lo, (lo + SAMPLE_BLOCK_ROWS).min(rows)))
+        .collect();
+    let run = |&(lo, hi): &(usize, usize)| -> Scratch<T> {
+        let mut sc = ws.take();
+        copy_rows(&mut sc.x, &noise.start, lo, hi);
+        sc.x0.resize(hi - lo, d);
+        let mut ct = vec![T::ZERO; hidden];
+        for t in (1..=sched.steps).rev() {
+            for (j, v) in ct.iter_mut().enumerate() {
+                *v = c.get(t - 1, j);
+            }
+            first_layer(&mut sc.a, &sc.x, w_rows(net, obs, d), p, lo, &ct);
+            finish(net, &mut sc.a, &mut sc.b, &mut sc.out);
+            let z = noise.z.get(sched.steps - t);
+            for j in 0..d {
+                let zj = z.map(|z| &z.col(j)[lo..hi]);
+                chain_step(
+                    sched,
+                    t,
+                    opts,
+                    sc.x.col_mut(j),
+                    sc.out.col(j),
+                    sc.x0.col_mut(j),
+                    zj,
+                );
+            }
+        }
+        sc
+    };
+    let mut out = Tensor::zeros(rows, d);
+    let parts: Vec<Scratch<T>> = if blocks.len() == 1 {
+        vec![run(&blocks[0])]
+    } else {
+        blocks.par_iter().map(run).collect()
+    };
+    for (&(lo, hi), sc) in blocks.iter().zip(parts) {
+        for j in 0..d {
+            out.col_mut(j)[lo..hi].copy_from_slice(sc.x.col(j));
+        }
+        ws.give(sc);
+    }
+    ws.give(shared);
+    out
+}
+
+/// Q_h(s_i, a_r) for every member, with `a` holding `reps` rows per state
+/// (row k B + i pairs with state i): equal to
+/// [`Critic::q_values`] on repeat(`s`, reps). Members run in parallel.
+pub fn q_values_repeated<T: Float>(
+    critic: &Critic<T>,
+    s: &Tensor<T>,
+    a: &Tensor<T>,
+    ws: &Workspaces<T>,
+) -> Vec<Tensor<T>> {
+    let obs = s.cols();
+    let d = a.cols();
+    assert!(
+        a.rows().is_multiple_of(s.rows()),
+        "q_values_repeated: {} action rows for {} states",
+        a.rows(),
+        s.rows()
+    );
+    critic
+        .ens
+        .members
+        .par_iter()
+        .map(|m| {
+            let mut sc = ws.take();
+            product(&mut sc.p, s.as_mat(), w_rows(m, 0, obs), false);
+            first_layer(
+                &mut sc.a,
+                a,
+                w_rows(m, obs, d),
+                &sc.p,
+                0,
+                m.layers[0].b.data(),
+            );
+            finish(m, &mut sc.a, &mut sc.b, &mut sc.out);
+            let q = sc.out.clone();
+            ws.give(sc);
+            q
+        })
+        .collect()
+}
+
+/// The input gradient d/dx of sum_rows mean_h Q_h(s, x) (each row's
+/// gradient of its own mean Q) and the per-member values Q_h(s, x), by the
+/// hand-written input-only backward of the module docs: equal to
+/// [`Critic::mean_q_input_grad`].
+pub fn mean_q_input_grad<T: Float>(
+    critic: &Critic<T>,
+    s: &Tensor<T>,
+    x: &Tensor<T>,
+    ws: &Workspaces<T>,
+) -> (Tensor<T>, Vec<Tensor<T>>) {
+    let (rows, obs) = s.shape();
+    let d = x.cols();
+    let inv_h = T::ONE / T::from_f64(critic.len() as f64);
+    let per: Vec<(Tensor<T>, Tensor<T>)> = critic
+        .ens
+        .members
+        .par_iter()
+        .map(|m| {
+            let mut sc = ws.take();
+            let n = m.layers.len();
+            sc.d.resize_with(n - 1, || Tensor::zeros(0, 0));
+            // Forward: a holds z_l, b holds y_l = mish(z_l), d[l] = mish'(z_l).
+            product(&mut sc.a, s.as_mat(), w_rows(m, 0, obs), false);
+            product(&mut sc.a, x.as_mat(), w_rows(m, obs, d), true);
+            sc.a.add_bias(&m.layers[0].b);
+            for l in 0..n - 1 {
+                if l > 0 {
+                    let layer = &m.layers[l];
+                    matmul(
+                        sc.a.resized(rows, layer.fan_out()),
+                        &sc.b,
+                        false,
+                        &layer.w,
+                        false,
+                        T::ONE,
+                        false,
+                        Par::Seq,
+                    );
+                    sc.a.add_bias(&layer.b);
+                }
+                let (r, c) = sc.a.shape();
+                sc.b.resize(r, c);
+                sc.d[l].resize(r, c);
+                T::k_mish_with_grad(sc.b.data_mut(), sc.d[l].data_mut(), sc.a.data());
+            }
+            let last = &m.layers[n - 1];
+            let mut q = Tensor::zeros(rows, 1);
+            matmul(
+                &mut q,
+                &sc.b,
+                false,
+                &last.w,
+                false,
+                T::ONE,
+                false,
+                Par::Seq,
+            );
+            q.add_bias(&last.b);
+
+            // Backward, input only: a holds delta_l.
+            let top = &sc.d[n - 2];
+            sc.a.resize(rows, top.cols());
+            for (j, &w) in last.w.data().iter().enumerate() {
+                T::k_scale(sc.a.col_mut(j), top.col(j), w * inv_h);
+            }
+            for l in (1..n - 1).rev() {
+                let layer = &m.layers[l];
+                matmul(
+                    sc.b.resized(rows, layer.fan_in()),
+                    &sc.a,
+                    false,
+                    &layer.w,
+                    true,
+                    T::ONE,
+                    false,
+                    Par::Seq,
+                );
+                T::k_mul(sc.a.data_mut(), sc.b.data(), sc.d[l - 1].data());
+            }
+            let mut g = Tensor::zeros(rows, d);
+            faer_matmul(
+                g.as_mat_mut(),
+                Accum::Replace,
+                sc.a.as_mat(),
+                w_rows(m, obs, d).transpose(),
+                T::ONE,
+                Par::Seq,
+            );
+            ws.give(sc);
+            (g, q)
+        })
+        .collect();
+    let mut grad = Tensor::zeros(rows, d);
+    for (g, _) in &per {
+        T::k_add_assign(grad.data_mut(), g.data());
+    }
+    (grad, per.into_iter().map(|(_, q)| q).collect())
+}
