@@ -12,6 +12,7 @@
 use dac::dac::config::{DacConfig, SamplerKind};
 use dac::dac::fused::{self, Paths, Workspaces};
 use dac::dac::nets::{Actor, Critic};
+use dac::dac::policy::Policy;
 use dac::dac::sampler::{SAMPLE_BLOCK_ROWS, SamplerOpts, sample};
 use dac::dac::schedule::{NoiseSchedule, ScheduleKind};
 use dac::dac::{Agent, Batch, StepStats};
@@ -304,4 +305,48 @@ fn steps_do_not_depend_on_the_thread_count() {
     assert_eq!(a2, a2b);
     assert_eq!(s1, s2, "1 and 2 threads differ");
     assert_eq!(a1, a2);
+}
+
+fn check_policy<T: Float>(tol: f64) {
+    let mut c = cfg(17, 6, 64);
+    c.batch_size = 32;
+    let mut agent = Agent::<T>::new(c, 41).unwrap();
+    // Two updates so the target critic differs from the online one.
+    for k in 0..2 {
+        let mut rng = Rng::new(400 + k);
+        let b = Batch {
+            s: Tensor::randn(32, 17, &mut rng),
+            a: Tensor::rand_uniform(32, 6, -0.9, 0.9, &mut rng),
+            r: Tensor::randn(32, 1, &mut rng),
+            s2: Tensor::randn(32, 17, &mut rng),
+            mask: Tensor::full(32, 1, T::ONE),
+        };
+        agent.update(&b);
+    }
+    let policy = Policy::new(&agent).expect("no guided sampling, no LayerNorm");
+    for n in [1usize, 3] {
+        let states = Tensor::<T>::randn(n, 17, &mut Rng::new(42));
+        let (mut r1, mut r2) = (Rng::new(43), Rng::new(43));
+        let want = agent.act(&states, &mut r1);
+        let got = policy.act(&states, &mut r2);
+        let e = rel(&got, &want);
+        assert!(e <= tol, "{n} states: the policy's actions differ by {e:e}");
+        assert_eq!(r1, r2, "the policy draws the same random numbers");
+    }
+    // Softmax choice at a temperature uses the generator the same way.
+    agent.cfg.act_temperature = 0.5;
+    let policy = Policy::new(&agent).unwrap();
+    let states = Tensor::<T>::randn(2, 17, &mut Rng::new(44));
+    let (mut r1, mut r2) = (Rng::new(45), Rng::new(45));
+    let e = rel(&policy.act(&states, &mut r2), &agent.act(&states, &mut r1));
+    assert!(e <= tol, "softmax acting differs by {e:e}");
+    // Q-guided sampling has no frozen policy.
+    agent.cfg.guided_sampling = true;
+    assert!(Policy::new(&agent).is_none());
+}
+
+#[test]
+fn the_frozen_policy_acts_like_the_agent() {
+    check_policy::<f64>(1e-10);
+    check_policy::<f32>(1e-5);
 }

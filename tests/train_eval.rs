@@ -7,6 +7,7 @@ use dac::dac::{Agent, DacConfig};
 use dac::env::{Task, make_envs};
 use dac::tensor::{Rng, Tensor};
 use dac::train::checkpoint::{tensors_from_bytes, tensors_to_bytes};
+use dac::dac::policy::Acting;
 use dac::train::eval::{Episode, EvalStats, act_per_episode, policy_rng};
 use dac::train::{eval_seeds, evaluate};
 
@@ -47,10 +48,10 @@ fn batched_action_rows_do_not_depend_on_the_other_rows() {
     let states = Tensor::<f32>::randn(7, 11, &mut rng);
     let seeds: Vec<u64> = (0..7).map(|i| 100 + i).collect();
     let mut rngs: Vec<Rng> = seeds.iter().map(|&s| policy_rng(s)).collect();
-    let all = act_per_episode(&a, &states, &mut rngs);
+    let all = act_per_episode(&Acting::of(&a), &states, &mut rngs);
     for i in 0..7 {
         let mut one = vec![policy_rng(seeds[i])];
-        let row = act_per_episode(&a, &states.rows_range(i, i + 1), &mut one);
+        let row = act_per_episode(&Acting::of(&a), &states.rows_range(i, i + 1), &mut one);
         for j in 0..3 {
             assert_eq!(
                 all.get(i, j).to_bits(),
@@ -122,7 +123,7 @@ fn actions_are_clipped_before_the_environment() {
     loop {
         let s = Tensor::from_fn(1, 11, |_, j| obs[j] as f32);
         let mut rr = [rng.clone()];
-        let act = act_per_episode(&a, &s, &mut rr);
+        let act = act_per_episode(&Acting::of(&a), &s, &mut rr);
         rng = rr[0].clone();
         let raw: Vec<f64> = (0..3).map(|j| act.get(0, j) as f64).collect();
         outside += raw.iter().filter(|v| v.abs() > 1.0).count();

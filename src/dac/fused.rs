@@ -197,6 +197,13 @@ fn product<T: Float>(
 /// of the first layer added to rows of a repeated batch.
 fn add_wrapped<T: Float>(col: &mut [T], p: &[T], row0: usize) {
     let b = p.len();
+    if b < 16 {
+        // Runs of fewer than 16 rows gain nothing from the SIMD kernel.
+        for (r, v) in col.iter_mut().enumerate() {
+            *v += p[(row0 + r) % b];
+        }
+        return;
+    }
     let (mut r, mut idx) = (0, row0 % b);
     while r < col.len() {
         let len = (col.len() - r).min(b - idx);
@@ -218,10 +225,38 @@ fn first_layer<T: Float>(
     c: &[T],
 ) {
     product(z, x.as_mat(), w_x, false);
-    for (j, &cj) in c.iter().enumerate() {
-        let col = z.col_mut(j);
-        add_wrapped(col, p.col(j), row0);
-        T::k_bias_mish(col, cj);
+    if p.rows() == 1 {
+        // One state (acting on a single observation): its share is a bias.
+        for (j, &cj) in c.iter().enumerate() {
+            T::k_add_scalar(z.col_mut(j), p.get(0, j) + cj);
+        }
+        bias_mish(z, None);
+        return;
+    }
+    for j in 0..c.len() {
+        add_wrapped(z.col_mut(j), p.col(j), row0);
+    }
+    bias_mish(z, Some(c));
+}
+
+/// Rows below which [`bias_mish`] adds the bias column by column and then
+/// runs Mish once over the whole buffer: short columns waste SIMD lanes
+/// and call overhead.
+const SHORT_COLUMNS: usize = 64;
+
+/// `h[r, j] = mish(h[r, j] + c[j])` (no bias with `None`).
+fn bias_mish<T: Float>(h: &mut Tensor<T>, c: Option<&[T]>) {
+    if h.rows() < SHORT_COLUMNS {
+        if let Some(c) = c {
+            for (j, &cj) in c.iter().enumerate() {
+                T::k_add_scalar(h.col_mut(j), cj);
+            }
+        }
+        T::k_bias_mish(h.data_mut(), T::ZERO);
+        return;
+    }
+    for j in 0..h.cols() {
+        T::k_bias_mish(h.col_mut(j), c.map_or(T::ZERO, |c| c[j]));
     }
 }
 
@@ -241,9 +276,7 @@ fn finish<T: Float>(mlp: &Mlp<T>, h: &mut Tensor<T>, tmp: &mut Tensor<T>, out: &
             false,
             Par::Seq,
         );
-        for (j, &bj) in layer.b.data().iter().enumerate() {
-            T::k_bias_mish(nxt.col_mut(j), bj);
-        }
+        bias_mish(nxt, Some(layer.b.data()));
         std::mem::swap(&mut cur, &mut nxt);
     }
     let last = &mlp.layers[n - 1];

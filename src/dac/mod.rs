@@ -6,6 +6,7 @@
 //!   chain on a tape for the `denoised` guidance.
 //! - [`fused`]: tape-free fused paths for the no-gradient work (targets,
 //!   guidance gradient, acting), with reusable workspaces.
+//! - [`policy`]: a frozen acting-only copy in a layout for a few states.
 //! - [`agent`]: the whole learner state, one training step, acting.
 //! - [`config`]: settings with the spec's defaults and the published presets.
 //! - [`bandit`]: the paper's 2-D bandit demo.
@@ -15,6 +16,7 @@ pub mod bandit;
 pub mod config;
 pub mod fused;
 pub mod nets;
+pub mod policy;
 pub mod sampler;
 pub mod schedule;
 

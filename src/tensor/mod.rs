@@ -201,6 +201,16 @@ impl<T: Float> Tensor<T> {
         self.data.resize(rows * cols, T::ZERO);
     }
 
+    /// The transpose, as a new column-major tensor.
+    pub fn transpose(&self) -> Self {
+        Tensor::from_fn(self.cols, self.rows, |i, j| self.get(j, i))
+    }
+
+    /// Columns `lo..hi` as a new tensor.
+    pub fn cols_range(&self, lo: usize, hi: usize) -> Self {
+        Tensor::from_col_major(self.rows, hi - lo, self.cols_slice(lo, hi).to_vec())
+    }
+
     /// [`Tensor::resize`], returning the tensor (for use as an argument).
     pub fn resized(&mut self, rows: usize, cols: usize) -> &mut Self {
         self.resize(rows, cols);

@@ -24,6 +24,7 @@ use serde::{Deserialize, Serialize};
 use rayon::prelude::*;
 
 use crate::dac::Agent;
+use crate::dac::policy::Acting;
 use crate::env::{Env, Task};
 use crate::tensor::{Float, Rng, Tensor};
 
@@ -111,13 +112,14 @@ pub fn policy_rng(seed: u64) -> Rng {
 
 /// Actions for `n` states (n x obs), row i drawing all its randomness from
 /// `rngs[i]`: row i's action is [`Agent::act`] on that state alone with
-/// `rngs[i]` (its N_a candidate chains as one block). The rows' blocks are
+/// `rngs[i]` (its N_a candidate chains as one block), computed by `acting`
+/// (the frozen [`crate::dac::policy::Policy`] when there is one). The rows' blocks are
 /// computed in parallel; each depends only on its own state and generator,
 /// never on the other rows (a dense product over a batch of rows does not
 /// give bit-identical rows for different batch sizes, so the rows are not
 /// stacked into one product). Not clipped.
 pub fn act_per_episode<T: Float>(
-    agent: &Agent<T>,
+    acting: &Acting<'_, T>,
     states: &Tensor<T>,
     rngs: &mut [Rng],
 ) -> Tensor<T> {
@@ -126,9 +128,9 @@ pub fn act_per_episode<T: Float>(
     let rows: Vec<Tensor<T>> = rngs
         .par_iter_mut()
         .enumerate()
-        .map(|(i, rng)| agent.act(&states.rows_range(i, i + 1), rng))
+        .map(|(i, rng)| acting.act(&states.rows_range(i, i + 1), rng))
         .collect();
-    let d = agent.cfg.act_dim;
+    let d = acting.act_dim();
     Tensor::from_fn(n, d, |i, j| rows[i].get(0, j))
 }
 
@@ -164,13 +166,14 @@ pub fn evaluate<T: Float>(
         .map(|(e, &s)| e.reset(s))
         .collect();
     let mut rngs: Vec<Rng> = seeds.iter().map(|&s| policy_rng(s)).collect();
+    let acting = Acting::of(agent);
     let mut ret = vec![0.0f64; n];
     let mut len = vec![0usize; n];
     let mut live: Vec<usize> = (0..n).collect();
     while !live.is_empty() {
         let states = Tensor::from_fn(live.len(), od, |r, j| T::from_f64(obs[live[r]][j]));
         let mut live_rngs: Vec<Rng> = live.iter().map(|&i| rngs[i].clone()).collect();
-        let actions = act_per_episode(agent, &states, &mut live_rngs);
+        let actions = act_per_episode(&acting, &states, &mut live_rngs);
         let mut still = Vec::with_capacity(live.len());
         for (r, &i) in live.iter().enumerate() {
             rngs[i] = live_rngs[r].clone();
