@@ -11,6 +11,12 @@
 //! target-actor sampling (B N_q rows x T steps), the target ensemble on
 //! those rows, critic training (forward + both backward products), q_norm,
 //! the guidance gradient (forward + input backward) and actor training.
+//! That is the algorithm's nominal work, the figure GFLOP/s is quoted
+//! against; the fused paths skip about 3% of it (the per-state and
+//! per-step shares of the first layers, `dac::dac::fused`).
+//!
+//! Acting is timed as an evaluation acts: through one frozen
+//! `dac::dac::policy::Acting` made before the timed calls.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -22,6 +28,7 @@ use faer::{Accum, Par};
 use rayon::prelude::*;
 use serde_json::json;
 
+use dac::dac::policy::Acting;
 use dac::dac::{Agent, DacConfig};
 use dac::data::{self, Batcher, RewardShaping, Sampling, Transitions};
 use dac::plot::{LineGrid, Panel, Series, line_plot_grid};
@@ -391,13 +398,15 @@ fn run(args: Args) -> Result<()> {
     );
 
     // Acting.
+    // As an evaluation does: one frozen policy, then many calls.
+    let acting = Acting::of(&agent);
     let one = Tensor::<f32>::randn(1, o, &mut rng);
     let mut act_rng = Rng::new(5);
     let mut lat = Vec::new();
     pool.install(|| {
         for _ in 0..if args.quick { 30 } else { 200 } {
             let t = Instant::now();
-            std::hint::black_box(agent.act(&one, &mut act_rng));
+            std::hint::black_box(acting.act(&one, &mut act_rng));
             lat.push(t.elapsed().as_secs_f64() * 1e3);
         }
     });
@@ -407,7 +416,7 @@ fn run(args: Args) -> Result<()> {
     let t = Instant::now();
     pool.install(|| {
         for _ in 0..reps {
-            std::hint::black_box(agent.act(&many, &mut act_rng));
+            std::hint::black_box(acting.act(&many, &mut act_rng));
         }
     });
     let states_per_s = 256.0 * reps as f64 / t.elapsed().as_secs_f64();
