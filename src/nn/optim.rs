@@ -22,6 +22,7 @@
 //!
 //! Polyak update (optax `incremental_update`): target = tau p + (1 - tau) target.
 
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::tensor::{Float, Tensor};
@@ -126,12 +127,15 @@ impl Adam {
         let (c1, c2) = (T::from_f64(1.0 - self.b1), T::from_f64(1.0 - self.b2));
         let (inv_bc1, inv_bc2) = (T::from_f64(1.0 / bc1), T::from_f64(1.0 / bc2));
         let lr_t = T::from_f64(lr);
-        for (((p, g), m), v) in params
+        // Elementwise, so parameter tensors run in parallel with results
+        // independent of the thread count.
+        let work: Vec<_> = params
             .into_iter()
             .zip(grads)
-            .zip(&mut state.m)
-            .zip(&mut state.v)
-        {
+            .zip(state.m.iter_mut())
+            .zip(state.v.iter_mut())
+            .collect();
+        work.into_par_iter().for_each(|(((p, g), m), v)| {
             assert_eq!(p.shape(), g.shape(), "Adam: gradient shape");
             for (((p, &g), m), v) in p
                 .data_mut()
@@ -146,7 +150,7 @@ impl Adam {
                 let vhat = *v * inv_bc2;
                 *p -= lr_t * mhat / (vhat.sqrt() + eps);
             }
-        }
+        });
         lr
     }
 }
@@ -192,10 +196,11 @@ pub fn polyak_update<T: Float>(target: Vec<&mut Tensor<T>>, online: Vec<&Tensor<
         "polyak_update: parameter sets differ"
     );
     let (a, b) = (T::from_f64(tau), T::from_f64(1.0 - tau));
-    for (t, p) in target.into_iter().zip(online) {
+    let work: Vec<_> = target.into_iter().zip(online).collect();
+    work.into_par_iter().for_each(|(t, p)| {
         assert_eq!(t.shape(), p.shape(), "polyak_update: shapes differ");
         for (t, &p) in t.data_mut().iter_mut().zip(p.data()) {
             *t = a * p + b * *t;
         }
-    }
+    });
 }

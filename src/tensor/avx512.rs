@@ -1,4 +1,4 @@
-//! AVX-512 versions of the two f32 Mish kernels on the measured hot path
+//! AVX-512 versions of the f32 Mish kernels on the measured hot path
 //! (bias + Mish is about a fifth of a training step's time on one core),
 //! chosen at run time when the CPU has AVX-512F; otherwise the portable
 //! `wide` kernels of `float.rs` run.

@@ -226,6 +226,11 @@ macro_rules! impl_float {
                 map_inplace(x, |x| x.max(vl).min(vh), |x| x.max(lo).min(hi));
             }
             fn k_mish(dst: &mut [Self], x: &[Self]) {
+                if dst.len() == x.len() && fast_bias_mish_probe() {
+                    dst.copy_from_slice(x);
+                    fast_bias_mish(dst, Self::ZERO);
+                    return;
+                }
                 map2(dst, x, mish_simd, mish_scalar);
             }
             fn k_bias_mish(x: &mut [Self], c: Self) {
@@ -311,6 +316,15 @@ mod simd_f32 {
         false
     }
 
+    /// Whether [`fast_bias_mish`] takes the AVX-512 kernel.
+    #[inline]
+    pub(super) fn fast_bias_mish_probe() -> bool {
+        #[cfg(target_arch = "x86_64")]
+        return crate::tensor::avx512::available();
+        #[cfg(not(target_arch = "x86_64"))]
+        false
+    }
+
     /// The AVX-512 Mish and Mish' when the CPU has it.
     #[inline]
     pub(super) fn fast_mish_with_grad(y: &mut [S], dydx: &mut [S], x: &[S]) -> bool {
@@ -348,6 +362,12 @@ mod simd_f64 {
     pub(super) const L: usize = 4;
     pub(super) type S = f64;
     include!("simd_kernels.rs");
+
+    /// f64 has no separate fast kernels.
+    #[inline]
+    pub(super) fn fast_bias_mish_probe() -> bool {
+        false
+    }
 
     /// f64 has no separate fast kernels.
     #[inline]
