@@ -3,11 +3,11 @@
 //! normalised scores are those of the returns, and checkpoints round-trip
 //! the agent exactly.
 
+use dac::dac::policy::Acting;
 use dac::dac::{Agent, DacConfig};
 use dac::env::{Task, make_envs};
 use dac::tensor::{Rng, Tensor};
 use dac::train::checkpoint::{tensors_from_bytes, tensors_to_bytes};
-use dac::dac::policy::Acting;
 use dac::train::eval::{Episode, EvalStats, act_per_episode, policy_rng};
 use dac::train::{eval_seeds, evaluate};
 

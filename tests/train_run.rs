@@ -25,11 +25,17 @@ fn dir(name: &str) -> PathBuf {
 /// Episodes of a uniformly random policy in the real hopper, written as a
 /// D4RL file named `file` in `d`.
 fn hopper_dataset(d: &Path, file: &str) -> PathBuf {
-    let mut env = make_env(Task::Hopper).unwrap();
+    task_dataset(d, Task::Hopper, file)
+}
+
+/// Episodes of a uniformly random policy in `task`, as a D4RL file.
+fn task_dataset(d: &Path, task: Task, file: &str) -> PathBuf {
+    let mut env = make_env(task).unwrap();
     let mut rng = Rng::new(7);
+    let (obs_dim, act_dim) = (env.obs_dim(), env.act_dim());
     let mut raw = RawDataset {
-        obs_dim: 11,
-        act_dim: 3,
+        obs_dim,
+        act_dim,
         ..Default::default()
     };
     let mut ep = 0;
@@ -37,7 +43,7 @@ fn hopper_dataset(d: &Path, file: &str) -> PathBuf {
         let mut obs = env.reset(ep);
         ep += 1;
         loop {
-            let a: Vec<f64> = (0..3).map(|_| rng.uniform(-1.0, 1.0)).collect();
+            let a: Vec<f64> = (0..act_dim).map(|_| rng.uniform(-1.0, 1.0)).collect();
             let st = env.step(&a).unwrap();
             raw.observations.extend(obs.iter().map(|&v| v as f32));
             raw.actions.extend(a.iter().map(|&v| v as f32));
@@ -530,4 +536,69 @@ fn bad_arguments_fail_with_one_clear_line() {
     std::fs::remove_dir_all(out.join("checkpoints")).unwrap();
     assert_fails(&dac(&["eval", "--run", o], &[]), &["no checkpoint found"]);
     let _ = cfg;
+}
+
+#[test]
+fn walker2d_and_halfcheetah_train_end_to_end() {
+    for (task, name, file, dims) in [
+        (
+            Task::Walker2d,
+            "walker2d",
+            "walker2d-medium-replay-v2.hdf5",
+            (17, 6),
+        ),
+        (
+            Task::Halfcheetah,
+            "halfcheetah",
+            "halfcheetah-medium-v2.hdf5",
+            (17, 6),
+        ),
+    ] {
+        let d = dir(&format!("e2e-{name}"));
+        let data = task_dataset(&d, task, file);
+        let cfg = small_config(&d);
+        let out = d.join("run");
+        let o = dac(
+            &[
+                "train",
+                "--dataset",
+                data.to_str().unwrap(),
+                "--env",
+                name,
+                "--config",
+                cfg.to_str().unwrap(),
+                "--steps",
+                "100",
+                "--eval-every",
+                "50",
+                "--eval-episodes",
+                "2",
+                "--threads",
+                "1",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            &[],
+        );
+        let stdout = ok(&o);
+        let preset = file.trim_end_matches("-v2.hdf5");
+        assert!(
+            stdout.contains(&format!("preset {preset} (from the file name)")),
+            "{stdout}"
+        );
+        let rc: RunConfig =
+            toml::from_str(&std::fs::read_to_string(out.join("config.toml")).unwrap()).unwrap();
+        assert_eq!(rc.run.preset, preset);
+        assert_eq!((rc.dac.obs_dim, rc.dac.act_dim), dims);
+        let (_, e) = csv(&out.join("eval.csv"));
+        assert_eq!(e.len(), 2, "{name}: two evaluations");
+        for r in &e {
+            assert!((task.normalized_score(r[1]).unwrap() - r[6]).abs() < 1e-9);
+        }
+        let s: Summary =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        assert_eq!(s.steps, 100);
+        assert!((s.final_score - 0.5 * (e[0][6] + e[1][6])).abs() < 1e-9);
+    }
 }

@@ -67,7 +67,16 @@ impl<T: Float> Net<T> {
     /// P = W_1^s^T s^T for states `s_t` (obs x B): hidden x B.
     fn state_share(&self, s_t: &Tensor<T>) -> Tensor<T> {
         let mut p = Tensor::zeros(self.w_s.rows(), s_t.cols());
-        matmul(&mut p, &self.w_s, false, s_t, false, T::ONE, false, Par::Seq);
+        matmul(
+            &mut p,
+            &self.w_s,
+            false,
+            s_t,
+            false,
+            T::ONE,
+            false,
+            Par::Seq,
+        );
         p
     }
 
@@ -78,7 +87,16 @@ impl<T: Float> Net<T> {
         let (h, n) = (self.w_x.rows(), x_t.cols());
         let b = p.cols();
         let mut z = Tensor::zeros(h, n);
-        matmul(&mut z, &self.w_x, false, x_t, false, T::ONE, false, Par::Seq);
+        matmul(
+            &mut z,
+            &self.w_x,
+            false,
+            x_t,
+            false,
+            T::ONE,
+            false,
+            Par::Seq,
+        );
         for r in 0..n {
             let col = z.col_mut(r);
             T::k_add_assign(col, p.col(r % b));
