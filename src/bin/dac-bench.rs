@@ -28,6 +28,7 @@ use faer::{Accum, Par};
 use rayon::prelude::*;
 use serde_json::json;
 
+use dac::dac::fused::Paths;
 use dac::dac::policy::Acting;
 use dac::dac::{Agent, DacConfig};
 use dac::data::{self, Batcher, RewardShaping, Sampling, Transitions};
@@ -66,6 +67,11 @@ struct Args {
     /// Transitions in the synthetic dataset (default 1,000,000; 100,000 with --quick).
     #[arg(long)]
     dataset_rows: Option<usize>,
+    /// Time the reference paths (repeated rows, tape for the guidance
+    /// gradient) instead of the fused ones, for before/after comparisons.
+    /// `DAC_PORTABLE_KERNELS=1` likewise turns off the AVX-512 Mish kernels.
+    #[arg(long)]
+    reference_paths: bool,
     /// Instead: updates/s against batch (64..1024), H (2..20), N_q (1..20)
     /// and T (5..50), one varied at a time around the official settings;
     /// writes DIR/sweep.md and DIR/sweep.png.
@@ -363,6 +369,9 @@ fn run(args: Args) -> Result<()> {
     let mut batcher = Batcher::new(n, Sampling::Shuffled, 2)?;
     let mut gathered = data::Batch::default();
     let mut agent = Agent::<f32>::new(cfg.clone(), 1).context("the official settings")?;
+    if args.reference_paths {
+        agent.paths = Paths::Reference;
+    }
     let bsz = cfg.batch_size;
 
     // Updates, timed over windows.
@@ -371,7 +380,8 @@ fn run(args: Args) -> Result<()> {
     pool.install(|| {
         let start = Instant::now();
         let mut first = true;
-        while first || start.elapsed().as_secs_f64() < seconds {
+        // At least one timed window after the warm-up, however slow.
+        while first || rates.is_empty() || start.elapsed().as_secs_f64() < seconds {
             let t = Instant::now();
             for _ in 0..window {
                 data.gather(batcher.next_indices(bsz), &mut gathered);
@@ -385,9 +395,6 @@ fn run(args: Args) -> Result<()> {
             }
         }
     });
-    if rates.is_empty() {
-        bail!("--seconds too short for one timed window");
-    }
     rates.sort_by(f64::total_cmp);
     let med = quantile(&rates, 0.5);
     let gemm = gemm_gflops(
@@ -399,7 +406,11 @@ fn run(args: Args) -> Result<()> {
 
     // Acting.
     // As an evaluation does: one frozen policy, then many calls.
-    let acting = Acting::of(&agent);
+    let acting = if args.reference_paths {
+        Acting::Agent(&agent)
+    } else {
+        Acting::of(&agent)
+    };
     let one = Tensor::<f32>::randn(1, o, &mut rng);
     let mut act_rng = Rng::new(5);
     let mut lat = Vec::new();
@@ -429,6 +440,15 @@ fn run(args: Args) -> Result<()> {
         cfg.ensemble, cfg.n_q, cfg.n_a, cfg.diffusion_steps, cfg.hidden, cfg.layers
     );
     println!("cpu: {model} [{}]", feats.join(" "));
+    println!(
+        "paths: {}, Mish kernels: {}",
+        if args.reference_paths {
+            "reference"
+        } else {
+            "fused"
+        },
+        dac::tensor::mish_kernels()
+    );
     println!(
         "dataset: {n} synthetic transitions, {:.1} MiB",
         view_bytes(&data) as f64 / 1048576.0
@@ -477,6 +497,8 @@ fn run(args: Args) -> Result<()> {
             "gflops": gflops,
             "gemm_gflops": gemm,
             "fraction_of_gemm": gflops / gemm,
+            "paths": if args.reference_paths { "reference" } else { "fused" },
+            "mish_kernels": dac::tensor::mish_kernels(),
             "act_ms": {"median": quantile(&lat, 0.5), "p10": quantile(&lat, 0.1), "p90": quantile(&lat, 0.9)},
             "act_batch_states_per_s": states_per_s,
             "peak_rss_mib": rss,

@@ -15,10 +15,16 @@
 
 use std::arch::x86_64::*;
 
-/// Whether this CPU runs the kernels of this module.
+/// Whether the kernels of this module run: the CPU has AVX-512F and the
+/// environment variable `DAC_PORTABLE_KERNELS` is unset or `0` (set it to
+/// time or test the portable kernels on an AVX-512 machine). Read once.
 #[inline]
 pub fn available() -> bool {
-    std::arch::is_x86_feature_detected!("avx512f")
+    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *ON.get_or_init(|| {
+        let portable = std::env::var("DAC_PORTABLE_KERNELS").is_ok_and(|v| v != "0");
+        !portable && std::arch::is_x86_feature_detected!("avx512f")
+    })
 }
 
 #[inline]

@@ -20,6 +20,16 @@ mod rng;
 pub use float::{Float, mish_grad_scalar, mish_scalar};
 pub use rng::Rng;
 
+/// Which f32 Mish kernels run: `"avx512"` or `"portable"` (`wide`, AVX2
+/// with the crate's target flags).
+pub fn mish_kernels() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    if avx512::available() {
+        return "avx512";
+    }
+    "portable"
+}
+
 use faer::{Accum, MatMut, MatRef, Par};
 use serde::{Deserialize, Serialize};
 
