@@ -12,6 +12,8 @@ pub mod data;
 pub mod env;
 pub mod nn;
 pub mod plot;
+pub mod report;
+pub mod sweep;
 pub mod task;
 pub mod tensor;
 pub mod train;

@@ -33,6 +33,10 @@ enum Cmd {
     Train(TrainCli),
     /// Evaluate the newest checkpoint of a run directory.
     Eval(EvalCli),
+    /// Run a plan's grid of `dac train` cells: --local N workers, or one Slurm array job (--slurm).
+    Sweep(dac::sweep::SweepCli),
+    /// Mean ± std over seeds per dataset and setting from run folders (Markdown, CSV, PNG).
+    Report(dac::report::ReportCli),
 }
 
 #[derive(clap::Args)]
@@ -160,6 +164,8 @@ fn main() -> ExitCode {
             }
             Ok(())
         }),
+        Cmd::Sweep(a) => dac::sweep::run(&a),
+        Cmd::Report(a) => dac::report::run(&a),
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,

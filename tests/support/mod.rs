@@ -1,0 +1,105 @@
+//! Shared by the sweep tests: a small generated hopper dataset, tiny
+//! network settings and running the `dac` binary.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use dac::data::{self, Extras, RawDataset};
+use dac::env::{Task, make_env};
+use dac::tensor::Rng;
+
+/// A fresh directory `CARGO_TARGET_TMPDIR/<group>/<name>`.
+pub fn dir(group: &str, name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(group)
+        .join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// About 1000 transitions of a uniformly random policy in the real hopper,
+/// written as the D4RL file `d/file`.
+pub fn hopper_dataset(d: &Path, file: &str) -> PathBuf {
+    let mut env = make_env(Task::Hopper).unwrap();
+    let mut rng = Rng::new(7);
+    let mut raw = RawDataset {
+        obs_dim: 11,
+        act_dim: 3,
+        ..Default::default()
+    };
+    let mut ep = 0;
+    while raw.len < 1000 {
+        let mut obs = env.reset(ep);
+        ep += 1;
+        loop {
+            let a: Vec<f64> = (0..3).map(|_| rng.uniform(-1.0, 1.0)).collect();
+            let st = env.step(&a).unwrap();
+            raw.observations.extend(obs.iter().map(|&v| v as f32));
+            raw.actions.extend(a.iter().map(|&v| v as f32));
+            raw.rewards.push(st.reward as f32);
+            raw.terminals.push(st.terminated);
+            raw.timeouts.push(st.truncated);
+            raw.len += 1;
+            obs = st.obs.clone();
+            if st.done() {
+                break;
+            }
+        }
+    }
+    let p = d.join(file);
+    data::d4rl::write(&p, &raw, &Extras::default()).unwrap();
+    p
+}
+
+/// `[dac]` lines for tiny networks, so 100 steps take about a second.
+pub const SMALL_DAC: &str = "hidden = 16\nlayers = 2\nensemble = 2\nn_q = 2\nn_a = 2\n\
+                             batch_size = 16\nactor_ema_start = 10\ndiffusion_steps = 3\n";
+
+/// Runs `dac ARGS` with extra environment variables.
+pub fn dac(args: &[&str], envs: &[(&str, &str)]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_dac"));
+    c.args(args);
+    for (k, v) in envs {
+        c.env(k, v);
+    }
+    c.output().unwrap()
+}
+
+/// Bytes as text.
+pub fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+/// Asserts success and returns stdout.
+pub fn ok(o: &Output) -> String {
+    assert!(
+        o.status.success(),
+        "failed: {}\n{}",
+        text(&o.stderr),
+        text(&o.stdout)
+    );
+    text(&o.stdout)
+}
+
+/// Asserts failure and returns the error line; there must be exactly one
+/// `error:` line and no panic.
+pub fn fails(o: &Output) -> String {
+    let err = text(&o.stderr);
+    assert!(
+        !o.status.success(),
+        "succeeded:\n{}\n{err}",
+        text(&o.stdout)
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
+    assert_eq!(lines.len(), 1, "{err}");
+    lines[0].to_string()
+}
+
+/// The run summary of a folder.
+pub fn summary(run: &Path) -> dac::train::Summary {
+    serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap()
+}
