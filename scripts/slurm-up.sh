@@ -21,7 +21,7 @@ ctld_pid=/run/slurmctld.pid
 slurmd_pid=/run/slurmd.pid
 munge_pid=/run/munge/munged.pid
 
-alive() { [ -f "$1" ] && $SUDO kill -0 "$(cat "$1")" 2>/dev/null; }
+alive() { [ -f "$1" ] && $SUDO kill -0 "$(cat "$1" 2>/dev/null)" 2>/dev/null; }
 
 stop() {
   for p in "$slurmd_pid" "$ctld_pid" "$munge_pid"; do

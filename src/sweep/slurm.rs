@@ -225,9 +225,10 @@ pub fn run(plan: &Plan, dry_run: bool) -> Result<()> {
         bail!("sbatch printed no job id: {:?}", text.trim());
     }
     println!(
-        "submitted Slurm job {id}: {} cells (array {array}); `squeue -j {id}` follows it, \
+        "submitted Slurm job {id}: {} cell{} (array {array}); `squeue -j {id}` follows it, \
          `dac report {}` makes the table when it is done",
         todo.len(),
+        if todo.len() == 1 { "" } else { "s" },
         plan.out.display()
     );
     Ok(())
