@@ -305,7 +305,18 @@ fn report_table_matches_hand_computed_means_and_deviations() {
         ]
     );
     assert_eq!(rows.len(), 4);
-    let want: [(&str, &str, &str, f64, f64, f64, f64, &str); 4] = [
+    // dataset, q_target, seeds, final mean and std, best mean and std, unfinished.
+    type Row = (
+        &'static str,
+        &'static str,
+        &'static str,
+        f64,
+        f64,
+        f64,
+        f64,
+        &'static str,
+    );
+    let want: [Row; 4] = [
         (
             "halfcheetah-medium-v2",
             "lcb",
