@@ -484,6 +484,8 @@ fn local_sweep_skips_finished_resumes_checkpointed_and_restarts_the_rest() {
         e.contains("was started with other settings than the plan: steps 200 (plan: 300)"),
         "{e}"
     );
+    let dry = ok(&dac(&["sweep", p, "--dry-run"], &[]));
+    assert_eq!(dry.matches("[refused: ").count(), 4, "{dry}");
 }
 
 #[test]

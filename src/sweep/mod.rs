@@ -37,7 +37,7 @@
 //! eval_every = 10000                 # defaults are dac train's
 //! eval_episodes = 10
 //! log_every = 1000
-//! threads = 1                        # dac train --threads (default 1)
+//! threads = 1                        # dac train --threads (default: cpus_per_task, else 1)
 //! cpus_per_task = 1                  # Slurm's --cpus-per-task (default: threads)
 //!
 //! [dac]                              # any DacConfig key; a list is a grid axis
@@ -909,7 +909,15 @@ pub fn dry_run(plan: &Plan) -> Result<()> {
         plan.protocol.eval_episodes
     );
     for c in &plan.cells {
-        let (what, args) = match c.status()? {
+        let status = c.status()?;
+        if status != Status::New
+            && c.dir.join("config.toml").exists()
+            && let Err(e) = c.check_started(plan)
+        {
+            println!("# {} [refused: {e}]", c.name);
+            continue;
+        }
+        let (what, args) = match status {
             Status::Finished => ("finished", None),
             Status::Resume(s) => ("resume", Some((s, c.resume_args(plan)))),
             Status::New => ("new", Some((0, c.train_args(plan)))),
