@@ -407,7 +407,7 @@ fn run(args: Args) -> Result<()> {
     // Acting.
     // As an evaluation does: one frozen policy, then many calls.
     let acting = if args.reference_paths {
-        Acting::Agent(&agent)
+        Acting::agent_only(&agent)
     } else {
         Acting::of(&agent)
     };

@@ -244,38 +244,46 @@ impl<T: Float> Policy<T> {
     }
 }
 
-/// What acting calls: a frozen [`Policy`] when the settings allow one,
-/// else the agent itself. Make one per evaluation.
+/// Rows (states x N_a) up to which [`Acting`] uses the frozen policy; above
+/// it the training layout's fused paths, which split the chain into row
+/// blocks across threads, are faster.
+pub const POLICY_MAX_ROWS: usize = 640;
+
+/// What acting calls: the frozen [`Policy`] for a few states when the
+/// settings allow one, else [`Agent::act`]. Make one per evaluation.
 #[derive(Clone, Debug)]
-pub enum Acting<'a, T> {
-    /// The feature-major copy.
-    Frozen(Box<Policy<T>>),
-    /// [`Agent::act`] (Q-guided sampling, LayerNorm networks).
-    Agent(&'a Agent<T>),
+pub struct Acting<'a, T> {
+    agent: &'a Agent<T>,
+    policy: Option<Box<Policy<T>>>,
 }
 
 impl<'a, T: Float> Acting<'a, T> {
     /// The fastest exact way to act with `agent`'s current weights.
     pub fn of(agent: &'a Agent<T>) -> Self {
-        match Policy::new(agent) {
-            Some(p) => Acting::Frozen(Box::new(p)),
-            None => Acting::Agent(agent),
+        Acting {
+            agent,
+            policy: Policy::new(agent).map(Box::new),
+        }
+    }
+
+    /// [`Agent::act`] only, never the frozen policy (for comparisons).
+    pub fn agent_only(agent: &'a Agent<T>) -> Self {
+        Acting {
+            agent,
+            policy: None,
         }
     }
 
     /// Actions for `states` (n x obs), as [`Agent::act`].
     pub fn act(&self, states: &Tensor<T>, rng: &mut Rng) -> Tensor<T> {
-        match self {
-            Acting::Frozen(p) => p.act(states, rng),
-            Acting::Agent(a) => a.act(states, rng),
+        match &self.policy {
+            Some(p) if states.rows() * p.n_a <= POLICY_MAX_ROWS => p.act(states, rng),
+            _ => self.agent.act(states, rng),
         }
     }
 
     /// Action size d.
     pub fn act_dim(&self) -> usize {
-        match self {
-            Acting::Frozen(p) => p.act_dim,
-            Acting::Agent(a) => a.cfg.act_dim,
-        }
+        self.agent.cfg.act_dim
     }
 }
