@@ -424,13 +424,16 @@ fn run(args: Args) -> Result<()> {
     lat.sort_by(f64::total_cmp);
     let many = Tensor::<f32>::randn(256, o, &mut rng);
     let reps = if args.quick { 3 } else { 10 };
-    let t = Instant::now();
-    pool.install(|| {
+    let states_per_s = pool.install(|| {
+        // One untimed call fills the workspaces, as the first window of
+        // updates does.
+        std::hint::black_box(acting.act(&many, &mut act_rng));
+        let t = Instant::now();
         for _ in 0..reps {
             std::hint::black_box(acting.act(&many, &mut act_rng));
         }
+        256.0 * reps as f64 / t.elapsed().as_secs_f64()
     });
-    let states_per_s = 256.0 * reps as f64 / t.elapsed().as_secs_f64();
     let rss = peak_rss_mib();
     let (model, feats) = cpu_model();
 
