@@ -80,7 +80,7 @@ fn opts(kind: SamplerKind) -> SamplerOpts {
 fn check_sampling<T: Float>(tol: f64) {
     // 300 states x 10 = 3000 rows: three row blocks, the last one partial,
     // and block edges that fall inside a copy of the batch.
-    assert!(3000 > 2 * SAMPLE_BLOCK_ROWS);
+    const { assert!(3000 > 2 * SAMPLE_BLOCK_ROWS) };
     let c = cfg(17, 6, 64);
     let (actor, _) = nets::<T>(&c, 1);
     let sched = NoiseSchedule::new(ScheduleKind::Vp, 5);
