@@ -3,7 +3,8 @@
 //!
 //! The crate follows the data: [`tensor`] holds dense matrices and SIMD
 //! element kernels, [`autograd`] the reverse-mode tape, [`nn`] layers and
-//! optimisers, [`dac`] the algorithm of `DAC-SPEC.md`.
+//! optimisers, [`dac`] the algorithm of `DAC-SPEC.md`; [`sac`] the online SAC behind
+//! `dac collect`.
 
 pub mod autograd;
 pub mod cli;
@@ -12,6 +13,7 @@ pub mod data;
 pub mod env;
 pub mod nn;
 pub mod plot;
+pub mod sac;
 pub mod task;
 pub mod tensor;
 pub mod train;

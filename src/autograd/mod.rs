@@ -33,6 +33,10 @@
 //! Y = X^2, |X|, c X      dX = 2 X G, sign(X) G, c G
 //! Y = layer_norm(X)      dX = (G - mean_j G - Xhat mean_j(G Xhat)) / sigma   (per row)
 //! Y = stop_grad(X)       no gradient
+//! Y = relu(X)            dX = G where X > 0, else 0
+//! Y = tanh(X)            dX = G (1 - Y^2)
+//! Y = exp(X)             dX = G Y
+//! Y = softplus(X)        dX = G sigmoid(X)       (softplus(x) = ln(1 + e^x))
 //! ```
 
 use std::borrow::Cow;
@@ -104,6 +108,14 @@ pub enum Op {
     LayerNorm { x: Var, inv_std: Vec<f64> },
     /// The value of `x`, with no gradient flowing back.
     StopGrad(Var),
+    /// `max(x, 0)`, elementwise.
+    Relu(Var),
+    /// Hyperbolic tangent, elementwise.
+    Tanh(Var),
+    /// `e^x`, elementwise.
+    Exp(Var),
+    /// `ln(1 + e^x)`, elementwise (computed as `max(x, 0) + ln(1 + e^-|x|)`).
+    Softplus(Var),
 }
 
 struct Node<'a, T: Float> {
@@ -460,6 +472,47 @@ impl<'a, T: Float> Tape<'a, T> {
         self.push(Op::StopGrad(x), out, false)
     }
 
+    fn unary(&mut self, x: Var, f: impl Fn(f64) -> f64, op: Op) -> Var {
+        let xv = self.value(x);
+        let out = Tensor::from_col_major(
+            xv.rows(),
+            xv.cols(),
+            xv.data()
+                .iter()
+                .map(|&v| T::from_f64(f(v.to_f64())))
+                .collect(),
+        );
+        let ng = self.ng(x);
+        self.push(op, out, ng)
+    }
+
+    /// `max(x, 0)`, elementwise.
+    pub fn relu(&mut self, x: Var) -> Var {
+        let xv = self.value(x);
+        let out = Tensor::from_col_major(
+            xv.rows(),
+            xv.cols(),
+            xv.data().iter().map(|&v| v.max(T::ZERO)).collect(),
+        );
+        let ng = self.ng(x);
+        self.push(Op::Relu(x), out, ng)
+    }
+
+    /// Hyperbolic tangent, elementwise.
+    pub fn tanh(&mut self, x: Var) -> Var {
+        self.unary(x, f64::tanh, Op::Tanh(x))
+    }
+
+    /// `e^x`, elementwise.
+    pub fn exp(&mut self, x: Var) -> Var {
+        self.unary(x, f64::exp, Op::Exp(x))
+    }
+
+    /// `ln(1 + e^x)`, elementwise, without overflow for large `x`.
+    pub fn softplus(&mut self, x: Var) -> Var {
+        self.unary(x, softplus, Op::Softplus(x))
+    }
+
     /// Reverse pass from a 1 x 1 `loss`: gradients of every leaf that needs
     /// one (intermediate gradients are dropped as soon as they are used).
     pub fn backward(&self, loss: Var) -> Grads<T> {
@@ -713,6 +766,49 @@ impl<'a, T: Float> Tape<'a, T> {
                 self.acc(grads, *x, dx);
             }
             Op::StopGrad(_) => {}
+            &Op::Relu(x) => {
+                let mut dx = g.clone();
+                for (d, &v) in dx.data_mut().iter_mut().zip(self.value(x).data()) {
+                    if v <= T::ZERO {
+                        *d = T::ZERO;
+                    }
+                }
+                self.acc(grads, x, dx);
+            }
+            &Op::Tanh(x) => {
+                let mut dx = g.clone();
+                for (d, &t) in dx.data_mut().iter_mut().zip(y.data()) {
+                    *d *= T::ONE - t * t;
+                }
+                self.acc(grads, x, dx);
+            }
+            &Op::Exp(x) => {
+                let mut dx = Tensor::zeros(g.rows(), g.cols());
+                T::k_mul(dx.data_mut(), g.data(), y.data());
+                self.acc(grads, x, dx);
+            }
+            &Op::Softplus(x) => {
+                let mut dx = g.clone();
+                for (d, &v) in dx.data_mut().iter_mut().zip(self.value(x).data()) {
+                    *d *= T::from_f64(sigmoid(v.to_f64()));
+                }
+                self.acc(grads, x, dx);
+            }
         }
+    }
+}
+
+/// `ln(1 + e^x)` as `max(x, 0) + ln(1 + e^-|x|)` (no overflow).
+pub fn softplus(x: f64) -> f64 {
+    x.max(0.0) + (-x.abs()).exp().ln_1p()
+}
+
+/// The logistic function `1 / (1 + e^-x)`, the derivative of softplus.
+pub fn sigmoid(x: f64) -> f64 {
+    if x >= 0.0 {
+        1.0 / (1.0 + (-x).exp())
+    } else {
+        let e = x.exp();
+        e / (1.0 + e)
     }
 }

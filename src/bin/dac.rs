@@ -33,6 +33,9 @@ enum Cmd {
     Train(TrainCli),
     /// Evaluate the newest checkpoint of a run directory.
     Eval(EvalCli),
+    /// Make D4RL-style datasets (medium, medium-replay, expert,
+    /// medium-expert) with an online SAC into --out DIR.
+    Collect(dac::sac::collect::CollectArgs),
 }
 
 #[derive(clap::Args)]
@@ -160,6 +163,7 @@ fn main() -> ExitCode {
             }
             Ok(())
         }),
+        Cmd::Collect(a) => dac::sac::collect::run(&a),
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,

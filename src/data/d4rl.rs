@@ -100,6 +100,16 @@ pub enum MetaValue {
     I64(i64),
     /// A float32 vector.
     F32s(Vec<f32>),
+    /// A float32 matrix of shape (rows, cols), row-major (D4RL stores
+    /// policy weights this way, e.g. `metadata/policy/fc0/weight`).
+    F32Mat {
+        /// Rows.
+        rows: usize,
+        /// Columns.
+        cols: usize,
+        /// `rows * cols` values, row-major.
+        data: Vec<f32>,
+    },
 }
 
 /// What the writer adds beside the main arrays.
@@ -327,6 +337,20 @@ fn write_meta(meta: &hdf5::Group, key: &str, value: &MetaValue) -> hdf5::Result<
                 Ok(())
             } else {
                 ds.write_raw(v)
+            }
+        }
+        MetaValue::F32Mat { rows, cols, data } => {
+            if data.len() != rows * cols {
+                return Err(hdf5::Error::from("matrix size does not match its shape"));
+            }
+            let ds = group
+                .new_dataset::<f32>()
+                .shape((*rows, *cols))
+                .create(leaf)?;
+            if data.is_empty() {
+                Ok(())
+            } else {
+                ds.write_raw(data)
             }
         }
     }

@@ -1,0 +1,270 @@
+//! SAC's networks: ReLU MLPs, the tanh-Gaussian policy and the Q critic.
+//!
+//! Policy. The network maps a state s to `[mu | l]` (2 x act_dim outputs);
+//! `log_sigma = clip(l, LOG_STD_MIN, LOG_STD_MAX)`, and with noise
+//! `eps ~ N(0, I)`
+//!
+//! ```text
+//! u = mu + sigma * eps,      a = tanh(u)
+//! log pi(a | s) = sum_j [ -eps_j^2 / 2 - log_sigma_j - ln(2 pi) / 2 - ln(1 - tanh(u_j)^2) ]
+//! ln(1 - tanh(u)^2) = 2 (ln 2 - u - softplus(-2 u))
+//! ```
+//!
+//! (the density of u, a Gaussian, times the Jacobian of the squashing; the
+//! second form of the correction is exact and stays finite when |u| is
+//! large). The deterministic action is `tanh(mu)`.
+//!
+//! Critic. `Q(s, a)` is a ReLU MLP on the concatenation `[s | a]` with one
+//! output.
+
+use serde::{Deserialize, Serialize};
+
+use crate::autograd::{Tape, Var};
+use crate::nn::{Linear, ParamSet};
+use crate::tensor::{Float, Rng, Tensor, matmul};
+use faer::Par;
+
+/// Lower clamp of the policy's log standard deviation.
+pub const LOG_STD_MIN: f64 = -20.0;
+/// Upper clamp of the policy's log standard deviation.
+pub const LOG_STD_MAX: f64 = 2.0;
+
+/// A multilayer perceptron with ReLU between layers and none on the output.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "T: Float")]
+pub struct ReluMlp<T> {
+    /// The linear layers, first to last.
+    pub layers: Vec<Linear<T>>,
+}
+
+impl<T: Float> ReluMlp<T> {
+    /// `sizes = [in, h1, ..., out]`, Xavier-uniform weights, zero biases.
+    pub fn new(sizes: &[usize], rng: &mut Rng) -> Self {
+        assert!(sizes.len() >= 2, "an MLP needs an input and an output size");
+        ReluMlp {
+            layers: sizes
+                .windows(2)
+                .map(|w| Linear::new(w[0], w[1], rng))
+                .collect(),
+        }
+    }
+
+    /// Output width.
+    pub fn out_dim(&self) -> usize {
+        self.layers.last().expect("non-empty MLP").fan_out()
+    }
+
+    /// The parameters as tape leaves, in [`ParamSet::params`] order.
+    pub fn bind<'a>(&'a self, tape: &mut Tape<'a, T>, requires_grad: bool) -> Vec<Var> {
+        self.params()
+            .into_iter()
+            .map(|p| tape.leaf_ref(p, requires_grad))
+            .collect()
+    }
+
+    /// The network on a tape with parameters bound by [`ReluMlp::bind`].
+    pub fn apply(&self, tape: &mut Tape<'_, T>, x: Var, vars: &[Var]) -> Var {
+        let n = self.layers.len();
+        let mut h = x;
+        for l in 0..n {
+            let xw = tape.matmul(h, vars[2 * l]);
+            h = tape.bias_add(xw, vars[2 * l + 1]);
+            if l + 1 < n {
+                h = tape.relu(h);
+            }
+        }
+        h
+    }
+
+    /// The network without a tape.
+    pub fn forward(&self, x: &Tensor<T>) -> Tensor<T> {
+        let n = self.layers.len();
+        let mut h = x.clone();
+        for (l, layer) in self.layers.iter().enumerate() {
+            let mut out = Tensor::zeros(h.rows(), layer.fan_out());
+            matmul(
+                &mut out,
+                &h,
+                false,
+                &layer.w,
+                false,
+                T::ONE,
+                false,
+                Par::Seq,
+            );
+            out.add_bias(&layer.b);
+            if l + 1 < n {
+                for v in out.data_mut() {
+                    *v = v.max(T::ZERO);
+                }
+            }
+            h = out;
+        }
+        h
+    }
+}
+
+impl<T: Float> ParamSet<T> for ReluMlp<T> {
+    fn params(&self) -> Vec<&Tensor<T>> {
+        self.layers.iter().flat_map(|l| [&l.w, &l.b]).collect()
+    }
+    fn params_mut(&mut self) -> Vec<&mut Tensor<T>> {
+        self.layers
+            .iter_mut()
+            .flat_map(|l| [&mut l.w, &mut l.b])
+            .collect()
+    }
+}
+
+/// `sizes` of a network with `layers` hidden layers of width `hidden`.
+pub fn mlp_sizes(input: usize, hidden: usize, layers: usize, output: usize) -> Vec<usize> {
+    let mut s = vec![input];
+    s.extend(std::iter::repeat_n(hidden, layers));
+    s.push(output);
+    s
+}
+
+/// The tanh-Gaussian policy: a ReLU MLP from states to `[mu | log_sigma]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "T: Float")]
+pub struct Policy<T> {
+    /// The network, `obs_dim -> hidden ... -> 2 act_dim`.
+    pub net: ReluMlp<T>,
+}
+
+/// The policy's sample on a tape.
+pub struct PolicySample {
+    /// The squashed action `tanh(u)`, B x act_dim.
+    pub action: Var,
+    /// `log pi(a | s)` per row, B x 1.
+    pub log_prob: Var,
+    /// The network's parameter leaves.
+    pub params: Vec<Var>,
+}
+
+impl<T: Float> Policy<T> {
+    /// A fresh policy with `layers` hidden layers of `hidden` units.
+    pub fn new(
+        obs_dim: usize,
+        act_dim: usize,
+        hidden: usize,
+        layers: usize,
+        rng: &mut Rng,
+    ) -> Self {
+        Policy {
+            net: ReluMlp::new(&mlp_sizes(obs_dim, hidden, layers, 2 * act_dim), rng),
+        }
+    }
+
+    /// Action size.
+    pub fn act_dim(&self) -> usize {
+        self.net.out_dim() / 2
+    }
+
+    /// `a = tanh(mu + sigma eps)` and `log pi(a | s)` on a tape, for the
+    /// states `obs` (a leaf or node) and the noise `eps` (B x act_dim).
+    pub fn sample_tape<'a>(
+        &'a self,
+        tape: &mut Tape<'a, T>,
+        obs: Var,
+        eps: &Tensor<T>,
+        requires_grad: bool,
+    ) -> PolicySample {
+        let ad = self.act_dim();
+        let params = self.net.bind(tape, requires_grad);
+        let out = self.net.apply(tape, obs, &params);
+        let mu = tape.slice_cols(out, 0, ad);
+        let raw_log_std = tape.slice_cols(out, ad, 2 * ad);
+        let log_std = tape.clip(raw_log_std, LOG_STD_MIN, LOG_STD_MAX);
+        let std = tape.exp(log_std);
+        let eps_v = tape.leaf(eps.clone(), false);
+        let noise = tape.mul(std, eps_v);
+        let u = tape.add(mu, noise);
+        let action = tape.tanh(u);
+        // Per entry: k - log_sigma + 2 u + 2 softplus(-2 u), with the
+        // constant k = -eps^2 / 2 - ln(2 pi) / 2 - 2 ln 2.
+        let half_ln_2pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
+        let ln2 = std::f64::consts::LN_2;
+        let k = Tensor::from_fn(eps.rows(), eps.cols(), |i, j| {
+            let e = eps.get(i, j).to_f64();
+            T::from_f64(-0.5 * e * e - half_ln_2pi - 2.0 * ln2)
+        });
+        let k = tape.leaf(k, false);
+        let m2u = tape.scale(u, -2.0);
+        let sp = tape.softplus(m2u);
+        let two_sp = tape.scale(sp, 2.0);
+        let two_u = tape.scale(u, 2.0);
+        let a1 = tape.sub(k, log_std);
+        let a2 = tape.add(a1, two_u);
+        let per_entry = tape.add(a2, two_sp);
+        let log_prob = tape.sum_rows(per_entry);
+        PolicySample {
+            action,
+            log_prob,
+            params,
+        }
+    }
+
+    /// Sampled actions and their log-probabilities, without gradients.
+    pub fn sample(&self, obs: &Tensor<T>, eps: &Tensor<T>) -> (Tensor<T>, Tensor<T>) {
+        let mut tape = Tape::new();
+        let o = tape.leaf(obs.clone(), false);
+        let s = self.sample_tape(&mut tape, o, eps, false);
+        (tape.value(s.action).clone(), tape.value(s.log_prob).clone())
+    }
+
+    /// The deterministic action `tanh(mu)` for each state.
+    pub fn mean_action(&self, obs: &Tensor<T>) -> Tensor<T> {
+        let out = self.net.forward(obs);
+        let ad = self.act_dim();
+        Tensor::from_fn(out.rows(), ad, |i, j| {
+            T::from_f64(out.get(i, j).to_f64().tanh())
+        })
+    }
+}
+
+/// A Q network on `[s | a]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "T: Float")]
+pub struct Critic<T> {
+    /// The network, `obs_dim + act_dim -> hidden ... -> 1`.
+    pub net: ReluMlp<T>,
+}
+
+impl<T: Float> Critic<T> {
+    /// A fresh critic with `layers` hidden layers of `hidden` units.
+    pub fn new(
+        obs_dim: usize,
+        act_dim: usize,
+        hidden: usize,
+        layers: usize,
+        rng: &mut Rng,
+    ) -> Self {
+        Critic {
+            net: ReluMlp::new(&mlp_sizes(obs_dim + act_dim, hidden, layers, 1), rng),
+        }
+    }
+
+    /// `Q(s, a)` without a tape, B x 1.
+    pub fn q(&self, obs: &Tensor<T>, act: &Tensor<T>) -> Tensor<T> {
+        self.net.forward(&Tensor::hcat(&[obs, act]))
+    }
+}
+
+impl<T: Float> ParamSet<T> for Policy<T> {
+    fn params(&self) -> Vec<&Tensor<T>> {
+        self.net.params()
+    }
+    fn params_mut(&mut self) -> Vec<&mut Tensor<T>> {
+        self.net.params_mut()
+    }
+}
+
+impl<T: Float> ParamSet<T> for Critic<T> {
+    fn params(&self) -> Vec<&Tensor<T>> {
+        self.net.params()
+    }
+    fn params_mut(&mut self) -> Vec<&mut Tensor<T>> {
+        self.net.params_mut()
+    }
+}
