@@ -182,9 +182,30 @@ impl CollectSettings {
         Ok(s)
     }
 
-    /// Checks that flags given with `--resume` agree with the run's settings.
-    fn check_resume_args(&self, args: &CollectArgs) -> Result<()> {
+    /// Checks that flags given with `--resume` agree with the run's
+    /// settings, and applies the two that may change: `--train-steps` (to
+    /// shorten or extend an unfinished run, not below the steps done) and
+    /// `--rows`. Neither changes anything before the end of training, so
+    /// the result is that of a fresh run with the new values.
+    fn resume_with(&mut self, args: &CollectArgs, steps_done: u64) -> Result<()> {
         let given = CollectSettings::from_args(args)?;
+        if let Some(n) = args.train_steps
+            && n != self.train_steps
+        {
+            if steps_done >= self.train_steps {
+                bail!(
+                    "--resume: the run finished its {} steps; --train-steps cannot change now",
+                    self.train_steps
+                );
+            }
+            if n < steps_done {
+                bail!("--resume: --train-steps {n} is below the {steps_done} steps already done");
+            }
+            self.train_steps = n;
+        }
+        if let Some(r) = args.rows {
+            self.rows = r;
+        }
         let mut diffs = Vec::new();
         let mut cmp = |name: &str, set: bool, same: bool| {
             if set && !same {
@@ -192,12 +213,6 @@ impl CollectSettings {
             }
         };
         cmp("--env", true, given.env == self.env);
-        cmp(
-            "--train-steps",
-            args.train_steps.is_some(),
-            given.train_steps == self.train_steps,
-        );
-        cmp("--rows", args.rows.is_some(), given.rows == self.rows);
         cmp("--seed", args.seed.is_some(), given.seed == self.seed);
         cmp(
             "--warmup",
@@ -720,8 +735,8 @@ pub fn collect(args: &CollectArgs, progress: bool) -> Result<Outcome> {
                 ckpt.display()
             );
         }
-        let run = load_checkpoint(&ckpt)?;
-        run.settings.check_resume_args(args)?;
+        let mut run = load_checkpoint(&ckpt)?;
+        run.settings.resume_with(args, run.state.step)?;
         println!("resuming {} from step {}", out.display(), run.state.step);
         run
     } else {
@@ -858,6 +873,13 @@ fn train(
             });
             run.policies.push(run.sac.policy.clone());
             pb.set_message(msg(&st.snapshots));
+            if progress && pb.is_hidden() {
+                println!(
+                    "step {n}: eval return {} after {:.0} s",
+                    msg(&st.snapshots),
+                    wall0 + t0.elapsed().as_secs_f64()
+                );
+            }
         }
         pb.set_position(n);
         let done = step.done();
