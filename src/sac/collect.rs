@@ -862,7 +862,7 @@ fn train(
                 );
             }
         }
-        if n % s.snapshot_every == 0 || n == s.train_steps {
+        if n.is_multiple_of(s.snapshot_every) || n == s.train_steps {
             let returns = evaluate(task, &run.sac.policy, &seeds)?;
             let mean = returns.iter().sum::<f64>() / returns.len() as f64;
             st.snapshots.push(Snapshot {
