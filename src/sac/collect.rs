@@ -13,8 +13,11 @@
 //!    deterministic episodes (action `tanh(mu)`, the same episode seeds for
 //!    every snapshot) and its D4RL normalised score.
 //! 3. **expert** = the snapshot with the highest evaluation return;
-//!    **medium** = among snapshots up to the expert's, the one whose return
-//!    is closest to a third of the expert's (the earliest on ties).
+//!    **medium** = among the snapshots of a trained policy (taken after the
+//!    warm-up; all snapshots if there is none) up to the expert's, the one
+//!    whose return is closest to a third of the expert's (the earliest on
+//!    ties). Snapshots during the warm-up hold the untrained initial policy,
+//!    which can score near a third of a weak expert but is no medium policy.
 //! 4. Files, each in the D4RL layout with `infos/qpos`, `infos/qvel` and
 //!    `metadata/*`:
 //!    - `ENV-medium.hdf5`: `--rows` steps of the medium snapshot, stochastic
@@ -514,8 +517,9 @@ pub struct Chosen {
     pub medium_target_return: f64,
 }
 
-/// Picks expert and medium (module docs, step 3); `None` without snapshots.
-pub fn choose(snapshots: &[Snapshot]) -> Option<Chosen> {
+/// Picks expert and medium (module docs, step 3) for a run whose first
+/// update came after `warmup` steps; `None` without snapshots.
+pub fn choose(snapshots: &[Snapshot], warmup: u64) -> Option<Chosen> {
     let mut expert = 0;
     for (i, s) in snapshots.iter().enumerate() {
         if s.mean_return > snapshots[expert].mean_return {
@@ -523,12 +527,21 @@ pub fn choose(snapshots: &[Snapshot]) -> Option<Chosen> {
         }
     }
     let target = snapshots.get(expert)?.mean_return / 3.0;
-    let mut medium = 0;
+    let trained = |s: &Snapshot| s.step > warmup;
+    let any_trained = snapshots[..=expert].iter().any(trained);
+    let mut medium: Option<usize> = None;
     for (i, s) in snapshots.iter().enumerate().take(expert + 1) {
-        if (s.mean_return - target).abs() < (snapshots[medium].mean_return - target).abs() {
-            medium = i;
+        if any_trained && !trained(s) {
+            continue;
+        }
+        let better = medium.is_none_or(|m| {
+            (s.mean_return - target).abs() < (snapshots[m].mean_return - target).abs()
+        });
+        if better {
+            medium = Some(i);
         }
     }
+    let medium = medium.expect("the expert itself is a candidate");
     Some(Chosen {
         expert,
         medium,
@@ -820,7 +833,7 @@ fn train(
     let mut obs = Vec::new();
     let mut fresh = true;
     let ad = task.act_dim();
-    let mut last_stats = SacStats::default();
+    let mut last_stats: Option<SacStats> = None;
     while run.state.step < s.train_steps {
         if fresh {
             obs = env.reset(episode_seed(s.seed, run.state.episodes));
@@ -851,11 +864,12 @@ fn train(
         let n = st.step;
         if n >= s.warmup {
             let batch = run.replay.sample(s.sac.batch_size, &mut st.batch_rng);
-            last_stats = run.sac.update(&batch);
-            if !last_stats.all_finite() {
+            let stats = run.sac.update(&batch);
+            last_stats = Some(stats);
+            if !stats.all_finite() {
                 pb.abandon();
                 bail!(
-                    "SAC diverged at step {n}: non-finite statistics {last_stats:?}; \
+                    "SAC diverged at step {n}: non-finite statistics {stats:?}; \
                      the last checkpoint (step {}) is kept in {}",
                     st.last_checkpoint,
                     ckpt.display()
@@ -899,14 +913,10 @@ fn train(
         }
     }
     pb.finish();
-    if run.sac.updates > 0 {
+    if let Some(st) = last_stats {
         println!(
-            "SAC: {} steps, {} updates, alpha {:.4}, entropy {:.3}, critic loss {:.3}",
-            run.state.step,
-            run.sac.updates,
-            run.sac.alpha(),
-            last_stats.entropy,
-            last_stats.critic_loss
+            "SAC: {} steps, {} updates; last update: alpha {:.4}, entropy {:.3}, critic loss {:.3}",
+            run.state.step, run.sac.updates, st.alpha, st.entropy, st.critic_loss
         );
     }
     Ok(None)
@@ -919,7 +929,7 @@ fn write_datasets(run: &RunState, out: &Path) -> Result<CollectReport> {
     let s = &run.settings;
     let task = s.env;
     let snaps = &run.state.snapshots;
-    let chosen = choose(snaps).context("no snapshot was taken")?;
+    let chosen = choose(snaps, s.warmup).context("no snapshot was taken")?;
     let (med, exp) = (&snaps[chosen.medium], &snaps[chosen.expert]);
     println!(
         "expert: step {} return {:.1} (score {:.1}); medium: step {} return {:.1} (score {:.1}), target {:.1}",
