@@ -942,11 +942,6 @@ fn write_datasets(run: &RunState, out: &Path) -> Result<CollectReport> {
         chosen.medium_target_return
     );
     let (pm, pe) = (&run.policies[chosen.medium], &run.policies[chosen.expert]);
-    let (medium, expert) = rayon::join(
-        || rollout(task, pm, s.rows, s.seed ^ ROLLOUT_SALT ^ 1),
-        || rollout(task, pe, s.rows, s.seed ^ ROLLOUT_SALT ^ 2),
-    );
-    let (medium, expert) = (medium?, expert?);
     let base = |name: &str, snap: Option<&Snapshot>| {
         let mut m = vec![
             ("algorithm".to_string(), MetaValue::Str("SAC".into())),
@@ -989,14 +984,20 @@ fn write_datasets(run: &RunState, out: &Path) -> Result<CollectReport> {
         ex.metadata = meta;
         (raw, ex)
     };
-    let mut meta_m = base("medium", Some(med));
-    meta_m.extend(policy_metadata(pm));
-    let (raw_m, ex_m) = with_meta(medium.to_d4rl(medium.len), meta_m.clone());
-    write("medium", raw_m.clone(), ex_m.clone())?;
+    // The replay file first: it needs no rollout.
     let mut meta_r = base("medium-replay", Some(med));
     meta_r.extend(policy_metadata(pm));
     let (raw_r, ex_r) = with_meta(run.replay.to_d4rl(med.step as usize), meta_r);
     write("medium-replay", raw_r, ex_r)?;
+    let (medium, expert) = rayon::join(
+        || rollout(task, pm, s.rows, s.seed ^ ROLLOUT_SALT ^ 1),
+        || rollout(task, pe, s.rows, s.seed ^ ROLLOUT_SALT ^ 2),
+    );
+    let (medium, expert) = (medium?, expert?);
+    let mut meta_m = base("medium", Some(med));
+    meta_m.extend(policy_metadata(pm));
+    let (raw_m, ex_m) = with_meta(medium.to_d4rl(medium.len), meta_m.clone());
+    write("medium", raw_m.clone(), ex_m.clone())?;
     let mut meta_e = base("expert", Some(exp));
     meta_e.extend(policy_metadata(pe));
     let (raw_e, ex_e) = with_meta(expert.to_d4rl(expert.len), meta_e);
