@@ -37,6 +37,9 @@ enum Cmd {
     Sweep(dac::sweep::SweepCli),
     /// Mean ± std over seeds per dataset and setting from run folders (Markdown, CSV, PNG).
     Report(dac::report::ReportCli),
+    /// Make D4RL-style datasets (medium, medium-replay, expert,
+    /// medium-expert) with an online SAC into --out DIR.
+    Collect(dac::sac::collect::CollectArgs),
 }
 
 #[derive(clap::Args)]
@@ -166,6 +169,7 @@ fn main() -> ExitCode {
         }),
         Cmd::Sweep(a) => dac::sweep::run(&a),
         Cmd::Report(a) => dac::report::run(&a),
+        Cmd::Collect(a) => dac::sac::collect::run(&a),
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,
