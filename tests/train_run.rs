@@ -4,62 +4,28 @@
 //! in the middle of writing a checkpoint leaves the previous one readable;
 //! the divergence guard; bad arguments fail with one clear line.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod support;
 
-use dac::data::{self, Extras, RawDataset};
-use dac::env::{Task, make_env};
-use dac::tensor::Rng;
+use std::path::{Path, PathBuf};
+use std::process::Output;
+
+use dac::env::Task;
 use dac::train::checkpoint;
 use dac::train::run::{RunConfig, Summary};
+use support::{dac, ok, text};
 
 fn dir(name: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join("train_run")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    support::dir("train_run", name)
 }
 
-/// Episodes of a uniformly random policy in the real hopper, written as a
-/// D4RL file named `file` in `d`.
+/// 1500 transitions of a random policy in the real hopper.
 fn hopper_dataset(d: &Path, file: &str) -> PathBuf {
     task_dataset(d, Task::Hopper, file)
 }
 
-/// Episodes of a uniformly random policy in `task`, as a D4RL file.
+/// 1500 transitions of a random policy in `task`.
 fn task_dataset(d: &Path, task: Task, file: &str) -> PathBuf {
-    let mut env = make_env(task).unwrap();
-    let mut rng = Rng::new(7);
-    let (obs_dim, act_dim) = (env.obs_dim(), env.act_dim());
-    let mut raw = RawDataset {
-        obs_dim,
-        act_dim,
-        ..Default::default()
-    };
-    let mut ep = 0;
-    while raw.len < 1500 {
-        let mut obs = env.reset(ep);
-        ep += 1;
-        loop {
-            let a: Vec<f64> = (0..act_dim).map(|_| rng.uniform(-1.0, 1.0)).collect();
-            let st = env.step(&a).unwrap();
-            raw.observations.extend(obs.iter().map(|&v| v as f32));
-            raw.actions.extend(a.iter().map(|&v| v as f32));
-            raw.rewards.push(st.reward as f32);
-            raw.terminals.push(st.terminated);
-            raw.timeouts.push(st.truncated);
-            raw.len += 1;
-            obs = st.obs.clone();
-            if st.done() {
-                break;
-            }
-        }
-    }
-    let p = d.join(file);
-    data::d4rl::write(&p, &raw, &Extras::default()).unwrap();
-    p
+    support::task_dataset(d, task, file, 1500)
 }
 
 /// Tiny networks so a few hundred steps take seconds.
@@ -71,29 +37,6 @@ fn small_config(d: &Path) -> PathBuf {
     )
     .unwrap();
     p
-}
-
-fn dac(args: &[&str], envs: &[(&str, &str)]) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_dac"));
-    c.args(args);
-    for (k, v) in envs {
-        c.env(k, v);
-    }
-    c.output().unwrap()
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
-
-fn ok(o: &Output) -> String {
-    assert!(
-        o.status.success(),
-        "failed: {}\n{}",
-        text(&o.stderr),
-        text(&o.stdout)
-    );
-    text(&o.stdout)
 }
 
 /// `dac train` on `data` into `out` with the small settings.

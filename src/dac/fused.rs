@@ -54,7 +54,7 @@ use super::nets::{Actor, Critic};
 use super::sampler::{ChainNoise, SAMPLE_BLOCK_ROWS, SamplerOpts, chain_step};
 use super::schedule::NoiseSchedule;
 use crate::nn::{Mlp, TIME_DIM, fourier_features};
-use crate::tensor::{Float, Rng, Tensor, matmul};
+use crate::tensor::{Float, Rng, Tensor};
 
 /// Which implementation of the no-gradient work an agent uses.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -266,30 +266,12 @@ fn finish<T: Float>(mlp: &Mlp<T>, h: &mut Tensor<T>, tmp: &mut Tensor<T>, out: &
     let n = mlp.layers.len();
     let (mut cur, mut nxt) = (h, tmp);
     for layer in &mlp.layers[1..n - 1] {
-        matmul(
-            nxt.resized(cur.rows(), layer.fan_out()),
-            cur,
-            false,
-            &layer.w,
-            false,
-            T::ONE,
-            false,
-            Par::Seq,
-        );
+        product(nxt, cur.as_mat(), layer.w.as_mat(), false);
         bias_mish(nxt, Some(layer.b.data()));
         std::mem::swap(&mut cur, &mut nxt);
     }
     let last = &mlp.layers[n - 1];
-    matmul(
-        out.resized(cur.rows(), last.fan_out()),
-        cur,
-        false,
-        &last.w,
-        false,
-        T::ONE,
-        false,
-        Par::Seq,
-    );
+    product(out, cur.as_mat(), last.w.as_mat(), false);
     out.add_bias(&last.b);
 }
 
@@ -449,16 +431,7 @@ pub fn mean_q_input_grad<T: Float>(
             for l in 0..n - 1 {
                 if l > 0 {
                     let layer = &m.layers[l];
-                    matmul(
-                        sc.a.resized(rows, layer.fan_out()),
-                        &sc.b,
-                        false,
-                        &layer.w,
-                        false,
-                        T::ONE,
-                        false,
-                        Par::Seq,
-                    );
+                    product(&mut sc.a, sc.b.as_mat(), layer.w.as_mat(), false);
                     sc.a.add_bias(&layer.b);
                 }
                 let (r, c) = sc.a.shape();
@@ -468,16 +441,7 @@ pub fn mean_q_input_grad<T: Float>(
             }
             let last = &m.layers[n - 1];
             let mut q = Tensor::zeros(rows, 1);
-            matmul(
-                &mut q,
-                &sc.b,
-                false,
-                &last.w,
-                false,
-                T::ONE,
-                false,
-                Par::Seq,
-            );
+            product(&mut q, sc.b.as_mat(), last.w.as_mat(), false);
             q.add_bias(&last.b);
 
             // Backward, input only: a holds delta_l.
@@ -488,27 +452,16 @@ pub fn mean_q_input_grad<T: Float>(
             }
             for l in (1..n - 1).rev() {
                 let layer = &m.layers[l];
-                matmul(
-                    sc.b.resized(rows, layer.fan_in()),
-                    &sc.a,
+                product(
+                    &mut sc.b,
+                    sc.a.as_mat(),
+                    layer.w.as_mat().transpose(),
                     false,
-                    &layer.w,
-                    true,
-                    T::ONE,
-                    false,
-                    Par::Seq,
                 );
                 T::k_mul(sc.a.data_mut(), sc.b.data(), sc.d[l - 1].data());
             }
             let mut g = Tensor::zeros(rows, d);
-            faer_matmul(
-                g.as_mat_mut(),
-                Accum::Replace,
-                sc.a.as_mat(),
-                w_rows(m, obs, d).transpose(),
-                T::ONE,
-                Par::Seq,
-            );
+            product(&mut g, sc.a.as_mat(), w_rows(m, obs, d).transpose(), false);
             ws.give(sc);
             (g, q)
         })

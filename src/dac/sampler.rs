@@ -91,14 +91,19 @@ pub fn x0_hat<T: Float>(
     e: &Tensor<T>,
     clip: bool,
 ) -> Tensor<T> {
-    let c = StepCoefs::new(s, t);
     let mut x0 = Tensor::zeros(x_t.rows(), x_t.cols());
-    T::k_scale(x0.data_mut(), x_t.data(), T::from_f64(c.a));
-    T::k_axpy(x0.data_mut(), T::from_f64(-c.b), e.data());
-    if clip {
-        T::k_clip_inplace(x0.data_mut(), -T::ONE, T::ONE);
-    }
+    x0_hat_into(s, t, x0.data_mut(), x_t.data(), e.data(), clip);
     x0
+}
+
+/// [`x0_hat`] elementwise into `x0`.
+fn x0_hat_into<T: Float>(s: &NoiseSchedule, t: usize, x0: &mut [T], x: &[T], e: &[T], clip: bool) {
+    let c = StepCoefs::new(s, t);
+    T::k_scale(x0, x, T::from_f64(c.a));
+    T::k_axpy(x0, T::from_f64(-c.b), e);
+    if clip {
+        T::k_clip_inplace(x0, -T::ONE, T::ONE);
+    }
 }
 
 /// The DDPM posterior mean of step `t` (no noise added).
@@ -109,11 +114,12 @@ pub fn ddpm_mean<T: Float>(
     e: &Tensor<T>,
     clip: bool,
 ) -> Tensor<T> {
-    let c = StepCoefs::new(s, t);
-    let mut out = x0_hat(s, t, x_t, e, clip);
-    out.scale_inplace(T::from_f64(c.c0));
-    T::k_axpy(out.data_mut(), T::from_f64(c.ct), x_t.data());
-    out
+    let opts = SamplerOpts {
+        kind: SamplerKind::Ddpm,
+        clip,
+        temperature: 1.0,
+    };
+    step_new(s, t, opts, x_t, e)
 }
 
 /// One deterministic DDIM step from `t` to `t - 1`.
@@ -124,24 +130,35 @@ pub fn ddim_step<T: Float>(
     e: &Tensor<T>,
     clip: bool,
 ) -> Tensor<T> {
-    let x0 = x0_hat(s, t, x_t, e, clip);
-    let (ab, ab1) = (s.alpha_bar[t], s.alpha_bar[t - 1]);
-    // e' = (x_t - sqrt(abar_t) x0) / sqrt(1 - abar_t)
-    let mut e2 = Tensor::zeros(x_t.rows(), x_t.cols());
-    T::k_scale(
-        e2.data_mut(),
-        x_t.data(),
-        T::from_f64(1.0 / (1.0 - ab).sqrt()),
+    let opts = SamplerOpts {
+        kind: SamplerKind::Ddim,
+        clip,
+        temperature: 1.0,
+    };
+    step_new(s, t, opts, x_t, e)
+}
+
+/// [`chain_step`] into a new tensor, with zero DDPM noise (the mean).
+fn step_new<T: Float>(
+    s: &NoiseSchedule,
+    t: usize,
+    opts: SamplerOpts,
+    x_t: &Tensor<T>,
+    e: &Tensor<T>,
+) -> Tensor<T> {
+    let mut x = x_t.clone();
+    let mut x0 = Tensor::zeros(x.rows(), x.cols());
+    let zero = vec![T::ZERO; x.len()];
+    chain_step(
+        s,
+        t,
+        opts,
+        x.data_mut(),
+        e.data(),
+        x0.data_mut(),
+        Some(&zero),
     );
-    T::k_axpy(
-        e2.data_mut(),
-        T::from_f64(-ab.sqrt() / (1.0 - ab).sqrt()),
-        x0.data(),
-    );
-    let mut out = Tensor::zeros(x_t.rows(), x_t.cols());
-    T::k_scale(out.data_mut(), x0.data(), T::from_f64(ab1.sqrt()));
-    T::k_axpy(out.data_mut(), T::from_f64((1.0 - ab1).sqrt()), e2.data());
-    out
+    x
 }
 
 /// Rows per block when [`sample`] splits a large batch across threads.
@@ -219,8 +236,7 @@ pub fn sample_with<T: Float>(
 /// One step of the chain in place, elementwise: `x` holds x_t on entry
 /// and x_{t-1} on return, `e` is the (possibly guided) noise prediction,
 /// `x0` is scratch of the same length and `z` the step's DDPM noise (used
-/// when t > 1). The same operations in the same order as [`ddpm_mean`]
-/// plus the noise, and [`ddim_step`].
+/// when t > 1). Every tape-free sampler step goes through here.
 pub fn chain_step<T: Float>(
     sched: &NoiseSchedule,
     t: usize,
@@ -231,11 +247,7 @@ pub fn chain_step<T: Float>(
     z: Option<&[T]>,
 ) {
     let c = StepCoefs::new(sched, t);
-    T::k_scale(x0, x, T::from_f64(c.a));
-    T::k_axpy(x0, T::from_f64(-c.b), e);
-    if opts.clip {
-        T::k_clip_inplace(x0, -T::ONE, T::ONE);
-    }
+    x0_hat_into(sched, t, x0, x, e, opts.clip);
     match opts.kind {
         SamplerKind::Ddpm => {
             T::k_scale_inplace(x0, T::from_f64(c.c0));

@@ -1,4 +1,4 @@
-//! Shared by the sweep tests: a small generated hopper dataset, tiny
+//! Shared by the integration tests: small generated D4RL files, tiny
 //! network settings and running the `dac` binary.
 
 #![allow(dead_code)]
@@ -23,19 +23,26 @@ pub fn dir(group: &str, name: &str) -> PathBuf {
 /// About 1000 transitions of a uniformly random policy in the real hopper,
 /// written as the D4RL file `d/file`.
 pub fn hopper_dataset(d: &Path, file: &str) -> PathBuf {
-    let mut env = make_env(Task::Hopper).unwrap();
+    task_dataset(d, Task::Hopper, file, 1000)
+}
+
+/// Whole episodes of a uniformly random policy in `task`, at least `rows`
+/// transitions, written as the D4RL file `d/file`.
+pub fn task_dataset(d: &Path, task: Task, file: &str, rows: usize) -> PathBuf {
+    let mut env = make_env(task).unwrap();
     let mut rng = Rng::new(7);
+    let (obs_dim, act_dim) = (env.obs_dim(), env.act_dim());
     let mut raw = RawDataset {
-        obs_dim: 11,
-        act_dim: 3,
+        obs_dim,
+        act_dim,
         ..Default::default()
     };
     let mut ep = 0;
-    while raw.len < 1000 {
+    while raw.len < rows {
         let mut obs = env.reset(ep);
         ep += 1;
         loop {
-            let a: Vec<f64> = (0..3).map(|_| rng.uniform(-1.0, 1.0)).collect();
+            let a: Vec<f64> = (0..act_dim).map(|_| rng.uniform(-1.0, 1.0)).collect();
             let st = env.step(&a).unwrap();
             raw.observations.extend(obs.iter().map(|&v| v as f32));
             raw.actions.extend(a.iter().map(|&v| v as f32));
