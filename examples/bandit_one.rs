@@ -1,5 +1,5 @@
 //! Trains one bandit learner (by name) for N steps: a profiling target.
-use dac::dac::bandit::{LEARNERS, make_dataset, train_learner};
+use dac::bandit::{BanditData, LEARNERS, train_learner};
 use dac::tensor::Rng;
 
 fn main() {
@@ -8,18 +8,15 @@ fn main() {
         .nth(2)
         .and_then(|s| s.parse().ok())
         .unwrap_or(100);
-    let data = make_dataset(0, &mut Rng::new(0)).unwrap();
+    let data = BanditData::generate(0, &mut Rng::new(0)).unwrap();
     let (_, g) = LEARNERS
         .iter()
         .find(|(n, _)| *n == name)
         .expect("a learner name");
     let t = std::time::Instant::now();
-    let _ = train_learner(&data, *g, steps, 1, &|k, st| {
-        if k % (steps / 10).max(100) == 0 {
-            eprintln!(
-                "{k}: eta {:.4} bc {:.3} guid {:.4} qloss {:.3} qnorm {:.3} |g| {:.4}",
-                st.eta, st.bc_loss, st.guidance_loss, st.critic_loss, st.q_norm, st.grad_abs_mean
-            );
+    let _ = train_learner(&data, *g, steps, 1, &|p| {
+        if p.step % (steps / 10).max(100) == 0 {
+            eprintln!("{}: loss {:.4}", p.step, p.loss);
         }
     });
     println!(

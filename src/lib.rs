@@ -7,6 +7,7 @@
 //! `dac collect`.
 
 pub mod autograd;
+pub mod bandit;
 pub mod cli;
 pub mod dac;
 pub mod data;

@@ -450,7 +450,9 @@ fn dual_ascent_pre_update_default_and_post_update_option() {
 #[test]
 fn actor_target_ema_schedule() {
     let mut cfg = tiny_cfg(Guidance::Soft);
-    cfg.actor_ema_start = 12;
+    // Past the start, as the authors' code does: a start on a multiple of
+    // the period does not update at the start itself.
+    cfg.actor_ema_start = 15;
     cfg.actor_ema_every = 5;
     let mut agent = Agent::<f64>::new(cfg, 17).unwrap();
     let b = batch::<f64>(5, 2, 2, 18, 0.0);
@@ -464,11 +466,11 @@ fn actor_target_ema_schedule() {
             changed_at.push(k);
             last = agent.actor_tar.clone();
         }
-        if k < 12 {
-            assert_eq!(agent.actor_tar, init, "unchanged before the start");
+        if k <= 15 {
+            assert_eq!(agent.actor_tar, init, "unchanged up to the start");
         }
     }
-    assert_eq!(changed_at, vec![15, 20, 25]);
+    assert_eq!(changed_at, vec![20, 25]);
     // The bandit preset starts at 10; the spec's default at 1000.
     assert_eq!(DacConfig::default().actor_ema_start, 1000);
     assert_eq!(DacConfig::bandit(Guidance::Soft).actor_ema_start, 10);

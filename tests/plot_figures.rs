@@ -94,28 +94,47 @@ fn bandit_example() -> BanditFigure {
     });
     BanditFigure {
         title: "2-D bandit, dataset 1".into(),
-        behaviour,
-        rewards,
+        behaviour: Behaviour {
+            points: behaviour,
+            rewards,
+        },
         panels: vec![
             BanditPanel {
                 title: "BC".into(),
-                samples: bc,
-                contour: None,
+                sets: vec![SampleSet {
+                    style: 0,
+                    label: "BC".into(),
+                    points: bc,
+                }],
+                ..BanditPanel::default()
             },
             BanditPanel {
                 title: "hard".into(),
-                samples: hard,
-                contour: None,
+                sets: vec![SampleSet {
+                    style: 1,
+                    label: "hard".into(),
+                    points: hard,
+                }],
+                ..BanditPanel::default()
             },
             BanditPanel {
                 title: "denoised".into(),
-                samples: denoised,
-                contour: None,
+                sets: vec![SampleSet {
+                    style: 2,
+                    label: "denoised".into(),
+                    points: denoised,
+                }],
+                ..BanditPanel::default()
             },
             BanditPanel {
                 title: "soft".into(),
-                samples: soft,
+                sets: vec![SampleSet {
+                    style: 3,
+                    label: "soft".into(),
+                    points: soft,
+                }],
                 contour: Some(critic),
+                behaviour: None,
             },
         ],
         ..BanditFigure::default()
@@ -328,8 +347,8 @@ fn degenerate_inputs_render_without_panicking() {
     let bandit = BanditFigure {
         panels: vec![BanditPanel {
             title: "empty".into(),
-            samples: vec![],
             contour: Some(Grid::sample((-1.0, 1.0), (-1.0, 1.0), 3, 3, |_, _| 0.0)),
+            ..BanditPanel::default()
         }],
         width: 500,
         height: 450,

@@ -5,7 +5,6 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use dac::cli;
 
 #[derive(Parser)]
 #[command(
@@ -121,6 +120,17 @@ struct BanditArgs {
     /// Train only these learners (comma-separated: bc,hard,denoised,soft).
     #[arg(long, value_delimiter = ',')]
     learners: Vec<String>,
+    /// The picture: `learners` (one panel per learner on --dataset) or
+    /// `paper` (the paper's Figure 2: datasets 0-3, one panel each, hard,
+    /// denoised and soft samples overlaid; trains on all four datasets).
+    #[arg(long, value_enum, default_value_t = FigureArg::Learners)]
+    figure: FigureArg,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum FigureArg {
+    Learners,
+    Paper,
 }
 
 fn main() -> ExitCode {
@@ -133,13 +143,17 @@ fn main() -> ExitCode {
             .expect("bandit parses")
     });
     let res = match cmd {
-        Cmd::Bandit(a) => cli::bandit(cli::BanditOpts {
+        Cmd::Bandit(a) => dac::bandit::bandit(dac::bandit::BanditOpts {
             dataset: a.dataset as usize,
             steps: a.steps,
             seed: a.seed,
             out: a.out,
             threads: a.threads,
             learners: a.learners,
+            figure: match a.figure {
+                FigureArg::Learners => dac::bandit::FigureLayout::Learners,
+                FigureArg::Paper => dac::bandit::FigureLayout::Paper,
+            },
         }),
         Cmd::Dataset { cmd } => dac::data::cli::run(&cmd),
         Cmd::Train(a) => dac::train::train(&dac::train::TrainArgs {

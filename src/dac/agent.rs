@@ -21,7 +21,7 @@
 //!          | denoised: -mean_h Q_tar_h(s, a0) / (q_norm + 1e-6), a0 ~ actor (through the chain)
 //! L_pi = eta bc + guidance; clip, Adam (cosine)
 //! eta <- clip(eta + eta_lr clip(bc' - b, -1, 1), eta_min, eta_max)
-//! every `actor_ema_every` steps once `actor_ema_start` steps are done:
+//! every `actor_ema_every` steps once more than `actor_ema_start` steps are done:
 //!     actor_tar <- tau actor + (1 - tau) actor_tar
 //! ```
 //!
@@ -32,6 +32,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::config::{DacConfig, EtaUpdate, Guidance, QTarget, SampleReduce};
+use super::denoised::{self, CriticGrad};
 use super::fused::{self, Paths, Workspaces, fusable};
 use super::nets::{Actor, Critic, mean_of, mean_vars};
 use super::sampler::{ChainNoise, Guide, SamplerOpts, sample, sample_tape_with};
@@ -315,22 +316,10 @@ impl<T: Float> Agent<T> {
         st.target_mean = y.mean().to_f64();
     }
 
-    /// Draws the actor step's diffusion inputs for actions `a`:
-    /// t ~ U{1..T} per row, eps ~ N(0, I), x_t = sqrt(abar_t) a + sqrt(1 - abar_t) eps.
+    /// Draws the actor step's diffusion inputs for actions `a`
+    /// ([`draw_actor_inputs`] from the agent's RNG).
     pub fn draw_actor_inputs(&mut self, a: &Tensor<T>) -> ActorInputs<T> {
-        let sched = self.schedule();
-        let (b, d) = a.shape();
-        let t: Vec<usize> = (0..b)
-            .map(|_| 1 + self.rng.below(self.cfg.diffusion_steps))
-            .collect();
-        let eps = Tensor::<T>::randn(b, d, &mut self.rng);
-        let x_t = Tensor::from_fn(b, d, |i, j| {
-            let ab = sched.alpha_bar[t[i]];
-            T::from_f64(
-                ab.sqrt() * a.get(i, j).to_f64() + (1.0 - ab).sqrt() * eps.get(i, j).to_f64(),
-            )
-        });
-        ActorInputs { t, eps, x_t }
+        draw_actor_inputs(&self.schedule(), a, &mut self.rng)
     }
 
     /// The actor's loss eta bc + guidance at the current parameters and its
@@ -433,30 +422,28 @@ impl<T: Float> Agent<T> {
 
     /// The `denoised` guidance -mean_h Q_tar_h(s, a0) / (q_norm + 1e-6), a0
     /// sampled by the online actor, and its gradient through the whole chain.
+    /// The differentiated chain always clips x0_hat to [-1, 1] at every step,
+    /// whatever `clip_sample` says (docs/ALGORITHM.md section 4, as the
+    /// authors' code does); `clip_sample` governs targets and acting only.
     ///
     /// The chain's noise is drawn first; the batch is then cut into two row
-    /// halves whose chains run on their own tapes (in parallel when a core
-    /// is free) and whose gradients are summed in a fixed order, so the
-    /// result does not depend on the thread count.
+    /// halves whose chains run separately (in parallel when a core is free)
+    /// and whose gradients are summed in a fixed order, so the result does
+    /// not depend on the thread count. The fused paths run the tape-free
+    /// chain of [`denoised`]; the reference paths the chain on a tape.
     fn denoised_guidance(&self, s: &Tensor<T>, norm: f64, rng: &mut Rng) -> (f64, Vec<Tensor<T>>) {
         let sched = self.schedule();
-        let opts = self.sampler_opts();
+        let opts = SamplerOpts {
+            clip: true,
+            ..self.sampler_opts()
+        };
         let b = s.rows();
         let noise = ChainNoise::draw(b, self.cfg.act_dim, &sched, opts.kind, rng);
+        let scale = -norm / b as f64;
         let part = |lo: usize, hi: usize| -> (f64, Vec<Tensor<T>>) {
             let s_part = s.rows_range(lo, hi);
             let noise_part = noise.rows(lo, hi);
-            let mut tape = Tape::new();
-            let sv = tape.leaf(s_part, false);
-            let vars = self.actor.bind(&mut tape, true);
-            let a0 = sample_tape_with(&self.actor, &mut tape, &vars, &sched, sv, opts, &noise_part);
-            let (outs, _) = self.critic_tar.forward_tape(&mut tape, sv, a0, false);
-            let q = mean_vars(&mut tape, &outs);
-            let qs = tape.sum(q);
-            let loss = tape.scale(qs, -norm / b as f64);
-            let mut g = tape.backward(loss);
-            let value = tape.value(loss).get(0, 0).to_f64();
-            (value, g.take_or_zeros(&vars, &self.actor.shapes()))
+            denoised_part(self, &sched, &s_part, opts, &noise_part, scale)
         };
         let half = b / 2;
         if half == 0 {
@@ -501,9 +488,9 @@ impl<T: Float> Agent<T> {
         }
         st.eta = self.eta;
 
-        // Actor target: every `actor_ema_every` steps once `actor_ema_start` are done
+        // Actor target: every `actor_ema_every` steps once more than `actor_ema_start` are done
         // (`self.step` counts the steps completed before this one).
-        if self.step >= cfg.actor_ema_start && self.step.is_multiple_of(cfg.actor_ema_every) {
+        if self.step > cfg.actor_ema_start && self.step.is_multiple_of(cfg.actor_ema_every) {
             polyak_update(self.actor_tar.params_mut(), self.actor.params(), cfg.tau);
         }
     }
@@ -574,6 +561,24 @@ impl<T: Float> Agent<T> {
         }
         out
     }
+}
+
+/// Draws the diffusion inputs of a noise-regression step for actions `a`:
+/// t ~ U{1..T} per row, eps ~ N(0, I), x_t = sqrt(abar_t) a + sqrt(1 - abar_t) eps
+/// (t for every row first, then eps).
+pub fn draw_actor_inputs<T: Float>(
+    sched: &NoiseSchedule,
+    a: &Tensor<T>,
+    rng: &mut Rng,
+) -> ActorInputs<T> {
+    let (b, d) = a.shape();
+    let t: Vec<usize> = (0..b).map(|_| 1 + rng.below(sched.steps)).collect();
+    let eps = Tensor::<T>::randn(b, d, rng);
+    let x_t = Tensor::from_fn(b, d, |i, j| {
+        let ab = sched.alpha_bar[t[i]];
+        T::from_f64(ab.sqrt() * a.get(i, j).to_f64() + (1.0 - ab).sqrt() * eps.get(i, j).to_f64())
+    });
+    ActorInputs { t, eps, x_t }
 }
 
 /// The diffusion inputs of one actor step.
@@ -695,4 +700,60 @@ fn ensemble_mean_std<T: Float>(qs: &[Tensor<T>]) -> (f64, f64) {
         std_sum += var.sqrt();
     }
     (m.mean().to_f64(), std_sum / rows as f64)
+}
+
+/// One row block of the `denoised` guidance: `scale * sum_rows mean_h
+/// Q_tar_h(s, a0)` and its actor gradient, tape-free on the fused paths,
+/// on a tape on the reference paths.
+fn denoised_part<T: Float>(
+    agent: &Agent<T>,
+    sched: &NoiseSchedule,
+    s: &Tensor<T>,
+    opts: SamplerOpts,
+    noise: &ChainNoise<T>,
+    scale: f64,
+) -> (f64, Vec<Tensor<T>>) {
+    if agent.paths == Paths::Fused {
+        let critic_grad = if agent.fused_critic(&agent.critic_tar) {
+            CriticGrad::Fused
+        } else {
+            CriticGrad::Tape
+        };
+        return denoised::chain_value_and_grad(
+            &agent.actor,
+            &agent.critic_tar,
+            critic_grad,
+            sched,
+            s,
+            opts,
+            noise,
+            scale,
+            &agent.ws,
+        );
+    }
+    denoised_part_tape(&agent.actor, &agent.critic_tar, sched, s, opts, noise, scale)
+}
+
+/// The simple path of [`denoised_part`]: the chain and the ensemble on one
+/// tape, differentiated with respect to the actor's parameters.
+pub fn denoised_part_tape<T: Float>(
+    actor: &Actor<T>,
+    critic: &Critic<T>,
+    sched: &NoiseSchedule,
+    s: &Tensor<T>,
+    opts: SamplerOpts,
+    noise: &ChainNoise<T>,
+    scale: f64,
+) -> (f64, Vec<Tensor<T>>) {
+    let mut tape = Tape::new();
+    let sv = tape.leaf(s.clone(), false);
+    let vars = actor.bind(&mut tape, true);
+    let a0 = sample_tape_with(actor, &mut tape, &vars, sched, sv, opts, noise);
+    let (outs, _) = critic.forward_tape(&mut tape, sv, a0, false);
+    let q = mean_vars(&mut tape, &outs);
+    let qs = tape.sum(q);
+    let loss = tape.scale(qs, scale);
+    let mut g = tape.backward(loss);
+    let value = tape.value(loss).get(0, 0).to_f64();
+    (value, g.take_or_zeros(&vars, &actor.shapes()))
 }

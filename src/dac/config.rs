@@ -248,8 +248,12 @@ impl DacConfig {
         Some(c)
     }
 
-    /// The settings of the paper's 2-D bandit (DAC-SPEC section 8) for one
-    /// guidance kind (`Guidance::None` is the behaviour-cloning learner).
+    /// The settings of the paper's 2-D bandit (docs/ALGORITHM.md section 8)
+    /// for one DAC learner (`Hard`, `Denoised` or `Soft`): T = 50, 64 x 3
+    /// networks, H = 5, batch 128, both rates 1e-3 with the cosine decay
+    /// over the spec's 2M steps (so about 1e-3 throughout a 20k-step demo),
+    /// eta 1 with dual ascent at 0.01 towards b = 1.3, N_a = 1, the actor
+    /// target from step 10, no sampler clipping.
     pub fn bandit(guidance: Guidance) -> DacConfig {
         DacConfig {
             obs_dim: 1,
@@ -261,7 +265,6 @@ impl DacConfig {
             actor_lr: 1e-3,
             critic_lr: 1e-3,
             batch_size: 128,
-            total_steps: 20_000,
             eta: 1.0,
             eta_lr: 0.01,
             bc_threshold: 1.3,
@@ -270,6 +273,21 @@ impl DacConfig {
             actor_ema_start: 10,
             guidance,
             ..DacConfig::default()
+        }
+    }
+
+    /// The settings of the bandit's behaviour-cloning learner
+    /// ([`super::bc::DiffusionBc`]) for a run of `steps` steps: the same
+    /// actor and diffusion as [`DacConfig::bandit`], lr 1e-3 with the
+    /// cosine decay over the run, sampler clipping on, no guidance and no
+    /// dual ascent.
+    pub fn bandit_bc(steps: u64) -> DacConfig {
+        DacConfig {
+            guidance: Guidance::None,
+            eta_lr: 0.0,
+            clip_sample: true,
+            total_steps: steps,
+            ..DacConfig::bandit(Guidance::None)
         }
     }
 

@@ -1,4 +1,4 @@
-//! Diffusion Actor-Critic (DAC-SPEC sections 1-5 and 8).
+//! Diffusion Actor-Critic (docs/ALGORITHM.md sections 1-5).
 //!
 //! - [`schedule`]: noise schedules (vp, linear, cosine) with index 0 prepended.
 //! - [`nets`]: the actor eps_theta(s, x_t, t) and the critic ensemble.
@@ -9,11 +9,13 @@
 //! - [`policy`]: a frozen acting-only copy in a layout for a few states.
 //! - [`agent`]: the whole learner state, one training step, acting.
 //! - [`config`]: settings with the spec's defaults and the published presets.
-//! - [`bandit`]: the paper's 2-D bandit demo.
+//! - [`bc`]: plain diffusion behaviour cloning (the bandit's BC learner).
+//! - [`denoised`]: the `denoised` guidance's chain and its reverse pass, tape-free.
 
 pub mod agent;
-pub mod bandit;
+pub mod bc;
 pub mod config;
+pub mod denoised;
 pub mod fused;
 pub mod nets;
 pub mod policy;

@@ -11,7 +11,7 @@
 use anyhow::{Result, bail};
 
 use super::{Env, Step, Task, check_action};
-pub use crate::dac::bandit::{
+pub use crate::bandit::data::{
     REWARD_CENTRE as BANDIT_TARGET, REWARD_NOISE as BANDIT_NOISE_STD,
     true_reward as bandit_true_reward,
 };

@@ -1,9 +1,12 @@
-//! The paper's Figure-2 picture for the 2-D bandit (DAC-SPEC section 8):
-//! one panel per learner on `[-1, 1]^2`, each showing the behaviour actions
-//! as dots coloured by reward, the learner's sampled actions with its own
-//! marker, optional dashed contours of a scalar field (the soft learner's
-//! critic) and the target action. A colour bar explains the reward colours
-//! and a legend strip under the panels names every mark.
+//! The paper's Figure-2 picture for the 2-D bandit (docs/ALGORITHM.md
+//! section 8): panels on `[-e, e]^2` (e = [`BanditFigure::extent`]), each
+//! showing behaviour actions as dots coloured by reward, one or more sets
+//! of sampled actions with their own markers, optional dashed contours of a
+//! scalar field (the soft learner's critic) and the target action. The
+//! default layout has one panel per learner over shared behaviour data; the
+//! paper's has one panel per dataset, each with its own behaviour data and
+//! the hard, denoised and soft samples overlaid. A colour bar explains the
+//! reward colours and a legend strip under the panels names every mark.
 //!
 //! Reward colours are scaled between the 2nd and 98th percentiles of the
 //! finite rewards, so a few noisy rewards do not wash the map out.
@@ -19,15 +22,38 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
-/// One learner's panel.
+/// One set of sampled actions drawn with one marker.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SampleSet {
+    /// Marker shape and colour index (the learner's index: 0 bc, 1 hard,
+    /// 2 denoised, 3 soft).
+    pub style: usize,
+    /// Legend label, e.g. "soft guidance".
+    pub label: String,
+    /// The sampled actions.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Behaviour actions and their rewards (the dots).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Behaviour {
+    /// Behaviour actions.
+    pub points: Vec<(f64, f64)>,
+    /// Reward of each (same length as `points`).
+    pub rewards: Vec<f64>,
+}
+
+/// One panel.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct BanditPanel {
-    /// Panel title, e.g. "BC", "hard", "denoised", "soft".
+    /// Panel title, e.g. "BC", "hard", "denoised", "soft", "dataset 2".
     pub title: String,
-    /// The learner's sampled actions.
-    pub samples: Vec<(f64, f64)>,
+    /// The sample sets, drawn in order.
+    pub sets: Vec<SampleSet>,
     /// A scalar field drawn as dashed contours (e.g. the critic's Q on a grid).
     pub contour: Option<Grid>,
+    /// This panel's behaviour data, in place of the figure's.
+    pub behaviour: Option<Behaviour>,
 }
 
 /// The whole bandit figure: shared behaviour data and one panel per learner.
@@ -35,11 +61,9 @@ pub struct BanditPanel {
 pub struct BanditFigure {
     /// Figure title (none when empty).
     pub title: String,
-    /// Behaviour actions.
-    pub behaviour: Vec<(f64, f64)>,
-    /// Reward of each behaviour action (same length as `behaviour`).
-    pub rewards: Vec<f64>,
-    /// The learners' panels, filled row by row.
+    /// Behaviour data of panels that have none of their own.
+    pub behaviour: Behaviour,
+    /// The panels, filled row by row.
     pub panels: Vec<BanditPanel>,
     /// The target action, marked with a star; the paper's is (0.4, -0.4).
     pub target: (f64, f64),
@@ -47,6 +71,8 @@ pub struct BanditFigure {
     pub columns: usize,
     /// Number of contour levels per panel.
     pub contour_levels: usize,
+    /// Half-width of every panel's square: axes from -extent to extent.
+    pub extent: f64,
     /// Image size in pixels.
     pub width: u32,
     pub height: u32,
@@ -56,12 +82,12 @@ impl Default for BanditFigure {
     fn default() -> Self {
         BanditFigure {
             title: String::new(),
-            behaviour: Vec::new(),
-            rewards: Vec::new(),
+            behaviour: Behaviour::default(),
             panels: Vec::new(),
             target: (0.4, -0.4),
             columns: 4,
             contour_levels: 7,
+            extent: 1.0,
             width: 1400,
             height: 440,
         }
@@ -107,12 +133,27 @@ pub(crate) fn render(path: &Path, fig: &BanditFigure) -> Result<Vec<Frame>> {
     if fig.panels.is_empty() {
         bail!("bandit figure {}: no panels", path.display());
     }
-    if fig.behaviour.len() != fig.rewards.len() {
+    let behaviours: Vec<&Behaviour> = fig
+        .panels
+        .iter()
+        .map(|p| p.behaviour.as_ref().unwrap_or(&fig.behaviour))
+        .collect();
+    for (p, b) in fig.panels.iter().zip(&behaviours) {
+        if b.points.len() != b.rewards.len() {
+            bail!(
+                "bandit figure {}: panel {:?} has {} behaviour points but {} rewards",
+                path.display(),
+                p.title,
+                b.points.len(),
+                b.rewards.len()
+            );
+        }
+    }
+    if !(fig.extent.is_finite() && fig.extent > 0.0) {
         bail!(
-            "bandit figure {}: {} behaviour points but {} rewards",
+            "bandit figure {}: extent must be positive, got {}",
             path.display(),
-            fig.behaviour.len(),
-            fig.rewards.len()
+            fig.extent
         );
     }
     for p in &fig.panels {
@@ -131,14 +172,17 @@ pub(crate) fn render(path: &Path, fig: &BanditFigure) -> Result<Vec<Frame>> {
     let (body, legend) = area.split_vertically(h.saturating_sub(40));
     let (panels_area, bar_area) = body.split_horizontally(w.saturating_sub(110));
 
-    let dots: Vec<((f64, f64), f64)> = fig
-        .behaviour
-        .iter()
-        .zip(&fig.rewards)
-        .filter(|(p, r)| p.0.is_finite() && p.1.is_finite() && r.is_finite())
-        .map(|(p, r)| (*p, *r))
-        .collect();
-    let (lo, hi) = reward_scale(dots.iter().map(|d| d.1).collect());
+    let finite_dots = |b: &Behaviour| -> Vec<((f64, f64), f64)> {
+        b.points
+            .iter()
+            .zip(&b.rewards)
+            .filter(|(p, r)| p.0.is_finite() && p.1.is_finite() && r.is_finite())
+            .map(|(p, r)| (*p, *r))
+            .collect()
+    };
+    let dots: Vec<Vec<((f64, f64), f64)>> = behaviours.iter().map(|b| finite_dots(b)).collect();
+    // One colour scale for the whole figure.
+    let (lo, hi) = reward_scale(dots.iter().flatten().map(|d| d.1).collect());
 
     let (rows, cols) = grid_shape(fig.panels.len(), fig.columns);
     let mut frames = Vec::new();
@@ -148,7 +192,7 @@ pub(crate) fn render(path: &Path, fig: &BanditFigure) -> Result<Vec<Frame>> {
         .zip(&panels_area.split_evenly((rows, cols)))
         .enumerate()
     {
-        frames.push(draw_panel(path, sub, fig, k, panel, &dots, (lo, hi))?);
+        frames.push(draw_panel(path, sub, fig, panel, &dots[k], (lo, hi))?);
     }
     colour_bar(path, &bar_area, (lo, hi))?;
     legend_strip(path, &legend, fig)?;
@@ -176,7 +220,6 @@ fn draw_panel(
     path: &Path,
     area: &DrawingArea<BitMapBackend<'_>, Shift>,
     fig: &BanditFigure,
-    k: usize,
     panel: &BanditPanel,
     dots: &[((f64, f64), f64)],
     (lo, hi): (f64, f64),
@@ -186,7 +229,7 @@ fn draw_panel(
         .margin(8)
         .x_label_area_size(30)
         .y_label_area_size(42)
-        .build_cartesian_2d(-1f64..1f64, -1f64..1f64)
+        .build_cartesian_2d(-fig.extent..fig.extent, -fig.extent..fig.extent)
         .at(path)?;
     let fmt = |v: &f64| tick(*v);
     chart
@@ -216,12 +259,14 @@ fn draw_panel(
         }
     }
     let plot = chart.plotting_area();
-    for &p in panel
-        .samples
-        .iter()
-        .filter(|p| p.0.is_finite() && p.1.is_finite())
-    {
-        marker(plot, k, p, learner_colour(k)).at(path)?;
+    for set in &panel.sets {
+        for &p in set
+            .points
+            .iter()
+            .filter(|p| p.0.is_finite() && p.1.is_finite())
+        {
+            marker(plot, set.style, p, learner_colour(set.style)).at(path)?;
+        }
     }
     let t = fig.target;
     if t.0.is_finite() && t.1.is_finite() {
@@ -337,10 +382,16 @@ fn legend_strip(
             "critic contours".into(),
         ));
     }
-    for (k, p) in fig.panels.iter().enumerate() {
+    let mut seen: Vec<(usize, &str)> = Vec::new();
+    for set in fig.panels.iter().flat_map(|p| &p.sets) {
+        if !seen.contains(&(set.style, set.label.as_str())) {
+            seen.push((set.style, set.label.as_str()));
+        }
+    }
+    for (k, label) in seen {
         entries.push((
             Box::new(move |a, at| marker(a, k, at, learner_colour(k)).at(path)),
-            format!("{} samples", p.title),
+            format!("{label} samples"),
         ));
     }
     legend_row(path, area, &entries)

@@ -29,7 +29,7 @@ mod curves;
 #[cfg(test)]
 mod tests;
 
-pub use bandit::{BanditFigure, BanditPanel, bandit_figure};
+pub use bandit::{BanditFigure, BanditPanel, Behaviour, SampleSet, bandit_figure};
 pub use bars::{BarChart, bar_chart};
 pub use contour::{Grid, contour_levels, contour_lines, contour_segments};
 pub use curves::{CurvesFigure, LineGrid, Panel, Series, curves_figure, line_plot_grid};

@@ -193,18 +193,21 @@ fn bandit_markers_appear_where_the_samples_are_and_nowhere_else() {
     // circle of radius 0.5 (clear of the frame, the samples and the target).
     let critic = Grid::sample((-0.5, 0.5), (-0.5, 0.5), 41, 41, |x, y| x * x + y * y);
     let fig = BanditFigure {
-        behaviour: vec![(-0.6, 0.6), (-0.65, 0.55)],
-        rewards: vec![-1.0, f64::NAN],
+        behaviour: Behaviour {
+            points: vec![(-0.6, 0.6), (-0.65, 0.55)],
+            rewards: vec![-1.0, f64::NAN],
+        },
         panels: vec![
             BanditPanel {
                 title: "BC".into(),
-                samples: vec![(0.5, 0.5), (f64::NAN, 0.0)],
-                contour: None,
+                sets: vec![set(0, "BC", vec![(0.5, 0.5), (f64::NAN, 0.0)])],
+                ..BanditPanel::default()
             },
             BanditPanel {
                 title: "soft".into(),
-                samples: vec![(-0.5, -0.5)],
+                sets: vec![set(1, "soft", vec![(-0.5, -0.5)])],
                 contour: Some(critic),
+                behaviour: None,
             },
         ],
         columns: 2,
@@ -262,11 +265,78 @@ fn bandit_markers_appear_where_the_samples_are_and_nowhere_else() {
     );
 }
 
+fn set(style: usize, label: &str, points: Vec<(f64, f64)>) -> SampleSet {
+    SampleSet {
+        style,
+        label: label.into(),
+        points,
+    }
+}
+
+#[test]
+fn paper_layout_panels_have_their_own_data_and_overlaid_sets() {
+    // Two panels on [-1.5, 1.5]^2, each with its own behaviour point; the
+    // first overlays two sample sets, one of them beyond [-1, 1].
+    let fig = BanditFigure {
+        panels: vec![
+            BanditPanel {
+                title: "dataset 0".into(),
+                sets: vec![
+                    set(1, "hard", vec![(1.2, -1.2)]),
+                    set(3, "soft", vec![(-0.5, 0.5)]),
+                ],
+                contour: None,
+                behaviour: Some(Behaviour {
+                    points: vec![(0.5, 0.5)],
+                    rewards: vec![-1.0],
+                }),
+            },
+            BanditPanel {
+                title: "dataset 1".into(),
+                sets: vec![set(3, "soft", vec![(0.0, -1.0)])],
+                contour: None,
+                behaviour: Some(Behaviour {
+                    points: vec![(-0.5, -0.5)],
+                    rewards: vec![-1.0],
+                }),
+            },
+        ],
+        columns: 2,
+        extent: 1.5,
+        target: (f64::NAN, f64::NAN),
+        width: 900,
+        height: 450,
+        ..BanditFigure::default()
+    };
+    let path = tmp("paper.png");
+    let frames = bandit::render(&path, &fig).unwrap();
+    let img = load(&path);
+    let (hard, soft) = (learner_colour(1), learner_colour(3));
+    assert!(count(&img, frames[0].to_pixel(1.2, -1.2), 3, hard) >= 10);
+    assert!(count(&img, frames[0].to_pixel(-0.5, 0.5), 3, soft) >= 10);
+    assert_eq!(count(&img, frames[0].to_pixel(0.0, -1.0), 8, soft), 0);
+    assert!(count(&img, frames[1].to_pixel(0.0, -1.0), 3, soft) >= 10);
+    assert_eq!(count(&img, frames[1].to_pixel(1.2, -1.2), 8, hard), 0);
+    // Each panel's own behaviour point, and not the other's.
+    let ink = |f: &Frame, x: f64, y: f64| {
+        let at = f.to_pixel(x, y);
+        let px = img.get_pixel(at.0 as u32, at.1 as u32).0;
+        // Darker than the white background and the light grey mesh.
+        px.iter().map(|&c| c as u32).sum::<u32>() < 600
+    };
+    assert!(ink(&frames[0], 0.5, 0.5) && !ink(&frames[0], -0.5, -0.5));
+    assert!(ink(&frames[1], -0.5, -0.5) && !ink(&frames[1], 0.5, 0.5));
+    // The axes reach 1.5: the frame maps 1.5 inside the image, right of 1.0.
+    assert!(frames[0].to_pixel(1.5, 0.0).0 > frames[0].to_pixel(1.0, 0.0).0);
+}
+
 #[test]
 fn bandit_rejects_mismatched_rewards_and_bad_grids() {
     let mut fig = BanditFigure {
-        behaviour: vec![(0.0, 0.0)],
-        rewards: vec![],
+        behaviour: Behaviour {
+            points: vec![(0.0, 0.0)],
+            rewards: vec![],
+        },
         panels: vec![BanditPanel::default()],
         ..BanditFigure::default()
     };
@@ -274,7 +344,7 @@ fn bandit_rejects_mismatched_rewards_and_bad_grids() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("1 behaviour points but 0 rewards"), "{e}");
-    fig.rewards = vec![1.0];
+    fig.behaviour.rewards = vec![1.0];
     fig.panels[0].title = "soft".into();
     fig.panels[0].contour = Some(Grid {
         xs: vec![0.0, 1.0],

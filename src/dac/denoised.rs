@@ -1,0 +1,423 @@
+//! The `denoised` guidance term without a tape (docs/ALGORITHM.md section 4):
+//! the value
+//!
+//! ```text
+//! L = scale * sum_rows mean_h Q_h(s, a0),   a0 = the T-step chain of the online actor
+//! ```
+//!
+//! and its gradient with respect to the actor's parameters only, by a
+//! hand-written forward that keeps what the reverse pass needs and the
+//! reverse pass over the T steps.
+//!
+//! **Forward.** Step k = 0..T-1 runs diffusion step t = T - k on x_t:
+//!
+//! ```text
+//! z_0 = s W_0^s + x_t W_0^x + (emb(t) W_0^e + b_0),  h_l = mish(z_l),
+//! z_l = h_{l-1} W_l + b_l (l = 1..n-1),  e = h_{n-1} W_n + b_n,
+//! u   = a x_t - b e,  x0 = clip(u, -1, 1) (when clipping),
+//! x_{t-1} = k0 x0 + kt x_t + sigma temperature z_t
+//! ```
+//!
+//! with a, b, k0, kt, sigma the step's coefficients (DDPM: k0 = c0, kt = ct
+//! of [`StepCoefs`]; DDIM: k0 = sqrt(abar_{t-1}) - sqrt(1 - abar_{t-1})
+//! sqrt(abar_t) / sqrt(1 - abar_t), kt = sqrt(1 - abar_{t-1}) /
+//! sqrt(1 - abar_t), no noise). s W_0^s is computed once, emb(t) W_0^e + b_0
+//! once per step (one row). Every step's x_t, h_l and mish'(z_l) are kept in
+//! buffers of T B rows (step k in rows k B .. (k + 1) B), together with the
+//! clip mask m = [-1 < u < 1] (the tape's clip rule).
+//!
+//! **Reverse pass.** With gamma = dL/dx_0 = scale * (1/H) sum_h dQ_h/da at
+//! a0 (the critic's input gradient), for k = T-1 down to 0:
+//!
+//! ```text
+//! g_x0 = k0 gamma ⊙ m,   g_e = -b g_x0,   gamma <- kt gamma + a g_x0
+//! delta_{n-1} = (g_e W_n^T) ⊙ mish'(z_{n-1}),  delta_{l-1} = (delta_l W_l^T) ⊙ mish'(z_{l-1})
+//! gamma += delta_0 (W_0^x)^T,   g_emb(t) = colsum(delta_0) (W_0^e)^T
+//! ```
+//!
+//! The weight gradients are sums over steps, so they are one product each
+//! over the T B stacked rows at the end: dW_n = H_{n-1}^T G_e,
+//! dW_l = H_{l-1}^T Delta_l, dW_0^x = X^T Delta_0, dW_0^s = s^T sum_k
+//! Delta_0[k], dW_0^e = Emb^T C with C[k] = colsum(Delta_0[k]); biases are
+//! column sums. The time embedding's MLP (16 -> 32 -> Mish -> 32) then
+//! back-propagates g_emb over its T rows the same way.
+//!
+//! The simple path is the chain on the tape ([`super::sampler::sample_tape_with`]);
+//! `tests/denoised_chain.rs` pins this one against it.
+
+use faer::linalg::matmul::matmul as faer_matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+
+use super::config::SamplerKind;
+use super::nets::{Actor, Critic};
+use super::sampler::{ChainNoise, SamplerOpts, StepCoefs};
+use super::schedule::NoiseSchedule;
+use crate::nn::{ParamSet, TIME_DIM, fourier_features};
+use crate::tensor::{Float, Tensor};
+
+/// `dst (+)= lhs rhs`, sequential.
+fn product<T: Float>(dst: MatMut<'_, T>, lhs: MatRef<'_, T>, rhs: MatRef<'_, T>, acc: Accum) {
+    faer_matmul(dst, acc, lhs, rhs, T::ONE, Par::Seq);
+}
+
+/// Column sums of a view (1 x cols).
+fn col_sums<T: Float>(m: MatRef<'_, T>) -> Vec<T> {
+    (0..m.ncols())
+        .map(|j| {
+            let mut s = T::ZERO;
+            for i in 0..m.nrows() {
+                s += m[(i, j)];
+            }
+            s
+        })
+        .collect()
+}
+
+/// The chain step's coefficients `(a, b, k0, kt, sigma)` of the module docs.
+fn step_coefficients(
+    sched: &NoiseSchedule,
+    t: usize,
+    kind: SamplerKind,
+) -> (f64, f64, f64, f64, f64) {
+    let c = StepCoefs::new(sched, t);
+    match kind {
+        SamplerKind::Ddpm => (c.a, c.b, c.c0, c.ct, c.sigma),
+        SamplerKind::Ddim => {
+            let (ab, ab1) = (sched.alpha_bar[t], sched.alpha_bar[t - 1]);
+            let r = (1.0 - ab1).sqrt() / (1.0 - ab).sqrt();
+            (c.a, c.b, ab1.sqrt() - r * ab.sqrt(), r, 0.0)
+        }
+    }
+}
+
+/// How the critic's input gradient at a0 is computed: the fused kernel or
+/// the tape (networks with LayerNorm).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CriticGrad {
+    /// [`super::fused::mean_q_input_grad`].
+    Fused,
+    /// [`Critic::mean_q_input_grad`].
+    Tape,
+}
+
+/// The value `scale * sum_rows mean_h Q_h(s, a0)` with a0 the chain of
+/// `actor` from `noise`, and its gradient with respect to the actor's
+/// parameters in [`ParamSet::params`] order (module docs). The actor must
+/// have no LayerNorm and equal hidden widths (every actor does).
+pub fn chain_value_and_grad<T: Float>(
+    actor: &Actor<T>,
+    critic: &Critic<T>,
+    critic_grad: CriticGrad,
+    sched: &NoiseSchedule,
+    s: &Tensor<T>,
+    opts: SamplerOpts,
+    noise: &ChainNoise<T>,
+    scale: f64,
+    ws: &super::fused::Workspaces<T>,
+) -> (f64, Vec<Tensor<T>>) {
+    let net = &actor.net;
+    let nl = net.layers.len(); // n + 1 linear layers: n hidden
+    let nh = nl - 1;
+    assert!(
+        net.norms.is_none() && nh >= 1,
+        "the tape-free chain needs an actor without LayerNorm"
+    );
+    let (b, obs) = s.shape();
+    let d = actor.act_dim();
+    let width = net.layers[0].fan_out();
+    let steps = sched.steps;
+    let tb = steps * b;
+    let w0 = &net.layers[0].w;
+    let w0_s = w0.as_mat().subrows(0, obs);
+    let w0_x = w0.as_mat().subrows(obs, d);
+    let w0_e = w0.as_mat().subrows(obs + d, TIME_DIM);
+
+    // The time embedding of every step t = T..1 (row k is t = T - k), keeping
+    // its hidden activation and Mish' for the reverse pass.
+    let times: Vec<f64> = (0..steps).map(|k| (steps - k) as f64).collect();
+    let feats = fourier_features::<T>(&times);
+    let tl = &actor.time.mlp.layers;
+    assert!(
+        tl.len() == 2 && actor.time.mlp.norms.is_none(),
+        "the time embedding is 16 -> 32 -> Mish -> 32"
+    );
+    let mut tz = Tensor::zeros(steps, tl[0].fan_out());
+    product(
+        tz.as_mat_mut(),
+        feats.as_mat(),
+        tl[0].w.as_mat(),
+        Accum::Replace,
+    );
+    tz.add_bias(&tl[0].b);
+    let mut th = Tensor::zeros(steps, tl[0].fan_out());
+    let mut td = Tensor::zeros(steps, tl[0].fan_out());
+    T::k_mish_with_grad(th.data_mut(), td.data_mut(), tz.data());
+    let mut emb = Tensor::zeros(steps, TIME_DIM);
+    product(emb.as_mat_mut(), th.as_mat(), tl[1].w.as_mat(), Accum::Replace);
+    emb.add_bias(&tl[1].b);
+    // c[k] = emb(t) W_0^e + b_0.
+    let mut c = Tensor::zeros(steps, width);
+    product(c.as_mat_mut(), emb.as_mat(), w0_e, Accum::Replace);
+    c.add_bias(&net.layers[0].b);
+    // P = s W_0^s.
+    let mut p = Tensor::zeros(b, width);
+    product(p.as_mat_mut(), s.as_mat(), w0_s, Accum::Replace);
+
+    // Forward, keeping X (x_t), H_l, D_l = mish'(z_l), and the clip mask.
+    let mut xs = Tensor::zeros(tb, d);
+    let mut hs: Vec<Tensor<T>> = (0..nh).map(|_| Tensor::zeros(tb, width)).collect();
+    let mut ds: Vec<Tensor<T>> = (0..nh).map(|_| Tensor::zeros(tb, width)).collect();
+    let mut mask = vec![T::ZERO; tb * d];
+    let mut x = noise.start.clone();
+    let mut z = Tensor::zeros(b, width);
+    let mut e = Tensor::zeros(b, d);
+    let (lo, hi) = (-T::ONE, T::ONE);
+    for k in 0..steps {
+        let t = steps - k;
+        for j in 0..d {
+            xs.col_mut(j)[k * b..(k + 1) * b].copy_from_slice(x.col(j));
+        }
+        product(z.as_mat_mut(), x.as_mat(), w0_x, Accum::Replace);
+        for l in 0..nh {
+            if l > 0 {
+                let prev = hs[l - 1].as_mat().subrows(k * b, b);
+                product(
+                    z.as_mat_mut(),
+                    prev,
+                    net.layers[l].w.as_mat(),
+                    Accum::Replace,
+                );
+            }
+            for j in 0..width {
+                let zc = z.col_mut(j);
+                if l == 0 {
+                    T::k_add_assign(zc, p.col(j));
+                    T::k_add_scalar(zc, c.get(k, j));
+                } else {
+                    T::k_add_scalar(zc, net.layers[l].b.data()[j]);
+                }
+                let rows = j * tb + k * b..j * tb + (k + 1) * b;
+                T::k_mish_with_grad(
+                    &mut hs[l].data_mut()[rows.clone()],
+                    &mut ds[l].data_mut()[rows],
+                    zc,
+                );
+            }
+        }
+        let last = &net.layers[nh];
+        product(
+            e.as_mat_mut(),
+            hs[nh - 1].as_mat().subrows(k * b, b),
+            last.w.as_mat(),
+            Accum::Replace,
+        );
+        e.add_bias(&last.b);
+        // The chain step, elementwise in the tape's order of operations.
+        let (ca, cb, k0, kt, sigma) = step_coefficients(sched, t, opts.kind);
+        let (ca, cb, k0, kt) = (
+            T::from_f64(ca),
+            T::from_f64(cb),
+            T::from_f64(k0),
+            T::from_f64(kt),
+        );
+        let zs = T::from_f64(sigma * opts.temperature);
+        let noise_t = (opts.kind == SamplerKind::Ddpm && t > 1).then(|| &noise.z[steps - t]);
+        for j in 0..d {
+            let (xc, ec) = (x.col_mut(j), e.col(j));
+            let mc = &mut mask[j * tb + k * b..j * tb + (k + 1) * b];
+            for i in 0..b {
+                let u = xc[i] * ca - ec[i] * cb;
+                let x0 = if opts.clip {
+                    let inside = u > lo && u < hi;
+                    mc[i] = if inside { T::ONE } else { T::ZERO };
+                    if u < lo {
+                        lo
+                    } else if u > hi {
+                        hi
+                    } else {
+                        u
+                    }
+                } else {
+                    mc[i] = T::ONE;
+                    u
+                };
+                let mut next = x0 * k0 + xc[i] * kt;
+                if let Some(nz) = noise_t {
+                    next += nz.get(i, j) * zs;
+                }
+                xc[i] = next;
+            }
+        }
+    }
+
+    // gamma = dL/da0 from the critic.
+    let (qgrad, qs) = match critic_grad {
+        CriticGrad::Fused => super::fused::mean_q_input_grad(critic, s, &x, ws),
+        CriticGrad::Tape => critic.mean_q_input_grad(s, &x),
+    };
+    let h = qs.len() as f64;
+    let value = scale
+        * qs
+            .iter()
+            .map(|q| q.data().iter().map(|v| v.to_f64()).sum::<f64>())
+            .sum::<f64>()
+        / h;
+    let mut gamma = qgrad;
+    gamma.scale_inplace(T::from_f64(scale));
+
+    // Reverse pass; G_e and Delta_l (in place of D_l) for every step.
+    let mut ge_all = Tensor::zeros(tb, d);
+    let mut gx0 = Tensor::zeros(b, d);
+    let mut tmp = Tensor::zeros(b, width);
+    let mut c_grad = Tensor::zeros(steps, width); // C[k] = colsum(Delta_0[k])
+    let mut delta0_sum = Tensor::zeros(b, width);
+    for k in (0..steps).rev() {
+        let t = steps - k;
+        let (ca, cb, k0, kt, _) = step_coefficients(sched, t, opts.kind);
+        let (ca, cb, k0, kt) = (
+            T::from_f64(ca),
+            T::from_f64(cb),
+            T::from_f64(k0),
+            T::from_f64(kt),
+        );
+        for j in 0..d {
+            let mc = &mask[j * tb + k * b..j * tb + (k + 1) * b];
+            let gc = gamma.col_mut(j);
+            let g0 = gx0.col_mut(j);
+            let gec = &mut ge_all.col_mut(j)[k * b..(k + 1) * b];
+            for i in 0..b {
+                g0[i] = gc[i] * k0 * mc[i];
+                gec[i] = -(g0[i] * cb);
+                gc[i] = gc[i] * kt + g0[i] * ca;
+            }
+        }
+        // delta_{n-1} = (g_e W_n^T) ⊙ D_{n-1}, then down the hidden layers.
+        let ge = ge_all.as_mat().subrows(k * b, b);
+        product(
+            tmp.as_mat_mut(),
+            ge,
+            net.layers[nh].w.as_mat().transpose(),
+            Accum::Replace,
+        );
+        for l in (0..nh).rev() {
+            for j in 0..width {
+                let rows = j * tb + k * b..j * tb + (k + 1) * b;
+                let dc = &mut ds[l].data_mut()[rows];
+                let src = tmp.col(j);
+                for i in 0..b {
+                    dc[i] *= src[i];
+                }
+            }
+            if l > 0 {
+                let delta = ds[l].as_mat().subrows(k * b, b);
+                product(
+                    tmp.as_mat_mut(),
+                    delta,
+                    net.layers[l].w.as_mat().transpose(),
+                    Accum::Replace,
+                );
+            }
+        }
+        let delta0 = ds[0].as_mat().subrows(k * b, b);
+        product(
+            gamma.as_mat_mut(),
+            delta0,
+            w0_x.transpose(),
+            Accum::Add,
+        );
+        for (j, v) in col_sums(delta0).into_iter().enumerate() {
+            c_grad.set(k, j, v);
+        }
+        for j in 0..width {
+            T::k_add_assign(
+                delta0_sum.col_mut(j),
+                &ds[0].data()[j * tb + k * b..j * tb + (k + 1) * b],
+            );
+        }
+    }
+
+    // Weight gradients of the actor's MLP, one product each over T B rows.
+    let mut net_grads: Vec<Tensor<T>> = Vec::with_capacity(2 * nl);
+    {
+        let in_dim = net.layers[0].fan_in();
+        let mut gw0 = Tensor::zeros(in_dim, width);
+        product(
+            gw0.as_mat_mut().subrows_mut(0, obs),
+            s.as_mat().transpose(),
+            delta0_sum.as_mat(),
+            Accum::Replace,
+        );
+        product(
+            gw0.as_mat_mut().subrows_mut(obs, d),
+            xs.as_mat().transpose(),
+            ds[0].as_mat(),
+            Accum::Replace,
+        );
+        product(
+            gw0.as_mat_mut().subrows_mut(obs + d, TIME_DIM),
+            emb.as_mat().transpose(),
+            c_grad.as_mat(),
+            Accum::Replace,
+        );
+        net_grads.push(gw0);
+        net_grads.push(Tensor::from_col_major(1, width, col_sums(c_grad.as_mat())));
+    }
+    for l in 1..nl {
+        let gout = if l == nh { &ge_all } else { &ds[l] };
+        let mut gw = Tensor::zeros(width, gout.cols());
+        product(
+            gw.as_mat_mut(),
+            hs[l - 1].as_mat().transpose(),
+            gout.as_mat(),
+            Accum::Replace,
+        );
+        net_grads.push(gw);
+        net_grads.push(Tensor::from_col_major(
+            1,
+            gout.cols(),
+            col_sums(gout.as_mat()),
+        ));
+    }
+
+    // The time embedding's MLP: g_emb = C (W_0^e)^T over its T rows.
+    let mut g_emb = Tensor::zeros(steps, TIME_DIM);
+    product(
+        g_emb.as_mat_mut(),
+        c_grad.as_mat(),
+        w0_e.transpose(),
+        Accum::Replace,
+    );
+    let mut gw_t1 = Tensor::zeros(tl[1].fan_in(), TIME_DIM);
+    product(
+        gw_t1.as_mat_mut(),
+        th.as_mat().transpose(),
+        g_emb.as_mat(),
+        Accum::Replace,
+    );
+    let gb_t1 = Tensor::from_col_major(1, TIME_DIM, col_sums(g_emb.as_mat()));
+    let mut du = Tensor::zeros(steps, tl[0].fan_out());
+    product(
+        du.as_mat_mut(),
+        g_emb.as_mat(),
+        tl[1].w.as_mat().transpose(),
+        Accum::Replace,
+    );
+    let du_data = du.data().to_vec();
+    T::k_mul(du.data_mut(), &du_data, td.data());
+    let mut gw_t0 = Tensor::zeros(tl[0].fan_in(), tl[0].fan_out());
+    product(
+        gw_t0.as_mat_mut(),
+        feats.as_mat().transpose(),
+        du.as_mat(),
+        Accum::Replace,
+    );
+    let gb_t0 = Tensor::from_col_major(1, tl[0].fan_out(), col_sums(du.as_mat()));
+
+    let mut grads = vec![gw_t0, gb_t0, gw_t1, gb_t1];
+    grads.extend(net_grads);
+    debug_assert_eq!(
+        grads.iter().map(|g| g.shape()).collect::<Vec<_>>(),
+        actor.shapes()
+    );
+    (value, grads)
+}
