@@ -22,9 +22,9 @@
 //! of [`StepCoefs`]; DDIM: k0 = sqrt(abar_{t-1}) - sqrt(1 - abar_{t-1})
 //! sqrt(abar_t) / sqrt(1 - abar_t), kt = sqrt(1 - abar_{t-1}) /
 //! sqrt(1 - abar_t), no noise). s W_0^s is computed once, emb(t) W_0^e + b_0
-//! once per step (one row). Every step's x_t, h_l and mish'(z_l) are kept in
-//! buffers of T B rows (step k in rows k B .. (k + 1) B), together with the
-//! clip mask m = [-1 < u < 1] (the tape's clip rule).
+//! once per step (one row). Every step's x_t, h_l and mish'(z_l) are kept,
+//! each a contiguous B-row block, together with the clip mask
+//! m = [-1 < u < 1] (the tape's clip rule).
 //!
 //! **Reverse pass.** With gamma = dL/dx_0 = scale * (1/H) sum_h dQ_h/da at
 //! a0 (the critic's input gradient), for k = T-1 down to 0:
@@ -35,12 +35,13 @@
 //! gamma += delta_0 (W_0^x)^T,   g_emb(t) = colsum(delta_0) (W_0^e)^T
 //! ```
 //!
-//! The weight gradients are sums over steps, so they are one product each
-//! over the T B stacked rows at the end: dW_n = H_{n-1}^T G_e,
-//! dW_l = H_{l-1}^T Delta_l, dW_0^x = X^T Delta_0, dW_0^s = s^T sum_k
-//! Delta_0[k], dW_0^e = Emb^T C with C[k] = colsum(Delta_0[k]); biases are
-//! column sums. The time embedding's MLP (16 -> 32 -> Mish -> 32) then
-//! back-propagates g_emb over its T rows the same way.
+//! The weight gradients are sums over the steps, accumulated as the pass
+//! goes: dW_n += H_{n-1}^T g_e, dW_l += H_{l-1}^T delta_l,
+//! dW_0^x += x_t^T delta_0; biases add column sums. The state and time
+//! rows of W_0 are one product each at the end: dW_0^s = s^T sum_k delta_0,
+//! dW_0^e = Emb^T C with C[k] = colsum(delta_0 of step k). The time
+//! embedding's MLP (16 -> 32 -> Mish -> 32) then back-propagates
+//! g_emb = C (W_0^e)^T over its T rows.
 //!
 //! The simple path is the chain on the tape ([`super::sampler::sample_tape_with`]);
 //! `tests/denoised_chain.rs` pins this one against it.
@@ -60,17 +61,9 @@ fn product<T: Float>(dst: MatMut<'_, T>, lhs: MatRef<'_, T>, rhs: MatRef<'_, T>,
     faer_matmul(dst, acc, lhs, rhs, T::ONE, Par::Seq);
 }
 
-/// Column sums of a view (1 x cols).
-fn col_sums<T: Float>(m: MatRef<'_, T>) -> Vec<T> {
-    (0..m.ncols())
-        .map(|j| {
-            let mut s = T::ZERO;
-            for i in 0..m.nrows() {
-                s += m[(i, j)];
-            }
-            s
-        })
-        .collect()
+/// Column sums of rows `lo..hi` of `m` (1 x cols).
+fn col_sums<T: Float>(m: &Tensor<T>, lo: usize, hi: usize) -> Vec<T> {
+    (0..m.cols()).map(|j| T::k_sum(&m.col(j)[lo..hi])).collect()
 }
 
 /// The chain step's coefficients `(a, b, k0, kt, sigma)` of the module docs.
@@ -126,7 +119,6 @@ pub fn chain_value_and_grad<T: Float>(
     let d = actor.act_dim();
     let width = net.layers[0].fan_out();
     let steps = sched.steps;
-    let tb = steps * b;
     let w0 = &net.layers[0].w;
     let w0_s = w0.as_mat().subrows(0, obs);
     let w0_x = w0.as_mat().subrows(obs, d);
@@ -163,51 +155,55 @@ pub fn chain_value_and_grad<T: Float>(
     let mut p = Tensor::zeros(b, width);
     product(p.as_mat_mut(), s.as_mat(), w0_s, Accum::Replace);
 
-    // Forward, keeping X (x_t), H_l, D_l = mish'(z_l), and the clip mask.
-    let mut xs = Tensor::zeros(tb, d);
-    let mut hs: Vec<Tensor<T>> = (0..nh).map(|_| Tensor::zeros(tb, width)).collect();
-    let mut ds: Vec<Tensor<T>> = (0..nh).map(|_| Tensor::zeros(tb, width)).collect();
-    let mut mask = vec![T::ZERO; tb * d];
+    // Forward, keeping per step k its x_t, H_l, D_l = mish'(z_l) and clip
+    // mask, each a contiguous block. The buffers come from the workspace
+    // pool; every entry is written before it is read.
+    let per = 2 + 2 * nh; // x_t, mask, H_0..H_{n-1}, D_0..D_{n-1}
+    let mut scratch = ws.take();
+    let bufs = scratch.extra(per * steps);
+    for k in 0..steps {
+        bufs[k * per].resize(b, d);
+        bufs[k * per + 1].resize(b, d);
+        for l in 0..2 * nh {
+            bufs[k * per + 2 + l].resize(b, width);
+        }
+    }
     let mut x = noise.start.clone();
     let mut z = Tensor::zeros(b, width);
     let mut e = Tensor::zeros(b, d);
     let (lo, hi) = (-T::ONE, T::ONE);
     for k in 0..steps {
         let t = steps - k;
-        for j in 0..d {
-            xs.col_mut(j)[k * b..(k + 1) * b].copy_from_slice(x.col(j));
-        }
-        product(z.as_mat_mut(), x.as_mat(), w0_x, Accum::Replace);
+        let blk = &mut bufs[k * per..(k + 1) * per];
+        let (xk, rest) = blk.split_first_mut().expect("buffers");
+        let (mk, rest) = rest.split_first_mut().expect("buffers");
+        let (hk, dk) = rest.split_at_mut(nh);
+        xk.data_mut().copy_from_slice(x.data());
         for l in 0..nh {
-            if l > 0 {
-                let prev = hs[l - 1].as_mat().subrows(k * b, b);
+            if l == 0 {
+                product(z.as_mat_mut(), x.as_mat(), w0_x, Accum::Replace);
+                T::k_add_assign(z.data_mut(), p.data());
+                for j in 0..width {
+                    T::k_add_scalar(z.col_mut(j), c.get(k, j));
+                }
+            } else {
+                let layer = &net.layers[l];
                 product(
                     z.as_mat_mut(),
-                    prev,
-                    net.layers[l].w.as_mat(),
+                    hk[l - 1].as_mat(),
+                    layer.w.as_mat(),
                     Accum::Replace,
                 );
-            }
-            for j in 0..width {
-                let zc = z.col_mut(j);
-                if l == 0 {
-                    T::k_add_assign(zc, p.col(j));
-                    T::k_add_scalar(zc, c.get(k, j));
-                } else {
-                    T::k_add_scalar(zc, net.layers[l].b.data()[j]);
+                for (j, &bj) in layer.b.data().iter().enumerate() {
+                    T::k_add_scalar(z.col_mut(j), bj);
                 }
-                let rows = j * tb + k * b..j * tb + (k + 1) * b;
-                T::k_mish_with_grad(
-                    &mut hs[l].data_mut()[rows.clone()],
-                    &mut ds[l].data_mut()[rows],
-                    zc,
-                );
             }
+            T::k_mish_with_grad(hk[l].data_mut(), dk[l].data_mut(), z.data());
         }
         let last = &net.layers[nh];
         product(
             e.as_mat_mut(),
-            hs[nh - 1].as_mat().subrows(k * b, b),
+            hk[nh - 1].as_mat(),
             last.w.as_mat(),
             Accum::Replace,
         );
@@ -222,31 +218,33 @@ pub fn chain_value_and_grad<T: Float>(
         );
         let zs = T::from_f64(sigma * opts.temperature);
         let noise_t = (opts.kind == SamplerKind::Ddpm && t > 1).then(|| &noise.z[steps - t]);
-        for j in 0..d {
-            let (xc, ec) = (x.col_mut(j), e.col(j));
-            let mc = &mut mask[j * tb + k * b..j * tb + (k + 1) * b];
-            for i in 0..b {
-                let u = xc[i] * ca - ec[i] * cb;
-                let x0 = if opts.clip {
-                    let inside = u > lo && u < hi;
-                    mc[i] = if inside { T::ONE } else { T::ZERO };
-                    if u < lo {
-                        lo
-                    } else if u > hi {
-                        hi
-                    } else {
-                        u
-                    }
+        let mask = mk.data_mut();
+        for (idx, ((xv, &ev), mv)) in x
+            .data_mut()
+            .iter_mut()
+            .zip(e.data())
+            .zip(mask.iter_mut())
+            .enumerate()
+        {
+            let u = *xv * ca - ev * cb;
+            let x0 = if opts.clip {
+                *mv = if u > lo && u < hi { T::ONE } else { T::ZERO };
+                if u < lo {
+                    lo
+                } else if u > hi {
+                    hi
                 } else {
-                    mc[i] = T::ONE;
                     u
-                };
-                let mut next = x0 * k0 + xc[i] * kt;
-                if let Some(nz) = noise_t {
-                    next += nz.get(i, j) * zs;
                 }
-                xc[i] = next;
+            } else {
+                *mv = T::ONE;
+                u
+            };
+            let mut next = x0 * k0 + *xv * kt;
+            if let Some(nz) = noise_t {
+                next += nz.data()[idx] * zs;
             }
+            *xv = next;
         }
     }
 
@@ -265,12 +263,28 @@ pub fn chain_value_and_grad<T: Float>(
     let mut gamma = qgrad;
     gamma.scale_inplace(T::from_f64(scale));
 
-    // Reverse pass; G_e and Delta_l (in place of D_l) for every step.
-    let mut ge_all = Tensor::zeros(tb, d);
-    let mut gx0 = Tensor::zeros(b, d);
+    // Reverse pass; the weight gradients accumulate step by step, Delta_l
+    // overwrites D_l.
+    let in_dim = net.layers[0].fan_in();
+    let mut gw: Vec<Tensor<T>> = net
+        .layers
+        .iter()
+        .map(|l| Tensor::zeros(l.fan_in(), l.fan_out()))
+        .collect();
+    let mut gb: Vec<Vec<T>> = net
+        .layers
+        .iter()
+        .map(|l| vec![T::ZERO; l.fan_out()])
+        .collect();
+    let mut ge = Tensor::zeros(b, d);
     let mut tmp = Tensor::zeros(b, width);
     let mut c_grad = Tensor::zeros(steps, width); // C[k] = colsum(Delta_0[k])
     let mut delta0_sum = Tensor::zeros(b, width);
+    let add_col_sums = |acc: &mut [T], m: &Tensor<T>| {
+        for (j, a) in acc.iter_mut().enumerate() {
+            *a += T::k_sum(m.col(j));
+        }
+    };
     for k in (0..steps).rev() {
         let t = steps - k;
         let (ca, cb, k0, kt, _) = step_coefficients(sched, t, opts.kind);
@@ -280,103 +294,92 @@ pub fn chain_value_and_grad<T: Float>(
             T::from_f64(k0),
             T::from_f64(kt),
         );
-        for j in 0..d {
-            let mc = &mask[j * tb + k * b..j * tb + (k + 1) * b];
-            let gc = gamma.col_mut(j);
-            let g0 = gx0.col_mut(j);
-            let gec = &mut ge_all.col_mut(j)[k * b..(k + 1) * b];
-            for i in 0..b {
-                g0[i] = gc[i] * k0 * mc[i];
-                gec[i] = -(g0[i] * cb);
-                gc[i] = gc[i] * kt + g0[i] * ca;
-            }
+        let blk = &mut bufs[k * per..(k + 1) * per];
+        let (xk, rest) = blk.split_first_mut().expect("buffers");
+        let (mk, rest) = rest.split_first_mut().expect("buffers");
+        let (hk, dk) = rest.split_at_mut(nh);
+        for ((gc, &mc), gev) in gamma
+            .data_mut()
+            .iter_mut()
+            .zip(mk.data())
+            .zip(ge.data_mut().iter_mut())
+        {
+            let g0 = *gc * k0 * mc;
+            *gev = -(g0 * cb);
+            *gc = *gc * kt + g0 * ca;
         }
-        // delta_{n-1} = (g_e W_n^T) ⊙ D_{n-1}, then down the hidden layers.
-        let ge = ge_all.as_mat().subrows(k * b, b);
+        // The output layer, then delta_{n-1} = (g_e W_n^T) ⊙ D_{n-1}.
+        product(
+            gw[nh].as_mat_mut(),
+            hk[nh - 1].as_mat().transpose(),
+            ge.as_mat(),
+            Accum::Add,
+        );
+        add_col_sums(&mut gb[nh], &ge);
         product(
             tmp.as_mat_mut(),
-            ge,
+            ge.as_mat(),
             net.layers[nh].w.as_mat().transpose(),
             Accum::Replace,
         );
         for l in (0..nh).rev() {
-            for j in 0..width {
-                let rows = j * tb + k * b..j * tb + (k + 1) * b;
-                let dc = &mut ds[l].data_mut()[rows];
-                let src = tmp.col(j);
-                for i in 0..b {
-                    dc[i] *= src[i];
-                }
-            }
+            T::k_mul_assign(dk[l].data_mut(), tmp.data());
+            let delta = &dk[l];
+            add_col_sums(&mut gb[l], delta);
             if l > 0 {
-                let delta = ds[l].as_mat().subrows(k * b, b);
+                product(
+                    gw[l].as_mat_mut(),
+                    hk[l - 1].as_mat().transpose(),
+                    delta.as_mat(),
+                    Accum::Add,
+                );
                 product(
                     tmp.as_mat_mut(),
-                    delta,
+                    delta.as_mat(),
                     net.layers[l].w.as_mat().transpose(),
                     Accum::Replace,
                 );
             }
         }
-        let delta0 = ds[0].as_mat().subrows(k * b, b);
+        let delta0 = &dk[0];
+        product(
+            gw[0].as_mat_mut().subrows_mut(obs, d),
+            xk.as_mat().transpose(),
+            delta0.as_mat(),
+            Accum::Add,
+        );
         product(
             gamma.as_mat_mut(),
-            delta0,
+            delta0.as_mat(),
             w0_x.transpose(),
             Accum::Add,
         );
-        for (j, v) in col_sums(delta0).into_iter().enumerate() {
-            c_grad.set(k, j, v);
-        }
         for j in 0..width {
-            T::k_add_assign(
-                delta0_sum.col_mut(j),
-                &ds[0].data()[j * tb + k * b..j * tb + (k + 1) * b],
-            );
+            c_grad.set(k, j, T::k_sum(delta0.col(j)));
         }
+        T::k_add_assign(delta0_sum.data_mut(), delta0.data());
     }
+    ws.give(scratch);
 
-    // Weight gradients of the actor's MLP, one product each over T B rows.
+    // The first layer's state and time-embedding rows.
+    product(
+        gw[0].as_mat_mut().subrows_mut(0, obs),
+        s.as_mat().transpose(),
+        delta0_sum.as_mat(),
+        Accum::Replace,
+    );
+    product(
+        gw[0].as_mat_mut().subrows_mut(obs + d, TIME_DIM),
+        emb.as_mat().transpose(),
+        c_grad.as_mat(),
+        Accum::Replace,
+    );
+    debug_assert_eq!(gw[0].rows(), in_dim);
     let mut net_grads: Vec<Tensor<T>> = Vec::with_capacity(2 * nl);
-    {
-        let in_dim = net.layers[0].fan_in();
-        let mut gw0 = Tensor::zeros(in_dim, width);
-        product(
-            gw0.as_mat_mut().subrows_mut(0, obs),
-            s.as_mat().transpose(),
-            delta0_sum.as_mat(),
-            Accum::Replace,
-        );
-        product(
-            gw0.as_mat_mut().subrows_mut(obs, d),
-            xs.as_mat().transpose(),
-            ds[0].as_mat(),
-            Accum::Replace,
-        );
-        product(
-            gw0.as_mat_mut().subrows_mut(obs + d, TIME_DIM),
-            emb.as_mat().transpose(),
-            c_grad.as_mat(),
-            Accum::Replace,
-        );
-        net_grads.push(gw0);
-        net_grads.push(Tensor::from_col_major(1, width, col_sums(c_grad.as_mat())));
-    }
-    for l in 1..nl {
-        let gout = if l == nh { &ge_all } else { &ds[l] };
-        let mut gw = Tensor::zeros(width, gout.cols());
-        product(
-            gw.as_mat_mut(),
-            hs[l - 1].as_mat().transpose(),
-            gout.as_mat(),
-            Accum::Replace,
-        );
-        net_grads.push(gw);
-        net_grads.push(Tensor::from_col_major(
-            1,
-            gout.cols(),
-            col_sums(gout.as_mat()),
-        ));
+    for (w, bias) in gw.into_iter().zip(gb) {
+        let n = bias.len();
+        net_grads.push(w);
+        net_grads.push(Tensor::from_col_major(1, n, bias));
     }
 
     // The time embedding's MLP: g_emb = C (W_0^e)^T over its T rows.
@@ -394,7 +397,7 @@ pub fn chain_value_and_grad<T: Float>(
         g_emb.as_mat(),
         Accum::Replace,
     );
-    let gb_t1 = Tensor::from_col_major(1, TIME_DIM, col_sums(g_emb.as_mat()));
+    let gb_t1 = Tensor::from_col_major(1, TIME_DIM, col_sums(&g_emb, 0, steps));
     let mut du = Tensor::zeros(steps, tl[0].fan_out());
     product(
         du.as_mat_mut(),
@@ -411,7 +414,7 @@ pub fn chain_value_and_grad<T: Float>(
         du.as_mat(),
         Accum::Replace,
     );
-    let gb_t0 = Tensor::from_col_major(1, tl[0].fan_out(), col_sums(du.as_mat()));
+    let gb_t0 = Tensor::from_col_major(1, tl[0].fan_out(), col_sums(&du, 0, steps));
 
     let mut grads = vec![gw_t0, gb_t0, gw_t1, gb_t1];
     grads.extend(net_grads);

@@ -88,6 +88,8 @@ pub struct Scratch<T> {
     x: Tensor<T>,
     x0: Tensor<T>,
     d: Vec<Tensor<T>>,
+    /// Buffers of other passes (the tape-free denoised chain).
+    pub(crate) extra: Vec<Tensor<T>>,
 }
 
 impl<T: Float> Default for Scratch<T> {
@@ -101,6 +103,7 @@ impl<T: Float> Default for Scratch<T> {
             x: e(),
             x0: e(),
             d: Vec::new(),
+            extra: Vec::new(),
         }
     }
 }
@@ -113,6 +116,15 @@ impl<T: Float> Scratch<T> {
             .map(|t| t.data().len())
             .sum::<usize>()
             + self.d.iter().map(|t| t.data().len()).sum::<usize>()
+            + self.extra.iter().map(|t| t.data().len()).sum::<usize>()
+    }
+
+    /// At least `n` extra buffers (contents unspecified).
+    pub(crate) fn extra(&mut self, n: usize) -> &mut [Tensor<T>] {
+        if self.extra.len() < n {
+            self.extra.resize_with(n, || Tensor::zeros(0, 0));
+        }
+        &mut self.extra[..n]
     }
 }
 

@@ -82,6 +82,8 @@ pub trait Float:
     fn k_sub(dst: &mut [Self], a: &[Self], b: &[Self]);
     /// `dst[i] = a[i] * b[i]`.
     fn k_mul(dst: &mut [Self], a: &[Self], b: &[Self]);
+    /// `dst[i] *= x[i]`.
+    fn k_mul_assign(dst: &mut [Self], x: &[Self]);
     /// `dst[i] += alpha * x[i]`.
     fn k_axpy(dst: &mut [Self], alpha: Self, x: &[Self]);
     /// `dst[i] += x[i]`.
@@ -184,6 +186,19 @@ macro_rules! impl_float {
             }
             fn k_mul(dst: &mut [Self], a: &[Self], b: &[Self]) {
                 zip3(dst, a, b, |x, y| x * y, |x, y| x * y);
+            }
+            fn k_mul_assign(dst: &mut [Self], x: &[Self]) {
+                let n = dst.len();
+                assert_eq!(n, x.len(), "mul_assign: length mismatch");
+                let (dc, dt) = dst.split_at_mut(n - n % $lanes);
+                let (xc, xt) = x.split_at(n - n % $lanes);
+                for (d, s) in dc.chunks_exact_mut($lanes).zip(xc.chunks_exact($lanes)) {
+                    let r = load(d) * load(s);
+                    d.copy_from_slice(&r.to_array());
+                }
+                for (d, s) in dt.iter_mut().zip(xt) {
+                    *d *= *s;
+                }
             }
             fn k_axpy(dst: &mut [Self], alpha: Self, x: &[Self]) {
                 let va = V::splat(alpha);

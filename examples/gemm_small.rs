@@ -1,0 +1,33 @@
+//! Throughput of faer's f32 product at the bandit's small shapes (m x 64
+//! by 64 x 64), one thread: GFLOP/s per shape.
+//!
+//! cargo run --release --example gemm_small
+use dac::tensor::{Rng, Tensor, matmul};
+use faer::Par;
+use std::time::Instant;
+
+fn main() {
+    let mut rng = Rng::new(1);
+    for (m, k, n) in [(64, 64, 64), (128, 64, 64), (64, 64, 2), (64, 2, 64), (6400, 64, 64)] {
+        let a = Tensor::<f32>::randn(m, k, &mut rng);
+        let b = Tensor::<f32>::randn(k, n, &mut rng);
+        let mut c = Tensor::<f32>::zeros(m, n);
+        let reps = (200_000_000 / (m * k * n)).max(10);
+        let t = Instant::now();
+        for _ in 0..reps {
+            matmul(&mut c, &a, false, &b, false, 1.0, false, Par::Seq);
+        }
+        let dt = t.elapsed().as_secs_f64() / reps as f64;
+        println!("{m}x{k} by {k}x{n}: {:.2} us, {:.1} GFLOP/s", dt * 1e6, 2.0 * (m * k * n) as f64 / dt / 1e9);
+    }
+    // transposed lhs (weight gradient shape): (64 x 6400) by (6400 x 64)
+    let a = Tensor::<f32>::randn(6400, 64, &mut rng);
+    let b = Tensor::<f32>::randn(6400, 64, &mut rng);
+    let mut c = Tensor::<f32>::zeros(64, 64);
+    let t = Instant::now();
+    for _ in 0..200 {
+        matmul(&mut c, &a, true, &b, false, 1.0, false, Par::Seq);
+    }
+    let dt = t.elapsed().as_secs_f64() / 200.0;
+    println!("6400x64^T by 6400x64: {:.2} us, {:.1} GFLOP/s", dt * 1e6, 2.0 * (6400 * 64 * 64) as f64 / dt / 1e9);
+}
