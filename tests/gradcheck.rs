@@ -428,6 +428,78 @@ fn ensemble_input_gradient_is_the_mean_of_members_and_prunes_weights() {
     assert!(mean.max_abs_diff(&gx) < 1e-13, "{}", mean.max_abs_diff(&gx));
 }
 
+/// The tape-free backward of `nn::backprop` against central differences
+/// (f64) and against the tape (f64 to 1e-12, f32 to 1e-5): every parameter
+/// and the input.
+#[test]
+fn tape_free_backward_matches_finite_differences_and_the_tape() {
+    let mut net = Mlp::<f64>::new(&[5, 9, 9, 3], false, &mut Rng::new(40));
+    perturb(&mut net, 41);
+    let x = randn(7, 5, 42);
+    let r = randn(7, 3, 43);
+    // L = sum(R * Y): dL/dY = R.
+    let loss = |n: &Mlp<f64>, x: &Tensor<f64>| {
+        let y = n.forward(x);
+        y.data().iter().zip(r.data()).map(|(a, b)| a * b).sum::<f64>()
+    };
+    let mut cache = dac::nn::MlpCache::default();
+    net.forward_cached(&x, &mut cache);
+    assert!(cache.out.max_abs_diff(&net.forward(&x)) < 1e-13);
+    let (grads, gx) = net.backward_cached(&mut cache, &r, true);
+    let gx = gx.expect("input gradient asked for");
+    for (k, g) in grads.iter().enumerate() {
+        for idx in 0..g.len() {
+            let mut plus = net.clone();
+            plus.params_mut()[k].data_mut()[idx] += H;
+            let mut minus = net.clone();
+            minus.params_mut()[k].data_mut()[idx] -= H;
+            let fd = (loss(&plus, &x) - loss(&minus, &x)) / (2.0 * H);
+            let e = rel_err(g.data()[idx], fd);
+            assert!(e < NET_TOL, "param {k}[{idx}]: {} vs {fd} ({e:e})", g.data()[idx]);
+        }
+    }
+    for idx in 0..x.len() {
+        let (mut xp, mut xm) = (x.clone(), x.clone());
+        xp.data_mut()[idx] += H;
+        xm.data_mut()[idx] -= H;
+        let fd = (loss(&net, &xp) - loss(&net, &xm)) / (2.0 * H);
+        let e = rel_err(gx.data()[idx], fd);
+        assert!(e < NET_TOL, "input [{idx}]: {} vs {fd} ({e:e})", gx.data()[idx]);
+    }
+    // Against the tape, in f64 and f32.
+    fn tape_grads<T: Float>(n: &Mlp<T>, x: &Tensor<T>, r: &Tensor<T>) -> Vec<Tensor<T>> {
+        let mut tape = Tape::new();
+        let xv = tape.leaf(x.clone(), false);
+        let rv = tape.leaf(r.clone(), false);
+        let (y, vars) = n.forward_tape(&mut tape, xv, true);
+        let p = tape.mul(y, rv);
+        let l = tape.sum(p);
+        let mut g = tape.backward(l);
+        g.take_or_zeros(&vars, &n.shapes())
+    }
+    fn max_rel<T: Float>(a: &[Tensor<T>], b: &[Tensor<T>]) -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(a, b)| {
+                let scale = b.data().iter().map(|v| v.to_f64().abs()).fold(1e-30, f64::max);
+                a.max_abs_diff(b) / scale
+            })
+            .fold(0.0, f64::max)
+    }
+    let e = max_rel(&grads, &tape_grads(&net, &x, &r));
+    assert!(e < 1e-12, "f64 against the tape: {e:e}");
+    let mut net32 = Mlp::<f32>::new(&[5, 9, 9, 3], false, &mut Rng::new(40));
+    for (d, s) in net32.params_mut().into_iter().zip(net.params()) {
+        *d = s.cast::<f32>();
+    }
+    let (x32, r32) = (x.cast::<f32>(), r.cast::<f32>());
+    let mut c32 = dac::nn::MlpCache::default();
+    net32.forward_cached(&x32, &mut c32);
+    let (g32, _) = net32.backward_cached(&mut c32, &r32, false);
+    let e = max_rel(&g32, &tape_grads(&net32, &x32, &r32));
+    assert!(e < 1e-5, "f32 against the tape: {e:e}");
+}
+
 #[test]
 fn tape_free_forward_equals_tape_forward() {
     for ln in [false, true] {

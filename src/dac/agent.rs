@@ -38,7 +38,7 @@ use super::nets::{Actor, Critic, mean_of, mean_vars};
 use super::sampler::{ChainNoise, Guide, SamplerOpts, sample, sample_tape_with};
 use super::schedule::NoiseSchedule;
 use crate::autograd::Tape;
-use crate::nn::ParamSet;
+use crate::nn::{Mlp, MlpCache, ParamSet};
 use crate::nn::optim::{Adam, AdamState, Schedule, clip_by_global_norm, polyak_update};
 use crate::tensor::{Float, FlushDenormals, Rng, Tensor};
 
@@ -271,14 +271,20 @@ impl<T: Float> Agent<T> {
         let y = self.critic_target(batch);
         let h = self.critic.len();
         let x = Tensor::hcat(&[&batch.s, &batch.a]);
-        // Each member's (Q_h - y)^2 / H on its own tape, in parallel: the
-        // loss is a sum over members, so the gradients are independent.
+        // Each member's (Q_h - y)^2 / H on its own, in parallel: the loss
+        // is a sum over members, so the gradients are independent. The
+        // fused paths run the tape-free pass of `nn::backprop`, the
+        // reference paths the tape.
+        let fused = self.fused_critic(&self.critic);
         let per: Vec<(f64, Tensor<T>, Vec<Tensor<T>>)> = self
             .critic
             .ens
             .members
             .par_iter()
             .map(|m| {
+                if fused {
+                    return critic_member_step(m, &x, &y, h);
+                }
                 let mut tape = Tape::new();
                 let xv = tape.leaf_ref(&x, false);
                 let yv = tape.leaf_ref(&y, false);
@@ -756,4 +762,28 @@ pub fn denoised_part_tape<T: Float>(
     let mut g = tape.backward(loss);
     let value = tape.value(loss).get(0, 0).to_f64();
     (value, g.take_or_zeros(&vars, &actor.shapes()))
+}
+
+/// One critic member's share mean_batch (Q_h(s, a) - y)^2 / H of the critic
+/// loss, its values Q_h(s, a) and its parameter gradient, by the tape-free
+/// pass of [`crate::nn::backprop`] (dL/dQ = 2 (Q - y) / (B H)).
+fn critic_member_step<T: Float>(
+    m: &Mlp<T>,
+    x: &Tensor<T>,
+    y: &Tensor<T>,
+    h: usize,
+) -> (f64, Tensor<T>, Vec<Tensor<T>>) {
+    let mut cache = MlpCache::default();
+    m.forward_cached(x, &mut cache);
+    let q = cache.out.clone();
+    let bh = (q.rows() * h) as f64;
+    let mut g = Tensor::zeros(q.rows(), 1);
+    let mut sum = 0.0;
+    for ((gi, &qi), &yi) in g.data_mut().iter_mut().zip(q.data()).zip(y.data()) {
+        let d = qi - yi;
+        sum += d.to_f64() * d.to_f64();
+        *gi = d * T::from_f64(2.0 / bh);
+    }
+    let (grads, _) = m.backward_cached(&mut cache, &g, false);
+    (sum / bh, q, grads)
 }

@@ -6,6 +6,7 @@
 //! - [`EnsembleMlp`]: H independent [`Mlp`] members on the same input.
 //! - [`TimeEmbedding`]: the Fourier features of DAC-SPEC section 2 and their
 //!   16 -> 32 -> Mish -> 32 MLP.
+//! - [`backprop`]: tape-free forward-with-cache and backward of an [`Mlp`].
 //! - [`optim`]: Adam (optax defaults), clipping by global norm, the cosine
 //!   decay schedule, Polyak/EMA target updates.
 //!
@@ -13,7 +14,10 @@
 //! implements [`ParamSet`]: its parameters in one fixed order, which is the
 //! order of gradients, optimiser moments and target copies.
 
+pub mod backprop;
 pub mod optim;
+
+pub use backprop::MlpCache;
 
 use serde::{Deserialize, Serialize};
 
