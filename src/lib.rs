@@ -1,10 +1,23 @@
 //! `dac`: Diffusion Actor-Critic (Fang et al., ICLR 2025) for offline RL,
-//! written for CPUs.
+//! written for CPUs. `docs/ALGORITHM.md` states what it computes; modules
+//! cite its sections.
 //!
-//! The crate follows the data: [`tensor`] holds dense matrices and SIMD
-//! element kernels, [`autograd`] the reverse-mode tape, [`nn`] layers and
-//! optimisers, [`dac`] the algorithm of `DAC-SPEC.md`; [`sac`] the online SAC behind
-//! `dac collect`.
+//! The crate follows the data, each module depending only on those above it:
+//!
+//! - [`tensor`]: dense column-major matrices on faer, SIMD element kernels, the RNG.
+//! - [`autograd`]: the reverse-mode tape and its ops.
+//! - [`nn`]: layers, MLPs, the time embedding, tape-free backprop, Adam and friends.
+//! - [`dac`]: the algorithm (sections 1-5): schedule, networks, sampler, the update, acting.
+//! - [`bandit`]: the paper's 2-D bandit (section 8), `dac`'s main job.
+//! - [`task`]: the tasks `dac` knows, their sizes and score references.
+//! - [`data`]: D4RL and Minari files, the Q-learning view, batches (section 6).
+//! - [`env`]: environments: the bandit and the MuJoCo locomotion tasks.
+//! - [`train`]: `dac train` and `dac eval`: the protocol of section 7, checkpoints.
+//! - [`sac`]: online SAC on the same engine, behind `dac collect`.
+//! - [`sweep`]: `dac sweep`: grids of runs, locally or on Slurm.
+//! - [`report`]: `dac report`: the results table of run folders.
+//! - [`plot`]: the PNG figures.
+//! - [`cli`]: pieces the commands share (thread pool, atomic writes).
 
 pub mod autograd;
 pub mod bandit;

@@ -5,7 +5,7 @@
 //! score = 100 * (R - R_random) / (R_expert - R_random)
 //! ```
 //!
-//! (DAC-SPEC section 7).
+//! (docs/ALGORITHM.md section 7).
 
 use serde::{Deserialize, Serialize};
 
@@ -21,7 +21,7 @@ pub enum Task {
     Halfcheetah,
     /// D4RL antmaze-*-v0 (no simulator in `dac` yet).
     Antmaze,
-    /// The paper's 2-D bandit (DAC-SPEC section 8): constant state 0.
+    /// The paper's 2-D bandit (docs/ALGORITHM.md section 8): constant state 0.
     Bandit,
 }
 

@@ -1,5 +1,5 @@
 //! DAC's pieces against hand-worked values and finite differences
-//! (DAC-SPEC sections 1-5): schedules, sampler steps, critic targets, the
+//! (docs/ALGORITHM.md sections 1-5): schedules, sampler steps, critic targets, the
 //! actor loss and its gradients, dual ascent, the EMA schedule, presets,
 //! determinism and bit-exact resume.
 

@@ -1,4 +1,4 @@
-//! The 2-D bandit of DAC-SPEC section 8: reward, noise, one-step episodes.
+//! The 2-D bandit of docs/ALGORITHM.md section 8: reward, noise, one-step episodes.
 
 use dac::env::{BANDIT_TARGET, Task, bandit_true_reward, make_env};
 

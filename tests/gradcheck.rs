@@ -440,7 +440,11 @@ fn tape_free_backward_matches_finite_differences_and_the_tape() {
     // L = sum(R * Y): dL/dY = R.
     let loss = |n: &Mlp<f64>, x: &Tensor<f64>| {
         let y = n.forward(x);
-        y.data().iter().zip(r.data()).map(|(a, b)| a * b).sum::<f64>()
+        y.data()
+            .iter()
+            .zip(r.data())
+            .map(|(a, b)| a * b)
+            .sum::<f64>()
     };
     let mut cache = dac::nn::MlpCache::default();
     net.forward_cached(&x, &mut cache);
@@ -455,7 +459,11 @@ fn tape_free_backward_matches_finite_differences_and_the_tape() {
             minus.params_mut()[k].data_mut()[idx] -= H;
             let fd = (loss(&plus, &x) - loss(&minus, &x)) / (2.0 * H);
             let e = rel_err(g.data()[idx], fd);
-            assert!(e < NET_TOL, "param {k}[{idx}]: {} vs {fd} ({e:e})", g.data()[idx]);
+            assert!(
+                e < NET_TOL,
+                "param {k}[{idx}]: {} vs {fd} ({e:e})",
+                g.data()[idx]
+            );
         }
     }
     for idx in 0..x.len() {
@@ -464,7 +472,11 @@ fn tape_free_backward_matches_finite_differences_and_the_tape() {
         xm.data_mut()[idx] -= H;
         let fd = (loss(&net, &xp) - loss(&net, &xm)) / (2.0 * H);
         let e = rel_err(gx.data()[idx], fd);
-        assert!(e < NET_TOL, "input [{idx}]: {} vs {fd} ({e:e})", gx.data()[idx]);
+        assert!(
+            e < NET_TOL,
+            "input [{idx}]: {} vs {fd} ({e:e})",
+            gx.data()[idx]
+        );
     }
     // Against the tape, in f64 and f32.
     fn tape_grads<T: Float>(n: &Mlp<T>, x: &Tensor<T>, r: &Tensor<T>) -> Vec<Tensor<T>> {
@@ -481,7 +493,11 @@ fn tape_free_backward_matches_finite_differences_and_the_tape() {
         a.iter()
             .zip(b)
             .map(|(a, b)| {
-                let scale = b.data().iter().map(|v| v.to_f64().abs()).fold(1e-30, f64::max);
+                let scale = b
+                    .data()
+                    .iter()
+                    .map(|v| v.to_f64().abs())
+                    .fold(1e-30, f64::max);
                 a.max_abs_diff(b) / scale
             })
             .fold(0.0, f64::max)

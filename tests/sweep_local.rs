@@ -160,7 +160,7 @@ fn the_shipped_locomotion_plan_is_the_papers_protocol() {
         assert_eq!(c.name, format!("{}__seed={}", want[k / 8], k % 8));
         assert!(c.settings.is_empty());
         assert!(c.preset.is_none());
-        // The preset comes from the D4RL name: DAC-SPEC section 7's rho and b.
+        // The preset comes from the D4RL name: docs/ALGORITHM.md section 7's rho and b.
         let cfg = c.expected_config(&plan).unwrap();
         let (rho, b) = match want[k / 8].as_str() {
             "hopper-medium-expert-v2" => (1.5, 0.05),

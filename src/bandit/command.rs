@@ -293,12 +293,7 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
 }
 
 /// Trains learner `k` on `data` and scores its samples.
-fn run_job(
-    data: &BanditData,
-    k: usize,
-    opts: &BanditOpts,
-    progress: impl Fn(Progress),
-) -> Trained {
+fn run_job(data: &BanditData, k: usize, opts: &BanditOpts, progress: impl Fn(Progress)) -> Trained {
     let (_, guidance) = LEARNERS[k];
     let seed = opts.seed.wrapping_mul(1000).wrapping_add(k as u64 + 1);
     let (learner, diverged_at_step) =
@@ -345,10 +340,7 @@ fn write_dataset(
 ) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let json_path = dir.join("bandit.json");
-    write_atomic(
-        &json_path,
-        serde_json::to_string_pretty(report)?.as_bytes(),
-    )?;
+    write_atomic(&json_path, serde_json::to_string_pretty(report)?.as_bytes())?;
     let mut panels = Vec::new();
     let mut off_plot = Vec::new();
     let mut warnings = Vec::new();
@@ -378,7 +370,7 @@ fn write_dataset(
         let outside = r
             .samples
             .iter()
-            .filter(|a| a[0].abs() > 1.0 || a[1].abs() > 1.0)
+            .filter(|a| a[0].abs() > EDGE || a[1].abs() > EDGE)
             .count();
         if outside > 0 {
             off_plot.push(format!("{name} {outside}"));
@@ -388,10 +380,13 @@ fn write_dataset(
             sets: vec![SampleSet {
                 style: k,
                 label: panel_title(name),
-                points: r.samples.iter().map(|a| (a[0], a[1])).collect(),
+                points: on_plot(&r.samples),
             }],
             contour: (*name == "soft")
-                .then(|| soft.and_then(Learner::agent).map(|a| critic_grid(a, 61, -1.0, 1.0)))
+                .then(|| {
+                    soft.and_then(Learner::agent)
+                        .map(|a| critic_grid(a, 61, -EXTENT, EXTENT))
+                })
                 .flatten(),
             behaviour: None,
         });
@@ -410,7 +405,7 @@ fn write_dataset(
                 String::new()
             } else {
                 format!(
-                    " (samples off the plot, of {BANDIT_SAMPLES}: {})",
+                    " (samples beyond {EDGE} drawn on the edge, of {BANDIT_SAMPLES}: {})",
                     off_plot.join(", ")
                 )
             }
@@ -418,6 +413,7 @@ fn write_dataset(
         behaviour: behaviour(data),
         columns: panels.len().max(1),
         panels,
+        extent: EXTENT,
         ..BanditFigure::default()
     }
     .with_square_panels(420);
@@ -427,9 +423,18 @@ fn write_dataset(
     Ok(())
 }
 
-/// Half-width of the paper figure's panels; samples beyond 1.45 are drawn
-/// on the edge, as the authors' figure does.
-const PAPER_EXTENT: f64 = 1.5;
+/// Half-width of the panels: [-1.5, 1.5]^2, as the authors' figure.
+const EXTENT: f64 = 1.5;
+/// Samples beyond this are drawn on the edge (the authors clip to 1.45).
+const EDGE: f64 = 1.45;
+
+/// The samples as plot points, clamped to [-EDGE, EDGE]^2.
+fn on_plot(samples: &[[f64; 2]]) -> Vec<(f64, f64)> {
+    samples
+        .iter()
+        .map(|a| (a[0].clamp(-EDGE, EDGE), a[1].clamp(-EDGE, EDGE)))
+        .collect()
+}
 
 /// The paper's Figure 2: one panel per dataset with the hard, denoised and
 /// soft samples overlaid and the soft critic's contours.
@@ -439,7 +444,6 @@ fn paper_figure(
     outcomes: &[(usize, BanditReport, Option<Learner>)],
     opts: &BanditOpts,
 ) -> Result<()> {
-    let edge = PAPER_EXTENT - 0.05;
     let panels = outcomes
         .iter()
         .zip(data)
@@ -452,11 +456,7 @@ fn paper_figure(
                     Some(SampleSet {
                         style: k,
                         label: panel_title(name),
-                        points: r
-                            .samples
-                            .iter()
-                            .map(|a| (a[0].clamp(-edge, edge), a[1].clamp(-edge, edge)))
-                            .collect(),
+                        points: on_plot(&r.samples),
                     })
                 })
                 .collect();
@@ -466,7 +466,7 @@ fn paper_figure(
                 contour: soft
                     .as_ref()
                     .and_then(Learner::agent)
-                    .map(|a| critic_grid(a, 61, -PAPER_EXTENT, PAPER_EXTENT)),
+                    .map(|a| critic_grid(a, 61, -EXTENT, EXTENT)),
                 behaviour: Some(behaviour(d)),
             }
         })
@@ -478,7 +478,7 @@ fn paper_figure(
         ),
         columns: panels.len().max(1),
         panels,
-        extent: PAPER_EXTENT,
+        extent: EXTENT,
         ..BanditFigure::default()
     }
     .with_square_panels(400);

@@ -61,7 +61,10 @@ fn fit_to_plot(points: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
     let mut out = points.clone();
     for k in 0..2 {
         let lo = points.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min);
-        let hi = points.iter().map(|p| p[k]).fold(f64::NEG_INFINITY, f64::max);
+        let hi = points
+            .iter()
+            .map(|p| p[k])
+            .fold(f64::NEG_INFINITY, f64::max);
         for (o, p) in out.iter_mut().zip(&points) {
             o[k] = (p[k] - lo) / (hi - lo) * 1.1 + shift[k];
         }

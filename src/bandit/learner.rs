@@ -123,7 +123,8 @@ pub fn score_samples(data: &BanditData, samples: &[[f64; 2]]) -> (f64, f64) {
     (mean, near as f64 / samples.len() as f64)
 }
 
-/// Progress of a training run, reported every 100 steps and at the end.
+/// Progress of a training run, reported every `min(100, steps / 10)` steps
+/// (at least every step) and at the end.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Progress {
     /// Steps done.
@@ -153,6 +154,7 @@ pub fn train_learner(
         mask: Tensor::zeros(bsz, 1),
     };
     let mut first_bad = None;
+    let every = (steps / 10).clamp(1, 100);
     for step in 0..steps {
         let (idx, rewards) = rows.draw_with_rewards(data, bsz);
         for (i, (&k, &r)) in idx.iter().zip(&rewards).enumerate() {
@@ -164,7 +166,7 @@ pub fn train_learner(
         if first_bad.is_none() && !finite {
             first_bad = Some(step + 1);
         }
-        if (step + 1) % 100 == 0 || step + 1 == steps {
+        if (step + 1).is_multiple_of(every) || step + 1 == steps {
             progress(Progress {
                 step: step + 1,
                 loss,

@@ -5,7 +5,6 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-
 #[derive(Parser)]
 #[command(
     name = "dac",
@@ -49,7 +48,7 @@ struct TrainCli {
     /// The task: hopper, walker2d or halfcheetah.
     #[arg(long)]
     env: Option<String>,
-    /// A preset of DAC-SPEC section 7 (default: inferred from the file name).
+    /// A preset of docs/ALGORITHM.md section 7 (default: inferred from the file name).
     #[arg(long)]
     preset: Option<String>,
     /// A TOML file of DacConfig keys overriding the preset (e.g. `hidden = 32`).

@@ -1,4 +1,4 @@
-//! The DAC learner: one training step (DAC-SPEC section 4) and acting
+//! The DAC learner: one training step (docs/ALGORITHM.md section 4) and acting
 //! (section 5).
 //!
 //! Critic, with targets from the target actor and target critic:
@@ -38,8 +38,8 @@ use super::nets::{Actor, Critic, mean_of, mean_vars};
 use super::sampler::{ChainNoise, Guide, SamplerOpts, sample, sample_tape_with};
 use super::schedule::NoiseSchedule;
 use crate::autograd::Tape;
-use crate::nn::{Mlp, MlpCache, ParamSet};
 use crate::nn::optim::{Adam, AdamState, Schedule, clip_by_global_norm, polyak_update};
+use crate::nn::{Mlp, MlpCache, ParamSet};
 use crate::tensor::{Float, FlushDenormals, Rng, Tensor};
 
 /// One batch of transitions; every tensor has B rows.
@@ -737,7 +737,15 @@ fn denoised_part<T: Float>(
             &agent.ws,
         );
     }
-    denoised_part_tape(&agent.actor, &agent.critic_tar, sched, s, opts, noise, scale)
+    denoised_part_tape(
+        &agent.actor,
+        &agent.critic_tar,
+        sched,
+        s,
+        opts,
+        noise,
+        scale,
+    )
 }
 
 /// The simple path of [`denoised_part`]: the chain and the ensemble on one

@@ -1,4 +1,4 @@
-//! DAC's settings: defaults are DAC-SPEC's (sections 2-5), and
+//! DAC's settings: the defaults of docs/ALGORITHM.md (sections 2-5), and
 //! [`DacConfig::preset`] gives the per-dataset rows of section 7.
 
 use serde::{Deserialize, Serialize};
@@ -189,7 +189,7 @@ impl Default for DacConfig {
     }
 }
 
-/// The names of every preset (DAC-SPEC section 7's datasets).
+/// The names of every preset (docs/ALGORITHM.md section 7's datasets).
 pub const PRESETS: [&str; 15] = [
     "halfcheetah-medium",
     "halfcheetah-medium-replay",

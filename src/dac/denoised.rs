@@ -145,7 +145,12 @@ pub fn chain_value_and_grad<T: Float>(
     let mut td = Tensor::zeros(steps, tl[0].fan_out());
     T::k_mish_with_grad(th.data_mut(), td.data_mut(), tz.data());
     let mut emb = Tensor::zeros(steps, TIME_DIM);
-    product(emb.as_mat_mut(), th.as_mat(), tl[1].w.as_mat(), Accum::Replace);
+    product(
+        emb.as_mat_mut(),
+        th.as_mat(),
+        tl[1].w.as_mat(),
+        Accum::Replace,
+    );
     emb.add_bias(&tl[1].b);
     // c[k] = emb(t) W_0^e + b_0.
     let mut c = Tensor::zeros(steps, width);
@@ -255,8 +260,7 @@ pub fn chain_value_and_grad<T: Float>(
     };
     let h = qs.len() as f64;
     let value = scale
-        * qs
-            .iter()
+        * qs.iter()
             .map(|q| q.data().iter().map(|v| v.to_f64()).sum::<f64>())
             .sum::<f64>()
         / h;

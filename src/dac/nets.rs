@@ -1,4 +1,4 @@
-//! DAC's networks (DAC-SPEC section 2).
+//! DAC's networks (docs/ALGORITHM.md section 2).
 //!
 //! - Actor: eps_theta(s, x_t, t) = MLP(concat[s, x_t, emb(t)]), with emb the
 //!   Fourier time embedding (16 features -> 32 -> Mish -> 32) and the MLP

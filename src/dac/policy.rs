@@ -1,5 +1,5 @@
 //! A frozen, acting-only copy of an agent, laid out for a few states at a
-//! time (DAC-SPEC section 5's acting rule, as [`Agent::act`] computes it).
+//! time (docs/ALGORITHM.md section 5's acting rule, as [`Agent::act`] computes it).
 //!
 //! Acting on one state runs the actor chain and the target ensemble on
 //! N_a rows (10 by default). In the training layout (rows x features) a

@@ -1,4 +1,4 @@
-//! Sampling actions from the diffusion policy (DAC-SPEC section 3).
+//! Sampling actions from the diffusion policy (docs/ALGORITHM.md section 3).
 //!
 //! DDPM with x0 clipping, from x_T ~ N(0, I), for t = T down to 1:
 //!

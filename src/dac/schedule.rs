@@ -1,4 +1,4 @@
-//! Noise schedules (DAC-SPEC section 1), with index 0 prepended.
+//! Noise schedules (docs/ALGORITHM.md section 1), with index 0 prepended.
 //!
 //! VP (default), for t = 1..T:
 //!

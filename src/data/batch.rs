@@ -1,4 +1,4 @@
-//! Mini-batch indices over a dataset of `len` transitions (DAC-SPEC
+//! Mini-batch indices over a dataset of `len` transitions (docs/ALGORITHM.md
 //! section 6).
 //!
 //! - [`Sampling::Shuffled`] (default): a random permutation of `0..len` is

@@ -1,5 +1,5 @@
 //! Offline datasets: D4RL and Minari HDF5 files, the Q-learning view the
-//! learner trains on, and mini-batch sampling (DAC-SPEC section 6).
+//! learner trains on, and mini-batch sampling (docs/ALGORITHM.md section 6).
 //!
 //! - [`d4rl`]: the D4RL file layout, read ([`d4rl::load`]) and written
 //!   ([`d4rl::write`]), into and from [`RawDataset`] (one row per step).

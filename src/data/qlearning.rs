@@ -1,4 +1,4 @@
-//! The Q-learning view of a step dataset (DAC-SPEC section 6), the
+//! The Q-learning view of a step dataset (docs/ALGORITHM.md section 6), the
 //! transitions `(s, a, r, s', mask)` the critic and actor train on.
 //!
 //! From the N rows of a [`RawDataset`], as D4RL's `qlearning_dataset` does:

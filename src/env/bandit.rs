@@ -1,4 +1,4 @@
-//! The paper's 2-D bandit (DAC-SPEC section 8): one state (the constant
+//! The paper's 2-D bandit (docs/ALGORITHM.md section 8): one state (the constant
 //! observation `[0]`), 2-D actions, and one-step episodes (every step is
 //! terminal, so the critic regresses the reward). The reward is
 //!

@@ -1,4 +1,4 @@
-//! Environments a policy acts in: the paper's 2-D bandit (DAC-SPEC section 8)
+//! Environments a policy acts in: the paper's 2-D bandit (docs/ALGORITHM.md section 8)
 //! and the MuJoCo locomotion tasks Hopper, Walker2d and HalfCheetah with
 //! Gymnasium v4 semantics (the task definitions behind D4RL's `*-v2` data).
 //!

@@ -4,7 +4,7 @@
 //! - [`Mlp`]: Linear -> [LayerNorm] -> Mish -> ... -> Linear (no activation
 //!   on the output).
 //! - [`EnsembleMlp`]: H independent [`Mlp`] members on the same input.
-//! - [`TimeEmbedding`]: the Fourier features of DAC-SPEC section 2 and their
+//! - [`TimeEmbedding`]: the Fourier features of docs/ALGORITHM.md section 2 and their
 //!   16 -> 32 -> Mish -> 32 MLP.
 //! - [`backprop`]: tape-free forward-with-cache and backward of an [`Mlp`].
 //! - [`optim`]: Adam (optax defaults), clipping by global norm, the cosine
@@ -349,7 +349,7 @@ impl<T: Float> ParamSet<T> for EnsembleMlp<T> {
 /// Number of Fourier features of the time embedding.
 pub const FOURIER_DIM: usize = 16;
 
-/// The Fourier features of DAC-SPEC section 2: with half = 8,
+/// The Fourier features of docs/ALGORITHM.md section 2: with half = 8,
 /// `f_k = exp(-k ln(10000) / (half - 1))`, k = 0..7, and the row for time t
 /// is `[cos(t f_0..7), sin(t f_0..7)]`.
 pub fn fourier_features<T: Float>(t: &[f64]) -> Tensor<T> {

@@ -10,7 +10,7 @@
 //!
 //! Products: [`matmul`] computes `dst = beta * dst + alpha * op(a) op(b)`
 //! with `op` the identity or the transpose, always with `Par::Seq` unless
-//! told otherwise (DESIGN.md: split work across threads at a coarser grain).
+//! told otherwise (the engine splits work across threads at a coarser grain).
 
 #[cfg(target_arch = "x86_64")]
 mod avx512;

@@ -1,4 +1,4 @@
-//! The evaluation protocol (DAC-SPEC section 7): N episodes (10 by default)
+//! The evaluation protocol (docs/ALGORITHM.md section 7): N episodes (10 by default)
 //! run in lockstep, one batched policy call per step for all live episodes,
 //! the action clipped to [-1, 1] before the environment; per-episode return
 //! and normalised D4RL score, and their summary statistics.

@@ -1,4 +1,4 @@
-//! Real runs (DAC-SPEC section 7): the evaluation protocol, `dac train` and
+//! Real runs (docs/ALGORITHM.md section 7): the evaluation protocol, `dac train` and
 //! `dac eval`, checkpoints, logs and curves.
 //!
 //! - [`eval`]: N episodes in lockstep with one batched policy call per step,

@@ -1,4 +1,4 @@
-//! `dac train` and `dac eval`: the protocol of DAC-SPEC section 7 on one
+//! `dac train` and `dac eval`: the protocol of docs/ALGORITHM.md section 7 on one
 //! dataset, with its files (see [`crate::train`]).
 
 use std::fmt::Write as _;
