@@ -17,11 +17,13 @@
 //! - [`sweep`]: `dac sweep`: grids of runs, locally or on Slurm.
 //! - [`report`]: `dac report`: the results table of run folders.
 //! - [`plot`]: the PNG figures.
+//! - [`codec`]: the one checkpoint codec (named tensors in safetensors, the rest JSON).
 //! - [`cli`]: pieces the commands share (thread pool, atomic writes).
 
 pub mod autograd;
 pub mod bandit;
 pub mod cli;
+pub mod codec;
 pub mod dac;
 pub mod data;
 pub mod env;

@@ -57,10 +57,12 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use crate::codec::{
+    TensorReader, TensorWriter, Visit, check_format, read_metadata, visit_adam, visit_indexed,
+};
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
-use safetensors::{Dtype, SafeTensors, tensor::TensorView};
 use serde::{Deserialize, Serialize};
 
 use super::agent::{Sac, SacConfig, SacStats};
@@ -70,7 +72,6 @@ use crate::cli::{thread_pool, write_atomic};
 use crate::data::cli::{Summary, summarize};
 use crate::data::{MetaValue, d4rl};
 use crate::env::{Task, make_env, make_envs};
-use crate::nn::ParamSet;
 use crate::tensor::{Rng, Tensor};
 
 /// Arguments of `dac collect`.
@@ -326,48 +327,19 @@ pub fn eval_seeds(seed: u64, n: usize) -> Vec<u64> {
     (0..n).map(|_| rng.next_u64()).collect()
 }
 
-fn visit_tensors(
-    sac: &mut Sac<f32>,
-    policies: &mut [Policy<f32>],
-    f: &mut dyn FnMut(String, &mut Tensor<f32>),
-) {
-    for (i, p) in sac.policy.params_mut().into_iter().enumerate() {
-        f(format!("policy.{i}"), p);
-    }
+fn visit_tensors(sac: &mut Sac<f32>, policies: &mut [Policy<f32>], f: &mut Visit<'_>) {
+    visit_indexed("policy", &mut sac.policy, f);
     for k in 0..sac.critics.len() {
-        for (i, p) in sac.critics[k].params_mut().into_iter().enumerate() {
-            f(format!("critic{k}.{i}"), p);
-        }
-        for (i, p) in sac.targets[k].params_mut().into_iter().enumerate() {
-            f(format!("target{k}.{i}"), p);
-        }
+        visit_indexed(&format!("critic{k}"), &mut sac.critics[k], f);
+        visit_indexed(&format!("target{k}"), &mut sac.targets[k], f);
     }
-    for (name, st) in std::iter::once(("policy_opt".to_string(), &mut sac.policy_opt)).chain(
-        sac.critic_opt
-            .iter_mut()
-            .enumerate()
-            .map(|(k, s)| (format!("critic{k}_opt"), s)),
-    ) {
-        for (i, t) in st.m.iter_mut().enumerate() {
-            f(format!("{name}.m.{i}"), t);
-        }
-        for (i, t) in st.v.iter_mut().enumerate() {
-            f(format!("{name}.v.{i}"), t);
-        }
+    visit_adam("policy_opt", &mut sac.policy_opt, f);
+    for (k, st) in sac.critic_opt.iter_mut().enumerate() {
+        visit_adam(&format!("critic{k}_opt"), st, f);
     }
     for (s, p) in policies.iter_mut().enumerate() {
-        for (i, t) in p.params_mut().into_iter().enumerate() {
-            f(format!("snapshot{s}.{i}"), t);
-        }
+        visit_indexed(&format!("snapshot{s}"), p, f);
     }
-}
-
-fn f32_bytes(v: &[f32]) -> Vec<u8> {
-    v.iter().flat_map(|x| x.to_le_bytes()).collect()
-}
-
-fn bool_bytes(v: &[bool]) -> Vec<u8> {
-    v.iter().map(|&b| b as u8).collect()
 }
 
 /// Serialises the run state: the tensors and the buffer as safetensors, the
@@ -375,12 +347,8 @@ fn bool_bytes(v: &[bool]) -> Vec<u8> {
 fn checkpoint_bytes(run: &RunState) -> Result<Vec<u8>> {
     let mut sac = run.sac.clone();
     let mut policies = run.policies.clone();
-    let mut named: Vec<(String, Vec<usize>, Dtype, Vec<u8>)> = Vec::new();
-    visit_tensors(&mut sac, &mut policies, &mut |name, t| {
-        let shape = vec![t.rows(), t.cols()];
-        named.push((name, shape, Dtype::F32, f32_bytes(&t.to_row_major())));
-        *t = Tensor::zeros(0, 0);
-    });
+    let mut w = TensorWriter::new();
+    visit_tensors(&mut sac, &mut policies, &mut w.take());
     let r = &run.replay;
     for (name, v, cols) in [
         ("replay.obs", &r.obs, r.obs_dim),
@@ -390,14 +358,10 @@ fn checkpoint_bytes(run: &RunState) -> Result<Vec<u8>> {
         ("replay.qpos", &r.qpos, r.nq),
         ("replay.qvel", &r.qvel, r.nv),
     ] {
-        named.push((name.into(), vec![r.len, cols], Dtype::F32, f32_bytes(v)));
+        w.f32_matrix(name.into(), r.len, cols, v);
     }
-    for (name, v) in [
-        ("replay.terminated", &r.terminated),
-        ("replay.truncated", &r.truncated),
-    ] {
-        named.push((name.into(), vec![r.len], Dtype::U8, bool_bytes(v)));
-    }
+    w.bools("replay.terminated".into(), &r.terminated);
+    w.bools("replay.truncated".into(), &r.truncated);
     let hollow = Hollow {
         format: CHECKPOINT_FORMAT,
         settings: run.settings.clone(),
@@ -415,88 +379,32 @@ fn checkpoint_bytes(run: &RunState) -> Result<Vec<u8>> {
         "state".to_string(),
         serde_json::to_string(&hollow).context("serialising the run state")?,
     );
-    let views = named
-        .iter()
-        .map(|(n, shape, dt, b)| Ok((n.clone(), TensorView::new(*dt, shape.clone(), b)?)))
-        .collect::<Result<Vec<_>, safetensors::SafeTensorError>>()
-        .context("building the checkpoint")?;
-    safetensors::serialize(views, Some(info)).context("serialising the checkpoint")
+    w.encode(info)
 }
 
 fn load_checkpoint(path: &Path) -> Result<RunState> {
     let p = path.display();
     let bytes = std::fs::read(path).with_context(|| format!("reading {p}"))?;
-    let (_, meta) = SafeTensors::read_metadata(&bytes)
+    let meta = read_metadata(&bytes, path)
         .with_context(|| format!("{p}: not a readable checkpoint (safetensors) file"))?;
     let json = meta
-        .metadata()
-        .as_ref()
-        .and_then(|m| m.get("state"))
+        .get("state")
         .with_context(|| format!("{p}: not a dac collect checkpoint (no state)"))?;
     let mut h: Hollow =
         serde_json::from_str(json).with_context(|| format!("{p}: unreadable run state"))?;
-    if h.format != CHECKPOINT_FORMAT {
-        bail!(
-            "{p}: checkpoint format {}, this dac reads {CHECKPOINT_FORMAT}",
-            h.format
-        );
-    }
-    let st = SafeTensors::deserialize(&bytes)
-        .with_context(|| format!("{p}: not a readable safetensors file"))?;
-    let get = |name: &str, dtype: Dtype, len: usize| -> Result<Vec<u8>> {
-        let v = st
-            .tensor(name)
-            .map_err(|e| anyhow::anyhow!("{p}: tensor '{name}': {e}"))?;
-        let width = if dtype == Dtype::F32 { 4 } else { 1 };
-        if v.dtype() != dtype || v.data().len() != len * width {
-            bail!("{p}: tensor '{name}' has the wrong type or size");
-        }
-        Ok(v.data().to_vec())
-    };
-    let f32s = |b: Vec<u8>| -> Vec<f32> {
-        b.chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect()
-    };
-    let mut err: Option<anyhow::Error> = None;
-    visit_tensors(&mut h.sac, &mut h.policies, &mut |name, t| {
-        if err.is_some() {
-            return;
-        }
-        let res = (|| -> Result<Tensor<f32>> {
-            let v = st
-                .tensor(&name)
-                .map_err(|e| anyhow::anyhow!("{p}: tensor '{name}': {e}"))?;
-            if v.dtype() != Dtype::F32 || v.shape().len() != 2 {
-                bail!("{p}: tensor '{name}' is not a 2-D f32 tensor");
-            }
-            let (r, c) = (v.shape()[0], v.shape()[1]);
-            Ok(Tensor::from_row_major(r, c, &f32s(v.data().to_vec())))
-        })();
-        match res {
-            Ok(x) => *t = x,
-            Err(e) => err = Some(e),
-        }
-    });
-    if let Some(e) = err {
-        return Err(e);
-    }
+    check_format(path, "collect checkpoint", h.format, CHECKPOINT_FORMAT)?;
+    let rd = TensorReader::new(&bytes, path)?;
+    rd.fill(|f| visit_tensors(&mut h.sac, &mut h.policies, f))?;
     let r = &mut h.replay;
     let n = r.len;
-    r.obs = f32s(get("replay.obs", Dtype::F32, n * r.obs_dim)?);
-    r.act = f32s(get("replay.act", Dtype::F32, n * r.act_dim)?);
-    r.rew = f32s(get("replay.rew", Dtype::F32, n)?);
-    r.next_obs = f32s(get("replay.next_obs", Dtype::F32, n * r.obs_dim)?);
-    r.qpos = f32s(get("replay.qpos", Dtype::F32, n * r.nq)?);
-    r.qvel = f32s(get("replay.qvel", Dtype::F32, n * r.nv)?);
-    r.terminated = get("replay.terminated", Dtype::U8, n)?
-        .iter()
-        .map(|&b| b != 0)
-        .collect();
-    r.truncated = get("replay.truncated", Dtype::U8, n)?
-        .iter()
-        .map(|&b| b != 0)
-        .collect();
+    r.obs = rd.f32_values("replay.obs", n * r.obs_dim)?;
+    r.act = rd.f32_values("replay.act", n * r.act_dim)?;
+    r.rew = rd.f32_values("replay.rew", n)?;
+    r.next_obs = rd.f32_values("replay.next_obs", n * r.obs_dim)?;
+    r.qpos = rd.f32_values("replay.qpos", n * r.nq)?;
+    r.qvel = rd.f32_values("replay.qvel", n * r.nv)?;
+    r.terminated = rd.bools("replay.terminated", n)?;
+    r.truncated = rd.bools("replay.truncated", n)?;
     Ok(RunState {
         settings: h.settings,
         sac: h.sac,

@@ -25,14 +25,12 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
+use crate::codec::{TensorReader, TensorWriter, Visit, check_format, visit_adam, visit_mlp};
 use anyhow::{Context, Result, bail};
-use safetensors::{Dtype, SafeTensors, tensor::TensorView};
 use serde::{Deserialize, Serialize};
 
 use crate::dac::{Agent, StepStats};
 use crate::data::Batcher;
-use crate::nn::Mlp;
-use crate::tensor::Tensor;
 
 /// Format version written in the JSON.
 pub const FORMAT: u32 = 1;
@@ -153,22 +151,9 @@ pub struct Checkpoint {
     pub state: LoopState,
 }
 
-fn visit_mlp(prefix: &str, m: &mut Mlp<f32>, f: &mut dyn FnMut(String, &mut Tensor<f32>)) {
-    for (l, lin) in m.layers.iter_mut().enumerate() {
-        f(format!("{prefix}.{l}.w"), &mut lin.w);
-        f(format!("{prefix}.{l}.b"), &mut lin.b);
-    }
-    if let Some(norms) = &mut m.norms {
-        for (l, n) in norms.iter_mut().enumerate() {
-            f(format!("{prefix}.norm{l}.scale"), &mut n.scale);
-            f(format!("{prefix}.norm{l}.bias"), &mut n.bias);
-        }
-    }
-}
-
 /// Calls `f` on every tensor of `agent` with its checkpoint name (see the
 /// module docs), in a fixed order.
-pub fn visit_tensors(agent: &mut Agent<f32>, f: &mut dyn FnMut(String, &mut Tensor<f32>)) {
+pub fn visit_tensors(agent: &mut Agent<f32>, f: &mut Visit<'_>) {
     for (name, actor) in [
         ("actor", &mut agent.actor),
         ("actor_tar", &mut agent.actor_tar),
@@ -184,73 +169,25 @@ pub fn visit_tensors(agent: &mut Agent<f32>, f: &mut dyn FnMut(String, &mut Tens
             visit_mlp(&format!("{name}.{h}"), m, f);
         }
     }
-    for (name, opt) in [
-        ("actor_opt", &mut agent.actor_opt),
-        ("critic_opt", &mut agent.critic_opt),
-    ] {
-        for (i, t) in opt.m.iter_mut().enumerate() {
-            f(format!("{name}.m.{i}"), t);
-        }
-        for (i, t) in opt.v.iter_mut().enumerate() {
-            f(format!("{name}.v.{i}"), t);
-        }
-    }
+    visit_adam("actor_opt", &mut agent.actor_opt, f);
+    visit_adam("critic_opt", &mut agent.critic_opt, f);
 }
 
 /// Splits `agent` into the safetensors bytes of its tensors and the agent
 /// with those tensors emptied.
 pub fn tensors_to_bytes(agent: &Agent<f32>) -> Result<(Vec<u8>, Agent<f32>)> {
     let mut hollow = agent.clone();
-    let mut named: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
-    visit_tensors(&mut hollow, &mut |name, t| {
-        let bytes: Vec<u8> = t
-            .to_row_major()
-            .iter()
-            .flat_map(|v| v.to_le_bytes())
-            .collect();
-        named.push((name, vec![t.rows(), t.cols()], bytes));
-        *t = Tensor::zeros(0, 0);
-    });
-    let views = named
-        .iter()
-        .map(|(n, shape, b)| Ok((n.clone(), TensorView::new(Dtype::F32, shape.clone(), b)?)))
-        .collect::<Result<Vec<_>, safetensors::SafeTensorError>>()
-        .context("building the tensor file")?;
+    let mut w = TensorWriter::new();
+    visit_tensors(&mut hollow, &mut w.take());
     let mut info = HashMap::new();
     info.insert("format".to_string(), "dac-checkpoint".to_string());
-    let bytes = safetensors::serialize(views, Some(info)).context("serialising the tensors")?;
-    Ok((bytes, hollow))
+    Ok((w.encode(info)?, hollow))
 }
 
 /// Fills the emptied tensors of `hollow` from safetensors `bytes`; errors
 /// name `file` and the tensor.
 pub fn tensors_from_bytes(hollow: &mut Agent<f32>, bytes: &[u8], file: &Path) -> Result<()> {
-    let st = SafeTensors::deserialize(bytes)
-        .with_context(|| format!("{}: not a readable safetensors file", file.display()))?;
-    let mut err: Option<anyhow::Error> = None;
-    visit_tensors(hollow, &mut |name, t| {
-        if err.is_some() {
-            return;
-        }
-        let res = (|| -> Result<Tensor<f32>> {
-            let v = st.tensor(&name).map_err(|e| anyhow::anyhow!("{e}"))?;
-            if v.dtype() != Dtype::F32 || v.shape().len() != 2 {
-                bail!("tensor '{name}' is not a 2-D f32 tensor");
-            }
-            let (r, c) = (v.shape()[0], v.shape()[1]);
-            let vals: Vec<f32> = v
-                .data()
-                .chunks_exact(4)
-                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                .collect();
-            Ok(Tensor::from_row_major(r, c, &vals))
-        })();
-        match res {
-            Ok(x) => *t = x,
-            Err(e) => err = Some(e.context(format!("{}: tensor '{name}'", file.display()))),
-        }
-    });
-    err.map_or(Ok(()), Err)
+    TensorReader::new(bytes, file)?.fill(|f| visit_tensors(hollow, f))
 }
 
 /// Where the checkpoints of a run directory live.
@@ -346,11 +283,11 @@ pub fn load(run: &Path, step: u64) -> Result<Checkpoint> {
     let json = std::fs::read(&jpath).with_context(|| format!("reading {}", jpath.display()))?;
     let meta: CheckpointMeta = serde_json::from_slice(&json)
         .with_context(|| format!("{}: not a dac checkpoint", jpath.display()))?;
-    if meta.format != FORMAT || meta.step != step {
+    check_format(&jpath, "checkpoint", meta.format, FORMAT)?;
+    if meta.step != step {
         bail!(
-            "{}: format {} step {}, expected format {FORMAT} step {step}",
+            "{}: holds step {}, expected step {step}",
             jpath.display(),
-            meta.format,
             meta.step
         );
     }
