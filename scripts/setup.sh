@@ -18,7 +18,7 @@ want_tests=0
 # through pkg-config (hdf5.pc -> /usr/include/hdf5/serial) and links
 # libhdf5_serial.so.103 from the default library path, so neither HDF5_DIR
 # nor an rpath is needed.
-# With --tests, slurm-wlm and munge too: tests/sweep_slurm.rs submits a sweep
+# With --tests, slurm-wlm and munge too: tests/it/sweep_slurm.rs submits a sweep
 # to a one-node cluster on localhost (scripts/slurm-up.sh starts it).
 apt_pkgs=(pkg-config fonts-dejavu-core libhdf5-dev python3-pip python3-venv unzip)
 if [ $want_tests -eq 1 ]; then apt_pkgs+=(slurm-wlm munge); fi

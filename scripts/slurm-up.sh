@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# A one-node Slurm cluster on localhost for tests/sweep_slurm.rs; idempotent
+# A one-node Slurm cluster on localhost for tests/it/sweep_slurm.rs; idempotent
 # (when the node already answers idle, this only checks).
 #
 #   scripts/slurm-up.sh          write /etc/slurm/slurm.conf, start munged,

@@ -5,7 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh --tests
-# The one-node Slurm cluster of tests/sweep_slurm.rs. If it does not come up
+# The one-node Slurm cluster of tests/it/sweep_slurm.rs. If it does not come up
 # the suite still runs; that test then fails under CI=true and skips otherwise.
 bash scripts/slurm-up.sh || echo "test.sh: scripts/slurm-up.sh failed (see above)" >&2
 cargo test --release --all-targets

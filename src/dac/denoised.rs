@@ -44,7 +44,7 @@
 //! g_emb = C (W_0^e)^T over its T rows.
 //!
 //! The simple path is the chain on the tape ([`super::sampler::sample_tape_with`]);
-//! `tests/denoised_chain.rs` pins this one against it.
+//! `tests/it/denoised_chain.rs` pins this one against it.
 
 use faer::linalg::matmul::matmul as faer_matmul;
 use faer::{Accum, MatMut, MatRef, Par};

@@ -1,6 +1,6 @@
 //! Tape-free fused paths for the work of a DAC step that needs no weight
 //! gradient, and for acting. Each one is pinned by tests against the simple
-//! path it replaces (`tests/fused_paths.rs`); [`Paths::Reference`] keeps the
+//! path it replaces (`tests/it/fused_paths.rs`); [`Paths::Reference`] keeps the
 //! simple paths selectable at run time.
 //!
 //! **Repeated states.** The critic target evaluates the target actor and

@@ -17,7 +17,7 @@
 //! once per state and, for the actor, c_t = W_1^e^T emb(t) + b_1 once per
 //! step. The chain's noise is drawn exactly as [`Agent::act`] draws it and
 //! the candidate is chosen by the same rule, so the two agree to rounding
-//! (`tests/fused_paths.rs`).
+//! (`tests/it/fused_paths.rs`).
 //!
 //! Make one policy per evaluation ([`Policy::new`] copies the weights):
 //! it does not see later updates of the agent.

@@ -12,7 +12,7 @@
 //!
 //! The cache keeps h_{l-1} and mish'(z_l) of every layer. The tape
 //! (`Mlp::forward_tape` and `Tape::backward`) is the simple path these
-//! are pinned against (`tests/gradcheck.rs`).
+//! are pinned against (`tests/it/gradcheck.rs`).
 
 use faer::linalg::matmul::matmul as faer_matmul;
 use faer::{Accum, Par};

@@ -11,7 +11,7 @@
 //! each episode's block of N_a candidates on its own (in parallel), with
 //! that episode's generator. So an episode's trajectory depends only on its
 //! seed, and evaluating the N episodes in lockstep gives bit-identical
-//! returns to evaluating them one by one (tests/train_eval.rs).
+//! returns to evaluating them one by one (tests/it/train_eval.rs).
 //!
 //! Statistics: mean, median (mean of the two middle values for an even
 //! count), population standard deviation, min and max of the returns; the

@@ -110,3 +110,20 @@ pub fn fails(o: &Output) -> String {
 pub fn summary(run: &Path) -> dac::train::Summary {
     serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap()
 }
+
+/// max |a - b| / max(max |b|, tiny): the relative error of `a` against the
+/// reference `b`, in units of the reference's largest magnitude.
+pub fn rel<T: dac::tensor::Float>(a: &dac::tensor::Tensor<T>, b: &dac::tensor::Tensor<T>) -> f64 {
+    assert_eq!(a.shape(), b.shape());
+    let scale = b
+        .data()
+        .iter()
+        .map(|v| v.to_f64().abs())
+        .fold(1e-30, f64::max);
+    a.data()
+        .iter()
+        .zip(b.data())
+        .map(|(x, y)| (x.to_f64() - y.to_f64()).abs())
+        .fold(0.0, f64::max)
+        / scale
+}

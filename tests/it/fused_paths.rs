@@ -19,21 +19,7 @@ use dac::dac::{Agent, Batch, StepStats};
 use dac::nn::ParamSet;
 use dac::tensor::{Float, Rng, Tensor};
 
-/// max |a - b| / max(max |b|, tiny).
-fn rel<T: Float>(a: &Tensor<T>, b: &Tensor<T>) -> f64 {
-    assert_eq!(a.shape(), b.shape());
-    let scale = b
-        .data()
-        .iter()
-        .map(|v| v.to_f64().abs())
-        .fold(1e-30, f64::max);
-    a.data()
-        .iter()
-        .zip(b.data())
-        .map(|(x, y)| (x.to_f64() - y.to_f64()).abs())
-        .fold(0.0, f64::max)
-        / scale
-}
+use crate::support::rel;
 
 fn cfg(obs: usize, act: usize, hidden: usize) -> DacConfig {
     DacConfig {

@@ -4,7 +4,7 @@
 //! none, failures reported) and the Slurm script's own skip/resume logic
 //! run by bash without a cluster.
 
-mod support;
+use crate::support;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

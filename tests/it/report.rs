@@ -2,7 +2,7 @@
 //! deviations worked out by hand, columns only for settings that differ
 //! within a dataset, unfinished runs listed apart, bad input.
 
-mod support;
+use crate::support;
 
 use std::path::{Path, PathBuf};
 

@@ -4,7 +4,7 @@
 //! in the middle of writing a checkpoint leaves the previous one readable;
 //! the divergence guard; bad arguments fail with one clear line.
 
-mod support;
+use crate::support;
 
 use std::path::{Path, PathBuf};
 use std::process::Output;

@@ -2,7 +2,7 @@
 //! against central finite differences in f64, plus the optimiser pieces
 //! against values worked out by hand.
 //!
-//! Run alone with `cargo test --release --test gradcheck`.
+//! Run alone with `cargo test --release --test it gradcheck::`.
 //!
 //! Method. Each check builds a scalar loss L = sum(R * Y) from the output Y
 //! with a fixed random R (so no symmetry hides an error), takes the tape's

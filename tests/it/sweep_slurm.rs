@@ -6,7 +6,7 @@
 //! Under CI=true the test fails when the cluster is not up; elsewhere it
 //! skips with the reason.
 
-mod support;
+use crate::support;
 
 use std::path::Path;
 use std::process::Command;

@@ -1,0 +1,33 @@
+//! The integration tests, one binary for all areas (one build and one link
+//! of HDF5 and MuJoCo instead of one per file); each module is one area.
+//! Two tests that set process-wide environment variables keep binaries of
+//! their own: tests/env_assets.rs and tests/plot_font.rs.
+//!
+//! Run one area with `cargo test --release --test it gradcheck::`.
+
+#[path = "../support/mod.rs"]
+mod support;
+
+mod bandit_demo;
+mod bench_cli;
+mod checkpoint_format;
+mod collect;
+mod dac_algorithm;
+mod data_batch;
+mod data_cli;
+mod data_parity;
+mod data_view;
+mod denoised_chain;
+mod env_bandit;
+mod env_mujoco;
+mod env_parity;
+mod fused_paths;
+mod gradcheck;
+mod plot_figures;
+mod report;
+mod sac;
+mod sac_ops;
+mod sweep_local;
+mod sweep_slurm;
+mod train_eval;
+mod train_run;
