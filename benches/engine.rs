@@ -8,8 +8,8 @@ use std::hint::black_box;
 use criterion::{Criterion, criterion_group, criterion_main};
 use dac::autograd::Tape;
 use dac::nn::{EnsembleMlp, Mlp, ParamSet};
-use dac::tensor::{Rng, Tensor, matmul};
-use faer::Par;
+use dac::tensor::{Rng, Tensor, product};
+use faer::{Accum, Par};
 
 fn products(c: &mut Criterion) {
     let mut rng = Rng::new(0);
@@ -22,14 +22,11 @@ fn products(c: &mut Criterion) {
     g.throughput(criterion::Throughput::Elements(flops as u64));
     g.bench_function("2560x256 by 256x256 f32", |b| {
         b.iter(|| {
-            matmul(
-                &mut y,
-                black_box(&x),
-                false,
-                black_box(&w),
-                false,
-                1.0,
-                false,
+            product(
+                y.as_mat_mut(),
+                Accum::Replace,
+                black_box(&x).as_mat(),
+                black_box(&w).as_mat(),
                 Par::Seq,
             )
         })

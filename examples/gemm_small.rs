@@ -2,8 +2,8 @@
 //! by 64 x 64), one thread: GFLOP/s per shape.
 //!
 //! cargo run --release --example gemm_small
-use dac::tensor::{Rng, Tensor, matmul};
-use faer::Par;
+use dac::tensor::{Rng, Tensor, product};
+use faer::{Accum, Par};
 use std::time::Instant;
 
 fn main() {
@@ -21,7 +21,13 @@ fn main() {
         let reps = (200_000_000 / (m * k * n)).max(10);
         let t = Instant::now();
         for _ in 0..reps {
-            matmul(&mut c, &a, false, &b, false, 1.0, false, Par::Seq);
+            product(
+                c.as_mat_mut(),
+                Accum::Replace,
+                a.as_mat(),
+                b.as_mat(),
+                Par::Seq,
+            );
         }
         let dt = t.elapsed().as_secs_f64() / reps as f64;
         println!(
@@ -36,7 +42,13 @@ fn main() {
     let mut c = Tensor::<f32>::zeros(64, 64);
     let t = Instant::now();
     for _ in 0..200 {
-        matmul(&mut c, &a, true, &b, false, 1.0, false, Par::Seq);
+        product(
+            c.as_mat_mut(),
+            Accum::Replace,
+            a.as_mat().transpose(),
+            b.as_mat(),
+            Par::Seq,
+        );
     }
     let dt = t.elapsed().as_secs_f64() / 200.0;
     println!(

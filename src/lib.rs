@@ -17,19 +17,23 @@
 //! - [`sweep`]: `dac sweep`: grids of runs, locally or on Slurm.
 //! - [`report`]: `dac report`: the results table of run folders.
 //! - [`plot`]: the PNG figures.
+//! - [`progress`]: the commands' progress bars.
 //! - [`codec`]: the one checkpoint codec (named tensors in safetensors, the rest JSON).
-//! - [`cli`]: pieces the commands share (thread pool, atomic writes).
+//! - [`atomic`]: atomic file writes (checkpoints, reports, datasets).
+//! - [`runtime`]: the thread pool, freed-memory and subnormal settings.
 
+pub mod atomic;
 pub mod autograd;
 pub mod bandit;
-pub mod cli;
 pub mod codec;
 pub mod dac;
 pub mod data;
 pub mod env;
 pub mod nn;
 pub mod plot;
+pub mod progress;
 pub mod report;
+pub mod runtime;
 pub mod sac;
 pub mod sweep;
 pub mod task;

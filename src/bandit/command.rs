@@ -11,20 +11,21 @@
 //! whichever worker runs it, so the results do not depend on the thread
 //! count.
 
-use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar};
 use serde::Serialize;
 
 use super::data::BanditData;
 use super::learner::{LEARNERS, Learner, LearnerResult, Progress, critic_grid, score_samples};
-use crate::cli::{thread_pool, write_atomic};
+use crate::atomic::write_atomic;
 use crate::plot::{self, BanditFigure, BanditPanel, Behaviour, SampleSet};
+use crate::progress;
+use crate::runtime::thread_pool;
 use crate::tensor::Rng;
 
 /// Which picture `dac bandit` draws.
@@ -130,23 +131,15 @@ struct Reporter {
 
 impl Reporter {
     fn new(labels: &[String], steps: u64) -> Self {
-        let plain = !std::io::stdout().is_terminal();
-        let mp = MultiProgress::with_draw_target(if plain {
-            ProgressDrawTarget::hidden()
-        } else {
-            ProgressDrawTarget::stderr()
-        });
-        let style = ProgressStyle::with_template(
-            "{prefix:>12} [{bar:30}] {pos}/{len} steps, {per_sec}, eta {eta} {msg}",
-        )
-        .expect("valid template")
-        .progress_chars("=> ");
+        let plain = progress::plain_output();
+        let mp = progress::multi(!plain);
+        let style = progress::style("steps, {per_sec}, eta {eta} {msg}");
         let bars = labels
             .iter()
             .map(|l| {
                 let pb = mp.add(ProgressBar::new(steps));
                 pb.set_style(style.clone());
-                pb.set_prefix(l.clone());
+                pb.set_prefix(format!("{l:>12} "));
                 pb
             })
             .collect();

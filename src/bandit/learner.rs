@@ -28,7 +28,7 @@ pub const LEARNERS: [(&str, Guidance); 4] = [
 #[derive(Clone, Debug)]
 pub enum Learner {
     /// The behaviour-cloning learner.
-    Bc(DiffusionBc<f32>),
+    Bc(Box<DiffusionBc<f32>>),
     /// A DAC learner (hard, denoised or soft guidance).
     Dac(Box<Agent<f32>>),
 }
@@ -38,10 +38,10 @@ impl Learner {
     /// of `steps` steps (the horizon of BC's learning-rate decay).
     pub fn new(guidance: Guidance, steps: u64, seed: u64) -> Self {
         match guidance {
-            Guidance::None => Learner::Bc(
+            Guidance::None => Learner::Bc(Box::new(
                 DiffusionBc::new(DacConfig::bandit_bc(steps), seed)
                     .expect("the bandit's BC settings are valid"),
-            ),
+            )),
             g => Learner::Dac(Box::new(
                 Agent::new(DacConfig::bandit(g), seed).expect("the bandit settings are valid"),
             )),

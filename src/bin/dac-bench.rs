@@ -34,7 +34,6 @@ use dac::dac::{Agent, DacConfig};
 use dac::data::{self, Batcher, RewardShaping, Sampling, Transitions};
 use dac::plot::{LineGrid, Panel, Series, line_plot_grid};
 use dac::tensor::{Rng, Tensor};
-use dac::train::run::to_batch;
 
 #[derive(Parser)]
 #[command(
@@ -120,7 +119,7 @@ fn sweep(args: &Args, o: usize, d: usize, pool: &rayon::ThreadPool) -> Result<()
     let mut rng = Rng::new(0);
     let data = synthetic(n, o, d, &mut rng);
     let mut batcher = Batcher::new(n, Sampling::Shuffled, 2)?;
-    let mut gathered = data::Batch::default();
+    let mut batch = data::Batch::zeros(0, o, d);
     let mut table = String::from(
         "| setting | value | updates/s median | min | max | GFLOP/update |\n|---|---|---|---|---|---|\n",
     );
@@ -146,8 +145,8 @@ fn sweep(args: &Args, o: usize, d: usize, pool: &rayon::ThreadPool) -> Result<()
                 for w in 0..=windows {
                     let t = Instant::now();
                     for _ in 0..per {
-                        data.gather(batcher.next_indices(cfg.batch_size), &mut gathered);
-                        agent.update(&to_batch(&gathered, o, d));
+                        data.gather(batcher.next_indices(cfg.batch_size), &mut batch);
+                        agent.update(&batch);
                     }
                     if w > 0 {
                         rates.push(per as f64 / t.elapsed().as_secs_f64());
@@ -177,7 +176,7 @@ fn sweep(args: &Args, o: usize, d: usize, pool: &rayon::ThreadPool) -> Result<()
     std::fs::create_dir_all(&args.sweep_out)
         .with_context(|| format!("creating {}", args.sweep_out.display()))?;
     let md = args.sweep_out.join("sweep.md");
-    dac::cli::write_atomic(&md, table.as_bytes())?;
+    dac::atomic::write_atomic(&md, table.as_bytes())?;
     let png = args.sweep_out.join("sweep.png");
     let fig = LineGrid {
         title: format!(
@@ -342,7 +341,7 @@ fn run(args: Args) -> Result<()> {
     if !(args.seconds.is_finite() && args.seconds > 0.0) {
         bail!("--seconds must be a positive number");
     }
-    let pool = dac::cli::thread_pool(args.threads)?;
+    let pool = dac::runtime::thread_pool(args.threads)?;
     if args.sweep {
         return sweep(&args, o, d, &pool);
     }
@@ -367,7 +366,7 @@ fn run(args: Args) -> Result<()> {
     let mut rng = Rng::new(0);
     let data = synthetic(n, o, d, &mut rng);
     let mut batcher = Batcher::new(n, Sampling::Shuffled, 2)?;
-    let mut gathered = data::Batch::default();
+    let mut batch = data::Batch::zeros(0, o, d);
     let mut agent = Agent::<f32>::new(cfg.clone(), 1).context("the official settings")?;
     if args.reference_paths {
         agent.paths = Paths::Reference;
@@ -384,8 +383,8 @@ fn run(args: Args) -> Result<()> {
         while first || rates.is_empty() || start.elapsed().as_secs_f64() < seconds {
             let t = Instant::now();
             for _ in 0..window {
-                data.gather(batcher.next_indices(bsz), &mut gathered);
-                agent.update(&to_batch(&gathered, o, d));
+                data.gather(batcher.next_indices(bsz), &mut batch);
+                agent.update(&batch);
             }
             let r = window as f64 / t.elapsed().as_secs_f64();
             if first {
@@ -506,14 +505,14 @@ fn run(args: Args) -> Result<()> {
             "act_batch_states_per_s": states_per_s,
             "peak_rss_mib": rss,
         });
-        dac::cli::write_atomic(path, serde_json::to_string_pretty(&v)?.as_bytes())?;
+        dac::atomic::write_atomic(path, serde_json::to_string_pretty(&v)?.as_bytes())?;
         println!("wrote {}", path.display());
     }
     Ok(())
 }
 
 fn main() -> ExitCode {
-    dac::tensor::keep_freed_memory();
+    dac::runtime::keep_freed_memory();
     match run(Args::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -133,7 +133,7 @@ enum FigureArg {
 }
 
 fn main() -> ExitCode {
-    dac::tensor::keep_freed_memory();
+    dac::runtime::keep_freed_memory();
     let cli = Cli::parse();
     // No subcommand: `dac bandit` with its own defaults.
     let cmd = cli.cmd.unwrap_or_else(|| {

@@ -40,22 +40,10 @@ use super::schedule::NoiseSchedule;
 use crate::autograd::Tape;
 use crate::nn::optim::{Adam, AdamState, Schedule, clip_by_global_norm, polyak_update};
 use crate::nn::{Mlp, MlpCache, ParamSet};
-use crate::tensor::{Float, FlushDenormals, Rng, Tensor};
+use crate::runtime::FlushDenormals;
+use crate::tensor::{Float, Rng, Tensor};
 
-/// One batch of transitions; every tensor has B rows.
-#[derive(Clone, Debug)]
-pub struct Batch<T> {
-    /// States, B x obs.
-    pub s: Tensor<T>,
-    /// Actions, B x d.
-    pub a: Tensor<T>,
-    /// Rewards, B x 1.
-    pub r: Tensor<T>,
-    /// Next states, B x obs.
-    pub s2: Tensor<T>,
-    /// 1 - terminal, B x 1.
-    pub mask: Tensor<T>,
-}
+pub use crate::data::Batch;
 
 /// Training statistics of one step, like the official logs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]

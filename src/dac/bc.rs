@@ -20,7 +20,8 @@ use super::schedule::NoiseSchedule;
 use crate::autograd::Tape;
 use crate::nn::ParamSet;
 use crate::nn::optim::{Adam, AdamState, Schedule, clip_by_global_norm};
-use crate::tensor::{Float, FlushDenormals, Rng, Tensor};
+use crate::runtime::FlushDenormals;
+use crate::tensor::{Float, Rng, Tensor};
 
 /// A diffusion behaviour-cloning learner: the actor, its Adam moments and
 /// the training RNG. Of [`DacConfig`] it uses the network and diffusion

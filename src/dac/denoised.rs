@@ -46,20 +46,14 @@
 //! The simple path is the chain on the tape ([`super::sampler::sample_tape_with`]);
 //! `tests/it/denoised_chain.rs` pins this one against it.
 
-use faer::linalg::matmul::matmul as faer_matmul;
-use faer::{Accum, MatMut, MatRef, Par};
+use faer::{Accum, Par};
 
 use super::config::SamplerKind;
 use super::nets::{Actor, Critic};
 use super::sampler::{ChainNoise, SamplerOpts, StepCoefs};
 use super::schedule::NoiseSchedule;
 use crate::nn::{ParamSet, TIME_DIM, fourier_features};
-use crate::tensor::{Float, Tensor};
-
-/// `dst (+)= lhs rhs`, sequential.
-fn product<T: Float>(dst: MatMut<'_, T>, lhs: MatRef<'_, T>, rhs: MatRef<'_, T>, acc: Accum) {
-    faer_matmul(dst, acc, lhs, rhs, T::ONE, Par::Seq);
-}
+use crate::tensor::{Float, Tensor, product};
 
 /// Column sums of rows `lo..hi` of `m` (1 x cols).
 fn col_sums<T: Float>(m: &Tensor<T>, lo: usize, hi: usize) -> Vec<T> {
@@ -97,6 +91,7 @@ pub enum CriticGrad {
 /// `actor` from `noise`, and its gradient with respect to the actor's
 /// parameters in [`ParamSet::params`] order (module docs). The actor must
 /// have no LayerNorm and equal hidden widths (every actor does).
+#[allow(clippy::too_many_arguments)] // the chain's inputs, each named as in the docs
 pub fn chain_value_and_grad<T: Float>(
     actor: &Actor<T>,
     critic: &Critic<T>,
@@ -112,7 +107,7 @@ pub fn chain_value_and_grad<T: Float>(
     let nl = net.layers.len(); // n + 1 linear layers: n hidden
     let nh = nl - 1;
     assert!(
-        net.norms.is_none() && nh >= 1,
+        net.norms.is_none() && net.activation == crate::nn::Activation::Mish && nh >= 1,
         "the tape-free chain needs an actor without LayerNorm"
     );
     let (b, obs) = s.shape();
@@ -136,9 +131,10 @@ pub fn chain_value_and_grad<T: Float>(
     let mut tz = Tensor::zeros(steps, tl[0].fan_out());
     product(
         tz.as_mat_mut(),
+        Accum::Replace,
         feats.as_mat(),
         tl[0].w.as_mat(),
-        Accum::Replace,
+        Par::Seq,
     );
     tz.add_bias(&tl[0].b);
     let mut th = Tensor::zeros(steps, tl[0].fan_out());
@@ -147,18 +143,19 @@ pub fn chain_value_and_grad<T: Float>(
     let mut emb = Tensor::zeros(steps, TIME_DIM);
     product(
         emb.as_mat_mut(),
+        Accum::Replace,
         th.as_mat(),
         tl[1].w.as_mat(),
-        Accum::Replace,
+        Par::Seq,
     );
     emb.add_bias(&tl[1].b);
     // c[k] = emb(t) W_0^e + b_0.
     let mut c = Tensor::zeros(steps, width);
-    product(c.as_mat_mut(), emb.as_mat(), w0_e, Accum::Replace);
+    product(c.as_mat_mut(), Accum::Replace, emb.as_mat(), w0_e, Par::Seq);
     c.add_bias(&net.layers[0].b);
     // P = s W_0^s.
     let mut p = Tensor::zeros(b, width);
-    product(p.as_mat_mut(), s.as_mat(), w0_s, Accum::Replace);
+    product(p.as_mat_mut(), Accum::Replace, s.as_mat(), w0_s, Par::Seq);
 
     // Forward, keeping per step k its x_t, H_l, D_l = mish'(z_l) and clip
     // mask, each a contiguous block. The buffers come from the workspace
@@ -186,7 +183,7 @@ pub fn chain_value_and_grad<T: Float>(
         xk.data_mut().copy_from_slice(x.data());
         for l in 0..nh {
             if l == 0 {
-                product(z.as_mat_mut(), x.as_mat(), w0_x, Accum::Replace);
+                product(z.as_mat_mut(), Accum::Replace, x.as_mat(), w0_x, Par::Seq);
                 T::k_add_assign(z.data_mut(), p.data());
                 for j in 0..width {
                     T::k_add_scalar(z.col_mut(j), c.get(k, j));
@@ -195,9 +192,10 @@ pub fn chain_value_and_grad<T: Float>(
                 let layer = &net.layers[l];
                 product(
                     z.as_mat_mut(),
+                    Accum::Replace,
                     hk[l - 1].as_mat(),
                     layer.w.as_mat(),
-                    Accum::Replace,
+                    Par::Seq,
                 );
                 for (j, &bj) in layer.b.data().iter().enumerate() {
                     T::k_add_scalar(z.col_mut(j), bj);
@@ -208,9 +206,10 @@ pub fn chain_value_and_grad<T: Float>(
         let last = &net.layers[nh];
         product(
             e.as_mat_mut(),
+            Accum::Replace,
             hk[nh - 1].as_mat(),
             last.w.as_mat(),
-            Accum::Replace,
+            Par::Seq,
         );
         e.add_bias(&last.b);
         // The chain step, elementwise in the tape's order of operations.
@@ -315,16 +314,18 @@ pub fn chain_value_and_grad<T: Float>(
         // The output layer, then delta_{n-1} = (g_e W_n^T) ⊙ D_{n-1}.
         product(
             gw[nh].as_mat_mut(),
+            Accum::Add,
             hk[nh - 1].as_mat().transpose(),
             ge.as_mat(),
-            Accum::Add,
+            Par::Seq,
         );
         add_col_sums(&mut gb[nh], &ge);
         product(
             tmp.as_mat_mut(),
+            Accum::Replace,
             ge.as_mat(),
             net.layers[nh].w.as_mat().transpose(),
-            Accum::Replace,
+            Par::Seq,
         );
         for l in (0..nh).rev() {
             T::k_mul_assign(dk[l].data_mut(), tmp.data());
@@ -333,30 +334,34 @@ pub fn chain_value_and_grad<T: Float>(
             if l > 0 {
                 product(
                     gw[l].as_mat_mut(),
+                    Accum::Add,
                     hk[l - 1].as_mat().transpose(),
                     delta.as_mat(),
-                    Accum::Add,
+                    Par::Seq,
                 );
                 product(
                     tmp.as_mat_mut(),
+                    Accum::Replace,
                     delta.as_mat(),
                     net.layers[l].w.as_mat().transpose(),
-                    Accum::Replace,
+                    Par::Seq,
                 );
             }
         }
         let delta0 = &dk[0];
         product(
             gw[0].as_mat_mut().subrows_mut(obs, d),
+            Accum::Add,
             xk.as_mat().transpose(),
             delta0.as_mat(),
-            Accum::Add,
+            Par::Seq,
         );
         product(
             gamma.as_mat_mut(),
+            Accum::Add,
             delta0.as_mat(),
             w0_x.transpose(),
-            Accum::Add,
+            Par::Seq,
         );
         for j in 0..width {
             c_grad.set(k, j, T::k_sum(delta0.col(j)));
@@ -368,15 +373,17 @@ pub fn chain_value_and_grad<T: Float>(
     // The first layer's state and time-embedding rows.
     product(
         gw[0].as_mat_mut().subrows_mut(0, obs),
+        Accum::Replace,
         s.as_mat().transpose(),
         delta0_sum.as_mat(),
-        Accum::Replace,
+        Par::Seq,
     );
     product(
         gw[0].as_mat_mut().subrows_mut(obs + d, TIME_DIM),
+        Accum::Replace,
         emb.as_mat().transpose(),
         c_grad.as_mat(),
-        Accum::Replace,
+        Par::Seq,
     );
     debug_assert_eq!(gw[0].rows(), in_dim);
     let mut net_grads: Vec<Tensor<T>> = Vec::with_capacity(2 * nl);
@@ -390,33 +397,37 @@ pub fn chain_value_and_grad<T: Float>(
     let mut g_emb = Tensor::zeros(steps, TIME_DIM);
     product(
         g_emb.as_mat_mut(),
+        Accum::Replace,
         c_grad.as_mat(),
         w0_e.transpose(),
-        Accum::Replace,
+        Par::Seq,
     );
     let mut gw_t1 = Tensor::zeros(tl[1].fan_in(), TIME_DIM);
     product(
         gw_t1.as_mat_mut(),
+        Accum::Replace,
         th.as_mat().transpose(),
         g_emb.as_mat(),
-        Accum::Replace,
+        Par::Seq,
     );
     let gb_t1 = Tensor::from_col_major(1, TIME_DIM, col_sums(&g_emb, 0, steps));
     let mut du = Tensor::zeros(steps, tl[0].fan_out());
     product(
         du.as_mat_mut(),
+        Accum::Replace,
         g_emb.as_mat(),
         tl[1].w.as_mat().transpose(),
-        Accum::Replace,
+        Par::Seq,
     );
     let du_data = du.data().to_vec();
     T::k_mul(du.data_mut(), &du_data, td.data());
     let mut gw_t0 = Tensor::zeros(tl[0].fan_in(), tl[0].fan_out());
     product(
         gw_t0.as_mat_mut(),
+        Accum::Replace,
         feats.as_mat().transpose(),
         du.as_mat(),
-        Accum::Replace,
+        Par::Seq,
     );
     let gb_t0 = Tensor::from_col_major(1, tl[0].fan_out(), col_sums(&du, 0, steps));
 

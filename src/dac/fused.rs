@@ -46,7 +46,6 @@
 
 use std::sync::Mutex;
 
-use faer::linalg::matmul::matmul as faer_matmul;
 use faer::{Accum, MatRef, Par};
 use rayon::prelude::*;
 
@@ -67,11 +66,12 @@ pub enum Paths {
     Reference,
 }
 
-/// Whether `mlp` can take the fused paths: no LayerNorm, at least one
+/// Whether `mlp` can take the fused paths: Mish, no LayerNorm, at least one
 /// hidden layer, every hidden layer of the same width.
 pub fn fusable<T: Float>(mlp: &Mlp<T>) -> bool {
     let n = mlp.layers.len();
     mlp.norms.is_none()
+        && mlp.activation == crate::nn::Activation::Mish
         && n >= 2
         && mlp.layers[..n - 1]
             .iter()
@@ -189,7 +189,8 @@ fn w_rows<T: Float>(mlp: &Mlp<T>, lo: usize, n: usize) -> MatRef<'_, T> {
     mlp.layers[0].w.as_mat().subrows(lo, n)
 }
 
-/// `dst = lhs rhs` (or `+=` with `accumulate`), sequential.
+/// `dst = lhs rhs` (or `+=` with `accumulate`) with `dst` first resized to
+/// fit, sequential.
 fn product<T: Float>(
     dst: &mut Tensor<T>,
     lhs: MatRef<'_, T>,
@@ -202,7 +203,7 @@ fn product<T: Float>(
         Accum::Replace
     };
     dst.resize(lhs.nrows(), rhs.ncols());
-    faer_matmul(dst.as_mat_mut(), acc, lhs, rhs, T::ONE, Par::Seq);
+    crate::tensor::product(dst.as_mat_mut(), acc, lhs, rhs, Par::Seq);
 }
 
 /// `col[r] += p[(row0 + r) mod B]` for B = `p.len()`: the per-state share

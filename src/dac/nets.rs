@@ -9,16 +9,9 @@ use serde::{Deserialize, Serialize};
 
 use super::config::DacConfig;
 use crate::autograd::{Tape, Var};
-use crate::nn::{EnsembleMlp, Mlp, ParamSet, TIME_DIM, TimeEmbedding, fourier_features};
+use crate::nn::{EnsembleMlp, Mlp, ParamSet, TIME_DIM, TimeEmbedding, fourier_features, mlp_sizes};
 use crate::tensor::{Float, Rng, Tensor};
 use rayon::prelude::*;
-
-fn sizes(input: usize, hidden: usize, layers: usize, out: usize) -> Vec<usize> {
-    let mut s = vec![input];
-    s.extend(std::iter::repeat_n(hidden, layers));
-    s.push(out);
-    s
-}
 
 /// The noise-prediction network eps_theta(s, x_t, t).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -35,7 +28,7 @@ impl<T: Float> Actor<T> {
     pub fn new(cfg: &DacConfig, rng: &mut Rng) -> Self {
         let time = TimeEmbedding::new(rng);
         let net = Mlp::new(
-            &sizes(
+            &mlp_sizes(
                 cfg.obs_dim + cfg.act_dim + TIME_DIM,
                 cfg.hidden,
                 cfg.layers,
@@ -141,7 +134,7 @@ impl<T: Float> Critic<T> {
         Critic {
             ens: EnsembleMlp::new(
                 cfg.ensemble,
-                &sizes(cfg.obs_dim + cfg.act_dim, cfg.hidden, cfg.layers, 1),
+                &mlp_sizes(cfg.obs_dim + cfg.act_dim, cfg.hidden, cfg.layers, 1),
                 cfg.critic_layer_norm,
                 rng,
             ),

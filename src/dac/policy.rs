@@ -29,8 +29,9 @@ use super::fused::fusable;
 use super::sampler::{ChainNoise, SamplerOpts, chain_step};
 use super::schedule::NoiseSchedule;
 use crate::nn::{Mlp, TIME_DIM, fourier_features};
-use crate::tensor::{Float, FlushDenormals, Rng, Tensor, matmul};
-use faer::Par;
+use crate::runtime::FlushDenormals;
+use crate::tensor::{Float, Rng, Tensor, product};
+use faer::{Accum, Par};
 
 /// Rows `lo .. lo + n` of `w` (in x out), transposed: out x n.
 fn transposed_rows<T: Float>(w: &Tensor<T>, lo: usize, n: usize) -> Tensor<T> {
@@ -67,14 +68,11 @@ impl<T: Float> Net<T> {
     /// P = W_1^s^T s^T for states `s_t` (obs x B): hidden x B.
     fn state_share(&self, s_t: &Tensor<T>) -> Tensor<T> {
         let mut p = Tensor::zeros(self.w_s.rows(), s_t.cols());
-        matmul(
-            &mut p,
-            &self.w_s,
-            false,
-            s_t,
-            false,
-            T::ONE,
-            false,
+        product(
+            p.as_mat_mut(),
+            Accum::Replace,
+            self.w_s.as_mat(),
+            s_t.as_mat(),
             Par::Seq,
         );
         p
@@ -87,14 +85,11 @@ impl<T: Float> Net<T> {
         let (h, n) = (self.w_x.rows(), x_t.cols());
         let b = p.cols();
         let mut z = Tensor::zeros(h, n);
-        matmul(
-            &mut z,
-            &self.w_x,
-            false,
-            x_t,
-            false,
-            T::ONE,
-            false,
+        product(
+            z.as_mat_mut(),
+            Accum::Replace,
+            self.w_x.as_mat(),
+            x_t.as_mat(),
             Par::Seq,
         );
         for r in 0..n {
@@ -106,7 +101,13 @@ impl<T: Float> Net<T> {
         let last = self.layers.len() - 1;
         for (l, (wt, bias)) in self.layers.iter().enumerate() {
             let mut next = Tensor::zeros(wt.rows(), n);
-            matmul(&mut next, wt, false, &z, false, T::ONE, false, Par::Seq);
+            product(
+                next.as_mat_mut(),
+                Accum::Replace,
+                wt.as_mat(),
+                z.as_mat(),
+                Par::Seq,
+            );
             for r in 0..n {
                 T::k_add_assign(next.col_mut(r), bias.data());
             }
@@ -151,14 +152,11 @@ impl<T: Float> Policy<T> {
         let emb = agent.actor.time.mlp.forward(&fourier_features(&steps));
         let w_e = transposed_rows(&net.layers[0].w, obs + d, TIME_DIM);
         let mut time_share = Tensor::zeros(w_e.rows(), steps.len());
-        matmul(
-            &mut time_share,
-            &w_e,
-            false,
-            &emb,
-            true,
-            T::ONE,
-            false,
+        product(
+            time_share.as_mat_mut(),
+            Accum::Replace,
+            w_e.as_mat(),
+            emb.as_mat().transpose(),
             Par::Seq,
         );
         let b1 = &net.layers[0].b;

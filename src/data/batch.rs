@@ -14,6 +14,8 @@
 //! of the pass.
 
 use anyhow::{Result, bail};
+
+use crate::tensor::{Float, Tensor};
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
@@ -144,5 +146,45 @@ impl Batcher {
         self.perm.extend(0..self.len);
         self.perm.shuffle(&mut g);
         self.rng_after = g;
+    }
+}
+
+/// One batch of transitions `(s, a, r, s', mask)`, one row each: the one
+/// batch type of the crate (DAC's update, SAC's update, the datasets'
+/// gather and the replay buffer all use it).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Batch<T> {
+    /// States s, B x obs_dim.
+    pub s: Tensor<T>,
+    /// Actions a, B x act_dim.
+    pub a: Tensor<T>,
+    /// Rewards r, B x 1.
+    pub r: Tensor<T>,
+    /// Next states s', B x obs_dim.
+    pub s2: Tensor<T>,
+    /// mask = 1 - terminal, B x 1: 0 where s' is terminal.
+    pub mask: Tensor<T>,
+}
+
+impl<T: Float> Batch<T> {
+    /// A zero batch of `rows` rows.
+    pub fn zeros(rows: usize, obs_dim: usize, act_dim: usize) -> Self {
+        Batch {
+            s: Tensor::zeros(rows, obs_dim),
+            a: Tensor::zeros(rows, act_dim),
+            r: Tensor::zeros(rows, 1),
+            s2: Tensor::zeros(rows, obs_dim),
+            mask: Tensor::zeros(rows, 1),
+        }
+    }
+
+    /// Rows in the batch.
+    pub fn len(&self) -> usize {
+        self.s.rows()
+    }
+
+    /// Whether the batch has no rows.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
     }
 }

@@ -1,6 +1,6 @@
 //! `dac dataset ...`: the dataset subcommands.
 //!
-//! `dac dataset info FILE [--env NAME] [--json]` reports a [`Summary`]:
+//! `dac dataset info FILE [--env NAME] [--json]` reports a [`super::DatasetSummary`]:
 //! `format`, `rows`, `transitions` (size of the Q-learning view),
 //! `episodes` (those ending with a terminal or a timeout), `obs_dim`,
 //! `act_dim`, `terminals`, `timeouts`, `return` {min, mean, max} over those
@@ -16,14 +16,13 @@
 //! the file.
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use anyhow::{Result, anyhow};
-use serde::Serialize;
+use anyhow::Result;
 
-use super::d4rl::RawDataset;
-use super::qlearning::{ACTION_CLIP, RewardShaping, Transitions, ViewOptions, check_task};
-use super::{Format, detect_format, h5, load};
+use super::qlearning::{ACTION_CLIP, RewardShaping, check_task};
+use super::summary::{MinMeanMax, guess_task, min_max, summarize};
+use super::{Format, h5};
 use crate::task::Task;
 
 /// `dac dataset <command>`.
@@ -68,123 +67,8 @@ pub fn run(cmd: &DatasetCommand) -> Result<()> {
     }
 }
 
-/// Guesses the task from a path: the first component (split at `-`, `_`
-/// or `/`) that names one, as in `hopper-medium-v2.hdf5` or
-/// `mujoco/hopper/medium-v0`.
-pub fn guess_task(path: &Path) -> Option<Task> {
-    let s = path.to_string_lossy().to_ascii_lowercase();
-    s.split(['/', '\\', '-', '.', '_']).find_map(Task::parse)
-}
-
-/// Minimum, mean and maximum of a set of values.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-pub struct Stats {
-    /// Smallest value.
-    pub min: f64,
-    /// Arithmetic mean.
-    pub mean: f64,
-    /// Largest value.
-    pub max: f64,
-}
-
-impl Stats {
-    /// The statistics of `v`; `None` when it is empty.
-    pub fn of(v: &[f64]) -> Option<Stats> {
-        if v.is_empty() {
-            return None;
-        }
-        let (min, max) = min_max(v.iter().copied());
-        let mean = v.iter().sum::<f64>() / v.len() as f64;
-        Some(Stats { min, mean, max })
-    }
-
-    /// Applies an increasing map (such as a normalised score) to each.
-    fn map(self, f: impl Fn(f64) -> f64) -> Stats {
-        Stats {
-            min: f(self.min),
-            mean: f(self.mean),
-            max: f(self.max),
-        }
-    }
-}
-
-/// The fields `dac dataset info` reports, and exactly the keys of its
-/// `--json` object.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct Summary {
-    /// `d4rl` or `minari`.
-    pub format: Format,
-    /// Rows in the file: steps (for Minari, action rows summed over
-    /// episodes; observations have one row more per episode).
-    pub rows: usize,
-    /// Size of the Q-learning view.
-    pub transitions: usize,
-    /// Episodes that end with a terminal or a timeout (rows after the last
-    /// such flag form an unfinished episode and are not counted).
-    pub episodes: usize,
-    /// Observation size.
-    pub obs_dim: usize,
-    /// Action size.
-    pub act_dim: usize,
-    /// Rows flagged terminal.
-    pub terminals: usize,
-    /// Rows flagged timeout (Minari: truncation).
-    pub timeouts: usize,
-    /// Undiscounted return over the counted episodes; `null` when there
-    /// are none.
-    #[serde(rename = "return")]
-    pub episode_return: Option<Stats>,
-    /// D4RL normalised score of those returns ([`Task::normalized_score`]);
-    /// present only when `--env` names a task with reference returns
-    /// (every task but the bandit) and there are episodes.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub normalized_score: Option<Stats>,
-}
-
-/// Reads `path` and computes its [`Summary`]; with `env`, also checks the
-/// sizes against the task and adds the normalised score. Errors are one
-/// line naming the file.
-pub fn summarize(path: &Path, env: Option<Task>) -> Result<(Summary, RawDataset, Transitions)> {
-    let p = path.display();
-    let format = detect_format(path)?;
-    let raw = load(path)?;
-    let view = Transitions::from_raw(
-        &raw,
-        &ViewOptions {
-            shaping: RewardShaping::None,
-            clip_actions: false,
-        },
-    )
-    .map_err(|e| anyhow!("{p}: {e}"))?;
-    if let Some(t) = env {
-        check_task(&view, t).map_err(|e| anyhow!("{p}: {e}"))?;
-    }
-    let count = |v: &[bool]| v.iter().filter(|&&b| b).count();
-    let returns = raw.episode_returns();
-    let episode_return = Stats::of(&returns);
-    let normalized_score = match (env, episode_return) {
-        (Some(t), Some(s)) if t.ref_returns().is_some() => {
-            Some(s.map(|r| t.normalized_score(r).unwrap_or(f64::NAN)))
-        }
-        _ => None,
-    };
-    let summary = Summary {
-        format,
-        rows: raw.len,
-        transitions: view.len,
-        episodes: returns.len(),
-        obs_dim: raw.obs_dim,
-        act_dim: raw.act_dim,
-        terminals: count(&raw.terminals),
-        timeouts: count(&raw.timeouts),
-        episode_return,
-        normalized_score,
-    };
-    Ok((summary, raw, view))
-}
-
 /// The `dataset info` report: one JSON object with `--json`, else text
-/// whose first lines are the [`Summary`] fields (`name  value`), followed
+/// whose first lines are the [`super::DatasetSummary`] fields (`name  value`), followed
 /// by more detail (keys and dtypes, task check, trajectories of the view,
 /// reward and action ranges).
 pub fn info(args: &InfoArgs) -> Result<String> {
@@ -197,7 +81,7 @@ pub fn info(args: &InfoArgs) -> Result<String> {
         return Ok(out);
     }
     let mut out = String::new();
-    let stats = |s: Option<Stats>, prec: usize| match s {
+    let stats = |s: Option<MinMeanMax>, prec: usize| match s {
         Some(s) => format!(
             "min {:.prec$}, mean {:.prec$}, max {:.prec$}",
             s.min, s.mean, s.max
@@ -255,7 +139,7 @@ pub fn info(args: &InfoArgs) -> Result<String> {
         view.num_trajectories(),
         view.masks.iter().filter(|&&m| m == 0.0).count()
     )?;
-    writeln!(out, "trajectory returns {}", stats(Stats::of(ret), 3))?;
+    writeln!(out, "trajectory returns {}", stats(MinMeanMax::of(ret), 3))?;
     let (rlo, rhi) = min_max(raw.rewards.iter().map(|&r| r as f64));
     writeln!(out, "rewards       min {rlo:.4}, max {rhi:.4} (as stored)")?;
     let shaping = args
@@ -281,12 +165,6 @@ pub fn info(args: &InfoArgs) -> Result<String> {
         "actions       min {alo:.4}, max {ahi:.4}; {clipped} values beyond +-(1 - 1e-5) get clipped"
     )?;
     Ok(out)
-}
-
-fn min_max(v: impl Iterator<Item = f64>) -> (f64, f64) {
-    v.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-        (a.min(x), b.max(x))
-    })
 }
 
 /// `name: dtype shape` for every dataset under `g`, groups expanded.

@@ -8,7 +8,9 @@
 //!   action clipping, trajectory boundaries and [`RewardShaping`].
 //! - [`batch`]: [`Batcher`], shuffled passes or sampling with replacement,
 //!   resumable bit-exactly.
-//! - [`cli`]: `dac dataset info`.
+//! - [`summary`]: [`DatasetSummary`], what a file holds (used by `dac dataset
+//!   info` and `dac collect`).
+//! - [`cli`]: the `dac dataset info` command.
 
 pub mod batch;
 pub mod cli;
@@ -16,15 +18,17 @@ pub mod d4rl;
 mod h5;
 pub mod minari;
 pub mod qlearning;
+pub mod summary;
 
 use std::path::Path;
 
 use anyhow::Result;
 
-pub use batch::{Batcher, Sampling};
+pub use batch::{Batch, Batcher, Sampling};
 pub use d4rl::{Columns, Extras, MetaValue, NextObsSource, RawDataset};
 pub use h5::TRUNCATED_HINT;
-pub use qlearning::{Batch, RewardShaping, Transitions, ViewOptions, check_task};
+pub use qlearning::{RewardShaping, Transitions, ViewOptions, check_task};
+pub use summary::{DatasetSummary, MinMeanMax, guess_task, summarize};
 
 /// The two file layouts understood.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]

@@ -28,8 +28,10 @@ use std::str::FromStr;
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
+use super::batch::Batch;
 use super::d4rl::{NextObsSource, RawDataset};
 use crate::task::Task;
+use crate::tensor::Tensor;
 
 /// Bound on action magnitude after clipping: `1 - 1e-5`.
 pub const ACTION_CLIP: f32 = 1.0 - 1e-5;
@@ -192,23 +194,6 @@ pub struct Transitions {
     pub shaping: RewardShaping,
 }
 
-/// A gathered mini-batch, buffers reused from call to call.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Batch {
-    /// Rows in the batch.
-    pub len: usize,
-    /// (len, obs_dim).
-    pub obs: Vec<f32>,
-    /// (len, act_dim).
-    pub actions: Vec<f32>,
-    /// (len,).
-    pub rewards: Vec<f32>,
-    /// (len, obs_dim).
-    pub next_obs: Vec<f32>,
-    /// (len,).
-    pub masks: Vec<f32>,
-}
-
 impl Transitions {
     /// Builds the view of `raw` (see the module docs). Errors (without the
     /// file name, which callers add) when an action lies more than
@@ -293,28 +278,23 @@ impl Transitions {
         self.trajectory_returns.len()
     }
 
-    /// Copies the transitions at `indices` into `out`, reusing its buffers.
-    pub fn gather(&self, indices: &[usize], out: &mut Batch) {
-        let (od, ad) = (self.obs_dim, self.act_dim);
-        out.len = indices.len();
-        for v in [
-            &mut out.obs,
-            &mut out.actions,
-            &mut out.rewards,
-            &mut out.next_obs,
-            &mut out.masks,
-        ] {
-            v.clear();
-        }
-        for &i in indices {
-            out.obs.extend_from_slice(&self.obs[i * od..(i + 1) * od]);
-            out.actions
-                .extend_from_slice(&self.actions[i * ad..(i + 1) * ad]);
-            out.rewards.push(self.rewards[i]);
-            out.next_obs
-                .extend_from_slice(&self.next_obs[i * od..(i + 1) * od]);
-            out.masks.push(self.masks[i]);
-        }
+    /// Copies the transitions at `indices` into `out` (resized to
+    /// `indices.len()` rows), reusing its buffers.
+    pub fn gather(&self, indices: &[usize], out: &mut Batch<f32>) {
+        let (od, ad, n) = (self.obs_dim, self.act_dim, indices.len());
+        let rows = |dst: &mut Tensor<f32>, src: &[f32], cols: usize| {
+            dst.resize(n, cols);
+            for (i, &k) in indices.iter().enumerate() {
+                for (j, &v) in src[k * cols..(k + 1) * cols].iter().enumerate() {
+                    dst.set(i, j, v);
+                }
+            }
+        };
+        rows(&mut out.s, &self.obs, od);
+        rows(&mut out.a, &self.actions, ad);
+        rows(&mut out.r, &self.rewards, 1);
+        rows(&mut out.s2, &self.next_obs, od);
+        rows(&mut out.mask, &self.masks, 1);
     }
 }
 

@@ -1,4 +1,4 @@
-//! Tape-free training passes of an [`Mlp`] without LayerNorm: a forward
+//! Tape-free training passes of a Mish [`Mlp`] without LayerNorm: a forward
 //! that keeps what the backward needs, and the backward to every
 //! parameter (and optionally the input).
 //!
@@ -14,11 +14,10 @@
 //! (`Mlp::forward_tape` and `Tape::backward`) is the simple path these
 //! are pinned against (`tests/it/gradcheck.rs`).
 
-use faer::linalg::matmul::matmul as faer_matmul;
 use faer::{Accum, Par};
 
 use super::Mlp;
-use crate::tensor::{Float, Tensor};
+use crate::tensor::{Float, Tensor, product};
 
 /// What [`Mlp::forward_cached`] keeps: the output and, per layer, its input
 /// and (hidden layers) Mish' of its pre-activation. Reusable across calls.
@@ -49,8 +48,8 @@ impl<T: Float> Mlp<T> {
     /// `cache`; the output is `cache.out`. Panics on a LayerNorm network.
     pub fn forward_cached(&self, x: &Tensor<T>, cache: &mut MlpCache<T>) {
         assert!(
-            self.norms.is_none(),
-            "forward_cached: LayerNorm networks take the tape"
+            self.norms.is_none() && self.activation == super::Activation::Mish,
+            "forward_cached: Mish networks without LayerNorm only (others take the tape)"
         );
         let n = self.layers.len();
         cache.h.resize_with(n, || Tensor::zeros(0, 0));
@@ -61,12 +60,11 @@ impl<T: Float> Mlp<T> {
         for (l, layer) in self.layers.iter().enumerate() {
             let z = &mut cache.tmp;
             z.resize(rows, layer.fan_out());
-            faer_matmul(
+            product(
                 z.as_mat_mut(),
                 Accum::Replace,
                 cache.h[l].as_mat(),
                 layer.w.as_mat(),
-                T::ONE,
                 Par::Seq,
             );
             z.add_bias(&layer.b);
@@ -101,12 +99,11 @@ impl<T: Float> Mlp<T> {
             let layer = &self.layers[l];
             let delta: &Tensor<T> = if l + 1 == n { g_out } else { &cache.d[l] };
             let mut gw = Tensor::zeros(layer.fan_in(), layer.fan_out());
-            faer_matmul(
+            product(
                 gw.as_mat_mut(),
                 Accum::Replace,
                 cache.h[l].as_mat().transpose(),
                 delta.as_mat(),
-                T::ONE,
                 Par::Seq,
             );
             let gb = Tensor::from_col_major(
@@ -119,12 +116,11 @@ impl<T: Float> Mlp<T> {
             if l > 0 || input_grad {
                 let back = &mut cache.tmp;
                 back.resize(rows, layer.fan_in());
-                faer_matmul(
+                product(
                     back.as_mat_mut(),
                     Accum::Replace,
                     delta.as_mat(),
                     layer.w.as_mat().transpose(),
-                    T::ONE,
                     Par::Seq,
                 );
                 if l > 0 {

@@ -1,8 +1,8 @@
 //! Layers, networks and optimisers.
 //!
 //! - [`Linear`]: `y = x W + b`, W (in x out) Xavier-uniform, b zero.
-//! - [`Mlp`]: Linear -> [LayerNorm] -> Mish -> ... -> Linear (no activation
-//!   on the output).
+//! - [`Mlp`]: Linear -> [LayerNorm] -> Mish or ReLU -> ... -> Linear (no
+//!   activation on the output).
 //! - [`EnsembleMlp`]: H independent [`Mlp`] members on the same input.
 //! - [`TimeEmbedding`]: the Fourier features of docs/ALGORITHM.md section 2 and their
 //!   16 -> 32 -> Mish -> 32 MLP.
@@ -22,8 +22,8 @@ pub use backprop::MlpCache;
 use serde::{Deserialize, Serialize};
 
 use crate::autograd::{Tape, Var};
-use crate::tensor::{Float, Rng, Tensor, matmul};
-use faer::Par;
+use crate::tensor::{Float, Rng, Tensor, product};
+use faer::{Accum, Par};
 
 /// A set of parameter tensors in a fixed order.
 pub trait ParamSet<T: Float> {
@@ -92,7 +92,13 @@ impl<T: Float> Linear<T> {
     /// `out = x W + b` without a tape (out is resized as needed).
     pub fn forward_into(&self, x: &Tensor<T>, out: &mut Tensor<T>) {
         out.resize(x.rows(), self.fan_out());
-        matmul(out, x, false, &self.w, false, T::ONE, false, Par::Seq);
+        product(
+            out.as_mat_mut(),
+            Accum::Replace,
+            x.as_mat(),
+            self.w.as_mat(),
+            Par::Seq,
+        );
         out.add_bias(&self.b);
     }
 }
@@ -120,7 +126,29 @@ impl<T: Float> LayerNorm<T> {
     }
 }
 
-/// A multilayer perceptron: Linear -> [LayerNorm] -> Mish between layers.
+/// The activation between an MLP's layers.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Activation {
+    /// `x tanh(softplus(x))` (DAC's networks; the default, and what a
+    /// saved network without the field has).
+    #[default]
+    Mish,
+    /// `max(x, 0)` (SAC's networks).
+    Relu,
+}
+
+/// `sizes` of a network with `layers` hidden layers of width `hidden`:
+/// `[input, hidden, ..., hidden, output]`.
+pub fn mlp_sizes(input: usize, hidden: usize, layers: usize, output: usize) -> Vec<usize> {
+    let mut s = vec![input];
+    s.extend(std::iter::repeat_n(hidden, layers));
+    s.push(output);
+    s
+}
+
+/// A multilayer perceptron: Linear -> [LayerNorm] -> activation between
+/// layers, none on the output.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(bound = "T: Float")]
 pub struct Mlp<T> {
@@ -128,11 +156,25 @@ pub struct Mlp<T> {
     pub layers: Vec<Linear<T>>,
     /// One LayerNorm per hidden layer, when enabled.
     pub norms: Option<Vec<LayerNorm<T>>>,
+    /// The activation between layers.
+    #[serde(default)]
+    pub activation: Activation,
 }
 
 impl<T: Float> Mlp<T> {
-    /// `sizes = [in, h1, ..., out]`.
+    /// `sizes = [in, h1, ..., out]`, Mish between layers.
     pub fn new(sizes: &[usize], layer_norm: bool, rng: &mut Rng) -> Self {
+        Self::with_activation(sizes, layer_norm, Activation::Mish, rng)
+    }
+
+    /// `sizes = [in, h1, ..., out]` with `activation` between layers;
+    /// Xavier-uniform weights, zero biases.
+    pub fn with_activation(
+        sizes: &[usize],
+        layer_norm: bool,
+        activation: Activation,
+        rng: &mut Rng,
+    ) -> Self {
         assert!(sizes.len() >= 2, "an MLP needs an input and an output size");
         let layers: Vec<Linear<T>> = sizes
             .windows(2)
@@ -144,7 +186,11 @@ impl<T: Float> Mlp<T> {
                 .map(|&w| LayerNorm::new(w))
                 .collect()
         });
-        Mlp { layers, norms }
+        Mlp {
+            layers,
+            norms,
+            activation,
+        }
     }
 
     /// Input width.
@@ -181,7 +227,10 @@ impl<T: Float> Mlp<T> {
                     let scaled = tape.scale_cols(xhat, vars[k + 2]);
                     h = tape.bias_add(scaled, vars[k + 3]);
                 }
-                h = tape.mish(h);
+                h = match self.activation {
+                    Activation::Mish => tape.mish(h),
+                    Activation::Relu => tape.relu(h),
+                };
             }
         }
         h
@@ -217,18 +266,41 @@ impl<T: Float> Mlp<T> {
         for (l, layer) in self.layers.iter().enumerate() {
             let input: &Tensor<T> = if l == 0 { x } else { cur };
             nxt.resize(input.rows(), layer.fan_out());
-            matmul(nxt, input, false, &layer.w, false, T::ONE, false, Par::Seq);
+            product(
+                nxt.as_mat_mut(),
+                Accum::Replace,
+                input.as_mat(),
+                layer.w.as_mat(),
+                Par::Seq,
+            );
             let last = l + 1 == n;
-            match (&self.norms, last) {
-                (_, true) => nxt.add_bias(&layer.b),
-                (None, false) => {
+            match (&self.norms, last, self.activation) {
+                (_, true, _) => nxt.add_bias(&layer.b),
+                (None, false, Activation::Mish) => {
                     for j in 0..nxt.cols() {
                         T::k_bias_mish(nxt.col_mut(j), layer.b.data()[j]);
                     }
                 }
-                (Some(norms), false) => {
+                (None, false, Activation::Relu) => {
                     nxt.add_bias(&layer.b);
-                    layer_norm_affine_mish(nxt, &norms[l]);
+                    for v in nxt.data_mut() {
+                        *v = v.max(T::ZERO);
+                    }
+                }
+                (Some(norms), false, act) => {
+                    nxt.add_bias(&layer.b);
+                    layer_norm_affine(nxt, &norms[l]);
+                    match act {
+                        Activation::Mish => {
+                            let tmp = nxt.clone();
+                            T::k_mish(nxt.data_mut(), tmp.data());
+                        }
+                        Activation::Relu => {
+                            for v in nxt.data_mut() {
+                                *v = v.max(T::ZERO);
+                            }
+                        }
+                    }
                 }
             }
             std::mem::swap(&mut cur, &mut nxt);
@@ -236,8 +308,8 @@ impl<T: Float> Mlp<T> {
     }
 }
 
-/// In place: per-row LayerNorm, affine, then Mish (the tape-free path).
-fn layer_norm_affine_mish<T: Float>(x: &mut Tensor<T>, ln: &LayerNorm<T>) {
+/// In place: per-row LayerNorm, then the affine map (the tape-free path).
+fn layer_norm_affine<T: Float>(x: &mut Tensor<T>, ln: &LayerNorm<T>) {
     let (r, c) = x.shape();
     for i in 0..r {
         let mean = (0..c).map(|j| x.get(i, j).to_f64()).sum::<f64>() / c as f64;
@@ -251,8 +323,6 @@ fn layer_norm_affine_mish<T: Float>(x: &mut Tensor<T>, ln: &LayerNorm<T>) {
             x.set(i, j, xhat * ln.scale.data()[j] + ln.bias.data()[j]);
         }
     }
-    let tmp = x.clone();
-    T::k_mish(x.data_mut(), tmp.data());
 }
 
 impl<T: Float> ParamSet<T> for Mlp<T> {

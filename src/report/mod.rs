@@ -30,7 +30,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 
-use crate::cli::write_atomic;
+use crate::atomic::write_atomic;
 use crate::plot::{BarChart, bar_chart};
 use crate::sweep::{dataset_stem, value_text};
 use crate::train::Summary;

@@ -76,20 +76,7 @@ impl SacConfig {
     }
 }
 
-/// A batch of transitions, one row each.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SacBatch<T> {
-    /// States, B x obs_dim.
-    pub obs: Tensor<T>,
-    /// Actions, B x act_dim.
-    pub act: Tensor<T>,
-    /// Rewards, B x 1.
-    pub rew: Tensor<T>,
-    /// Next states, B x obs_dim.
-    pub next_obs: Tensor<T>,
-    /// 1 where the next state is terminal, else 0; B x 1.
-    pub done: Tensor<T>,
-}
+pub use crate::data::Batch;
 
 /// Statistics of one update.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -187,17 +174,17 @@ impl<T: Float> Sac<T> {
 
     /// The critics' regression targets `y` (B x 1) for next-state policy
     /// noise `eps_next` (B x act_dim).
-    pub fn critic_targets(&self, b: &SacBatch<T>, eps_next: &Tensor<T>) -> Tensor<T> {
-        let (a2, logp2) = self.policy.sample(&b.next_obs, eps_next);
-        let q1 = self.targets[0].q(&b.next_obs, &a2);
-        let q2 = self.targets[1].q(&b.next_obs, &a2);
+    pub fn critic_targets(&self, b: &Batch<T>, eps_next: &Tensor<T>) -> Tensor<T> {
+        let (a2, logp2) = self.policy.sample(&b.s2, eps_next);
+        let q1 = self.targets[0].q(&b.s2, &a2);
+        let q2 = self.targets[1].q(&b.s2, &a2);
         let (alpha, gamma) = (self.alpha(), self.cfg.gamma);
-        Tensor::from_fn(b.obs.rows(), 1, |i, _| {
+        Tensor::from_fn(b.s.rows(), 1, |i, _| {
             let minq = q1.get(i, 0).to_f64().min(q2.get(i, 0).to_f64());
             let v = minq - alpha * logp2.get(i, 0).to_f64();
-            let r = b.rew.get(i, 0).to_f64();
-            let d = b.done.get(i, 0).to_f64();
-            T::from_f64(r + gamma * (1.0 - d) * v)
+            let r = b.r.get(i, 0).to_f64();
+            let m = b.mask.get(i, 0).to_f64();
+            T::from_f64(r + gamma * m * v)
         })
     }
 
@@ -206,12 +193,12 @@ impl<T: Float> Sac<T> {
     pub fn critic_loss_grads(
         &self,
         k: usize,
-        b: &SacBatch<T>,
+        b: &Batch<T>,
         y: &Tensor<T>,
     ) -> (f64, Vec<Tensor<T>>, f64) {
         let critic = &self.critics[k];
         let mut tape = Tape::new();
-        let x = tape.leaf(Tensor::hcat(&[&b.obs, &b.act]), false);
+        let x = tape.leaf(Tensor::hcat(&[&b.s, &b.a]), false);
         let params = critic.net.bind(&mut tape, true);
         let q = critic.net.apply(&mut tape, x, &params);
         let yv = tape.leaf(y.clone(), false);
@@ -231,12 +218,12 @@ impl<T: Float> Sac<T> {
     /// gradients (in parameter order) and `mean log pi(a~ | s)`.
     pub fn policy_loss_grads(
         &self,
-        b: &SacBatch<T>,
+        b: &Batch<T>,
         eps: &Tensor<T>,
         alpha: f64,
     ) -> (f64, Vec<Tensor<T>>, f64) {
         let mut tape = Tape::new();
-        let obs = tape.leaf(b.obs.clone(), false);
+        let obs = tape.leaf(b.s.clone(), false);
         let s = self.policy.sample_tape(&mut tape, obs, eps, true);
         let x = tape.concat(&[obs, s.action]);
         let mut qs = Vec::with_capacity(2);
@@ -262,8 +249,8 @@ impl<T: Float> Sac<T> {
     }
 
     /// One update with its noise drawn from the learner's generator.
-    pub fn update(&mut self, b: &SacBatch<T>) -> SacStats {
-        let (n, ad) = (b.obs.rows(), self.cfg.act_dim);
+    pub fn update(&mut self, b: &Batch<T>) -> SacStats {
+        let (n, ad) = (b.s.rows(), self.cfg.act_dim);
         let eps_next = Tensor::randn(n, ad, &mut self.rng);
         let eps = Tensor::randn(n, ad, &mut self.rng);
         self.update_with_noise(b, &eps_next, &eps)
@@ -272,7 +259,7 @@ impl<T: Float> Sac<T> {
     /// One update (module docs) with the given next-state and policy noise.
     pub fn update_with_noise(
         &mut self,
-        b: &SacBatch<T>,
+        b: &Batch<T>,
         eps_next: &Tensor<T>,
         eps: &Tensor<T>,
     ) -> SacStats {

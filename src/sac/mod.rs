@@ -15,6 +15,6 @@ pub mod collect;
 pub mod nets;
 pub mod replay;
 
-pub use agent::{Sac, SacBatch, SacConfig, SacStats};
-pub use nets::{Critic, Policy, ReluMlp};
+pub use agent::{Sac, SacConfig, SacStats};
+pub use nets::{Critic, Policy, relu_mlp};
 pub use replay::{Replay, Transition};

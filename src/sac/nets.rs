@@ -1,4 +1,5 @@
-//! SAC's networks: ReLU MLPs, the tanh-Gaussian policy and the Q critic.
+//! SAC's networks: the tanh-Gaussian policy and the Q critic, ReLU
+//! [`Mlp`]s.
 //!
 //! Policy. The network maps a state s to `[mu | l]` (2 x act_dim outputs);
 //! `log_sigma = clip(l, LOG_STD_MIN, LOG_STD_MAX)`, and with noise
@@ -20,108 +21,17 @@
 use serde::{Deserialize, Serialize};
 
 use crate::autograd::{Tape, Var};
-use crate::nn::{Linear, ParamSet};
-use crate::tensor::{Float, Rng, Tensor, matmul};
-use faer::Par;
+use crate::nn::{Activation, Mlp, ParamSet, mlp_sizes};
+use crate::tensor::{Float, Rng, Tensor};
 
 /// Lower clamp of the policy's log standard deviation.
 pub const LOG_STD_MIN: f64 = -20.0;
 /// Upper clamp of the policy's log standard deviation.
 pub const LOG_STD_MAX: f64 = 2.0;
 
-/// A multilayer perceptron with ReLU between layers and none on the output.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(bound = "T: Float")]
-pub struct ReluMlp<T> {
-    /// The linear layers, first to last.
-    pub layers: Vec<Linear<T>>,
-}
-
-impl<T: Float> ReluMlp<T> {
-    /// `sizes = [in, h1, ..., out]`, Xavier-uniform weights, zero biases.
-    pub fn new(sizes: &[usize], rng: &mut Rng) -> Self {
-        assert!(sizes.len() >= 2, "an MLP needs an input and an output size");
-        ReluMlp {
-            layers: sizes
-                .windows(2)
-                .map(|w| Linear::new(w[0], w[1], rng))
-                .collect(),
-        }
-    }
-
-    /// Output width.
-    pub fn out_dim(&self) -> usize {
-        self.layers.last().expect("non-empty MLP").fan_out()
-    }
-
-    /// The parameters as tape leaves, in [`ParamSet::params`] order.
-    pub fn bind<'a>(&'a self, tape: &mut Tape<'a, T>, requires_grad: bool) -> Vec<Var> {
-        self.params()
-            .into_iter()
-            .map(|p| tape.leaf_ref(p, requires_grad))
-            .collect()
-    }
-
-    /// The network on a tape with parameters bound by [`ReluMlp::bind`].
-    pub fn apply(&self, tape: &mut Tape<'_, T>, x: Var, vars: &[Var]) -> Var {
-        let n = self.layers.len();
-        let mut h = x;
-        for l in 0..n {
-            let xw = tape.matmul(h, vars[2 * l]);
-            h = tape.bias_add(xw, vars[2 * l + 1]);
-            if l + 1 < n {
-                h = tape.relu(h);
-            }
-        }
-        h
-    }
-
-    /// The network without a tape.
-    pub fn forward(&self, x: &Tensor<T>) -> Tensor<T> {
-        let n = self.layers.len();
-        let mut h = x.clone();
-        for (l, layer) in self.layers.iter().enumerate() {
-            let mut out = Tensor::zeros(h.rows(), layer.fan_out());
-            matmul(
-                &mut out,
-                &h,
-                false,
-                &layer.w,
-                false,
-                T::ONE,
-                false,
-                Par::Seq,
-            );
-            out.add_bias(&layer.b);
-            if l + 1 < n {
-                for v in out.data_mut() {
-                    *v = v.max(T::ZERO);
-                }
-            }
-            h = out;
-        }
-        h
-    }
-}
-
-impl<T: Float> ParamSet<T> for ReluMlp<T> {
-    fn params(&self) -> Vec<&Tensor<T>> {
-        self.layers.iter().flat_map(|l| [&l.w, &l.b]).collect()
-    }
-    fn params_mut(&mut self) -> Vec<&mut Tensor<T>> {
-        self.layers
-            .iter_mut()
-            .flat_map(|l| [&mut l.w, &mut l.b])
-            .collect()
-    }
-}
-
-/// `sizes` of a network with `layers` hidden layers of width `hidden`.
-pub fn mlp_sizes(input: usize, hidden: usize, layers: usize, output: usize) -> Vec<usize> {
-    let mut s = vec![input];
-    s.extend(std::iter::repeat_n(hidden, layers));
-    s.push(output);
-    s
+/// A ReLU MLP of `sizes`, Xavier-uniform weights, zero biases.
+pub fn relu_mlp<T: Float>(sizes: &[usize], rng: &mut Rng) -> Mlp<T> {
+    Mlp::with_activation(sizes, false, Activation::Relu, rng)
 }
 
 /// The tanh-Gaussian policy: a ReLU MLP from states to `[mu | log_sigma]`.
@@ -129,7 +39,7 @@ pub fn mlp_sizes(input: usize, hidden: usize, layers: usize, output: usize) -> V
 #[serde(bound = "T: Float")]
 pub struct Policy<T> {
     /// The network, `obs_dim -> hidden ... -> 2 act_dim`.
-    pub net: ReluMlp<T>,
+    pub net: Mlp<T>,
 }
 
 /// The policy's sample on a tape.
@@ -152,7 +62,7 @@ impl<T: Float> Policy<T> {
         rng: &mut Rng,
     ) -> Self {
         Policy {
-            net: ReluMlp::new(&mlp_sizes(obs_dim, hidden, layers, 2 * act_dim), rng),
+            net: relu_mlp(&mlp_sizes(obs_dim, hidden, layers, 2 * act_dim), rng),
         }
     }
 
@@ -228,7 +138,7 @@ impl<T: Float> Policy<T> {
 #[serde(bound = "T: Float")]
 pub struct Critic<T> {
     /// The network, `obs_dim + act_dim -> hidden ... -> 1`.
-    pub net: ReluMlp<T>,
+    pub net: Mlp<T>,
 }
 
 impl<T: Float> Critic<T> {
@@ -241,7 +151,7 @@ impl<T: Float> Critic<T> {
         rng: &mut Rng,
     ) -> Self {
         Critic {
-            net: ReluMlp::new(&mlp_sizes(obs_dim + act_dim, hidden, layers, 1), rng),
+            net: relu_mlp(&mlp_sizes(obs_dim + act_dim, hidden, layers, 1), rng),
         }
     }
 

@@ -10,7 +10,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::agent::SacBatch;
+use crate::data::Batch;
 use crate::data::{Columns, Extras, RawDataset};
 use crate::tensor::{Float, Rng, Tensor};
 
@@ -104,27 +104,27 @@ impl Replay {
     }
 
     /// A batch of `n` rows drawn uniformly with replacement.
-    pub fn sample<T: Float>(&self, n: usize, rng: &mut Rng) -> SacBatch<T> {
+    pub fn sample<T: Float>(&self, n: usize, rng: &mut Rng) -> Batch<T> {
         let idx: Vec<usize> = (0..n).map(|_| rng.below(self.len)).collect();
         self.gather(&idx)
     }
 
     /// The rows `idx` as a batch.
-    pub fn gather<T: Float>(&self, idx: &[usize]) -> SacBatch<T> {
+    pub fn gather<T: Float>(&self, idx: &[usize]) -> Batch<T> {
         let (od, ad) = (self.obs_dim, self.act_dim);
         let rows = |v: &[f32], c: usize| {
             Tensor::from_fn(idx.len(), c, |i, j| T::from_f64(v[idx[i] * c + j] as f64))
         };
-        SacBatch {
-            obs: rows(&self.obs, od),
-            act: rows(&self.act, ad),
-            rew: rows(&self.rew, 1),
-            next_obs: rows(&self.next_obs, od),
-            done: Tensor::from_fn(idx.len(), 1, |i, _| {
+        Batch {
+            s: rows(&self.obs, od),
+            a: rows(&self.act, ad),
+            r: rows(&self.rew, 1),
+            s2: rows(&self.next_obs, od),
+            mask: Tensor::from_fn(idx.len(), 1, |i, _| {
                 if self.terminated[idx[i]] {
-                    T::ONE
-                } else {
                     T::ZERO
+                } else {
+                    T::ONE
                 }
             }),
         }

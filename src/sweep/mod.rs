@@ -77,7 +77,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 
-use crate::cli::write_atomic;
+use crate::atomic::write_atomic;
 use crate::dac::DacConfig;
 use crate::dac::config::{PRESETS, preset_key};
 use crate::task::Task;

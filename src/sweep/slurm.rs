@@ -23,7 +23,7 @@ use anyhow::{Context, Result, bail};
 
 use super::local::RESTART_FILES;
 use super::{Plan, Status, shell_quote, this_exe};
-use crate::cli::write_atomic;
+use crate::atomic::write_atomic;
 
 /// Where the script of `plan` is written.
 pub fn script_path(plan: &Plan) -> PathBuf {

@@ -8,9 +8,9 @@
 //! column, concatenating features appends columns, slicing features is a
 //! sub-range.
 //!
-//! Products: [`matmul`] computes `dst = beta * dst + alpha * op(a) op(b)`
-//! with `op` the identity or the transpose, always with `Par::Seq` unless
-//! told otherwise (the engine splits work across threads at a coarser grain).
+//! Products: [`product`] is faer's `dst (+)= lhs rhs` on views (a transpose
+//! is a view), always with `Par::Seq` unless told otherwise (the engine
+//! splits work across threads at a coarser grain).
 
 #[cfg(target_arch = "x86_64")]
 mod avx512;
@@ -375,121 +375,35 @@ impl<T: Float> Tensor<T> {
     }
 }
 
-/// Keeps freed tensor buffers inside the process: glibc's malloc returns
-/// blocks above its mmap threshold (128 KiB at start) to the kernel on every
-/// free, so each 2560 x 256 activation of an update would cost fresh page
-/// faults and zeroing. Raising the mmap and trim thresholds to 1 GiB makes
-/// the steady-state update reuse its memory. Called once by the binaries.
-pub fn keep_freed_memory() {
-    #[cfg(target_env = "gnu")]
-    // SAFETY: mallopt only changes allocator tuning parameters.
-    unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 30);
-        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
-    }
-}
-
-/// While alive, the current thread flushes subnormal floats to zero (the
-/// x86 MXCSR FTZ and DAZ bits); the previous mode is restored on drop.
-///
-/// Subnormals are 10-100x slower in the matrix kernels, and Mish of very
-/// negative inputs and the gradients through long sampling chains produce
-/// them. XLA, which the authors' JAX code ran on, flushes them on CPUs too.
-/// Training and acting hold one of these, so results do not depend on which
-/// thread runs them.
-pub struct FlushDenormals {
-    #[cfg(target_arch = "x86_64")]
-    saved: u32,
-}
-
-impl FlushDenormals {
-    /// Sets FTZ and DAZ on this thread.
-    #[allow(deprecated)]
-    pub fn new() -> Self {
-        #[cfg(target_arch = "x86_64")]
-        {
-            use std::arch::x86_64::{_mm_getcsr, _mm_setcsr};
-            // SAFETY: only the FTZ (bit 15) and DAZ (bit 6) bits change;
-            // both are supported on every x86-64 with SSE2, which the target requires.
-            let saved = unsafe { _mm_getcsr() };
-            unsafe { _mm_setcsr(saved | 0x8040) };
-            FlushDenormals { saved }
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        FlushDenormals {}
-    }
-}
-
-impl Default for FlushDenormals {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
-impl Drop for FlushDenormals {
-    #[allow(deprecated)]
-    fn drop(&mut self) {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: restores the register value read in `new`.
-        unsafe {
-            std::arch::x86_64::_mm_setcsr(self.saved)
-        };
-    }
-}
-
-/// `dst = beta * dst + alpha * op(a) * op(b)`, where `op(x)` is `x^T` when
-/// the matching `trans_*` flag is set. `accumulate = false` means beta = 0
-/// (dst is overwritten and need not be initialised).
-#[allow(clippy::too_many_arguments)]
-pub fn matmul<T: Float>(
-    dst: &mut Tensor<T>,
-    a: &Tensor<T>,
-    trans_a: bool,
-    b: &Tensor<T>,
-    trans_b: bool,
-    alpha: T,
-    accumulate: bool,
+/// `dst = lhs rhs` (`Accum::Replace`) or `dst += lhs rhs` (`Accum::Add`),
+/// faer's product with its argument order, unit scale and the given
+/// parallelism (`Par::Seq` almost everywhere: the engine splits work across
+/// threads at a coarser grain). A transposed operand is a transposed view,
+/// `t.as_mat().transpose()`. Panics when the shapes do not fit.
+pub fn product<T: Float>(
+    dst: MatMut<'_, T>,
+    acc: Accum,
+    lhs: MatRef<'_, T>,
+    rhs: MatRef<'_, T>,
     par: Par,
 ) {
-    let av = if trans_a {
-        a.as_mat().transpose()
-    } else {
-        a.as_mat()
-    };
-    let bv = if trans_b {
-        b.as_mat().transpose()
-    } else {
-        b.as_mat()
-    };
     assert!(
-        av.ncols() == bv.nrows() && dst.rows == av.nrows() && dst.cols == bv.ncols(),
-        "matmul: {}x{} times {}x{} into {}x{}",
-        av.nrows(),
-        av.ncols(),
-        bv.nrows(),
-        bv.ncols(),
-        dst.rows,
-        dst.cols
+        lhs.ncols() == rhs.nrows() && dst.nrows() == lhs.nrows() && dst.ncols() == rhs.ncols(),
+        "product: {}x{} times {}x{} into {}x{}",
+        lhs.nrows(),
+        lhs.ncols(),
+        rhs.nrows(),
+        rhs.ncols(),
+        dst.nrows(),
+        dst.ncols()
     );
-    let accum = if accumulate {
-        Accum::Add
-    } else {
-        Accum::Replace
-    };
-    faer::linalg::matmul::matmul(dst.as_mat_mut(), accum, av, bv, alpha, par);
+    faer::linalg::matmul::matmul(dst, acc, lhs, rhs, T::ONE, par);
 }
 
-/// `op(a) * op(b)` into a new tensor, sequentially.
-pub fn matmul_new<T: Float>(
-    a: &Tensor<T>,
-    trans_a: bool,
-    b: &Tensor<T>,
-    trans_b: bool,
-) -> Tensor<T> {
-    let m = if trans_a { a.cols } else { a.rows };
-    let n = if trans_b { b.rows } else { b.cols };
-    let mut out = Tensor::zeros(m, n);
-    matmul(&mut out, a, trans_a, b, trans_b, T::ONE, false, Par::Seq);
+/// `lhs rhs` into a new tensor, sequentially.
+pub fn product_new<T: Float>(lhs: MatRef<'_, T>, rhs: MatRef<'_, T>) -> Tensor<T> {
+    let mut out = Tensor::zeros(lhs.nrows(), rhs.ncols());
+    product(out.as_mat_mut(), Accum::Replace, lhs, rhs, Par::Seq);
     out
 }
 
@@ -512,16 +426,23 @@ mod tests {
         let a = Tensor::<f64>::randn(5, 3, &mut rng);
         let b = Tensor::<f64>::randn(3, 7, &mut rng);
         let naive = Tensor::from_fn(5, 7, |i, j| (0..3).map(|k| a.get(i, k) * b.get(k, j)).sum());
-        assert!(matmul_new(&a, false, &b, false).max_abs_diff(&naive) < 1e-12);
+        assert!(product_new(a.as_mat(), b.as_mat()).max_abs_diff(&naive) < 1e-12);
         let at = Tensor::from_fn(3, 5, |i, j| a.get(j, i));
         let bt = Tensor::from_fn(7, 3, |i, j| b.get(j, i));
-        assert!(matmul_new(&at, true, &b, false).max_abs_diff(&naive) < 1e-12);
-        assert!(matmul_new(&a, false, &bt, true).max_abs_diff(&naive) < 1e-12);
-        assert!(matmul_new(&at, true, &bt, true).max_abs_diff(&naive) < 1e-12);
+        let (a_t, b_t) = (at.as_mat().transpose(), bt.as_mat().transpose());
+        assert!(product_new(a_t, b.as_mat()).max_abs_diff(&naive) < 1e-12);
+        assert!(product_new(a.as_mat(), b_t).max_abs_diff(&naive) < 1e-12);
+        assert!(product_new(a_t, b_t).max_abs_diff(&naive) < 1e-12);
         let mut acc = naive.clone();
-        matmul(&mut acc, &a, false, &b, false, 2.0, true, Par::Seq);
+        product(
+            acc.as_mat_mut(),
+            Accum::Add,
+            a.as_mat(),
+            b.as_mat(),
+            Par::Seq,
+        );
         let mut want = naive.clone();
-        want.scale_inplace(3.0);
+        want.scale_inplace(2.0);
         assert!(acc.max_abs_diff(&want) < 1e-12);
     }
 

@@ -208,7 +208,7 @@ fn fault_stage(step: u64) -> Option<String> {
     (s.parse::<u64>().ok()? == step).then(|| stage.to_string())
 }
 
-use crate::cli::write_atomic_or_abort as write_atomic;
+use crate::atomic::write_atomic_or_abort as write_atomic;
 
 /// Saves a checkpoint of `agent` (after `agent.step` steps) into the run
 /// directory `run`, then points `latest` at it and removes all but the

@@ -134,15 +134,18 @@ pub fn act_per_episode<T: Float>(
     Tensor::from_fn(n, d, |i, j| rows[i].get(0, j))
 }
 
-/// Runs one episode per seed in lockstep, episode i in `envs[i]` (at least
-/// as many environments as seeds), and summarises them. Each step makes
-/// one batched policy call ([`act_per_episode`]) for the live episodes,
-/// clips the actions to [-1, 1] and steps those environments.
-pub fn evaluate<T: Float>(
-    agent: &Agent<T>,
+/// Runs one episode per seed in lockstep, episode i in `envs[i]` (at
+/// least as many environments as seeds): each step, `act(live, states)`
+/// gets the live episodes' indices and their states (one row each) and
+/// returns one action row per live episode; the actions are clipped to
+/// [-1, 1] and those environments stepped. Returns each episode's return
+/// and length. The one episode runner of `dac` (evaluation here, the
+/// snapshots' evaluation of `dac collect`).
+pub fn run_episodes<T: Float>(
     envs: &mut [Box<dyn Env>],
     seeds: &[u64],
-) -> Result<EvalStats> {
+    mut act: impl FnMut(&[usize], &Tensor<T>) -> Tensor<T>,
+) -> Result<Vec<(f64, usize)>> {
     let n = seeds.len();
     if n == 0 {
         bail!("an evaluation needs at least one episode");
@@ -150,33 +153,20 @@ pub fn evaluate<T: Float>(
     if envs.len() < n {
         bail!("{} environments for {n} episodes", envs.len());
     }
-    let task = envs[0].task();
     let od = envs[0].obs_dim();
-    if od != agent.cfg.obs_dim || envs[0].act_dim() != agent.cfg.act_dim {
-        bail!(
-            "{task} has observations of size {od} and actions of size {}, the agent {} and {}",
-            envs[0].act_dim(),
-            agent.cfg.obs_dim,
-            agent.cfg.act_dim
-        );
-    }
     let mut obs: Vec<Vec<f64>> = envs
         .iter_mut()
         .zip(seeds)
         .map(|(e, &s)| e.reset(s))
         .collect();
-    let mut rngs: Vec<Rng> = seeds.iter().map(|&s| policy_rng(s)).collect();
-    let acting = Acting::of(agent);
     let mut ret = vec![0.0f64; n];
     let mut len = vec![0usize; n];
     let mut live: Vec<usize> = (0..n).collect();
     while !live.is_empty() {
         let states = Tensor::from_fn(live.len(), od, |r, j| T::from_f64(obs[live[r]][j]));
-        let mut live_rngs: Vec<Rng> = live.iter().map(|&i| rngs[i].clone()).collect();
-        let actions = act_per_episode(&acting, &states, &mut live_rngs);
+        let actions = act(&live, &states);
         let mut still = Vec::with_capacity(live.len());
         for (r, &i) in live.iter().enumerate() {
-            rngs[i] = live_rngs[r].clone();
             let a: Vec<f64> = (0..actions.cols())
                 .map(|j| actions.get(r, j).to_f64().clamp(-1.0, 1.0))
                 .collect();
@@ -193,12 +183,48 @@ pub fn evaluate<T: Float>(
         }
         live = still;
     }
-    let episodes = (0..n)
-        .map(|i| Episode {
-            seed: seeds[i],
-            ret: ret[i],
-            length: len[i],
-            score: task.normalized_score(ret[i]),
+    Ok(ret.into_iter().zip(len).collect())
+}
+
+/// Evaluates `agent` on one episode per seed ([`run_episodes`]), each step
+/// one batched policy call ([`act_per_episode`]) for the live episodes, and
+/// summarises them.
+pub fn evaluate<T: Float>(
+    agent: &Agent<T>,
+    envs: &mut [Box<dyn Env>],
+    seeds: &[u64],
+) -> Result<EvalStats> {
+    let Some(first) = envs.first() else {
+        bail!("an evaluation needs at least one environment");
+    };
+    let task = first.task();
+    let od = first.obs_dim();
+    if od != agent.cfg.obs_dim || first.act_dim() != agent.cfg.act_dim {
+        bail!(
+            "{task} has observations of size {od} and actions of size {}, the agent {} and {}",
+            first.act_dim(),
+            agent.cfg.obs_dim,
+            agent.cfg.act_dim
+        );
+    }
+    let mut rngs: Vec<Rng> = seeds.iter().map(|&s| policy_rng(s)).collect();
+    let acting = Acting::of(agent);
+    let results = run_episodes(envs, seeds, |live, states| {
+        let mut live_rngs: Vec<Rng> = live.iter().map(|&i| rngs[i].clone()).collect();
+        let actions = act_per_episode(&acting, states, &mut live_rngs);
+        for (r, &i) in live.iter().enumerate() {
+            rngs[i] = live_rngs[r].clone();
+        }
+        actions
+    })?;
+    let episodes = results
+        .into_iter()
+        .zip(seeds)
+        .map(|((ret, length), &seed)| Episode {
+            seed,
+            ret,
+            length,
+            score: task.normalized_score(ret),
         })
         .collect();
     EvalStats::from_episodes(task, episodes)

@@ -32,5 +32,5 @@ pub mod checkpoint;
 pub mod eval;
 pub mod run;
 
-pub use eval::{Episode, EvalStats, act_per_episode, eval_seeds, evaluate};
+pub use eval::{Episode, EvalStats, act_per_episode, eval_seeds, evaluate, run_episodes};
 pub use run::{EvalReport, RunConfig, RunSettings, Summary, TrainArgs, eval_run, train};

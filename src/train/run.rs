@@ -6,19 +6,19 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use crate::progress;
 use anyhow::{Context, Result, bail};
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
 use super::checkpoint::{self, EvalRow, LoopState};
 use super::eval::{EvalStats, eval_seeds, evaluate};
-use crate::cli::{thread_pool, write_atomic};
+use crate::atomic::write_atomic;
 use crate::dac::config::{PRESETS, preset_key};
 use crate::dac::{Agent, Batch, DacConfig, StepStats};
 use crate::data::{self, Batcher, RewardShaping, Sampling, Transitions, ViewOptions};
 use crate::env::{Task, make_envs};
 use crate::plot::{CurvesFigure, Panel, Series, curves_figure};
-use crate::tensor::Tensor;
+use crate::runtime::thread_pool;
 
 /// Mixed into the run seed to seed the batch sampler.
 const BATCHER_SALT: u64 = 0xba7c_4e55;
@@ -294,18 +294,6 @@ pub fn load_data(run: &RunSettings) -> Result<Transitions> {
     data::load_transitions(&run.dataset, &opts, Some(run.env))
 }
 
-/// Copies a gathered batch into the learner's tensors.
-pub fn to_batch(b: &data::Batch, od: usize, ad: usize) -> Batch<f32> {
-    let n = b.len;
-    Batch {
-        s: Tensor::from_row_major(n, od, &b.obs),
-        a: Tensor::from_row_major(n, ad, &b.actions),
-        r: Tensor::from_row_major(n, 1, &b.rewards),
-        s2: Tensor::from_row_major(n, od, &b.next_obs),
-        mask: Tensor::from_row_major(n, 1, &b.masks),
-    }
-}
-
 /// `metrics.csv`'s header: the step, then [`StepStats::named`]'s names.
 fn metrics_header() -> String {
     let mut h = String::from("step");
@@ -547,20 +535,10 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
     }
 
     let pool = thread_pool(args.threads)?;
-    let pb = ProgressBar::with_draw_target(
-        Some(run.steps),
-        if args.progress {
-            ProgressDrawTarget::stderr()
-        } else {
-            ProgressDrawTarget::hidden()
-        },
-    );
-    pb.set_style(
-        ProgressStyle::with_template(
-            "[{bar:30}] {pos}/{len} steps, {per_sec}, score {msg}, eta {eta}",
-        )
-        .expect("valid template")
-        .progress_chars("=> "),
+    let pb = progress::bar(
+        run.steps,
+        args.progress,
+        "steps, {per_sec}, score {msg}, eta {eta}",
     );
     pb.set_position(agent.step);
     pb.reset_eta();
@@ -573,11 +551,11 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
     let start = Instant::now();
     let wall0 = state.wall_s;
     let (od, ad, bsz) = (data.obs_dim, data.act_dim, cfg.dac.batch_size);
-    let mut gathered = data::Batch::default();
+    let mut batch = Batch::zeros(bsz, od, ad);
     let halted = pool.install(|| -> Result<bool> {
         while agent.step < run.steps {
-            data.gather(batcher.next_indices(bsz), &mut gathered);
-            let st = agent.update(&to_batch(&gathered, od, ad));
+            data.gather(batcher.next_indices(bsz), &mut batch);
+            let st = agent.update(&batch);
             let step = agent.step;
             if !st.all_finite() {
                 pb.abandon();

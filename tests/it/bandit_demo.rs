@@ -167,10 +167,10 @@ fn bc_learner_loss_is_plain_diffusion_bc() {
     let (loss, grads) = bc.loss(&s, &t, &x_t, &eps);
     // Definition: mean over rows of the sum over the 2 action dimensions.
     let mut want = 0.0;
-    for i in 0..3 {
+    for (i, &ti) in t.iter().enumerate() {
         let p = bc
             .actor
-            .forward(&s.rows_range(i, i + 1), &x_t.rows_range(i, i + 1), t[i]);
+            .forward(&s.rows_range(i, i + 1), &x_t.rows_range(i, i + 1), ti);
         want += (p.get(0, 0) - eps.get(i, 0)).powi(2) + (p.get(0, 1) - eps.get(i, 1)).powi(2);
     }
     want /= 3.0;

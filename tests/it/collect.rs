@@ -12,8 +12,9 @@ use std::process::{Command, Output};
 use dac::data::{self, RawDataset};
 use dac::env::{Task, make_env, make_envs};
 use dac::nn::Linear;
+use dac::nn::{Activation, Mlp};
 use dac::sac::collect::{CollectArgs, Outcome, collect, eval_seeds, evaluate};
-use dac::sac::nets::{Policy, ReluMlp};
+use dac::sac::nets::Policy;
 use dac::tensor::{Rng, Tensor};
 
 fn tmp(name: &str) -> PathBuf {
@@ -93,7 +94,11 @@ fn stored_policy(path: &Path) -> Policy<f32> {
         b: Tensor::from_row_major(1, bm.len() + bl.len(), &[bm, bl].concat()),
     });
     Policy {
-        net: ReluMlp { layers },
+        net: Mlp {
+            layers,
+            norms: None,
+            activation: Activation::Relu,
+        },
     }
 }
 
@@ -227,7 +232,7 @@ fn a_short_hopper_run_learns_and_writes_valid_datasets() {
             vec![]
         };
         check_dataset(&out.join(f), r, &cuts);
-        let (info, _, _) = dac::data::cli::summarize(&out.join(f), Some(Task::Hopper)).unwrap();
+        let (info, _, _) = dac::data::summarize(&out.join(f), Some(Task::Hopper)).unwrap();
         let entry = report.datasets.iter().find(|d| &d.file == f).unwrap();
         assert_eq!(entry.info, info);
     }
@@ -372,5 +377,39 @@ fn bad_input_is_one_clear_line() {
     assert!(e.contains("checkpoint"), "{e}");
     let e = err_line(&["collect", "--env", "hopper", "--out", &ds]);
     assert!(e.contains("already holds"), "{e}");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// A format-1 collect checkpoint (written before networks carried their
+/// activation; tests/fixtures/collect-format1, a finished 300-step run)
+/// resumes: its networks are read as ReLU, so the expert rollouts it writes
+/// again equal the file the old version wrote.
+#[test]
+fn a_format_1_checkpoint_resumes_with_relu_networks() {
+    let d = tmp("format1");
+    let fx = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/collect-format1");
+    std::fs::create_dir_all(&d).unwrap();
+    std::fs::copy(
+        fx.join("checkpoint.safetensors"),
+        d.join("checkpoint.safetensors"),
+    )
+    .unwrap();
+    let t = run_ok(&[
+        "collect".into(),
+        "--env".into(),
+        "hopper".into(),
+        "--resume".into(),
+        "--threads".into(),
+        "1".into(),
+        "--out".into(),
+        d.display().to_string(),
+    ]);
+    assert!(t.contains("resuming"), "{t}");
+    let f = "hopper-expert.hdf5";
+    assert_eq!(
+        data::load(&d.join(f)).unwrap(),
+        data::load(&fx.join(f)).unwrap(),
+        "the expert rollouts of the format-1 policies"
+    );
     let _ = std::fs::remove_dir_all(&d);
 }

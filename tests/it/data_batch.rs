@@ -106,16 +106,21 @@ fn gather_copies_the_chosen_rows() {
         },
     )
     .unwrap();
-    let mut batch = Batch::default();
+    let mut batch = Batch::zeros(5, 2, 1);
     t.gather(&[2, 0, 1], &mut batch);
-    assert_eq!(batch.len, 3);
-    assert_eq!(batch.obs, vec![20., 21., 0., 1., 10., 11.]);
-    assert_eq!(batch.next_obs, vec![30., 31., 10., 11., 20., 21.]);
-    assert_eq!(batch.actions, vec![0.3, 0.1, 0.2]);
-    assert_eq!(batch.rewards, vec![3., 1., 2.]);
-    assert_eq!(batch.masks, vec![1., 1., 0.]);
+    assert_eq!(batch.len(), 3);
+    assert_eq!(batch.s.to_row_major(), vec![20., 21., 0., 1., 10., 11.]);
+    assert_eq!(batch.s2.to_row_major(), vec![30., 31., 10., 11., 20., 21.]);
+    assert_eq!(batch.a.to_row_major(), vec![0.3, 0.1, 0.2]);
+    assert_eq!(batch.r.to_row_major(), vec![3., 1., 2.]);
+    assert_eq!(batch.mask.to_row_major(), vec![1., 1., 0.]);
     t.gather(&[1], &mut batch);
-    assert_eq!(batch.obs, vec![10., 11.], "buffers are reset between calls");
+    assert_eq!(batch.len(), 1);
+    assert_eq!(
+        batch.s.to_row_major(),
+        vec![10., 11.],
+        "rows follow the indices"
+    );
 }
 
 #[test]

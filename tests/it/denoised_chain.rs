@@ -182,16 +182,15 @@ fn tape_free_chain_gradient_matches_central_differences() {
         )
     };
     let (_, g) = value(&c.actor);
-    let n = g.len();
-    for k in 0..n {
-        let idx = (7 * k + 3) % g[k].len();
+    for (k, gk) in g.iter().enumerate() {
+        let idx = (7 * k + 3) % gk.len();
         let h = 1e-6;
         let mut plus = c.actor.clone();
         plus.params_mut()[k].data_mut()[idx] += h;
         let mut minus = c.actor.clone();
         minus.params_mut()[k].data_mut()[idx] -= h;
         let fd = (value(&plus).0 - value(&minus).0) / (2.0 * h);
-        let an = g[k].data()[idx];
+        let an = gk.data()[idx];
         assert!(
             (fd - an).abs() <= 1e-6 * (1.0 + an.abs()),
             "parameter {k}[{idx}]: analytic {an}, central difference {fd}"

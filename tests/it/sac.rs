@@ -6,9 +6,11 @@
 
 #![allow(clippy::needless_range_loop)]
 
+use dac::data::Batch;
+use dac::nn::Mlp;
 use dac::nn::ParamSet;
-use dac::sac::nets::{LOG_STD_MAX, Policy, ReluMlp};
-use dac::sac::{Sac, SacBatch, SacConfig};
+use dac::sac::nets::{LOG_STD_MAX, Policy, relu_mlp};
+use dac::sac::{Sac, SacConfig};
 use dac::tensor::{Rng, Tensor};
 
 /// `log N(u; mu, sigma) - ln(1 - tanh(u)^2)` for one coordinate, directly.
@@ -23,7 +25,7 @@ fn log_prob_1d(mu: f64, log_std: f64, eps: f64) -> f64 {
 
 /// A policy whose network is one linear layer: out = obs W + b.
 fn linear_policy(w: &[f64], b: &[f64], od: usize, ad: usize) -> Policy<f64> {
-    let mut net = ReluMlp::<f64>::new(&[od, 2 * ad], &mut Rng::new(0));
+    let mut net = relu_mlp::<f64>(&[od, 2 * ad], &mut Rng::new(0));
     net.layers[0].w = Tensor::from_row_major(od, 2 * ad, w);
     net.layers[0].b = Tensor::from_row_major(1, 2 * ad, b);
     Policy { net }
@@ -91,7 +93,7 @@ fn tanh_gaussian_density_integrates_to_one() {
 }
 
 /// A ReLU MLP forward written out with loops, as the hand reference.
-fn mlp_ref(net: &ReluMlp<f64>, x: &[f64]) -> Vec<f64> {
+fn mlp_ref(net: &Mlp<f64>, x: &[f64]) -> Vec<f64> {
     let mut h = x.to_vec();
     let n = net.layers.len();
     for (l, layer) in net.layers.iter().enumerate() {
@@ -108,7 +110,7 @@ fn mlp_ref(net: &ReluMlp<f64>, x: &[f64]) -> Vec<f64> {
     h
 }
 
-fn small() -> (Sac<f64>, SacBatch<f64>) {
+fn small() -> (Sac<f64>, Batch<f64>) {
     let mut cfg = SacConfig::new(3, 2);
     cfg.hidden = 8;
     cfg.init_alpha = 0.3;
@@ -124,12 +126,13 @@ fn small() -> (Sac<f64>, SacBatch<f64>) {
     }
     let n = 6;
     let mut r = Rng::new(3);
-    let b = SacBatch {
-        obs: Tensor::randn(n, 3, &mut r),
-        act: Tensor::rand_uniform(n, 2, -1.0, 1.0, &mut r),
-        rew: Tensor::randn(n, 1, &mut r),
-        next_obs: Tensor::randn(n, 3, &mut r),
-        done: Tensor::from_fn(n, 1, |i, _| if i % 3 == 0 { 1.0 } else { 0.0 }),
+    let b = Batch {
+        s: Tensor::randn(n, 3, &mut r),
+        a: Tensor::rand_uniform(n, 2, -1.0, 1.0, &mut r),
+        r: Tensor::randn(n, 1, &mut r),
+        s2: Tensor::randn(n, 3, &mut r),
+        // Every third next state is terminal.
+        mask: Tensor::from_fn(n, 1, |i, _| if i % 3 == 0 { 0.0 } else { 1.0 }),
     };
     (sac, b)
 }
@@ -160,12 +163,12 @@ fn critic_targets_and_losses_match_hand_values() {
     let y = sac.critic_targets(&b, &eps_next);
     let alpha = 0.3f64;
     for i in 0..6 {
-        let s2 = row(&b.next_obs, i);
+        let s2 = row(&b.s2, i);
         let (a2, lp2) = sample_ref(&sac.policy, &s2, &row(&eps_next, i));
         let x: Vec<f64> = s2.iter().chain(&a2).copied().collect();
         let q1 = mlp_ref(&sac.targets[0].net, &x)[0];
         let q2 = mlp_ref(&sac.targets[1].net, &x)[0];
-        let want = b.rew.get(i, 0) + 0.99 * (1.0 - b.done.get(i, 0)) * (q1.min(q2) - alpha * lp2);
+        let want = b.r.get(i, 0) + 0.99 * b.mask.get(i, 0) * (q1.min(q2) - alpha * lp2);
         assert!(
             (y.get(i, 0) - want).abs() < 1e-12,
             "target {i}: {} vs {want}",
@@ -177,7 +180,7 @@ fn critic_targets_and_losses_match_hand_values() {
         let mut want = 0.0;
         let mut qm = 0.0;
         for i in 0..6 {
-            let x: Vec<f64> = row(&b.obs, i).into_iter().chain(row(&b.act, i)).collect();
+            let x: Vec<f64> = row(&b.s, i).into_iter().chain(row(&b.a, i)).collect();
             let q = mlp_ref(&sac.critics[k].net, &x)[0];
             want += 0.5 * (q - y.get(i, 0)).powi(2) / 6.0;
             qm += q / 6.0;
@@ -197,7 +200,7 @@ fn policy_loss_matches_hand_value() {
     let (loss, _, logp_mean) = sac.policy_loss_grads(&b, &eps, 0.3);
     let (mut want, mut lpm) = (0.0, 0.0);
     for i in 0..6 {
-        let s = row(&b.obs, i);
+        let s = row(&b.s, i);
         let (a, lp) = sample_ref(&sac.policy, &s, &row(&eps, i));
         let x: Vec<f64> = s.iter().chain(&a).copied().collect();
         let q1 = mlp_ref(&sac.critics[0].net, &x)[0];

@@ -1,0 +1,65 @@
+//! Atomic file writes: the new contents go to a temporary file in the
+//! target's folder, which is synced and renamed over the target, then the
+//! folder is synced. A reader sees the old file or the new one, never a
+//! part, and a killed writer leaves at most a stray temporary file.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+
+/// The temporary name of `path` for this process: `.NAME.tmpPID` in the
+/// same folder (a rename never crosses file systems).
+fn temp_path(path: &Path) -> Result<(PathBuf, PathBuf)> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+        .to_path_buf();
+    let name = path.file_name().context("a file name")?.to_string_lossy();
+    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    Ok((dir, tmp))
+}
+
+/// Writes `path` atomically with `write`, which gets the temporary file's
+/// path and must leave the whole contents there (writers that open the
+/// file themselves, such as HDF5's, use this).
+pub fn write_atomic_with(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let (dir, tmp) = temp_path(path)?;
+    if let Err(e) = write(&tmp) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
+    std::fs::File::open(&tmp)
+        .and_then(|f| f.sync_all())
+        .with_context(|| format!("syncing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+    if let Ok(d) = std::fs::File::open(&dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+/// Writes `bytes` to `path` atomically.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    write_atomic_or_abort(path, bytes, false)
+}
+
+/// [`write_atomic`], or, with `abort_midway` (a test hook simulating a
+/// kill), half the bytes written to the temporary file and the process
+/// aborted before the rename.
+pub fn write_atomic_or_abort(path: &Path, bytes: &[u8], abort_midway: bool) -> Result<()> {
+    use std::io::Write;
+    write_atomic_with(path, |tmp| {
+        let mut f =
+            std::fs::File::create(tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        if abort_midway {
+            f.write_all(&bytes[..bytes.len() / 2])?;
+            f.sync_all()?;
+            eprintln!("fault injection: aborting while writing {}", path.display());
+            std::process::abort();
+        }
+        f.write_all(bytes)
+            .with_context(|| format!("writing {}", tmp.display()))
+    })
+}

@@ -1,0 +1,76 @@
+//! Process and thread settings the engine runs under: the worker pool, the
+//! allocator's handling of freed memory, and flushing subnormal floats.
+
+use anyhow::{Context, Result};
+
+/// A thread pool of `threads` workers (all cores when `None`).
+pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
+    let n = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    anyhow::ensure!(n >= 1, "--threads must be at least 1");
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .context("starting the thread pool")
+}
+
+/// Keeps freed tensor buffers inside the process: glibc's malloc returns
+/// blocks above its mmap threshold (128 KiB at start) to the kernel on every
+/// free, so each 2560 x 256 activation of an update would cost fresh page
+/// faults and zeroing. Raising the mmap and trim thresholds to 1 GiB makes
+/// the steady-state update reuse its memory. Called once by the binaries.
+pub fn keep_freed_memory() {
+    #[cfg(target_env = "gnu")]
+    // SAFETY: mallopt only changes allocator tuning parameters.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 30);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+    }
+}
+
+/// While alive, the current thread flushes subnormal floats to zero (the
+/// x86 MXCSR FTZ and DAZ bits); the previous mode is restored on drop.
+///
+/// Subnormals are 10-100x slower in the matrix kernels, and Mish of very
+/// negative inputs and the gradients through long sampling chains produce
+/// them. XLA, which the authors' JAX code ran on, flushes them on CPUs too.
+/// Training and acting hold one of these, so results do not depend on which
+/// thread runs them.
+pub struct FlushDenormals {
+    #[cfg(target_arch = "x86_64")]
+    saved: u32,
+}
+
+impl FlushDenormals {
+    /// Sets FTZ and DAZ on this thread.
+    #[allow(deprecated)]
+    pub fn new() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_getcsr, _mm_setcsr};
+            // SAFETY: only the FTZ (bit 15) and DAZ (bit 6) bits change;
+            // both are supported on every x86-64 with SSE2, which the target requires.
+            let saved = unsafe { _mm_getcsr() };
+            unsafe { _mm_setcsr(saved | 0x8040) };
+            FlushDenormals { saved }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        FlushDenormals {}
+    }
+}
+
+impl Default for FlushDenormals {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Drop for FlushDenormals {
+    #[allow(deprecated)]
+    fn drop(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: restores the register value read in `new`.
+        unsafe {
+            std::arch::x86_64::_mm_setcsr(self.saved)
+        };
+    }
+}

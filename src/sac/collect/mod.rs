@@ -1,0 +1,181 @@
+//! `dac collect`: D4RL-style datasets made with an online SAC on our own
+//! MuJoCo tasks.
+//!
+//! The recipe of D4RL's locomotion data:
+//!
+//! 1. Train SAC for `--train-steps` environment steps: the first
+//!    `--warmup` (10,000) steps take uniform random actions in [-1, 1]^A,
+//!    later ones a stochastic action of the current policy; from step
+//!    `--warmup` on, each step is followed by one SAC update on a batch
+//!    drawn uniformly from every step so far (see [`super::agent`]).
+//! 2. Every `--snapshot-every` steps (and at the end) the policy is kept as
+//!    a snapshot, with the mean undiscounted return of `--eval-episodes`
+//!    deterministic episodes (action `tanh(mu)`, the same episode seeds for
+//!    every snapshot) and its D4RL normalised score.
+//! 3. **expert** = the snapshot with the highest evaluation return;
+//!    **medium** = among the snapshots of a trained policy (taken after the
+//!    warm-up; all snapshots if there is none) up to the expert's, the one
+//!    whose return is closest to a third of the expert's (the earliest on
+//!    ties). Snapshots during the warm-up hold the untrained initial policy,
+//!    which can score near a third of a weak expert but is no medium policy.
+//! 4. Files, each in the D4RL layout with `infos/qpos`, `infos/qvel` and
+//!    `metadata/*`:
+//!    - `ENV-medium.hdf5`: `--rows` steps of the medium snapshot, stochastic
+//!      actions;
+//!    - `ENV-medium-replay.hdf5`: the replay buffer (every training step)
+//!      up to the medium snapshot's step;
+//!    - `ENV-expert.hdf5`: `--rows` steps of the expert snapshot;
+//!    - `ENV-medium-expert.hdf5`: medium's rows followed by expert's.
+//!
+//!    Episodes end on a terminal state or at the 1000-step limit
+//!    (`timeouts`); a file's last row is also marked as a timeout when its
+//!    episode is cut there (the row budget or the snapshot step), since the
+//!    state after it is not in the file. `metadata/algorithm` is `SAC`,
+//!    `metadata/iteration` the snapshot's step, and the policy's weights are
+//!    under `metadata/policy/` as D4RL stores them: `fc0`, `fc1`, ...,
+//!    `last_fc` (the mean head) and `last_fc_log_std`, each with `weight`
+//!    (out x in) and `bias`.
+//! 5. `collect.json`: the settings, every snapshot's returns and score, the
+//!    two chosen snapshots, and each file's `dac dataset info` summary.
+//!
+//! Resuming. The whole run state (SAC networks, targets, Adam moments,
+//! temperature, the replay buffer, the snapshots, the generators and the
+//! counters) is written atomically to `DIR/checkpoint.safetensors` (tensors
+//! and buffer as safetensors, the rest as JSON in its metadata) at the end
+//! of the first episode after every `--checkpoint-every` steps, and when
+//! training ends. Checkpoints sit at episode boundaries, so no simulator
+//! state needs saving, and a resumed run (`--resume`) repeats exactly what
+//! an uninterrupted run does; a killed run loses the steps since its last
+//! checkpoint.
+//!
+//! Determinism: every random draw comes from generators seeded by
+//! `--seed`; the two critics' gradients, the evaluation episodes and the
+//! two rollouts run in parallel but each on its own data, so the output is
+//! the same for any `--threads`.
+
+mod checkpoint;
+mod datasets;
+mod rollout;
+mod settings;
+mod snapshots;
+mod training;
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use crate::codec::{
+    TensorReader, TensorWriter, Visit, check_format, read_metadata, visit_adam, visit_indexed,
+};
+use crate::progress;
+use anyhow::{Context, Result, bail};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::agent::{Sac, SacConfig, SacStats};
+use super::nets::Policy;
+use super::replay::{Replay, Transition};
+use crate::atomic::{write_atomic, write_atomic_with};
+use crate::data::summary::{DatasetSummary, summarize};
+use crate::data::{MetaValue, d4rl};
+use crate::env::{Task, make_env, make_envs};
+use crate::runtime::thread_pool;
+use crate::tensor::{Rng, Tensor};
+
+use checkpoint::*;
+pub use checkpoint::{CHECKPOINT_FILE, REPORT_FILE};
+use datasets::*;
+pub use datasets::{CollectReport, DatasetEntry};
+use rollout::*;
+pub use rollout::{policy_metadata, rollout};
+pub use settings::{CollectArgs, CollectSettings};
+pub use snapshots::{Chosen, Snapshot, choose, eval_seeds, evaluate};
+use training::*;
+
+/// The output directory `args` name.
+pub fn out_dir(args: &CollectArgs) -> Result<PathBuf> {
+    Ok(match &args.out {
+        Some(d) => d.clone(),
+        None => {
+            let env = crate::train::run::parse_env(&args.env)?;
+            PathBuf::from(format!("runs/collect-{env}-s{}", args.seed.unwrap_or(0)))
+        }
+    })
+}
+
+/// What a call of [`collect`] ended with.
+#[derive(Debug)]
+pub enum Outcome {
+    /// All files and `collect.json` written.
+    Done(Box<CollectReport>),
+    /// Stopped by `--halt-at` after a checkpoint.
+    Halted(u64),
+}
+
+/// `dac collect` (module docs).
+pub fn collect(args: &CollectArgs, progress: bool) -> Result<Outcome> {
+    let out = out_dir(args)?;
+    let ckpt = out.join(CHECKPOINT_FILE);
+    let mut run = if args.resume {
+        if !ckpt.exists() {
+            bail!(
+                "{}: no checkpoint to resume ({} is missing)",
+                out.display(),
+                ckpt.display()
+            );
+        }
+        let mut run = load_checkpoint(&ckpt)?;
+        run.settings.resume_with(args, run.state.step)?;
+        println!("resuming {} from step {}", out.display(), run.state.step);
+        run
+    } else {
+        let settings = CollectSettings::from_args(args)?;
+        if ckpt.exists() || out.join(REPORT_FILE).exists() {
+            bail!(
+                "{} already holds a collect run: pass --resume to continue it, or choose another --out",
+                out.display()
+            );
+        }
+        std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+        let env = make_env(settings.env)?;
+        let seed = settings.seed;
+        RunState {
+            sac: Sac::new(settings.sac.clone(), seed),
+            replay: Replay::new(
+                env.obs_dim(),
+                env.act_dim(),
+                env.qpos().len(),
+                env.qvel().len(),
+            ),
+            policies: Vec::new(),
+            state: LoopState {
+                step: 0,
+                episodes: 0,
+                last_checkpoint: 0,
+                act_rng: Rng::new(seed ^ ACT_SALT),
+                batch_rng: Rng::new(seed ^ BATCH_SALT),
+                snapshots: Vec::new(),
+                wall_s: 0.0,
+            },
+            settings,
+        }
+    };
+    let pool = thread_pool(args.threads)?;
+    pool.install(|| -> Result<Outcome> {
+        if let Some(h) = train(&mut run, &out, args.halt_at, progress)? {
+            return Ok(Outcome::Halted(h));
+        }
+        write_datasets(&run, &out).map(|r| Outcome::Done(Box::new(r)))
+    })
+}
+
+/// `dac collect` from the command line, with a progress bar.
+pub fn run(args: &CollectArgs) -> Result<()> {
+    match collect(args, true)? {
+        Outcome::Done(_) => Ok(()),
+        Outcome::Halted(step) => {
+            println!("halted after the checkpoint at step {step} (--halt-at)");
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,122 @@
+//! The training loop: SAC on the task, snapshots, checkpoints.
+
+use super::*;
+
+/// SAC training with snapshots and checkpoints; `Some(step)` when halted.
+pub(super) fn train(
+    run: &mut RunState,
+    out: &Path,
+    halt_at: Option<u64>,
+    progress: bool,
+) -> Result<Option<u64>> {
+    let s = run.settings.clone();
+    let task = s.env;
+    let ckpt = out.join(CHECKPOINT_FILE);
+    let seeds = eval_seeds(s.seed, s.eval_episodes);
+    let pb = progress::bar(
+        s.train_steps,
+        progress,
+        "SAC steps, {per_sec}, eval {msg}, eta {eta}",
+    );
+    pb.set_position(run.state.step);
+    pb.reset_eta();
+    let msg = |snaps: &[Snapshot]| {
+        snaps.last().map_or("-".to_string(), |x| {
+            format!("{:.0} ({:.1})", x.mean_return, x.normalized_score)
+        })
+    };
+    pb.set_message(msg(&run.state.snapshots));
+    let mut env = make_env(task)?;
+    let t0 = Instant::now();
+    let wall0 = run.state.wall_s;
+    let mut obs = Vec::new();
+    let mut fresh = true;
+    let ad = task.act_dim();
+    let mut last_stats: Option<SacStats> = None;
+    while run.state.step < s.train_steps {
+        if fresh {
+            obs = env.reset(episode_seed(s.seed, run.state.episodes));
+            run.state.episodes += 1;
+            fresh = false;
+        }
+        let st = &mut run.state;
+        let a: Vec<f64> = if st.step < s.warmup {
+            (0..ad).map(|_| st.act_rng.uniform(-1.0, 1.0)).collect()
+        } else {
+            sample_action(&run.sac.policy, &obs, &mut st.act_rng)
+        };
+        let (qpos, qvel) = (env.qpos().to_vec(), env.qvel().to_vec());
+        let step = env
+            .step(&a)
+            .with_context(|| format!("environment step {}", st.step))?;
+        run.replay.push(&Transition {
+            obs: &obs,
+            act: &a,
+            rew: step.reward,
+            next_obs: &step.obs,
+            terminated: step.terminated,
+            truncated: step.truncated,
+            qpos: &qpos,
+            qvel: &qvel,
+        });
+        st.step += 1;
+        let n = st.step;
+        if n >= s.warmup {
+            let batch = run.replay.sample(s.sac.batch_size, &mut st.batch_rng);
+            let stats = run.sac.update(&batch);
+            last_stats = Some(stats);
+            if !stats.all_finite() {
+                pb.abandon();
+                bail!(
+                    "SAC diverged at step {n}: non-finite statistics {stats:?}; \
+                     the last checkpoint (step {}) is kept in {}",
+                    st.last_checkpoint,
+                    ckpt.display()
+                );
+            }
+        }
+        if n.is_multiple_of(s.snapshot_every) || n == s.train_steps {
+            let returns = evaluate(task, &run.sac.policy, &seeds)?;
+            let mean = returns.iter().sum::<f64>() / returns.len() as f64;
+            st.snapshots.push(Snapshot {
+                step: n,
+                returns,
+                mean_return: mean,
+                normalized_score: task.normalized_score(mean).unwrap_or(f64::NAN),
+            });
+            run.policies.push(run.sac.policy.clone());
+            pb.set_message(msg(&st.snapshots));
+            if progress && pb.is_hidden() {
+                println!(
+                    "step {n}: eval return {} after {:.0} s",
+                    msg(&st.snapshots),
+                    wall0 + t0.elapsed().as_secs_f64()
+                );
+            }
+        }
+        pb.set_position(n);
+        let done = step.done();
+        obs = step.obs;
+        if done {
+            fresh = true;
+        }
+        let end = n == s.train_steps;
+        if end || (done && n - st.last_checkpoint >= s.checkpoint_every) {
+            st.last_checkpoint = n;
+            st.wall_s = wall0 + t0.elapsed().as_secs_f64();
+            write_atomic(&ckpt, &checkpoint_bytes(run)?)?;
+            if halt_at.is_some_and(|h| n >= h) && !end {
+                pb.abandon();
+                return Ok(Some(n));
+            }
+        }
+    }
+    pb.finish();
+    if let Some(st) = last_stats {
+        println!(
+            "SAC: {} steps, {} updates; last update: alpha {:.4}, entropy {:.3}, critic loss {:.3}",
+            run.state.step, run.sac.updates, st.alpha, st.entropy, st.critic_loss
+        );
+    }
+    Ok(None)
+}
