@@ -369,7 +369,7 @@ fn run(args: Args) -> Result<()> {
     let mut batch = data::Batch::zeros(0, o, d);
     let mut agent = Agent::<f32>::new(cfg.clone(), 1).context("the official settings")?;
     if args.reference_paths {
-        agent.paths = Paths::Reference;
+        agent.engine.paths = Paths::Reference;
     }
     let bsz = cfg.batch_size;
 

@@ -27,19 +27,24 @@
 //!
 //! When every mask of a batch is 0 the target is y = r whatever the next
 //! actions are, so they are not sampled (exact).
+//!
+//! The no-gradient work (target sampling and values, q_norm, g, acting),
+//! the critic members' backward and the denoised chain go through the
+//! agent's [`Engine`], the one place that chooses the fused tape-free
+//! paths or the simple reference ones; the code here is the equations in
+//! order.
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::config::{DacConfig, EtaUpdate, Guidance, QTarget, SampleReduce};
-use super::denoised::{self, CriticGrad};
-use super::fused::{self, Paths, Workspaces, fusable};
-use super::nets::{Actor, Critic, mean_of, mean_vars};
-use super::sampler::{ChainNoise, Guide, SamplerOpts, sample, sample_tape_with};
+use super::fused::Engine;
+use super::nets::{Actor, Critic, mean_of};
+use super::sampler::{ChainNoise, Guide, SamplerOpts};
 use super::schedule::NoiseSchedule;
 use crate::autograd::Tape;
+use crate::nn::ParamSet;
 use crate::nn::optim::{Adam, AdamState, Schedule, clip_by_global_norm, polyak_update};
-use crate::nn::{Mlp, MlpCache, ParamSet};
 use crate::runtime::FlushDenormals;
 use crate::tensor::{Float, Rng, Tensor};
 
@@ -122,13 +127,10 @@ pub struct Agent<T> {
     pub step: u64,
     /// The training RNG.
     pub rng: Rng,
-    /// Fused or reference paths for the no-gradient work (not saved: a
-    /// loaded agent takes the fused paths).
+    /// Which paths the no-gradient work takes, and their buffers: a
+    /// run-time engine, not saved (a loaded agent takes the fused paths).
     #[serde(skip)]
-    pub paths: Paths,
-    /// Reusable activation buffers of the fused paths (not state).
-    #[serde(skip)]
-    pub ws: Workspaces<T>,
+    pub engine: Engine<T>,
 }
 
 /// A check of the settings failed.
@@ -164,8 +166,7 @@ impl<T: Float> Agent<T> {
             step: 0,
             rng,
             cfg,
-            paths: Paths::Fused,
-            ws: Workspaces::default(),
+            engine: Engine::default(),
         })
     }
 
@@ -178,16 +179,6 @@ impl<T: Float> Agent<T> {
         } else {
             Schedule::Constant { lr }
         })
-    }
-
-    /// Whether `actor` takes the fused paths.
-    fn fused_actor(&self, actor: &Actor<T>) -> bool {
-        self.paths == Paths::Fused && fusable(&actor.net)
-    }
-
-    /// Whether `critic` takes the fused paths.
-    fn fused_critic(&self, critic: &Critic<T>) -> bool {
-        self.paths == Paths::Fused && critic.ens.members.iter().all(fusable)
     }
 
     /// The noise schedule of the settings.
@@ -224,22 +215,17 @@ impl<T: Float> Agent<T> {
         let nq = self.cfg.n_q;
         let sched = self.schedule();
         let opts = self.sampler_opts();
-        let qs = if self.fused_actor(&self.actor_tar) && self.fused_critic(&self.critic_tar) {
-            let a2 = fused::sample_repeated(
-                &self.actor_tar,
-                &sched,
-                &batch.s2,
-                nq,
-                opts,
-                &mut self.rng,
-                &self.ws,
-            );
-            fused::q_values_repeated(&self.critic_tar, &batch.s2, &a2, &self.ws)
-        } else {
-            let s2 = batch.s2.repeat_rows(nq);
-            let a2 = sample(&self.actor_tar, &sched, &s2, opts, &mut self.rng, None);
-            self.critic_tar.q_values(&s2, &a2)
-        };
+        let e = &self.engine;
+        let a2 = e.sample_repeated(
+            &self.actor_tar,
+            &sched,
+            &batch.s2,
+            nq,
+            opts,
+            &mut self.rng,
+            None,
+        );
+        let qs = e.q_values(&self.critic_tar, &batch.s2, &a2);
         // v[h][i]: reduce over the N_q samples of row i (rows k * B + i).
         let v: Vec<Vec<f64>> = qs
             .iter()
@@ -260,34 +246,13 @@ impl<T: Float> Agent<T> {
         let h = self.critic.len();
         let x = Tensor::hcat(&[&batch.s, &batch.a]);
         // Each member's (Q_h - y)^2 / H on its own, in parallel: the loss
-        // is a sum over members, so the gradients are independent. The
-        // fused paths run the tape-free pass of `nn::backprop`, the
-        // reference paths the tape.
-        let fused = self.fused_critic(&self.critic);
+        // is a sum over members, so the gradients are independent.
         let per: Vec<(f64, Tensor<T>, Vec<Tensor<T>>)> = self
             .critic
             .ens
             .members
             .par_iter()
-            .map(|m| {
-                if fused {
-                    return critic_member_step(m, &x, &y, h);
-                }
-                let mut tape = Tape::new();
-                let xv = tape.leaf_ref(&x, false);
-                let yv = tape.leaf_ref(&y, false);
-                let (q, vars) = m.forward_tape(&mut tape, xv, true);
-                let d = tape.sub(q, yv);
-                let sq = tape.square(d);
-                let mse = tape.mean(sq);
-                let loss = tape.scale(mse, 1.0 / h as f64);
-                let mut g = tape.backward(loss);
-                (
-                    tape.value(loss).get(0, 0).to_f64(),
-                    tape.value(q).clone(),
-                    g.take_or_zeros(&vars, &m.shapes()),
-                )
-            })
+            .map(|m| self.engine.critic_member_step(m, &x, &y, h))
             .collect();
         st.critic_loss = per.iter().map(|p| p.0).sum();
         let qvals: Vec<Tensor<T>> = per.iter().map(|p| p.1.clone()).collect();
@@ -332,12 +297,7 @@ impl<T: Float> Agent<T> {
         let (b, d) = batch.a.shape();
         let tf: Vec<f64> = inp.t.iter().map(|&t| t as f64).collect();
 
-        let fuse = self.fused_critic(&self.critic_tar);
-        let q_data = if fuse {
-            fused::q_values_repeated(&self.critic_tar, &batch.s, &batch.a, &self.ws)
-        } else {
-            self.critic_tar.q_values(&batch.s, &batch.a)
-        };
+        let q_data = self.engine.q_values(&self.critic_tar, &batch.s, &batch.a);
         let q_norm = q_data
             .iter()
             .map(|q| q.data().iter().map(|v| v.to_f64().abs()).sum::<f64>())
@@ -350,11 +310,9 @@ impl<T: Float> Agent<T> {
         let mut grad_abs_mean = 0.0;
         let coef = match cfg.guidance {
             Guidance::Soft | Guidance::Hard => {
-                let (mut g, _) = if fuse {
-                    fused::mean_q_input_grad(&self.critic_tar, &batch.s, &inp.x_t, &self.ws)
-                } else {
-                    self.critic_tar.mean_q_input_grad(&batch.s, &inp.x_t)
-                };
+                let (mut g, _) =
+                    self.engine
+                        .mean_q_input_grad(&self.critic_tar, &batch.s, &inp.x_t);
                 g.scale_inplace(T::from_f64(norm));
                 grad_abs_mean =
                     g.data().iter().map(|v| v.to_f64().abs()).sum::<f64>() / g.len() as f64;
@@ -437,7 +395,15 @@ impl<T: Float> Agent<T> {
         let part = |lo: usize, hi: usize| -> (f64, Vec<Tensor<T>>) {
             let s_part = s.rows_range(lo, hi);
             let noise_part = noise.rows(lo, hi);
-            denoised_part(self, &sched, &s_part, opts, &noise_part, scale)
+            self.engine.denoised(
+                &self.actor,
+                &self.critic_tar,
+                &sched,
+                &s_part,
+                opts,
+                &noise_part,
+                scale,
+            )
         };
         let half = b / 2;
         if half == 0 {
@@ -514,36 +480,17 @@ impl<T: Float> Agent<T> {
         let na = self.cfg.n_a;
         let sched = self.schedule();
         let opts = self.sampler_opts();
-        let fuse_actor = !self.cfg.guided_sampling && self.fused_actor(&self.actor);
-        let cands = if fuse_actor {
-            fused::sample_repeated(&self.actor, &sched, states, na, opts, rng, &self.ws)
-        } else {
-            let guide = self.cfg.guided_sampling.then_some(Guide {
-                critic: &self.critic_tar,
-                eta: self.eta,
-            });
-            sample(
-                &self.actor,
-                &sched,
-                &states.repeat_rows(na),
-                opts,
-                rng,
-                guide,
-            )
-        };
+        let guide = self.cfg.guided_sampling.then_some(Guide {
+            critic: &self.critic_tar,
+            eta: self.eta,
+        });
+        let cands = self
+            .engine
+            .sample_repeated(&self.actor, &sched, states, na, opts, rng, guide);
         if na == 1 {
             return cands;
         }
-        let q = if self.fused_critic(&self.critic_tar) {
-            mean_of(&fused::q_values_repeated(
-                &self.critic_tar,
-                states,
-                &cands,
-                &self.ws,
-            ))
-        } else {
-            self.critic_tar.mean_q(&states.repeat_rows(na), &cands)
-        };
+        let q = mean_of(&self.engine.q_values(&self.critic_tar, states, &cands));
         let d = cands.cols();
         let mut out = Tensor::zeros(n, d);
         for i in 0..n {
@@ -694,92 +641,4 @@ fn ensemble_mean_std<T: Float>(qs: &[Tensor<T>]) -> (f64, f64) {
         std_sum += var.sqrt();
     }
     (m.mean().to_f64(), std_sum / rows as f64)
-}
-
-/// One row block of the `denoised` guidance: `scale * sum_rows mean_h
-/// Q_tar_h(s, a0)` and its actor gradient, tape-free on the fused paths,
-/// on a tape on the reference paths.
-fn denoised_part<T: Float>(
-    agent: &Agent<T>,
-    sched: &NoiseSchedule,
-    s: &Tensor<T>,
-    opts: SamplerOpts,
-    noise: &ChainNoise<T>,
-    scale: f64,
-) -> (f64, Vec<Tensor<T>>) {
-    if agent.paths == Paths::Fused {
-        let critic_grad = if agent.fused_critic(&agent.critic_tar) {
-            CriticGrad::Fused
-        } else {
-            CriticGrad::Tape
-        };
-        return denoised::chain_value_and_grad(
-            &agent.actor,
-            &agent.critic_tar,
-            critic_grad,
-            sched,
-            s,
-            opts,
-            noise,
-            scale,
-            &agent.ws,
-        );
-    }
-    denoised_part_tape(
-        &agent.actor,
-        &agent.critic_tar,
-        sched,
-        s,
-        opts,
-        noise,
-        scale,
-    )
-}
-
-/// The simple path of [`denoised_part`]: the chain and the ensemble on one
-/// tape, differentiated with respect to the actor's parameters.
-pub fn denoised_part_tape<T: Float>(
-    actor: &Actor<T>,
-    critic: &Critic<T>,
-    sched: &NoiseSchedule,
-    s: &Tensor<T>,
-    opts: SamplerOpts,
-    noise: &ChainNoise<T>,
-    scale: f64,
-) -> (f64, Vec<Tensor<T>>) {
-    let mut tape = Tape::new();
-    let sv = tape.leaf(s.clone(), false);
-    let vars = actor.bind(&mut tape, true);
-    let a0 = sample_tape_with(actor, &mut tape, &vars, sched, sv, opts, noise);
-    let (outs, _) = critic.forward_tape(&mut tape, sv, a0, false);
-    let q = mean_vars(&mut tape, &outs);
-    let qs = tape.sum(q);
-    let loss = tape.scale(qs, scale);
-    let mut g = tape.backward(loss);
-    let value = tape.value(loss).get(0, 0).to_f64();
-    (value, g.take_or_zeros(&vars, &actor.shapes()))
-}
-
-/// One critic member's share mean_batch (Q_h(s, a) - y)^2 / H of the critic
-/// loss, its values Q_h(s, a) and its parameter gradient, by the tape-free
-/// pass of [`crate::nn::backprop`] (dL/dQ = 2 (Q - y) / (B H)).
-fn critic_member_step<T: Float>(
-    m: &Mlp<T>,
-    x: &Tensor<T>,
-    y: &Tensor<T>,
-    h: usize,
-) -> (f64, Tensor<T>, Vec<Tensor<T>>) {
-    let mut cache = MlpCache::default();
-    m.forward_cached(x, &mut cache);
-    let q = cache.out.clone();
-    let bh = (q.rows() * h) as f64;
-    let mut g = Tensor::zeros(q.rows(), 1);
-    let mut sum = 0.0;
-    for ((gi, &qi), &yi) in g.data_mut().iter_mut().zip(q.data()).zip(y.data()) {
-        let d = qi - yi;
-        sum += d.to_f64() * d.to_f64();
-        *gi = d * T::from_f64(2.0 / bh);
-    }
-    let (grads, _) = m.backward_cached(&mut cache, &g, false);
-    (sum / bh, q, grads)
 }

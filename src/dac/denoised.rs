@@ -49,9 +49,11 @@
 use faer::{Accum, Par};
 
 use super::config::SamplerKind;
+use super::nets::mean_vars;
 use super::nets::{Actor, Critic};
-use super::sampler::{ChainNoise, SamplerOpts, StepCoefs};
+use super::sampler::{ChainNoise, SamplerOpts, StepCoefs, sample_tape_with};
 use super::schedule::NoiseSchedule;
+use crate::autograd::Tape;
 use crate::nn::{ParamSet, TIME_DIM, fourier_features};
 use crate::tensor::{Float, Tensor, product};
 
@@ -438,4 +440,28 @@ pub fn chain_value_and_grad<T: Float>(
         actor.shapes()
     );
     (value, grads)
+}
+
+/// The simple path of [`chain_value_and_grad`]: the chain and the ensemble
+/// on one tape, differentiated with respect to the actor's parameters.
+pub fn chain_value_and_grad_tape<T: Float>(
+    actor: &Actor<T>,
+    critic: &Critic<T>,
+    sched: &NoiseSchedule,
+    s: &Tensor<T>,
+    opts: SamplerOpts,
+    noise: &ChainNoise<T>,
+    scale: f64,
+) -> (f64, Vec<Tensor<T>>) {
+    let mut tape = Tape::new();
+    let sv = tape.leaf(s.clone(), false);
+    let vars = actor.bind(&mut tape, true);
+    let a0 = sample_tape_with(actor, &mut tape, &vars, sched, sv, opts, noise);
+    let (outs, _) = critic.forward_tape(&mut tape, sv, a0, false);
+    let q = mean_vars(&mut tape, &outs);
+    let qs = tape.sum(q);
+    let loss = tape.scale(qs, scale);
+    let mut g = tape.backward(loss);
+    let value = tape.value(loss).get(0, 0).to_f64();
+    (value, g.take_or_zeros(&vars, &actor.shapes()))
 }

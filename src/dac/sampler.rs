@@ -106,32 +106,18 @@ fn x0_hat_into<T: Float>(s: &NoiseSchedule, t: usize, x0: &mut [T], x: &[T], e: 
     }
 }
 
-/// The DDPM posterior mean of step `t` (no noise added).
-pub fn ddpm_mean<T: Float>(
+/// One step of the chain from `t` to `t - 1` with no noise added: the
+/// DDPM posterior mean, or the deterministic DDIM step.
+pub fn noise_free_step<T: Float>(
     s: &NoiseSchedule,
     t: usize,
+    kind: SamplerKind,
     x_t: &Tensor<T>,
     e: &Tensor<T>,
     clip: bool,
 ) -> Tensor<T> {
     let opts = SamplerOpts {
-        kind: SamplerKind::Ddpm,
-        clip,
-        temperature: 1.0,
-    };
-    step_new(s, t, opts, x_t, e)
-}
-
-/// One deterministic DDIM step from `t` to `t - 1`.
-pub fn ddim_step<T: Float>(
-    s: &NoiseSchedule,
-    t: usize,
-    x_t: &Tensor<T>,
-    e: &Tensor<T>,
-    clip: bool,
-) -> Tensor<T> {
-    let opts = SamplerOpts {
-        kind: SamplerKind::Ddim,
+        kind,
         clip,
         temperature: 1.0,
     };

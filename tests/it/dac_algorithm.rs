@@ -10,9 +10,7 @@ use dac::dac::agent::{
 use dac::dac::config::{
     DacConfig, EtaUpdate, Guidance, PRESETS, QTarget, SampleReduce, SamplerKind,
 };
-use dac::dac::sampler::{
-    SamplerOpts, StepCoefs, ddim_step, ddpm_mean, sample, sample_tape, x0_hat,
-};
+use dac::dac::sampler::{SamplerOpts, StepCoefs, noise_free_step, sample, sample_tape, x0_hat};
 use dac::dac::schedule::{NoiseSchedule, ScheduleKind};
 use dac::dac::{Agent, Batch};
 use dac::nn::ParamSet;
@@ -109,7 +107,7 @@ fn ddpm_step_closed_form() {
     let (ab, ab1, al) = (s.alpha_bar[3], s.alpha_bar[2], s.alpha[3]);
     let x = Tensor::<f64>::from_row_major(1, 2, &[0.3, -0.2]);
     let e = Tensor::<f64>::from_row_major(1, 2, &[0.5, 0.1]);
-    let m = ddpm_mean(&s, t, &x, &e, false);
+    let m = noise_free_step(&s, t, SamplerKind::Ddpm, &x, &e, false);
     for j in 0..2 {
         let x0 = (x.get(0, j) - (1.0 - ab).sqrt() * e.get(0, j)) / ab.sqrt();
         let want =
@@ -135,7 +133,7 @@ fn sampler_clips_x0_hat() {
     assert!(raw.get(0, 0) < -1.0 && raw.get(0, 1) > 1.0);
     let clipped = x0_hat(&s, 4, &x, &e, true);
     assert_eq!(clipped.data(), &[-1.0, 1.0]);
-    let m = ddpm_mean(&s, 4, &x, &e, true);
+    let m = noise_free_step(&s, 4, SamplerKind::Ddpm, &x, &e, true);
     let c = StepCoefs::new(&s, 4);
     assert!((m.get(0, 0) - (-c.c0 + c.ct * 0.2)).abs() < 1e-15);
     assert!((m.get(0, 1) - (c.c0 + c.ct * 0.2)).abs() < 1e-15);
@@ -151,9 +149,11 @@ fn ddim_step_closed_form() {
     // x_{t-1} = sqrt(abar_{t-1}) x0 + sqrt(1 - abar_{t-1}) e.
     let x0 = (0.4 - (1.0 - ab).sqrt() * 0.3) / ab.sqrt();
     let want = ab1.sqrt() * x0 + (1.0 - ab1).sqrt() * 0.3;
-    assert!((ddim_step(&s, 2, &x, &e, false).get(0, 0) - want).abs() < 1e-14);
+    assert!(
+        (noise_free_step(&s, 2, SamplerKind::Ddim, &x, &e, false).get(0, 0) - want).abs() < 1e-14
+    );
     // At t = 1 with abar_0 = 1 the step returns x0_hat.
-    let a1 = ddim_step(&s, 1, &x, &e, false).get(0, 0);
+    let a1 = noise_free_step(&s, 1, SamplerKind::Ddim, &x, &e, false).get(0, 0);
     assert!((a1 - x0_hat(&s, 1, &x, &e, false).get(0, 0)).abs() < 1e-15);
 }
 

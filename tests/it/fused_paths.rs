@@ -214,7 +214,7 @@ fn whole_training_steps_agree_with_the_reference_paths() {
     let c = cfg(17, 6, 64);
     let mut fast = Agent::<f32>::new(c.clone(), 11).unwrap();
     let mut slow = Agent::<f32>::new(c, 11).unwrap();
-    slow.paths = Paths::Reference;
+    slow.engine.paths = Paths::Reference;
     for k in 0..5 {
         let b = batch(64, 17, 6, 100 + k);
         let sf = fast.update(&b);
@@ -251,13 +251,13 @@ fn warm_workspaces_give_the_same_step_as_fresh_ones() {
         if k == 2 || k == 10 {
             // A clone carries the state but an empty pool: a fresh computation.
             let mut fresh = agent.clone();
-            assert_eq!(fresh.ws.footprint(), (0, 0));
+            assert_eq!(fresh.engine.ws.footprint(), (0, 0));
             let sf = fresh.update(&b);
             let sw = agent.update(&b);
             assert_eq!(sw, sf, "step {k}: warm workspaces changed the statistics");
             assert_eq!(agent, fresh, "step {k}: warm workspaces changed the state");
             // The pool holds one set per concurrent user, reused every step.
-            let (sets, _) = agent.ws.footprint();
+            let (sets, _) = agent.engine.ws.footprint();
             assert!(sets >= 1);
             match footprint {
                 None => footprint = Some(sets),
