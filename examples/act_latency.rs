@@ -1,6 +1,6 @@
 //! Acting latency on one state at the official settings (a profiling aid):
-//! `Agent::act` and a `Policy` made once.
-use dac::dac::policy::Policy;
+//! `Agent::act` and a `FrozenPolicy` made once.
+use dac::dac::policy::FrozenPolicy;
 use dac::dac::{Agent, DacConfig};
 use dac::tensor::{Rng, Tensor};
 use std::time::Instant;
@@ -13,7 +13,7 @@ fn main() {
     let agent = Agent::<f32>::new(DacConfig::default(), 0).unwrap();
     let mut rng = Rng::new(1);
     let s = Tensor::<f32>::randn(1, 17, &mut rng);
-    let policy = Policy::new(&agent).expect("the default settings have a policy");
+    let policy = FrozenPolicy::new(&agent).expect("the default settings have a policy");
     let mut report = |what: &str, f: &mut dyn FnMut(&mut Rng)| {
         let mut lat: Vec<f64> = (0..n)
             .map(|_| {
@@ -33,7 +33,7 @@ fn main() {
     report("Agent::act, one state", &mut |r| {
         std::hint::black_box(agent.act(&s, r));
     });
-    report("Policy::act, one state", &mut |r| {
+    report("FrozenPolicy::act, one state", &mut |r| {
         std::hint::black_box(policy.act(&s, r));
     });
 }

@@ -19,7 +19,7 @@
 //! the candidate is chosen by the same rule, so the two agree to rounding
 //! (`tests/it/fused_paths.rs`).
 //!
-//! Make one policy per evaluation ([`Policy::new`] copies the weights):
+//! Make one policy per evaluation ([`FrozenPolicy::new`] copies the weights):
 //! it does not see later updates of the agent.
 
 use rayon::prelude::*;
@@ -122,7 +122,7 @@ impl<T: Float> Net<T> {
 
 /// The acting networks of an agent, frozen, in the feature-major layout.
 #[derive(Clone, Debug)]
-pub struct Policy<T> {
+pub struct FrozenPolicy<T> {
     actor: Net<T>,
     /// c_t = W_1^e^T emb(t) + b_1 for t = 1..T: hidden x T.
     time_share: Tensor<T>,
@@ -135,7 +135,7 @@ pub struct Policy<T> {
     act_dim: usize,
 }
 
-impl<T: Float> Policy<T> {
+impl<T: Float> FrozenPolicy<T> {
     /// A frozen copy of `agent`'s online actor and target critic; `None`
     /// when the settings need [`Agent::act`] itself (Q-guided sampling, or
     /// networks with LayerNorm).
@@ -163,7 +163,7 @@ impl<T: Float> Policy<T> {
         for t in 0..steps.len() {
             T::k_add_assign(time_share.col_mut(t), b1.data());
         }
-        Some(Policy {
+        Some(FrozenPolicy {
             actor: Net::new(net, obs, d),
             time_share,
             critics: members.iter().map(|m| Net::new(m, obs, d)).collect(),
@@ -247,12 +247,12 @@ impl<T: Float> Policy<T> {
 /// blocks across threads, are faster.
 pub const POLICY_MAX_ROWS: usize = 640;
 
-/// What acting calls: the frozen [`Policy`] for a few states when the
+/// What acting calls: the frozen [`FrozenPolicy`] for a few states when the
 /// settings allow one, else [`Agent::act`]. Make one per evaluation.
 #[derive(Clone, Debug)]
 pub struct Acting<'a, T> {
     agent: &'a Agent<T>,
-    policy: Option<Box<Policy<T>>>,
+    policy: Option<Box<FrozenPolicy<T>>>,
 }
 
 impl<'a, T: Float> Acting<'a, T> {
@@ -260,7 +260,7 @@ impl<'a, T: Float> Acting<'a, T> {
     pub fn of(agent: &'a Agent<T>) -> Self {
         Acting {
             agent,
-            policy: Policy::new(agent).map(Box::new),
+            policy: FrozenPolicy::new(agent).map(Box::new),
         }
     }
 

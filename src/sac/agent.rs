@@ -22,7 +22,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::nets::{Critic, Policy};
+use super::nets::{GaussianPolicy, QNetwork};
 use crate::autograd::Tape;
 use crate::nn::ParamSet;
 use crate::nn::optim::{Adam, AdamState, Schedule, polyak_update};
@@ -119,11 +119,11 @@ pub struct Sac<T> {
     /// Settings.
     pub cfg: SacConfig,
     /// The policy.
-    pub policy: Policy<T>,
+    pub policy: GaussianPolicy<T>,
     /// The twin critics.
-    pub critics: Vec<Critic<T>>,
+    pub critics: Vec<QNetwork<T>>,
     /// Their Polyak targets.
-    pub targets: Vec<Critic<T>>,
+    pub targets: Vec<QNetwork<T>>,
     /// `ln alpha`.
     pub log_alpha: f64,
     /// Adam moments of the policy.
@@ -143,9 +143,9 @@ impl<T: Float> Sac<T> {
     pub fn new(cfg: SacConfig, seed: u64) -> Self {
         let mut rng = Rng::new(seed);
         let (od, ad, h, l) = (cfg.obs_dim, cfg.act_dim, cfg.hidden, cfg.layers);
-        let policy = Policy::new(od, ad, h, l, &mut rng);
-        let critics: Vec<Critic<T>> = (0..2)
-            .map(|_| Critic::new(od, ad, h, l, &mut rng))
+        let policy = GaussianPolicy::new(od, ad, h, l, &mut rng);
+        let critics: Vec<QNetwork<T>> = (0..2)
+            .map(|_| QNetwork::new(od, ad, h, l, &mut rng))
             .collect();
         let targets = critics.clone();
         let adam = Adam::new(Schedule::Constant { lr: cfg.lr });

@@ -16,5 +16,5 @@ pub mod nets;
 pub mod replay;
 
 pub use agent::{Sac, SacConfig, SacStats};
-pub use nets::{Critic, Policy, relu_mlp};
+pub use nets::{GaussianPolicy, QNetwork, relu_mlp};
 pub use replay::{Replay, Transition};

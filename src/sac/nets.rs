@@ -37,7 +37,7 @@ pub fn relu_mlp<T: Float>(sizes: &[usize], rng: &mut Rng) -> Mlp<T> {
 /// The tanh-Gaussian policy: a ReLU MLP from states to `[mu | log_sigma]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(bound = "T: Float")]
-pub struct Policy<T> {
+pub struct GaussianPolicy<T> {
     /// The network, `obs_dim -> hidden ... -> 2 act_dim`.
     pub net: Mlp<T>,
 }
@@ -52,7 +52,7 @@ pub struct PolicySample {
     pub params: Vec<Var>,
 }
 
-impl<T: Float> Policy<T> {
+impl<T: Float> GaussianPolicy<T> {
     /// A fresh policy with `layers` hidden layers of `hidden` units.
     pub fn new(
         obs_dim: usize,
@@ -61,7 +61,7 @@ impl<T: Float> Policy<T> {
         layers: usize,
         rng: &mut Rng,
     ) -> Self {
-        Policy {
+        GaussianPolicy {
             net: relu_mlp(&mlp_sizes(obs_dim, hidden, layers, 2 * act_dim), rng),
         }
     }
@@ -136,12 +136,12 @@ impl<T: Float> Policy<T> {
 /// A Q network on `[s | a]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(bound = "T: Float")]
-pub struct Critic<T> {
+pub struct QNetwork<T> {
     /// The network, `obs_dim + act_dim -> hidden ... -> 1`.
     pub net: Mlp<T>,
 }
 
-impl<T: Float> Critic<T> {
+impl<T: Float> QNetwork<T> {
     /// A fresh critic with `layers` hidden layers of `hidden` units.
     pub fn new(
         obs_dim: usize,
@@ -150,7 +150,7 @@ impl<T: Float> Critic<T> {
         layers: usize,
         rng: &mut Rng,
     ) -> Self {
-        Critic {
+        QNetwork {
             net: relu_mlp(&mlp_sizes(obs_dim + act_dim, hidden, layers, 1), rng),
         }
     }
@@ -161,7 +161,7 @@ impl<T: Float> Critic<T> {
     }
 }
 
-impl<T: Float> ParamSet<T> for Policy<T> {
+impl<T: Float> ParamSet<T> for GaussianPolicy<T> {
     fn params(&self) -> Vec<&Tensor<T>> {
         self.net.params()
     }
@@ -170,7 +170,7 @@ impl<T: Float> ParamSet<T> for Policy<T> {
     }
 }
 
-impl<T: Float> ParamSet<T> for Critic<T> {
+impl<T: Float> ParamSet<T> for QNetwork<T> {
     fn params(&self) -> Vec<&Tensor<T>> {
         self.net.params()
     }

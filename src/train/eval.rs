@@ -113,7 +113,7 @@ pub fn policy_rng(seed: u64) -> Rng {
 /// Actions for `n` states (n x obs), row i drawing all its randomness from
 /// `rngs[i]`: row i's action is [`Agent::act`] on that state alone with
 /// `rngs[i]` (its N_a candidate chains as one block), computed by `acting`
-/// (the frozen [`crate::dac::policy::Policy`] when there is one). The rows' blocks are
+/// (the frozen [`crate::dac::policy::FrozenPolicy`] when there is one). The rows' blocks are
 /// computed in parallel; each depends only on its own state and generator,
 /// never on the other rows (a dense product over a batch of rows does not
 /// give bit-identical rows for different batch sizes, so the rows are not

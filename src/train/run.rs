@@ -16,7 +16,7 @@ use crate::atomic::write_atomic;
 use crate::dac::config::{PRESETS, preset_key};
 use crate::dac::{Agent, Batch, DacConfig, StepStats};
 use crate::data::{self, Batcher, RewardShaping, Sampling, Transitions, ViewOptions};
-use crate::env::{Task, make_envs};
+use crate::env::{Env, Task, make_envs};
 use crate::plot::{CurvesFigure, Panel, Series, curves_figure};
 use crate::runtime::thread_pool;
 
@@ -454,6 +454,78 @@ pub fn evaluate_run(agent: &Agent<f32>, run: &RunSettings, episodes: usize) -> R
 /// `dac train`: trains (or with `--resume` continues) a run and returns its
 /// summary. See the module docs of [`crate::train`] for the files.
 pub fn train(args: &TrainArgs) -> Result<Summary> {
+    let (out, cfg, data) = prepare(args)?;
+    let run = &cfg.run;
+    // The environments are made before training so a missing MuJoCo set-up
+    // fails now, not at the first evaluation.
+    let mut envs = make_envs(run.env, run.eval_episodes)?;
+    let mut lp = start_or_resume(args, &out, &cfg, &data)?;
+    if lp.agent.step >= run.steps {
+        println!(
+            "{}: already trained for {} steps",
+            out.display(),
+            lp.agent.step
+        );
+    }
+
+    let pool = thread_pool(args.threads)?;
+    let pb = progress::bar(
+        run.steps,
+        args.progress,
+        "steps, {per_sec}, score {msg}, eta {eta}",
+    );
+    pb.set_position(lp.agent.step);
+    pb.reset_eta();
+    pb.set_message(
+        lp.state
+            .evals
+            .last()
+            .map_or("-".into(), |e| format!("{:.1}", e.score)),
+    );
+    let start = Instant::now();
+    let wall0 = lp.state.wall_s;
+    let bsz = cfg.dac.batch_size;
+    let mut batch = Batch::zeros(bsz, data.obs_dim, data.act_dim);
+    let halted = pool.install(|| -> Result<bool> {
+        while lp.agent.step < run.steps {
+            data.gather(lp.batcher.next_indices(bsz), &mut batch);
+            let st = lp.agent.update(&batch);
+            let step = lp.agent.step;
+            if !st.all_finite() {
+                pb.abandon();
+                return Err(diverged(&out, step, &st));
+            }
+            lp.state.acc.add(&st);
+            let eval_now = step % run.eval_every == 0 || step == run.steps;
+            if step % run.log_every == 0 || eval_now {
+                let m = lp.state.acc.take_mean();
+                lp.metrics.append(&metrics_line(step, &m))?;
+                lp.state.critic_loss.push((step, m.critic_loss));
+            }
+            if eval_now {
+                let score = evaluate_and_checkpoint(&mut lp, &mut envs, &out, &cfg, || {
+                    wall0 + start.elapsed().as_secs_f64()
+                })?;
+                pb.set_message(format!("{score:.1}"));
+            }
+            pb.set_position(step);
+            if args.halt_at == Some(step) {
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    })?;
+    pb.finish_and_clear();
+    if halted {
+        bail!("halted at step {} (--halt-at)", lp.agent.step);
+    }
+    lp.state.wall_s = wall0 + start.elapsed().as_secs_f64();
+    finish(&out, &cfg, &lp)
+}
+
+/// The run folder, its settings (new or from `config.toml` on `--resume`)
+/// and the dataset's Q-learning view, with the sizes set from the data.
+fn prepare(args: &TrainArgs) -> Result<(PathBuf, RunConfig, Transitions)> {
     let out = out_dir(args)?;
     let have_ckpt = checkpoint::latest_step(&out)?.is_some();
     let cfg = if args.resume {
@@ -470,19 +542,35 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
         }
         resolve_new(args)?
     };
-    let run = &cfg.run;
-    let data = load_data(run)?;
+    let data = load_data(&cfg.run)?;
     let mut dac = cfg.dac.clone();
     dac.obs_dim = data.obs_dim;
     dac.act_dim = data.act_dim;
-    let cfg = RunConfig { dac, ..cfg.clone() };
-    let run = &cfg.run;
-    // The environments are made before training so a missing MuJoCo set-up
-    // fails now, not at the first evaluation.
-    let mut envs = make_envs(run.env, run.eval_episodes)?;
+    Ok((out, RunConfig { dac, ..cfg }, data))
+}
 
-    let (mut agent, mut batcher, mut state, mut metrics, mut evalf) = if args.resume {
-        let ck = checkpoint::load_latest(&out)?;
+/// What the training loop carries: the learner, the batch sampler, the
+/// loop's state and the two CSV files.
+struct Loop {
+    agent: Agent<f32>,
+    batcher: Batcher,
+    state: LoopState,
+    metrics: Csv,
+    evalf: Csv,
+}
+
+/// A fresh run (folder, `config.toml`, agent, sampler, CSV headers) or,
+/// with `--resume`, the newest checkpoint, checked against the settings
+/// and the dataset.
+fn start_or_resume(
+    args: &TrainArgs,
+    out: &Path,
+    cfg: &RunConfig,
+    data: &Transitions,
+) -> Result<Loop> {
+    let run = &cfg.run;
+    if args.resume {
+        let ck = checkpoint::load_latest(out)?;
         if ck.agent.cfg != cfg.dac {
             bail!(
                 "{}: the checkpoint's settings differ from config.toml",
@@ -499,130 +587,103 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
             );
         }
         println!("resuming {} from step {}", out.display(), ck.agent.step);
-        let m = Csv::resume(out.join("metrics.csv"), ck.state.metrics_len)?;
-        let e = Csv::resume(out.join("eval.csv"), ck.state.eval_len)?;
-        (ck.agent, ck.batcher, ck.state, m, e)
-    } else {
-        println!(
-            "dataset {} ({} transitions), env {}, preset {}{}",
-            run.dataset.display(),
-            data.len,
-            run.env,
-            run.preset,
-            if args.preset.is_some() {
-                " (given)"
-            } else if run.preset == "default" {
-                " (no preset matches the file name: the spec's defaults)"
-            } else {
-                " (from the file name)"
-            }
-        );
-        std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-        let text = toml::to_string(&cfg).context("writing the settings as TOML")?;
-        write_atomic(&out.join("config.toml"), text.as_bytes())?;
-        let agent = Agent::new(cfg.dac.clone(), run.seed).map_err(|e| anyhow::anyhow!("{e}"))?;
-        let batcher = Batcher::new(data.len, Sampling::Shuffled, run.seed ^ BATCHER_SALT)?;
-        let m = Csv::create(out.join("metrics.csv"), &metrics_header())?;
-        let e = Csv::create(out.join("eval.csv"), EVAL_HEADER)?;
-        (agent, batcher, LoopState::default(), m, e)
-    };
-    if agent.step >= run.steps {
-        println!(
-            "{}: already trained for {} steps",
-            out.display(),
-            agent.step
-        );
+        let metrics = Csv::resume(out.join("metrics.csv"), ck.state.metrics_len)?;
+        let evalf = Csv::resume(out.join("eval.csv"), ck.state.eval_len)?;
+        return Ok(Loop {
+            agent: ck.agent,
+            batcher: ck.batcher,
+            state: ck.state,
+            metrics,
+            evalf,
+        });
     }
-
-    let pool = thread_pool(args.threads)?;
-    let pb = progress::bar(
-        run.steps,
-        args.progress,
-        "steps, {per_sec}, score {msg}, eta {eta}",
-    );
-    pb.set_position(agent.step);
-    pb.reset_eta();
-    pb.set_message(
-        state
-            .evals
-            .last()
-            .map_or("-".into(), |e| format!("{:.1}", e.score)),
-    );
-    let start = Instant::now();
-    let wall0 = state.wall_s;
-    let (od, ad, bsz) = (data.obs_dim, data.act_dim, cfg.dac.batch_size);
-    let mut batch = Batch::zeros(bsz, od, ad);
-    let halted = pool.install(|| -> Result<bool> {
-        while agent.step < run.steps {
-            data.gather(batcher.next_indices(bsz), &mut batch);
-            let st = agent.update(&batch);
-            let step = agent.step;
-            if !st.all_finite() {
-                pb.abandon();
-                let kept = checkpoint::latest_step(&out)?.map_or(
-                    "no checkpoint was written yet".to_string(),
-                    |s| {
-                        format!(
-                            "the last good checkpoint (step {s}) is kept in {}",
-                            checkpoint::checkpoint_dir(&out).display()
-                        )
-                    },
-                );
-                let bad: Vec<String> = st
-                    .named()
-                    .iter()
-                    .filter(|(_, v)| !v.is_finite())
-                    .map(|(k, v)| format!("{k} = {v}"))
-                    .collect();
-                bail!(
-                    "training diverged at step {step}: non-finite statistics ({}); {kept}",
-                    bad.join(", ")
-                );
-            }
-            state.acc.add(&st);
-            let eval_now = step % run.eval_every == 0 || step == run.steps;
-            if step % run.log_every == 0 || eval_now {
-                let m = state.acc.take_mean();
-                metrics.append(&metrics_line(step, &m))?;
-                state.critic_loss.push((step, m.critic_loss));
-            }
-            if eval_now {
-                let ev = evaluate(
-                    &agent,
-                    &mut envs,
-                    &eval_seeds(run.seed, step, run.eval_episodes),
-                )?;
-                let row = EvalRow {
-                    step,
-                    mean: ev.mean,
-                    median: ev.median,
-                    std: ev.std,
-                    min: ev.min,
-                    max: ev.max,
-                    score: ev.score.unwrap_or(f64::NAN),
-                };
-                evalf.append(&eval_line(&row))?;
-                state.evals.push(row);
-                pb.set_message(format!("{:.1}", ev.score.unwrap_or(f64::NAN)));
-                write_curve(&out.join("curve.png"), &cfg, &state)?;
-                state.metrics_len = metrics.sync()?;
-                state.eval_len = evalf.sync()?;
-                state.wall_s = wall0 + start.elapsed().as_secs_f64();
-                checkpoint::save(&out, &agent, &batcher, &state)?;
-            }
-            pb.set_position(step);
-            if args.halt_at == Some(step) {
-                return Ok(true);
-            }
+    println!(
+        "dataset {} ({} transitions), env {}, preset {}{}",
+        run.dataset.display(),
+        data.len,
+        run.env,
+        run.preset,
+        if args.preset.is_some() {
+            " (given)"
+        } else if run.preset == "default" {
+            " (no preset matches the file name: the spec's defaults)"
+        } else {
+            " (from the file name)"
         }
-        Ok(false)
-    })?;
-    pb.finish_and_clear();
-    if halted {
-        bail!("halted at step {} (--halt-at)", agent.step);
-    }
-    state.wall_s = wall0 + start.elapsed().as_secs_f64();
-    let s = summary(&cfg, &state, agent.step);
+    );
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let text = toml::to_string(cfg).context("writing the settings as TOML")?;
+    write_atomic(&out.join("config.toml"), text.as_bytes())?;
+    Ok(Loop {
+        agent: Agent::new(cfg.dac.clone(), run.seed).map_err(|e| anyhow::anyhow!("{e}"))?,
+        batcher: Batcher::new(data.len, Sampling::Shuffled, run.seed ^ BATCHER_SALT)?,
+        state: LoopState::default(),
+        metrics: Csv::create(out.join("metrics.csv"), &metrics_header())?,
+        evalf: Csv::create(out.join("eval.csv"), EVAL_HEADER)?,
+    })
+}
+
+/// The error of a step whose statistics are not finite: which ones, and
+/// which checkpoint is kept.
+fn diverged(out: &Path, step: u64, st: &StepStats) -> anyhow::Error {
+    let kept = match checkpoint::latest_step(out) {
+        Ok(Some(s)) => format!(
+            "the last good checkpoint (step {s}) is kept in {}",
+            checkpoint::checkpoint_dir(out).display()
+        ),
+        _ => "no checkpoint was written yet".to_string(),
+    };
+    let bad: Vec<String> = st
+        .named()
+        .iter()
+        .filter(|(_, v)| !v.is_finite())
+        .map(|(k, v)| format!("{k} = {v}"))
+        .collect();
+    anyhow::anyhow!(
+        "training diverged at step {step}: non-finite statistics ({}); {kept}",
+        bad.join(", ")
+    )
+}
+
+/// The evaluation of the protocol at the agent's step: `eval.csv`, the
+/// curve, then the checkpoint (with the CSV lengths and the wall time from
+/// `wall`). Returns the normalised score.
+fn evaluate_and_checkpoint(
+    lp: &mut Loop,
+    envs: &mut [Box<dyn Env>],
+    out: &Path,
+    cfg: &RunConfig,
+    wall: impl Fn() -> f64,
+) -> Result<f64> {
+    let run = &cfg.run;
+    let step = lp.agent.step;
+    let ev = evaluate(
+        &lp.agent,
+        envs,
+        &eval_seeds(run.seed, step, run.eval_episodes),
+    )?;
+    let row = EvalRow {
+        step,
+        mean: ev.mean,
+        median: ev.median,
+        std: ev.std,
+        min: ev.min,
+        max: ev.max,
+        score: ev.score.unwrap_or(f64::NAN),
+    };
+    lp.evalf.append(&eval_line(&row))?;
+    lp.state.evals.push(row);
+    write_curve(&out.join("curve.png"), cfg, &lp.state)?;
+    lp.state.metrics_len = lp.metrics.sync()?;
+    lp.state.eval_len = lp.evalf.sync()?;
+    lp.state.wall_s = wall();
+    checkpoint::save(out, &lp.agent, &lp.batcher, &lp.state)?;
+    Ok(ev.score.unwrap_or(f64::NAN))
+}
+
+/// `summary.json` and the closing lines.
+fn finish(out: &Path, cfg: &RunConfig, lp: &Loop) -> Result<Summary> {
+    let s = summary(cfg, &lp.state, lp.agent.step);
     write_atomic(
         &out.join("summary.json"),
         serde_json::to_string_pretty(&s)?.as_bytes(),

@@ -14,7 +14,7 @@ use dac::env::{Task, make_env, make_envs};
 use dac::nn::Linear;
 use dac::nn::{Activation, Mlp};
 use dac::sac::collect::{CollectArgs, Outcome, collect, eval_seeds, evaluate};
-use dac::sac::nets::Policy;
+use dac::sac::nets::GaussianPolicy;
 use dac::tensor::{Rng, Tensor};
 
 fn tmp(name: &str) -> PathBuf {
@@ -66,7 +66,7 @@ fn read_f32(file: &hdf5::File, key: &str) -> (Vec<usize>, Vec<f32>) {
 }
 
 /// The policy stored under `metadata/policy/` (D4RL's layout: weights out x in).
-fn stored_policy(path: &Path) -> Policy<f32> {
+fn stored_policy(path: &Path) -> GaussianPolicy<f32> {
     let f = hdf5::File::open(path).unwrap();
     let mut layers = Vec::new();
     let mut l = 0;
@@ -93,7 +93,7 @@ fn stored_policy(path: &Path) -> Policy<f32> {
         w: Tensor::hcat(&[&wm, &wl]),
         b: Tensor::from_row_major(1, bm.len() + bl.len(), &[bm, bl].concat()),
     });
-    Policy {
+    GaussianPolicy {
         net: Mlp {
             layers,
             norms: None,

@@ -12,7 +12,7 @@
 use dac::dac::config::{DacConfig, SamplerKind};
 use dac::dac::fused::{self, Paths, Workspaces};
 use dac::dac::nets::{Actor, Critic};
-use dac::dac::policy::Policy;
+use dac::dac::policy::FrozenPolicy;
 use dac::dac::sampler::{SAMPLE_BLOCK_ROWS, SamplerOpts, sample};
 use dac::dac::schedule::{NoiseSchedule, ScheduleKind};
 use dac::dac::{Agent, Batch, StepStats};
@@ -309,7 +309,7 @@ fn check_policy<T: Float>(tol: f64) {
         };
         agent.update(&b);
     }
-    let policy = Policy::new(&agent).expect("no guided sampling, no LayerNorm");
+    let policy = FrozenPolicy::new(&agent).expect("no guided sampling, no LayerNorm");
     for n in [1usize, 3] {
         let states = Tensor::<T>::randn(n, 17, &mut Rng::new(42));
         let (mut r1, mut r2) = (Rng::new(43), Rng::new(43));
@@ -321,14 +321,14 @@ fn check_policy<T: Float>(tol: f64) {
     }
     // Softmax choice at a temperature uses the generator the same way.
     agent.cfg.act_temperature = 0.5;
-    let policy = Policy::new(&agent).unwrap();
+    let policy = FrozenPolicy::new(&agent).unwrap();
     let states = Tensor::<T>::randn(2, 17, &mut Rng::new(44));
     let (mut r1, mut r2) = (Rng::new(45), Rng::new(45));
     let e = rel(&policy.act(&states, &mut r2), &agent.act(&states, &mut r1));
     assert!(e <= tol, "softmax acting differs by {e:e}");
     // Q-guided sampling has no frozen policy.
     agent.cfg.guided_sampling = true;
-    assert!(Policy::new(&agent).is_none());
+    assert!(FrozenPolicy::new(&agent).is_none());
 }
 
 #[test]

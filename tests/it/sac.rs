@@ -9,7 +9,7 @@
 use dac::data::Batch;
 use dac::nn::Mlp;
 use dac::nn::ParamSet;
-use dac::sac::nets::{LOG_STD_MAX, Policy, relu_mlp};
+use dac::sac::nets::{GaussianPolicy, LOG_STD_MAX, relu_mlp};
 use dac::sac::{Sac, SacConfig};
 use dac::tensor::{Rng, Tensor};
 
@@ -24,11 +24,11 @@ fn log_prob_1d(mu: f64, log_std: f64, eps: f64) -> f64 {
 }
 
 /// A policy whose network is one linear layer: out = obs W + b.
-fn linear_policy(w: &[f64], b: &[f64], od: usize, ad: usize) -> Policy<f64> {
+fn linear_policy(w: &[f64], b: &[f64], od: usize, ad: usize) -> GaussianPolicy<f64> {
     let mut net = relu_mlp::<f64>(&[od, 2 * ad], &mut Rng::new(0));
     net.layers[0].w = Tensor::from_row_major(od, 2 * ad, w);
     net.layers[0].b = Tensor::from_row_major(1, 2 * ad, b);
-    Policy { net }
+    GaussianPolicy { net }
 }
 
 #[test]
@@ -138,7 +138,7 @@ fn small() -> (Sac<f64>, Batch<f64>) {
 }
 
 /// `(a, log pi)` of row i, by hand: mu, log-std from the reference forward.
-fn sample_ref(p: &Policy<f64>, obs: &[f64], eps: &[f64]) -> (Vec<f64>, f64) {
+fn sample_ref(p: &GaussianPolicy<f64>, obs: &[f64], eps: &[f64]) -> (Vec<f64>, f64) {
     let out = mlp_ref(&p.net, obs);
     let ad = eps.len();
     let mut a = vec![0.0; ad];

@@ -26,7 +26,7 @@ pub(super) struct RunState {
     pub(super) settings: CollectSettings,
     pub(super) sac: Sac<f32>,
     pub(super) replay: Replay,
-    pub(super) policies: Vec<Policy<f32>>,
+    pub(super) policies: Vec<GaussianPolicy<f32>>,
     pub(super) state: LoopState,
 }
 
@@ -37,7 +37,7 @@ pub(super) struct Hollow {
     pub(super) settings: CollectSettings,
     pub(super) sac: Sac<f32>,
     pub(super) replay: Replay,
-    pub(super) policies: Vec<Policy<f32>>,
+    pub(super) policies: Vec<GaussianPolicy<f32>>,
     pub(super) state: LoopState,
 }
 
@@ -77,7 +77,11 @@ pub(super) fn episode_seed(seed: u64, episode: u64) -> u64 {
     Rng::new(seed ^ EPISODE_SALT ^ episode.rotate_left(29)).next_u64()
 }
 
-pub(super) fn visit_tensors(sac: &mut Sac<f32>, policies: &mut [Policy<f32>], f: &mut Visit<'_>) {
+pub(super) fn visit_tensors(
+    sac: &mut Sac<f32>,
+    policies: &mut [GaussianPolicy<f32>],
+    f: &mut Visit<'_>,
+) {
     visit_indexed("policy", &mut sac.policy, f);
     for k in 0..sac.critics.len() {
         visit_indexed(&format!("critic{k}"), &mut sac.critics[k], f);

@@ -73,7 +73,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::agent::{Sac, SacConfig, SacStats};
-use super::nets::Policy;
+use super::nets::GaussianPolicy;
 use super::replay::{Replay, Transition};
 use crate::atomic::{write_atomic, write_atomic_with};
 use crate::data::summary::{DatasetSummary, summarize};

@@ -7,7 +7,7 @@ pub(super) fn row(obs: &[f64]) -> Tensor<f32> {
 }
 
 /// A stochastic action of `policy` in state `obs`.
-pub(super) fn sample_action(policy: &Policy<f32>, obs: &[f64], rng: &mut Rng) -> Vec<f64> {
+pub(super) fn sample_action(policy: &GaussianPolicy<f32>, obs: &[f64], rng: &mut Rng) -> Vec<f64> {
     let eps = Tensor::randn(1, policy.act_dim(), rng);
     let (a, _) = policy.sample(&row(obs), &eps);
     a.data().iter().map(|&v| v as f64).collect()
@@ -15,7 +15,7 @@ pub(super) fn sample_action(policy: &Policy<f32>, obs: &[f64], rng: &mut Rng) ->
 
 /// `rows` steps of `policy` with stochastic actions, episodes seeded from
 /// `seed` one after another.
-pub fn rollout(task: Task, policy: &Policy<f32>, rows: usize, seed: u64) -> Result<Replay> {
+pub fn rollout(task: Task, policy: &GaussianPolicy<f32>, rows: usize, seed: u64) -> Result<Replay> {
     let mut env = make_env(task)?;
     let mut rng = Rng::new(seed);
     let mut out = Replay::new(
@@ -52,7 +52,7 @@ pub fn rollout(task: Task, policy: &Policy<f32>, rows: usize, seed: u64) -> Resu
 }
 
 /// The D4RL `metadata/policy/*` entries of a policy.
-pub fn policy_metadata(policy: &Policy<f32>) -> Vec<(String, MetaValue)> {
+pub fn policy_metadata(policy: &GaussianPolicy<f32>) -> Vec<(String, MetaValue)> {
     let mut out = Vec::new();
     let layers = &policy.net.layers;
     let ad = policy.act_dim();

@@ -69,7 +69,7 @@ pub fn choose(snapshots: &[Snapshot], warmup: u64) -> Option<Chosen> {
 /// ([`crate::train::run_episodes`]); each live episode's action is computed
 /// from its own state alone (in parallel), so a return does not depend on
 /// which other episodes are still running.
-pub fn evaluate(task: Task, policy: &Policy<f32>, seeds: &[u64]) -> Result<Vec<f64>> {
+pub fn evaluate(task: Task, policy: &GaussianPolicy<f32>, seeds: &[u64]) -> Result<Vec<f64>> {
     let mut envs = make_envs(task, seeds.len())?;
     let results = crate::train::run_episodes::<f32>(&mut envs, seeds, |_, states| {
         let rows: Vec<Tensor<f32>> = (0..states.rows())
