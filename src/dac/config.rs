@@ -291,6 +291,23 @@ impl DacConfig {
         }
     }
 
+    /// These settings with the keys of `over` put on top (every key a
+    /// `DacConfig` field, checked by serde: an unknown key or a value of the
+    /// wrong type is an error naming it). The one override routine of
+    /// `dac train --config` and `dac sweep`'s `[dac]` table.
+    pub fn with_overrides<'a>(
+        &self,
+        over: impl IntoIterator<Item = (&'a String, &'a toml::Value)>,
+    ) -> Result<DacConfig, String> {
+        let mut t = toml::Table::try_from(self).map_err(|e| e.to_string())?;
+        for (k, v) in over {
+            t.insert(k.clone(), v.clone());
+        }
+        toml::Value::Table(t)
+            .try_into()
+            .map_err(|e: toml::de::Error| e.message().to_string())
+    }
+
     /// Checks that the settings make sense; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
         let pos = [
@@ -343,6 +360,14 @@ impl DacConfig {
         }
         Ok(())
     }
+}
+
+/// The task a preset or D4RL dataset name is for (`hopper-medium-v2.hdf5`
+/// is hopper); `None` when the name names no preset.
+pub fn preset_task(name: &str) -> Option<crate::task::Task> {
+    preset_key(name)
+        .and_then(|k| k.split('-').next())
+        .and_then(crate::task::Task::parse)
 }
 
 /// Normalises a preset or dataset name: lowercase, no directory, no

@@ -79,7 +79,7 @@ use anyhow::{Context, Result, bail};
 
 use crate::atomic::write_atomic;
 use crate::dac::DacConfig;
-use crate::dac::config::{PRESETS, preset_key};
+use crate::dac::config::{PRESETS, preset_key, preset_task};
 use crate::task::Task;
 use crate::train::checkpoint;
 use crate::train::run::{
@@ -379,13 +379,8 @@ fn with_overrides(
     over: &BTreeMap<String, toml::Value>,
     ctx: &str,
 ) -> Result<DacConfig> {
-    let mut t = toml::Table::try_from(base).context("the settings as TOML")?;
-    for (k, v) in over {
-        t.insert(k.clone(), v.clone());
-    }
-    toml::Value::Table(t)
-        .try_into()
-        .map_err(|e: toml::de::Error| anyhow::anyhow!("plan: {ctx}: {}", e.message()))
+    base.with_overrides(over)
+        .map_err(|e| anyhow::anyhow!("plan: {ctx}: {e}"))
 }
 
 impl Plan {
@@ -646,9 +641,7 @@ impl Plan {
 
 /// The task of a dataset file: from its D4RL name, else the plan's `env`.
 fn resolve_task(file: &Path, env: Option<Task>) -> Result<Task> {
-    let from_name = preset_key(&file.to_string_lossy())
-        .and_then(|k| k.split('-').next())
-        .and_then(Task::parse);
+    let from_name = preset_task(&file.to_string_lossy());
     match (from_name, env) {
         (Some(t), Some(e)) if t != e => bail!(
             "plan: dataset {} is a {t} dataset but `env` is {e}",

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use super::checkpoint::{self, EvalRow, LoopState};
 use super::eval::{EvalStats, eval_seeds, evaluate};
 use crate::atomic::write_atomic;
-use crate::dac::config::{PRESETS, preset_key};
+use crate::dac::config::{PRESETS, preset_key, preset_task};
 use crate::dac::{Agent, Batch, DacConfig, StepStats};
 use crate::data::{self, Batcher, RewardShaping, Sampling, Transitions, ViewOptions};
 use crate::env::{Env, Task, make_envs};
@@ -140,13 +140,8 @@ pub fn apply_overrides(base: &DacConfig, path: &Path) -> Result<DacConfig> {
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let over: toml::Table =
         toml::from_str(&text).with_context(|| format!("{}: not valid TOML", path.display()))?;
-    let mut table = toml::Table::try_from(base).context("the base settings as TOML")?;
-    for (k, v) in over {
-        table.insert(k, v);
-    }
-    toml::Value::Table(table)
-        .try_into()
-        .map_err(|e: toml::de::Error| anyhow::anyhow!("{}: {}", path.display(), e.message()))
+    base.with_overrides(&over)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 
 /// Resolves the settings of a new run from the typed options.
@@ -158,14 +153,13 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
     let from_file = preset_key(&file_name);
-    if let Some(k) = from_file {
-        let t = k.split('-').next().unwrap_or("");
-        if t != env.name() {
-            bail!(
-                "{}: the file name says a {t} dataset but --env is {env}",
-                dataset.display()
-            );
-        }
+    if let Some(t) = preset_task(&file_name)
+        && t != env
+    {
+        bail!(
+            "{}: the file name says a {t} dataset but --env is {env}",
+            dataset.display()
+        );
     }
     let preset = match &args.preset {
         Some(p) => {
