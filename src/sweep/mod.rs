@@ -76,6 +76,7 @@ use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
+use serde::Deserialize;
 
 use crate::atomic::write_atomic;
 use crate::dac::DacConfig;
@@ -186,23 +187,6 @@ pub enum Status {
     New,
 }
 
-const TOP_KEYS: [&str; 14] = [
-    "out",
-    "data_dir",
-    "datasets",
-    "seeds",
-    "preset",
-    "env",
-    "steps",
-    "eval_every",
-    "eval_episodes",
-    "log_every",
-    "threads",
-    "cpus_per_task",
-    "dac",
-    "slurm",
-];
-const SLURM_KEYS: [&str; 6] = ["partition", "time", "mem", "extra", "job_name", "dac"];
 /// `[dac]` keys a plan may not set: the dataset and `steps` decide them.
 const FIXED_DAC_KEYS: [&str; 3] = ["obs_dim", "act_dim", "total_steps"];
 
@@ -234,8 +218,8 @@ fn type_name(v: &toml::Value) -> &'static str {
     v.type_str()
 }
 
-fn get_str(t: &toml::Table, key: &str, ctx: &str) -> Result<Option<String>> {
-    match t.get(key) {
+fn get_str(v: &Option<toml::Value>, key: &str, ctx: &str) -> Result<Option<String>> {
+    match v {
         None => Ok(None),
         Some(toml::Value::String(s)) if !s.is_empty() => Ok(Some(s.clone())),
         Some(v) => bail!(
@@ -246,8 +230,8 @@ fn get_str(t: &toml::Table, key: &str, ctx: &str) -> Result<Option<String>> {
     }
 }
 
-fn get_pos(t: &toml::Table, key: &str) -> Result<Option<u64>> {
-    match t.get(key) {
+fn get_pos(v: &Option<toml::Value>, key: &str) -> Result<Option<u64>> {
+    match v {
         None => Ok(None),
         Some(toml::Value::Integer(i)) if *i >= 1 => Ok(Some(*i as u64)),
         Some(v) => bail!("plan: `{key}` must be a positive integer, got {v}"),
@@ -255,11 +239,11 @@ fn get_pos(t: &toml::Table, key: &str) -> Result<Option<u64>> {
 }
 
 /// A string or a non-empty list of strings.
-fn get_strs(t: &toml::Table, key: &str, ctx: &str) -> Result<Option<Vec<String>>> {
+fn get_strs(v: &Option<toml::Value>, key: &str, ctx: &str) -> Result<Option<Vec<String>>> {
     let bad = |v: &toml::Value| {
         anyhow::anyhow!("plan: {ctx}`{key}` must be a string or a list of strings, got {v}")
     };
-    match t.get(key) {
+    match v {
         None => Ok(None),
         Some(toml::Value::String(s)) => Ok(Some(vec![s.clone()])),
         Some(v @ toml::Value::Array(a)) => {
@@ -369,6 +353,64 @@ pub fn dataset_stem(path: &Path) -> String {
 }
 
 /// The default settings as a TOML table (the key set of [`DacConfig`]).
+/// The keys a plan may have. Each value stays a TOML value here and is
+/// checked by the `get_*` helpers, whose errors name the key; serde only
+/// refuses keys that are not fields ([`unknown_key`] words the error).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PlanKeys {
+    out: Option<toml::Value>,
+    data_dir: Option<toml::Value>,
+    datasets: Option<toml::Value>,
+    seeds: Option<toml::Value>,
+    preset: Option<toml::Value>,
+    env: Option<toml::Value>,
+    steps: Option<toml::Value>,
+    eval_every: Option<toml::Value>,
+    eval_episodes: Option<toml::Value>,
+    log_every: Option<toml::Value>,
+    threads: Option<toml::Value>,
+    cpus_per_task: Option<toml::Value>,
+    dac: Option<toml::Value>,
+    slurm: Option<toml::Value>,
+}
+
+/// The keys of a plan's `[slurm]` table (see [`PlanKeys`]).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SlurmKeys {
+    partition: Option<toml::Value>,
+    time: Option<toml::Value>,
+    mem: Option<toml::Value>,
+    extra: Option<toml::Value>,
+    job_name: Option<toml::Value>,
+    dac: Option<toml::Value>,
+}
+
+/// serde's refusal of a key, as one line naming the key and the keys there
+/// are: "plan: unknown key `k`{where}{hint}; the keys are a, b, ...".
+fn unknown_key(e: toml::de::Error, place: &str, known_dac: &toml::Table) -> anyhow::Error {
+    let msg = e.message();
+    let Some(rest) = msg.strip_prefix("unknown field `") else {
+        return anyhow::anyhow!("plan: {place}{msg}");
+    };
+    let key = rest.split('`').next().unwrap_or("");
+    let keys = rest
+        .split_once("expected one of ")
+        .map_or(String::new(), |(_, l)| l.replace('`', ""));
+    let hint = if place.is_empty() && known_dac.contains_key(key) {
+        " (DacConfig settings go in the [dac] table)"
+    } else {
+        ""
+    };
+    let place = if place.is_empty() {
+        String::new()
+    } else {
+        format!(" in {place}")
+    };
+    anyhow::anyhow!("plan: unknown key `{key}`{place}{hint}; the keys are {keys}")
+}
+
 fn dac_keys() -> toml::Table {
     toml::Table::try_from(DacConfig::default()).expect("DacConfig is TOML")
 }
@@ -406,25 +448,16 @@ impl Plan {
             }
         })?;
         let known = dac_keys();
-        for k in top.keys() {
-            if !TOP_KEYS.contains(&k.as_str()) {
-                let hint = if known.contains_key(k) {
-                    " (DacConfig settings go in the [dac] table)"
-                } else {
-                    ""
-                };
-                bail!(
-                    "plan: unknown key `{k}`{hint}; the keys are {}",
-                    TOP_KEYS.join(", ")
-                );
-            }
-        }
-        let out = get_str(&top, "out", "")?.context("plan: `out` (the output root) is required")?;
+        let keys: PlanKeys = toml::Value::Table(top)
+            .try_into()
+            .map_err(|e| unknown_key(e, "", &known))?;
+        let out =
+            get_str(&keys.out, "out", "")?.context("plan: `out` (the output root) is required")?;
         let out = absolute(Path::new(&out))?;
-        let data_dir = get_str(&top, "data_dir", "")?.map(PathBuf::from);
-        let entries = get_strs(&top, "datasets", "")?
+        let data_dir = get_str(&keys.data_dir, "data_dir", "")?.map(PathBuf::from);
+        let entries = get_strs(&keys.datasets, "datasets", "")?
             .context("plan: `datasets` (a list of files, D4RL names or globs) is required")?;
-        let seeds: Vec<u64> = match top.get("seeds") {
+        let seeds: Vec<u64> = match &keys.seeds {
             None => bail!("plan: `seeds` is required (a count like 8, or a list like [0, 1, 2])"),
             Some(toml::Value::Integer(n)) if *n >= 1 => (0..*n as u64).collect(),
             Some(v @ toml::Value::Array(a)) if !a.is_empty() => {
@@ -447,40 +480,36 @@ impl Plan {
                 "plan: `seeds` must be a positive count or a non-empty list of seeds, got {v}"
             ),
         };
-        let env = get_str(&top, "env", "")?
+        let env = get_str(&keys.env, "env", "")?
             .map(|e| parse_env(&e).map_err(|err| anyhow::anyhow!("plan: `env`: {err}")))
             .transpose()?;
-        let presets = get_strs(&top, "preset", "")?;
+        let presets = get_strs(&keys.preset, "preset", "")?;
         let protocol = Protocol {
-            steps: get_pos(&top, "steps")?.unwrap_or(DEFAULT_STEPS),
-            eval_every: get_pos(&top, "eval_every")?.unwrap_or(DEFAULT_EVAL_EVERY),
-            eval_episodes: get_pos(&top, "eval_episodes")?
+            steps: get_pos(&keys.steps, "steps")?.unwrap_or(DEFAULT_STEPS),
+            eval_every: get_pos(&keys.eval_every, "eval_every")?.unwrap_or(DEFAULT_EVAL_EVERY),
+            eval_episodes: get_pos(&keys.eval_episodes, "eval_episodes")?
                 .map_or(DEFAULT_EVAL_EPISODES, |v| v as usize),
-            log_every: get_pos(&top, "log_every")?.unwrap_or(DEFAULT_LOG_EVERY),
+            log_every: get_pos(&keys.log_every, "log_every")?.unwrap_or(DEFAULT_LOG_EVERY),
         };
-        let threads = get_pos(&top, "threads")?;
-        let cpus = get_pos(&top, "cpus_per_task")?;
+        let threads = get_pos(&keys.threads, "threads")?;
+        let cpus = get_pos(&keys.cpus_per_task, "cpus_per_task")?;
         let threads = threads.or(cpus).unwrap_or(1) as usize;
         let cpus_per_task = cpus.map_or(threads, |c| c as usize);
 
-        let slurm = match top.get("slurm") {
+        let slurm = match &keys.slurm {
             None => SlurmOptions::default(),
-            Some(toml::Value::Table(t)) => {
-                for k in t.keys() {
-                    if !SLURM_KEYS.contains(&k.as_str()) {
-                        bail!(
-                            "plan: unknown key `{k}` in [slurm]; the keys are {}",
-                            SLURM_KEYS.join(", ")
-                        );
-                    }
-                }
+            Some(v @ toml::Value::Table(_)) => {
+                let t: SlurmKeys = v
+                    .clone()
+                    .try_into()
+                    .map_err(|e| unknown_key(e, "[slurm]", &known))?;
                 SlurmOptions {
-                    partition: get_str(t, "partition", "[slurm] ")?,
-                    time: get_str(t, "time", "[slurm] ")?,
-                    mem: get_str(t, "mem", "[slurm] ")?,
-                    extra: get_strs(t, "extra", "[slurm] ")?.unwrap_or_default(),
-                    job_name: get_str(t, "job_name", "[slurm] ")?,
-                    dac: get_str(t, "dac", "[slurm] ")?
+                    partition: get_str(&t.partition, "partition", "[slurm] ")?,
+                    time: get_str(&t.time, "time", "[slurm] ")?,
+                    mem: get_str(&t.mem, "mem", "[slurm] ")?,
+                    extra: get_strs(&t.extra, "extra", "[slurm] ")?.unwrap_or_default(),
+                    job_name: get_str(&t.job_name, "job_name", "[slurm] ")?,
+                    dac: get_str(&t.dac, "dac", "[slurm] ")?
                         .map(|p| absolute(Path::new(&p)))
                         .transpose()?,
                 }
@@ -495,7 +524,7 @@ impl Plan {
 
         // [dac]: each key a value or a list of values (a grid axis).
         let mut axes: Vec<(String, Vec<toml::Value>)> = Vec::new();
-        match top.get("dac") {
+        match &keys.dac {
             None => {}
             Some(toml::Value::Table(t)) => {
                 for (k, v) in t {
