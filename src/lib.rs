@@ -6,7 +6,7 @@
 //!
 //! - [`tensor`]: dense column-major matrices on faer, SIMD element kernels, the RNG.
 //! - [`autograd`]: the reverse-mode tape and its ops.
-//! - [`nn`]: layers, MLPs, the time embedding, tape-free backprop, Adam and friends.
+//! - [`nn`]: layers, MLPs, tape-free backprop, Adam and friends.
 //! - [`dac`]: the algorithm (sections 1-5): schedule, networks, sampler, the update, acting.
 //! - [`bandit`]: the paper's 2-D bandit (section 8), `dac`'s main job.
 //! - [`task`]: the tasks `dac` knows, their sizes and score references.

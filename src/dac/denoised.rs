@@ -51,10 +51,11 @@ use faer::{Accum, Par};
 use super::config::SamplerKind;
 use super::nets::mean_vars;
 use super::nets::{Actor, Critic};
+use super::nets::{TIME_DIM, fourier_features};
 use super::sampler::{ChainNoise, SamplerOpts, StepCoefs, sample_tape_with};
 use super::schedule::NoiseSchedule;
 use crate::autograd::Tape;
-use crate::nn::{ParamSet, TIME_DIM, fourier_features};
+use crate::nn::ParamSet;
 use crate::tensor::{Float, Tensor, product};
 
 /// Column sums of rows `lo..hi` of `m` (1 x cols).

@@ -50,9 +50,10 @@ use faer::{Accum, MatRef, Par};
 use rayon::prelude::*;
 
 use super::nets::{Actor, Critic};
+use super::nets::{TIME_DIM, fourier_features};
 use super::sampler::{ChainNoise, SAMPLE_BLOCK_ROWS, SamplerOpts, chain_step};
 use super::schedule::NoiseSchedule;
-use crate::nn::{Mlp, TIME_DIM, fourier_features};
+use crate::nn::Mlp;
 use crate::tensor::{Float, Rng, Tensor};
 
 /// Which implementation of the no-gradient work an agent uses.

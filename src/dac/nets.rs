@@ -1,5 +1,7 @@
 //! DAC's networks (docs/ALGORITHM.md section 2).
 //!
+//! - Time embedding: t -> 16 Fourier features -> 32 -> Mish -> 32 ([`TimeEmbedding`]).
+//!
 //! - Actor: eps_theta(s, x_t, t) = MLP(concat[s, x_t, emb(t)]), with emb the
 //!   Fourier time embedding (16 features -> 32 -> Mish -> 32) and the MLP
 //!   `hidden` wide, `layers` deep, Mish between layers, output d.
@@ -9,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::DacConfig;
 use crate::autograd::{Tape, Var};
-use crate::nn::{EnsembleMlp, Mlp, ParamSet, TIME_DIM, TimeEmbedding, fourier_features, mlp_sizes};
+use crate::nn::{EnsembleMlp, Mlp, ParamSet, mlp_sizes};
 use crate::tensor::{Float, Rng, Tensor};
 use rayon::prelude::*;
 
@@ -238,4 +240,49 @@ pub fn mean_vars<T: Float>(tape: &mut Tape<'_, T>, xs: &[Var]) -> Var {
         acc = tape.add(acc, x);
     }
     tape.scale(acc, 1.0 / xs.len() as f64)
+}
+
+/// Number of Fourier features of the time embedding.
+pub const FOURIER_DIM: usize = 16;
+
+/// The Fourier features of docs/ALGORITHM.md section 2: with half = 8,
+/// `f_k = exp(-k ln(10000) / (half - 1))`, k = 0..7, and the row for time t
+/// is `[cos(t f_0..7), sin(t f_0..7)]`.
+pub fn fourier_features<T: Float>(t: &[f64]) -> Tensor<T> {
+    let half = FOURIER_DIM / 2;
+    let scale = (10000f64).ln() / (half as f64 - 1.0);
+    Tensor::from_fn(t.len(), FOURIER_DIM, |i, j| {
+        let k = j % half;
+        let arg = t[i] * (-(k as f64) * scale).exp();
+        T::from_f64(if j < half { arg.cos() } else { arg.sin() })
+    })
+}
+
+/// The time embedding: Fourier features -> 32 -> Mish -> 32.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "T: Float")]
+pub struct TimeEmbedding<T> {
+    /// The 16 -> 32 -> Mish -> 32 network.
+    pub mlp: Mlp<T>,
+}
+
+/// Width of the time embedding's output.
+pub const TIME_DIM: usize = 32;
+
+impl<T: Float> TimeEmbedding<T> {
+    /// A fresh embedding network.
+    pub fn new(rng: &mut Rng) -> Self {
+        TimeEmbedding {
+            mlp: Mlp::new(&[FOURIER_DIM, TIME_DIM, TIME_DIM], false, rng),
+        }
+    }
+}
+
+impl<T: Float> ParamSet<T> for TimeEmbedding<T> {
+    fn params(&self) -> Vec<&Tensor<T>> {
+        self.mlp.params()
+    }
+    fn params_mut(&mut self) -> Vec<&mut Tensor<T>> {
+        self.mlp.params_mut()
+    }
 }

@@ -26,9 +26,10 @@ use rayon::prelude::*;
 
 use super::agent::{Agent, choose_candidate};
 use super::fused::fusable;
+use super::nets::{TIME_DIM, fourier_features};
 use super::sampler::{ChainNoise, SamplerOpts, chain_step};
 use super::schedule::NoiseSchedule;
-use crate::nn::{Mlp, TIME_DIM, fourier_features};
+use crate::nn::Mlp;
 use crate::runtime::FlushDenormals;
 use crate::tensor::{Float, Rng, Tensor, product};
 use faer::{Accum, Par};

@@ -4,8 +4,6 @@
 //! - [`Mlp`]: Linear -> [LayerNorm] -> Mish or ReLU -> ... -> Linear (no
 //!   activation on the output).
 //! - [`EnsembleMlp`]: H independent [`Mlp`] members on the same input.
-//! - [`TimeEmbedding`]: the Fourier features of docs/ALGORITHM.md section 2 and their
-//!   16 -> 32 -> Mish -> 32 MLP.
 //! - [`backprop`]: tape-free forward-with-cache and backward of an [`Mlp`].
 //! - [`optim`]: Adam (optax defaults), clipping by global norm, the cosine
 //!   decay schedule, Polyak/EMA target updates.
@@ -87,19 +85,6 @@ impl<T: Float> Linear<T> {
         let b = tape.leaf_ref(&self.b, requires_grad);
         let xw = tape.matmul(x, w);
         (tape.bias_add(xw, b), [w, b])
-    }
-
-    /// `out = x W + b` without a tape (out is resized as needed).
-    pub fn forward_into(&self, x: &Tensor<T>, out: &mut Tensor<T>) {
-        out.resize(x.rows(), self.fan_out());
-        product(
-            out.as_mat_mut(),
-            Accum::Replace,
-            x.as_mat(),
-            self.w.as_mat(),
-            Par::Seq,
-        );
-        out.add_bias(&self.b);
     }
 }
 
@@ -413,50 +398,5 @@ impl<T: Float> ParamSet<T> for EnsembleMlp<T> {
             .iter_mut()
             .flat_map(|m| m.params_mut())
             .collect()
-    }
-}
-
-/// Number of Fourier features of the time embedding.
-pub const FOURIER_DIM: usize = 16;
-
-/// The Fourier features of docs/ALGORITHM.md section 2: with half = 8,
-/// `f_k = exp(-k ln(10000) / (half - 1))`, k = 0..7, and the row for time t
-/// is `[cos(t f_0..7), sin(t f_0..7)]`.
-pub fn fourier_features<T: Float>(t: &[f64]) -> Tensor<T> {
-    let half = FOURIER_DIM / 2;
-    let scale = (10000f64).ln() / (half as f64 - 1.0);
-    Tensor::from_fn(t.len(), FOURIER_DIM, |i, j| {
-        let k = j % half;
-        let arg = t[i] * (-(k as f64) * scale).exp();
-        T::from_f64(if j < half { arg.cos() } else { arg.sin() })
-    })
-}
-
-/// The time embedding: Fourier features -> 32 -> Mish -> 32.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(bound = "T: Float")]
-pub struct TimeEmbedding<T> {
-    /// The 16 -> 32 -> Mish -> 32 network.
-    pub mlp: Mlp<T>,
-}
-
-/// Width of the time embedding's output.
-pub const TIME_DIM: usize = 32;
-
-impl<T: Float> TimeEmbedding<T> {
-    /// A fresh embedding network.
-    pub fn new(rng: &mut Rng) -> Self {
-        TimeEmbedding {
-            mlp: Mlp::new(&[FOURIER_DIM, TIME_DIM, TIME_DIM], false, rng),
-        }
-    }
-}
-
-impl<T: Float> ParamSet<T> for TimeEmbedding<T> {
-    fn params(&self) -> Vec<&Tensor<T>> {
-        self.mlp.params()
-    }
-    fn params_mut(&mut self) -> Vec<&mut Tensor<T>> {
-        self.mlp.params_mut()
     }
 }

@@ -168,11 +168,6 @@ impl<T: Float> Tensor<T> {
         &mut self.data
     }
 
-    /// Consumes the tensor, returning its column-major buffer.
-    pub fn into_data(self) -> Vec<T> {
-        self.data
-    }
-
     /// Column `j` (one feature over all rows).
     pub fn col(&self, j: usize) -> &[T] {
         &self.data[j * self.rows..(j + 1) * self.rows]

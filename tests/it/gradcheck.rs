@@ -24,10 +24,9 @@
 )]
 
 use dac::autograd::{Tape, Var};
+use dac::dac::nets::{FOURIER_DIM, TimeEmbedding, fourier_features};
 use dac::nn::optim::{Adam, Schedule, clip_by_global_norm, global_norm, polyak_update};
-use dac::nn::{
-    EnsembleMlp, FOURIER_DIM, Linear, Mlp, ParamSet, TimeEmbedding, fourier_features, xavier_bound,
-};
+use dac::nn::{EnsembleMlp, Linear, Mlp, ParamSet, xavier_bound};
 use dac::tensor::{Float, Rng, Tensor, mish_grad_scalar, mish_scalar};
 
 const H: f64 = 1e-5;
