@@ -176,13 +176,15 @@ fn bc_learner_loss_is_plain_diffusion_bc() {
     want /= 3.0;
     assert!((loss - want).abs() < 1e-12, "loss {loss} vs {want}");
     // Its gradient against a central difference on one weight.
-    let h = 1e-6;
     let (k, idx) = (6, 5);
-    let mut plus = bc.clone();
-    dac::nn::ParamSet::params_mut(&mut plus.actor)[k].data_mut()[idx] += h;
-    let mut minus = bc.clone();
-    dac::nn::ParamSet::params_mut(&mut minus.actor)[k].data_mut()[idx] -= h;
-    let fd = (plus.loss(&s, &t, &x_t, &eps).0 - minus.loss(&s, &t, &x_t, &eps).0) / (2.0 * h);
+    let fd = crate::support::central_difference(
+        |dx| {
+            let mut l = bc.clone();
+            dac::nn::ParamSet::params_mut(&mut l.actor)[k].data_mut()[idx] += dx;
+            l.loss(&s, &t, &x_t, &eps).0
+        },
+        1e-6,
+    );
     assert!((grads[k].data()[idx] - fd).abs() < 1e-6 * (1.0 + fd.abs()));
 }
 

@@ -16,7 +16,7 @@ use dac::dac::{Agent, Batch};
 use dac::nn::ParamSet;
 use dac::tensor::{Float, Rng, Tensor};
 
-use crate::support::rel;
+use crate::support::{central_difference, rel};
 
 fn cfg(layer_norm: bool) -> DacConfig {
     DacConfig {
@@ -184,12 +184,14 @@ fn tape_free_chain_gradient_matches_central_differences() {
     let (_, g) = value(&c.actor);
     for (k, gk) in g.iter().enumerate() {
         let idx = (7 * k + 3) % gk.len();
-        let h = 1e-6;
-        let mut plus = c.actor.clone();
-        plus.params_mut()[k].data_mut()[idx] += h;
-        let mut minus = c.actor.clone();
-        minus.params_mut()[k].data_mut()[idx] -= h;
-        let fd = (value(&plus).0 - value(&minus).0) / (2.0 * h);
+        let fd = central_difference(
+            |dx| {
+                let mut a = c.actor.clone();
+                a.params_mut()[k].data_mut()[idx] += dx;
+                value(&a).0
+            },
+            1e-6,
+        );
         let an = gk.data()[idx];
         assert!(
             (fd - an).abs() <= 1e-6 * (1.0 + an.abs()),

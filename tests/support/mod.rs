@@ -127,3 +127,9 @@ pub fn rel<T: dac::tensor::Float>(a: &dac::tensor::Tensor<T>, b: &dac::tensor::T
         .fold(0.0, f64::max)
         / scale
 }
+
+/// The central difference (f(h) - f(-h)) / 2h of `f` at offset 0: `f`
+/// takes the offset to apply to the one input being checked.
+pub fn central_difference(f: impl Fn(f64) -> f64, h: f64) -> f64 {
+    (f(h) - f(-h)) / (2.0 * h)
+}
