@@ -6,6 +6,7 @@
 //! - [`minari`]: Minari's one-group-per-episode layout, read into the same.
 //! - [`qlearning`]: [`Transitions`], the `(s, a, r, s', mask)` view, with
 //!   action clipping, trajectory boundaries and [`RewardShaping`].
+//! - [`ring`]: the fine-tuning ring buffer and the online mask rule.
 //! - [`batch`]: [`Batcher`], shuffled passes or sampling with replacement,
 //!   resumable bit-exactly.
 //! - [`summary`]: [`DatasetSummary`], what a file holds (used by `dac dataset
@@ -18,6 +19,7 @@ pub mod d4rl;
 mod h5;
 pub mod minari;
 pub mod qlearning;
+pub mod ring;
 pub mod summary;
 
 use std::path::Path;
@@ -27,7 +29,8 @@ use anyhow::Result;
 pub use batch::{Batch, Batcher, Sampling};
 pub use d4rl::{Columns, Extras, MetaValue, NextObsSource, RawDataset};
 pub use h5::TRUNCATED_HINT;
-pub use qlearning::{RewardShaping, Transitions, ViewOptions, check_task};
+pub use qlearning::{RewardMap, RewardShaping, Transitions, ViewOptions, check_task};
+pub use ring::{RingBuffer, online_mask};
 pub use summary::{DatasetSummary, MinMeanMax, guess_task, summarize};
 
 /// The two file layouts understood.

@@ -94,10 +94,12 @@ impl RewardShaping {
         }
     }
 
-    /// Applies the rule in place; `returns` are the raw trajectory returns
-    /// (used by `iql_locomotion` only).
-    pub fn apply(self, rewards: &mut [f32], returns: &[f64]) -> Result<()> {
-        let f: Box<dyn Fn(f32) -> f32> = match self {
+    /// The rule as the map `r -> (r + shift) * scale` it applies, fixed by
+    /// the raw trajectory `returns` of the offline data (used by
+    /// `iql_locomotion` only), so online rewards can be shaped exactly as
+    /// the offline ones were.
+    pub fn map(self, returns: &[f64]) -> Result<RewardMap> {
+        let (shift, scale) = match self {
             RewardShaping::IqlLocomotion => {
                 let lo = returns.iter().copied().fold(f64::INFINITY, f64::min);
                 let hi = returns.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -109,18 +111,40 @@ impl RewardShaping {
                         returns.len()
                     );
                 }
-                let scale = (1000.0 / span) as f32;
-                Box::new(move |r| r * scale)
+                (0.0, (1000.0 / span) as f32)
             }
-            RewardShaping::AntmazeMinusOne => Box::new(|r| r - 1.0),
-            RewardShaping::AntmazeScaled => Box::new(|r| (r - 0.5) * 4.0),
-            RewardShaping::AntmazeX100 => Box::new(|r| r * 100.0),
-            RewardShaping::None => return Ok(()),
+            RewardShaping::AntmazeMinusOne => (-1.0, 1.0),
+            RewardShaping::AntmazeScaled => (-0.5, 4.0),
+            RewardShaping::AntmazeX100 => (0.0, 100.0),
+            RewardShaping::None => (0.0, 1.0),
         };
+        Ok(RewardMap { shift, scale })
+    }
+
+    /// Applies the rule in place; `returns` are the raw trajectory returns
+    /// (used by `iql_locomotion` only).
+    pub fn apply(self, rewards: &mut [f32], returns: &[f64]) -> Result<()> {
+        let m = self.map(returns)?;
         for r in rewards.iter_mut() {
-            *r = f(*r);
+            *r = m.apply(*r);
         }
         Ok(())
+    }
+}
+
+/// A reward rule fixed to its data: `r -> (r + shift) * scale`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RewardMap {
+    /// Added first.
+    pub shift: f32,
+    /// Then multiplied.
+    pub scale: f32,
+}
+
+impl RewardMap {
+    /// The shaped reward.
+    pub fn apply(self, r: f32) -> f32 {
+        (r + self.shift) * self.scale
     }
 }
 

@@ -21,6 +21,7 @@ mod denoised_chain;
 mod env_bandit;
 mod env_mujoco;
 mod env_parity;
+mod finetune_buffer;
 mod fused_paths;
 mod gradcheck;
 mod plot_figures;
