@@ -78,6 +78,14 @@ struct TrainCli {
     /// Continue the run in --out from its newest checkpoint.
     #[arg(long)]
     resume: bool,
+    /// Fine-tune online from update K on: one environment step before each
+    /// update, batches from a ring buffer holding the offline data and the
+    /// online transitions [default: off]; 0 = online from the start.
+    #[arg(long, value_name = "K")]
+    finetune_at: Option<u64>,
+    /// Capacity of the fine-tuning buffer (with --finetune-at) [default: 1000000].
+    #[arg(long, value_name = "C")]
+    buffer_size: Option<usize>,
     /// Stop once this many steps are done, as if killed (for tests).
     #[arg(long, hide = true)]
     halt_at: Option<u64>,
@@ -168,6 +176,8 @@ fn main() -> ExitCode {
             threads: a.threads,
             out: a.out,
             resume: a.resume,
+            finetune_at: a.finetune_at,
+            buffer_size: a.buffer_size,
             halt_at: a.halt_at,
             progress: true,
         })

@@ -30,7 +30,7 @@ pub use batch::{Batch, Batcher, Sampling};
 pub use d4rl::{Columns, Extras, MetaValue, NextObsSource, RawDataset};
 pub use h5::TRUNCATED_HINT;
 pub use qlearning::{RewardMap, RewardShaping, Transitions, ViewOptions, check_task};
-pub use ring::{RingBuffer, online_mask};
+pub use ring::{OnlineRows, RingBuffer, online_mask};
 pub use summary::{DatasetSummary, MinMeanMax, guess_task, summarize};
 
 /// The two file layouts understood.

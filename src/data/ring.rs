@@ -1,6 +1,6 @@
 //! The replay buffer of online fine-tuning (the authors' offline-to-online
-//! loop; `dac train --finetune-at` is to be built on it): a ring of
-//! capacity C.
+//! loop, `dac train --finetune-at`): a ring of
+//! capacity C (docs/ALGORITHM.md section 9).
 //!
 //! - Filled first with the shaped offline transitions: all of them, in
 //!   order, when they fit; otherwise the first C of a seeded uniform
@@ -34,11 +34,32 @@ pub struct RingBuffer {
     pub len: usize,
     /// Where the next online row goes.
     pub insert: usize,
+    /// Online transitions pushed so far (the newest `min(pushed, C)` of
+    /// them are still held).
+    pub pushed: u64,
     obs: Vec<f32>,
     actions: Vec<f32>,
     rewards: Vec<f32>,
     next_obs: Vec<f32>,
     masks: Vec<f32>,
+}
+
+/// The online part of a [`RingBuffer`]: the newest `min(pushed, C)`
+/// online transitions, oldest first, row-major.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct OnlineRows {
+    /// Online transitions pushed in total.
+    pub pushed: u64,
+    /// Observations s (rows x obs).
+    pub obs: Vec<f32>,
+    /// Actions a (rows x act).
+    pub actions: Vec<f32>,
+    /// Shaped rewards.
+    pub rewards: Vec<f32>,
+    /// Next observations s' (rows x obs).
+    pub next_obs: Vec<f32>,
+    /// Masks.
+    pub masks: Vec<f32>,
 }
 
 /// mask of an online step: 0 only when the episode really terminated, 1
@@ -72,6 +93,7 @@ impl RingBuffer {
             act_dim: ad,
             len: 0,
             insert: 0,
+            pushed: 0,
             obs: vec![0.0; capacity * od],
             actions: vec![0.0; capacity * ad],
             rewards: vec![0.0; capacity],
@@ -112,6 +134,70 @@ impl RingBuffer {
         self.write(self.insert, s, a, r, s2, mask);
         self.insert = (self.insert + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
+        self.pushed += 1;
+    }
+
+    /// The online transitions still held, oldest first: the newest
+    /// `min(pushed, C)` pushes (what a checkpoint saves; the offline rows
+    /// are rebuilt from the dataset and the seed).
+    pub fn online_rows(&self) -> OnlineRows {
+        let c = self.capacity;
+        let m = (self.pushed.min(c as u64)) as usize;
+        let (od, ad) = (self.obs_dim, self.act_dim);
+        let mut rows = OnlineRows {
+            pushed: self.pushed,
+            ..OnlineRows::default()
+        };
+        for j in 0..m {
+            let (s, a, r, s2, mask) = self.row((self.insert + c - m + j) % c);
+            rows.obs.extend_from_slice(s);
+            rows.actions.extend_from_slice(a);
+            rows.rewards.push(r);
+            rows.next_obs.extend_from_slice(s2);
+            rows.masks.push(mask);
+        }
+        debug_assert_eq!(rows.obs.len(), m * od);
+        debug_assert_eq!(rows.actions.len(), m * ad);
+        rows
+    }
+
+    /// Puts back the online transitions `rows` (from [`Self::online_rows`])
+    /// into a buffer just built by [`Self::from_offline`] from the same
+    /// data, capacity and seed, so it equals the buffer they were taken
+    /// from.
+    pub fn restore_online(&mut self, rows: &OnlineRows) -> Result<()> {
+        let c = self.capacity;
+        let m = rows.rewards.len();
+        let (od, ad) = (self.obs_dim, self.act_dim);
+        if self.pushed != 0 {
+            bail!("restore_online: the buffer already holds online rows");
+        }
+        if m as u64 != rows.pushed.min(c as u64)
+            || rows.obs.len() != m * od
+            || rows.next_obs.len() != m * od
+            || rows.actions.len() != m * ad
+            || rows.masks.len() != m
+        {
+            bail!(
+                "the checkpoint's online rows do not fit a buffer of capacity {c} with                  observations of {od} and actions of {ad} ({m} rows of {} pushed)",
+                rows.pushed
+            );
+        }
+        let offline = self.len as u64;
+        let skipped = ((rows.pushed - m as u64) % c as u64) as usize;
+        self.insert = (self.insert + skipped) % c;
+        for j in 0..m {
+            self.push(
+                &rows.obs[j * od..(j + 1) * od],
+                &rows.actions[j * ad..(j + 1) * ad],
+                rows.rewards[j],
+                &rows.next_obs[j * od..(j + 1) * od],
+                rows.masks[j],
+            );
+        }
+        self.pushed = rows.pushed;
+        self.len = ((offline + rows.pushed).min(c as u64)) as usize;
+        Ok(())
     }
 
     /// The transition in slot `k`: (s, a, r, s', mask).

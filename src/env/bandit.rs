@@ -10,7 +10,7 @@
 
 use anyhow::{Result, bail};
 
-use super::{Env, Step, Task, check_action};
+use super::{Env, EnvSnapshot, Step, Task, check_action};
 pub use crate::bandit::data::{
     REWARD_CENTRE as BANDIT_TARGET, REWARD_NOISE as BANDIT_NOISE_STD,
     true_reward as bandit_true_reward,
@@ -94,5 +94,25 @@ impl Env for Bandit {
     }
     fn set_state(&mut self, _qpos: &[f64], _qvel: &[f64]) -> Result<Vec<f64>> {
         bail!("bandit: there is no simulator state to set (the state is the constant 0)")
+    }
+    fn snapshot(&self) -> EnvSnapshot {
+        EnvSnapshot {
+            physics: Vec::new(),
+            steps: self.steps,
+            running: self.running,
+            rng: self.rng.clone(),
+        }
+    }
+    fn restore(&mut self, snap: &EnvSnapshot) -> Result<()> {
+        if !snap.physics.is_empty() {
+            bail!(
+                "bandit: the snapshot has {} physics values, a bandit has none",
+                snap.physics.len()
+            );
+        }
+        self.steps = snap.steps;
+        self.running = snap.running;
+        self.rng = snap.rng.clone();
+        Ok(())
     }
 }

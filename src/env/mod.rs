@@ -39,8 +39,10 @@ pub mod bandit;
 pub mod mujoco;
 
 use anyhow::{Result, bail};
+use serde::{Deserialize, Serialize};
 
 pub use crate::task::Task;
+use crate::tensor::Rng;
 pub use bandit::{BANDIT_NOISE_STD, BANDIT_TARGET, Bandit, bandit_true_reward};
 pub use mujoco::{Locomotion, LocomotionSpec, MUJOCO_ASSETS_VAR, mujoco_assets_dir};
 
@@ -62,6 +64,24 @@ impl Step {
     pub fn done(&self) -> bool {
         self.terminated || self.truncated
     }
+}
+
+/// Everything that decides an environment's future: restoring it into an
+/// environment of the same task continues the episode exactly as the
+/// original would (the online phase of `dac train` checkpoints its
+/// fine-tuning environment this way).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EnvSnapshot {
+    /// The simulator's integration state (MuJoCo's `mjSTATE_INTEGRATION`:
+    /// time, qpos, qvel, actuator activations, the solver's warm start,
+    /// controls and applied forces); empty for the bandit.
+    pub physics: Vec<f64>,
+    /// Steps taken in the current episode.
+    pub steps: usize,
+    /// Whether an episode is running.
+    pub running: bool,
+    /// The environment's own generator (reset noise).
+    pub rng: Rng,
 }
 
 /// An episodic environment with `f64` observations and actions.
@@ -108,6 +128,13 @@ pub trait Env: Send + std::fmt::Debug {
     /// they are (call it right after `reset` to start an episode from an
     /// explicit state). Fails for the bandit, which has no such state.
     fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>>;
+
+    /// The whole state ([`EnvSnapshot`]).
+    fn snapshot(&self) -> EnvSnapshot;
+
+    /// Puts the environment in the state `snap` (taken from an environment
+    /// of the same task); fails if it does not fit this environment.
+    fn restore(&mut self, snap: &EnvSnapshot) -> Result<()>;
 }
 
 /// A fresh environment for `task`. The MuJoCo tasks load their model file

@@ -45,7 +45,7 @@ use mujoco_rs::mujoco_c::{mj_version, mjVERSION_HEADER};
 use mujoco_rs::prelude::{MjData, MjModel};
 use mujoco_rs::wrappers::mj_logging::{MjLogMessage, MjtLogLevel};
 
-use super::{Env, Step, Task, check_action};
+use super::{Env, EnvSnapshot, Step, Task, check_action};
 use crate::tensor::Rng;
 
 /// Environment variable naming the folder that holds hopper.xml,
@@ -420,7 +420,45 @@ impl Env for Locomotion {
         self.put_state(qpos, qvel);
         Ok(self.observation())
     }
+
+    fn snapshot(&self) -> EnvSnapshot {
+        EnvSnapshot {
+            physics: self.data.state(INTEGRATION_STATE).into_vec(),
+            steps: self.steps,
+            running: self.running,
+            rng: self.rng.clone(),
+        }
+    }
+
+    fn restore(&mut self, snap: &EnvSnapshot) -> Result<()> {
+        let task = self.spec.task;
+        let want = self.data.model().state_size(INTEGRATION_STATE);
+        if snap.physics.len() != want {
+            bail!(
+                "{task}: the snapshot has {} physics values, this model's integration state has {want}",
+                snap.physics.len()
+            );
+        }
+        if snap.physics.iter().any(|x| !x.is_finite()) {
+            bail!("{task}: the snapshot has a non-finite physics value");
+        }
+        self.data
+            .set_state(&snap.physics, INTEGRATION_STATE)
+            .map_err(|e| anyhow::anyhow!("{task}: cannot restore the snapshot: {e}"))?;
+        // Positions of bodies etc. follow from the restored state; the next
+        // step recomputes them anyway, and the observation reads qpos/qvel.
+        self.data.forward();
+        self.steps = snap.steps;
+        self.running = snap.running;
+        self.rng = snap.rng.clone();
+        Ok(())
+    }
 }
+
+/// MuJoCo's `mjSTATE_INTEGRATION`: everything `mj_step` reads, the
+/// solver's warm start included, so a restored simulation steps exactly as
+/// the original.
+const INTEGRATION_STATE: u32 = mujoco_rs::mujoco_c::mjtState::mjSTATE_INTEGRATION as u32;
 
 impl Locomotion {
     /// Writes `(qpos, qvel)` and recomputes the derived quantities

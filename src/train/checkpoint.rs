@@ -12,6 +12,10 @@
 //!   Adam moments `actor_opt.m.<i>`, `actor_opt.v.<i>`, `critic_opt.m.<i>`,
 //!   `critic_opt.v.<i>` (i in the networks' parameter order). Python opens it
 //!   with `safetensors.numpy.load_file`.
+//!   Once online fine-tuning started (`--finetune-at`), also the buffer's
+//!   online rows, oldest first: `online.s`, `online.a`, `online.r`,
+//!   `online.s2`, `online.mask` (the offline rows are rebuilt from the
+//!   dataset and the seed).
 //! - `step-<step>.json`: everything else: the agent with its tensors
 //!   emptied (settings, eta, step, Adam counts, RNG state), the batcher
 //!   state and the training loop's own state ([`LoopState`]).
@@ -29,8 +33,9 @@ use crate::codec::{TensorReader, TensorWriter, Visit, check_format, visit_adam, 
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
+use super::online::OnlineState;
 use crate::dac::{Agent, StepStats};
-use crate::data::Batcher;
+use crate::data::{Batcher, OnlineRows};
 
 /// Format version written in the JSON.
 pub const FORMAT: u32 = 1;
@@ -108,7 +113,17 @@ impl Accumulator {
     }
 }
 
-/// The training loop's state besides agent and batcher.
+fn is_zero(x: &u64) -> bool {
+    *x == 0
+}
+
+fn is_zero_f64(x: &f64) -> bool {
+    *x == 0.0
+}
+
+/// The training loop's state besides agent and batcher. The fields of the
+/// online phase are left out of the JSON while unused, so checkpoints of
+/// offline runs read and write as before.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct LoopState {
     /// Every evaluation so far.
@@ -123,6 +138,16 @@ pub struct LoopState {
     pub eval_len: u64,
     /// Wall time of the run so far, seconds.
     pub wall_s: f64,
+    /// Seconds spent in offline iterations (batch + update), evaluations
+    /// excluded.
+    #[serde(default, skip_serializing_if = "is_zero_f64")]
+    pub offline_s: f64,
+    /// The online phase ([`crate::train::online`]), once started.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub online: Option<OnlineState>,
+    /// Bytes of `online.csv` when the checkpoint was written.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub online_len: u64,
 }
 
 /// The JSON side of a checkpoint.
@@ -138,6 +163,10 @@ pub struct CheckpointMeta {
     pub batcher: Batcher,
     /// The loop's state.
     pub state: LoopState,
+    /// Online transitions pushed into the fine-tuning buffer (the newest of
+    /// them are the `online.*` tensors), once the online phase started.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub online_pushed: Option<u64>,
 }
 
 /// A loaded checkpoint.
@@ -149,6 +178,8 @@ pub struct Checkpoint {
     pub batcher: Batcher,
     /// The loop's state.
     pub state: LoopState,
+    /// The fine-tuning buffer's online rows, once the online phase started.
+    pub online_rows: Option<OnlineRows>,
 }
 
 /// Calls `f` on every tensor of `agent` with its checkpoint name (see the
@@ -173,12 +204,38 @@ pub fn visit_tensors(agent: &mut Agent<f32>, f: &mut Visit<'_>) {
     visit_adam("critic_opt", &mut agent.critic_opt, f);
 }
 
-/// Splits `agent` into the safetensors bytes of its tensors and the agent
-/// with those tensors emptied.
-pub fn tensors_to_bytes(agent: &Agent<f32>) -> Result<(Vec<u8>, Agent<f32>)> {
+/// Names of the online rows' tensors: s, a, r, s', mask.
+const ONLINE_TENSORS: [&str; 5] = [
+    "online.s",
+    "online.a",
+    "online.r",
+    "online.s2",
+    "online.mask",
+];
+
+/// Splits `agent` into the safetensors bytes of its tensors (and of the
+/// fine-tuning buffer's online rows, if given) and the agent with those
+/// tensors emptied.
+pub fn tensors_to_bytes(
+    agent: &Agent<f32>,
+    online: Option<&OnlineRows>,
+) -> Result<(Vec<u8>, Agent<f32>)> {
     let mut hollow = agent.clone();
     let mut w = TensorWriter::new();
     visit_tensors(&mut hollow, &mut w.take());
+    if let Some(rows) = online {
+        let m = rows.rewards.len();
+        let (od, ad) = (agent.cfg.obs_dim, agent.cfg.act_dim);
+        for (name, cols, v) in [
+            (ONLINE_TENSORS[0], od, &rows.obs),
+            (ONLINE_TENSORS[1], ad, &rows.actions),
+            (ONLINE_TENSORS[2], 1, &rows.rewards),
+            (ONLINE_TENSORS[3], od, &rows.next_obs),
+            (ONLINE_TENSORS[4], 1, &rows.masks),
+        ] {
+            w.f32_matrix(name.to_string(), m, cols, v);
+        }
+    }
     let mut info = HashMap::new();
     info.insert("format".to_string(), "dac-checkpoint".to_string());
     Ok((w.encode(info)?, hollow))
@@ -188,6 +245,28 @@ pub fn tensors_to_bytes(agent: &Agent<f32>) -> Result<(Vec<u8>, Agent<f32>)> {
 /// name `file` and the tensor.
 pub fn tensors_from_bytes(hollow: &mut Agent<f32>, bytes: &[u8], file: &Path) -> Result<()> {
     TensorReader::new(bytes, file)?.fill(|f| visit_tensors(hollow, f))
+}
+
+/// Reads the online rows (`pushed` in total) from safetensors `bytes`.
+fn online_from_bytes(
+    bytes: &[u8],
+    file: &Path,
+    pushed: u64,
+    obs_dim: usize,
+    act_dim: usize,
+) -> Result<OnlineRows> {
+    let r = TensorReader::new(bytes, file)?;
+    let rewards = r.f32_tensor(ONLINE_TENSORS[2])?;
+    let m = rewards.rows();
+    let get = |name: &str, cols: usize| r.f32_values(name, m * cols);
+    Ok(OnlineRows {
+        pushed,
+        obs: get(ONLINE_TENSORS[0], obs_dim)?,
+        actions: get(ONLINE_TENSORS[1], act_dim)?,
+        rewards: get(ONLINE_TENSORS[2], 1)?,
+        next_obs: get(ONLINE_TENSORS[3], obs_dim)?,
+        masks: get(ONLINE_TENSORS[4], 1)?,
+    })
 }
 
 /// Where the checkpoints of a run directory live.
@@ -211,15 +290,22 @@ fn fault_stage(step: u64) -> Option<String> {
 use crate::atomic::write_atomic_or_abort as write_atomic;
 
 /// Saves a checkpoint of `agent` (after `agent.step` steps) into the run
-/// directory `run`, then points `latest` at it and removes all but the
-/// newest two.
-pub fn save(run: &Path, agent: &Agent<f32>, batcher: &Batcher, state: &LoopState) -> Result<()> {
+/// directory `run`, with the fine-tuning buffer's `online` rows once the
+/// online phase started, then points `latest` at it and removes all but
+/// the newest two.
+pub fn save(
+    run: &Path,
+    agent: &Agent<f32>,
+    batcher: &Batcher,
+    state: &LoopState,
+    online: Option<&OnlineRows>,
+) -> Result<()> {
     let dir = checkpoint_dir(run);
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let step = agent.step;
     let fault = fault_stage(step);
     let (tpath, jpath) = pair(&dir, step);
-    let (tbytes, hollow) = tensors_to_bytes(agent)?;
+    let (tbytes, hollow) = tensors_to_bytes(agent, online)?;
     write_atomic(&tpath, &tbytes, fault.as_deref() == Some("tensors"))?;
     let meta = CheckpointMeta {
         format: FORMAT,
@@ -227,6 +313,7 @@ pub fn save(run: &Path, agent: &Agent<f32>, batcher: &Batcher, state: &LoopState
         agent: hollow,
         batcher: batcher.clone(),
         state: state.clone(),
+        online_pushed: online.map(|r| r.pushed),
     };
     let json = serde_json::to_vec(&meta).context("serialising the checkpoint")?;
     write_atomic(&jpath, &json, fault.as_deref() == Some("json"))?;
@@ -294,10 +381,27 @@ pub fn load(run: &Path, step: u64) -> Result<Checkpoint> {
     let bytes = std::fs::read(&tpath).with_context(|| format!("reading {}", tpath.display()))?;
     let mut agent = meta.agent;
     tensors_from_bytes(&mut agent, &bytes, &tpath)?;
+    let online_rows = match meta.online_pushed {
+        Some(p) => Some(online_from_bytes(
+            &bytes,
+            &tpath,
+            p,
+            agent.cfg.obs_dim,
+            agent.cfg.act_dim,
+        )?),
+        None => None,
+    };
+    if online_rows.is_some() != meta.state.online.is_some() {
+        bail!(
+            "{}: the online phase's state and its buffer rows are not both there",
+            jpath.display()
+        );
+    }
     Ok(Checkpoint {
         agent,
         batcher: meta.batcher,
         state: meta.state,
+        online_rows,
     })
 }
 

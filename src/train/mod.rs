@@ -30,6 +30,7 @@
 
 pub mod checkpoint;
 pub mod eval;
+pub mod online;
 pub mod run;
 
 pub use eval::{Episode, EvalStats, act_per_episode, eval_seeds, evaluate, run_episodes};

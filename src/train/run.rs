@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use super::checkpoint::{self, EvalRow, LoopState};
 use super::eval::{EvalStats, eval_seeds, evaluate};
+use super::online::{DEFAULT_BUFFER_SIZE, Online, OnlineEpisode};
 use crate::atomic::write_atomic;
 use crate::dac::config::{PRESETS, preset_key, preset_task};
 use crate::dac::{Agent, Batch, DacConfig, StepStats};
@@ -45,6 +46,17 @@ pub struct RunSettings {
     pub seed: u64,
     /// Reward shaping of the dataset view.
     pub reward_shaping: RewardShaping,
+    /// Online fine-tuning from this update on (`--finetune-at`); none =
+    /// offline only (docs/ALGORITHM.md section 9).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub finetune_at: Option<u64>,
+    /// Capacity of the fine-tuning buffer (`--buffer-size`).
+    #[serde(default = "default_buffer_size")]
+    pub buffer_size: usize,
+}
+
+fn default_buffer_size() -> usize {
+    DEFAULT_BUFFER_SIZE
 }
 
 /// `config.toml`: the effective settings of a run.
@@ -76,6 +88,31 @@ pub struct Summary {
     pub env: Task,
     /// The preset used.
     pub preset: String,
+    /// The online phase, for runs with `--finetune-at`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub online: Option<OnlineSummary>,
+}
+
+/// The online phase's figures in `summary.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OnlineSummary {
+    /// The update online fine-tuning started at.
+    pub finetune_at: u64,
+    /// Environment steps taken (one per online update).
+    pub env_steps: u64,
+    /// Online episodes finished.
+    pub episodes: usize,
+    /// Mean raw return of the last 10 finished episodes (NaN-free: absent
+    /// when none finished).
+    pub last10_return: Option<f64>,
+    /// Mean normalised score of the last 10 finished episodes.
+    pub last10_score: Option<f64>,
+    /// Online iterations (environment step + update) per second,
+    /// evaluations excluded.
+    pub online_steps_per_s: f64,
+    /// Offline iterations (batch + update) per second in the same run,
+    /// evaluations excluded (absent with `--finetune-at 0`).
+    pub offline_updates_per_s: Option<f64>,
 }
 
 /// Options of `dac train` as typed; `None` means "not given".
@@ -105,6 +142,10 @@ pub struct TrainArgs {
     pub out: Option<PathBuf>,
     /// `--resume`.
     pub resume: bool,
+    /// `--finetune-at` (default: offline only).
+    pub finetune_at: Option<u64>,
+    /// `--buffer-size` (default 1,000,000).
+    pub buffer_size: Option<usize>,
     /// Stop (as if killed) once this many steps are done; for tests.
     pub halt_at: Option<u64>,
     /// Show the progress bar (on a terminal).
@@ -192,6 +233,23 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
         bail!("--steps, --eval-every, --eval-episodes and --log-every must be at least 1");
     }
     dac.total_steps = steps;
+    let buffer_size = args.buffer_size.unwrap_or(DEFAULT_BUFFER_SIZE);
+    if args.buffer_size.is_some() && args.finetune_at.is_none() {
+        bail!("--buffer-size is the fine-tuning buffer's: it needs --finetune-at");
+    }
+    if let Some(k) = args.finetune_at {
+        if k >= steps {
+            bail!(
+                "--finetune-at {k}: online fine-tuning would never start, the run has --steps {steps}"
+            );
+        }
+        if buffer_size < dac.batch_size {
+            bail!(
+                "--buffer-size {buffer_size} is smaller than a batch ({} rows)",
+                dac.batch_size
+            );
+        }
+    }
     Ok(RunConfig {
         run: RunSettings {
             dataset,
@@ -203,6 +261,8 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
             log_every,
             seed: args.seed.unwrap_or(0),
             reward_shaping: RewardShaping::default_for(env),
+            finetune_at: args.finetune_at,
+            buffer_size,
         },
         dac,
     })
@@ -265,6 +325,14 @@ fn resolve_resume(args: &TrainArgs, out: &Path) -> Result<RunConfig> {
         ),
         ("--log-every", args.log_every.map(|v| v != r.log_every)),
         ("--seed", args.seed.map(|v| v != r.seed)),
+        (
+            "--finetune-at",
+            args.finetune_at.map(|v| Some(v) != r.finetune_at),
+        ),
+        (
+            "--buffer-size",
+            args.buffer_size.map(|v| v != r.buffer_size),
+        ),
     ];
     for (name, d) in checks {
         if d == Some(true) {
@@ -300,6 +368,19 @@ fn metrics_header() -> String {
 }
 const EVAL_HEADER: &str =
     "step,mean_return,median_return,std_return,min_return,max_return,normalized_score\n";
+const ONLINE_HEADER: &str = "step,episode,return,normalized_score,length,terminated\n";
+
+fn online_line(e: &OnlineEpisode) -> String {
+    format!(
+        "{},{},{},{},{},{}\n",
+        e.step,
+        e.episode,
+        e.ret,
+        e.score.map_or("".into(), |s| s.to_string()),
+        e.length,
+        e.terminated as u8
+    )
+}
 
 fn metrics_line(step: u64, s: &StepStats) -> String {
     let mut line = step.to_string();
@@ -373,7 +454,28 @@ pub fn final_score(evals: &[EvalRow]) -> f64 {
     tail.iter().map(|e| e.score).sum::<f64>() / k as f64
 }
 
-fn summary(cfg: &RunConfig, state: &LoopState, steps: u64) -> Summary {
+fn summary(cfg: &RunConfig, state: &LoopState, online: Option<&Online>, steps: u64) -> Summary {
+    let online = cfg.run.finetune_at.map(|k| {
+        let st = online.map(|o| &o.state);
+        let eps = st.map_or(&[][..], |s| &s.episodes[..]);
+        let tail = &eps[eps.len().saturating_sub(10)..];
+        let mean = |f: &dyn Fn(&OnlineEpisode) -> Option<f64>| {
+            let v: Option<Vec<f64>> = tail.iter().map(f).collect();
+            v.filter(|v| !v.is_empty())
+                .map(|v| v.iter().sum::<f64>() / v.len() as f64)
+        };
+        let env_steps = st.map_or(0, |s| s.env_steps);
+        OnlineSummary {
+            finetune_at: k,
+            env_steps,
+            episodes: eps.len(),
+            last10_return: mean(&|e| Some(e.ret)),
+            last10_score: mean(&|e| e.score),
+            online_steps_per_s: env_steps as f64 / st.map_or(0.0, |s| s.wall_s).max(1e-9),
+            offline_updates_per_s: (k > 0 && state.offline_s > 0.0)
+                .then(|| k.min(steps) as f64 / state.offline_s),
+        }
+    });
     Summary {
         final_score: final_score(&state.evals),
         best_score: state
@@ -387,18 +489,48 @@ fn summary(cfg: &RunConfig, state: &LoopState, steps: u64) -> Summary {
         evaluations: state.evals.len(),
         env: cfg.run.env,
         preset: cfg.run.preset.clone(),
+        online,
     }
 }
 
-fn write_curve(path: &Path, cfg: &RunConfig, state: &LoopState) -> Result<()> {
+fn write_curve(
+    path: &Path,
+    cfg: &RunConfig,
+    state: &LoopState,
+    online: Option<&Online>,
+) -> Result<()> {
     let score = Series::new(
-        "normalised score",
+        "evaluation",
         state
             .evals
             .iter()
             .map(|e| (e.step as f64, e.score))
             .collect(),
     );
+    let mut score_series = vec![score];
+    if let Some(k) = cfg.run.finetune_at {
+        let eps: &[OnlineEpisode] = online.map_or(&[], |o| &o.state.episodes);
+        let online_pts: Vec<(f64, f64)> = eps
+            .iter()
+            .filter_map(|e| Some((e.step as f64, e.score?)))
+            .collect();
+        let ys = state
+            .evals
+            .iter()
+            .map(|e| e.score)
+            .chain(online_pts.iter().map(|p| p.1))
+            .filter(|y| y.is_finite());
+        let (lo, hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), y| {
+            (l.min(y), h.max(y))
+        });
+        score_series.push(Series::new("online episodes", online_pts));
+        if lo.is_finite() {
+            score_series.push(Series::new(
+                format!("online from step {k}"),
+                vec![(k as f64, lo), (k as f64, hi)],
+            ));
+        }
+    }
     let loss = Series::new(
         "critic loss",
         state
@@ -420,7 +552,7 @@ fn write_curve(path: &Path, cfg: &RunConfig, state: &LoopState) -> Result<()> {
         panels: vec![
             Panel {
                 y_label: "normalised score".into(),
-                series: vec![score],
+                series: score_series,
                 ..Panel::default()
             },
             Panel {
@@ -482,8 +614,33 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
     let mut batch = Batch::zeros(bsz, data.obs_dim, data.act_dim);
     let halted = pool.install(|| -> Result<bool> {
         while lp.agent.step < run.steps {
-            data.gather(lp.batcher.next_indices(bsz), &mut batch);
+            let t0 = Instant::now();
+            let online_now = run.finetune_at.is_some_and(|k| lp.agent.step >= k);
+            if online_now {
+                if lp.online.is_none() {
+                    pb.println(format!(
+                        "step {}: online fine-tuning starts (buffer of {} rows)",
+                        lp.agent.step, run.buffer_size
+                    ));
+                    lp.online = Some(Online::start(&data, run.env, run.seed, run.buffer_size)?);
+                }
+                let o = lp.online.as_mut().expect("started above");
+                if let Some(ep) = o.env_step(&lp.agent, lp.agent.step + 1)? {
+                    lp.online_csv
+                        .as_mut()
+                        .expect("online.csv of a fine-tuning run")
+                        .append(&online_line(&ep))?;
+                }
+                o.sample(bsz, &mut batch);
+            } else {
+                data.gather(lp.batcher.next_indices(bsz), &mut batch);
+            }
             let st = lp.agent.update(&batch);
+            let dt = t0.elapsed().as_secs_f64();
+            match (&mut lp.online, online_now) {
+                (Some(o), true) => o.state.wall_s += dt,
+                _ => lp.state.offline_s += dt,
+            }
             let step = lp.agent.step;
             if !st.all_finite() {
                 pb.abandon();
@@ -544,13 +701,16 @@ fn prepare(args: &TrainArgs) -> Result<(PathBuf, RunConfig, Transitions)> {
 }
 
 /// What the training loop carries: the learner, the batch sampler, the
-/// loop's state and the two CSV files.
+/// loop's state, the CSV files and, once started, the online phase.
 struct Loop {
     agent: Agent<f32>,
     batcher: Batcher,
     state: LoopState,
     metrics: Csv,
     evalf: Csv,
+    /// `online.csv`, for runs with `--finetune-at`.
+    online_csv: Option<Csv>,
+    online: Option<Online>,
 }
 
 /// A fresh run (folder, `config.toml`, agent, sampler, CSV headers) or,
@@ -583,12 +743,28 @@ fn start_or_resume(
         println!("resuming {} from step {}", out.display(), ck.agent.step);
         let metrics = Csv::resume(out.join("metrics.csv"), ck.state.metrics_len)?;
         let evalf = Csv::resume(out.join("eval.csv"), ck.state.eval_len)?;
+        let online_csv = match run.finetune_at {
+            Some(_) if ck.state.online_len > 0 => {
+                Some(Csv::resume(out.join("online.csv"), ck.state.online_len)?)
+            }
+            Some(_) => Some(Csv::create(out.join("online.csv"), ONLINE_HEADER)?),
+            None => None,
+        };
+        let online = match (ck.state.online.clone(), &ck.online_rows) {
+            (Some(st), Some(rows)) => Some(
+                Online::resume(data, run.env, run.seed, run.buffer_size, st, rows)
+                    .with_context(|| format!("{}: resuming the online phase", out.display()))?,
+            ),
+            _ => None,
+        };
         return Ok(Loop {
             agent: ck.agent,
             batcher: ck.batcher,
             state: ck.state,
             metrics,
             evalf,
+            online_csv,
+            online,
         });
     }
     println!(
@@ -614,6 +790,11 @@ fn start_or_resume(
         state: LoopState::default(),
         metrics: Csv::create(out.join("metrics.csv"), &metrics_header())?,
         evalf: Csv::create(out.join("eval.csv"), EVAL_HEADER)?,
+        online_csv: run
+            .finetune_at
+            .map(|_| Csv::create(out.join("online.csv"), ONLINE_HEADER))
+            .transpose()?,
+        online: None,
     })
 }
 
@@ -667,17 +848,22 @@ fn evaluate_and_checkpoint(
     };
     lp.evalf.append(&eval_line(&row))?;
     lp.state.evals.push(row);
-    write_curve(&out.join("curve.png"), cfg, &lp.state)?;
+    write_curve(&out.join("curve.png"), cfg, &lp.state, lp.online.as_ref())?;
     lp.state.metrics_len = lp.metrics.sync()?;
     lp.state.eval_len = lp.evalf.sync()?;
+    if let Some(c) = &mut lp.online_csv {
+        lp.state.online_len = c.sync()?;
+    }
+    lp.state.online = lp.online.as_ref().map(Online::snapshot);
+    let rows = lp.online.as_ref().map(|o| o.buffer.online_rows());
     lp.state.wall_s = wall();
-    checkpoint::save(out, &lp.agent, &lp.batcher, &lp.state)?;
+    checkpoint::save(out, &lp.agent, &lp.batcher, &lp.state, rows.as_ref())?;
     Ok(ev.score.unwrap_or(f64::NAN))
 }
 
 /// `summary.json` and the closing lines.
 fn finish(out: &Path, cfg: &RunConfig, lp: &Loop) -> Result<Summary> {
-    let s = summary(cfg, &lp.state, lp.agent.step);
+    let s = summary(cfg, &lp.state, lp.online.as_ref(), lp.agent.step);
     write_atomic(
         &out.join("summary.json"),
         serde_json::to_string_pretty(&s)?.as_bytes(),
@@ -686,6 +872,18 @@ fn finish(out: &Path, cfg: &RunConfig, lp: &Loop) -> Result<Summary> {
         "trained {} steps in {:.1} s ({:.1} steps/s): final score {:.2}, best {:.2}",
         s.steps, s.wall_s, s.updates_per_s, s.final_score, s.best_score
     );
+    if let Some(o) = &s.online {
+        println!(
+            "online from step {}: {} environment steps, {} episodes, {:.1} online steps/s{}",
+            o.finetune_at,
+            o.env_steps,
+            o.episodes,
+            o.online_steps_per_s,
+            o.last10_score.map_or(String::new(), |v| format!(
+                ", last 10 episodes' score {v:.2}"
+            ))
+        );
+    }
     println!("wrote {}", out.display());
     Ok(s)
 }

@@ -55,7 +55,7 @@ fn format_1_checkpoint_loads_and_round_trips_byte_for_byte() {
         .join("checkpoint_format")
         .join("resaved");
     let _ = std::fs::remove_dir_all(&out);
-    save(&out, &ck.agent, &ck.batcher, &ck.state).unwrap();
+    save(&out, &ck.agent, &ck.batcher, &ck.state, None).unwrap();
     let name = "checkpoints/step-0000000020.safetensors";
     assert_eq!(
         std::fs::read(out.join(name)).unwrap(),

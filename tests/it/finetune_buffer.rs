@@ -181,3 +181,47 @@ fn online_rewards_are_shaped_with_the_offline_scale() {
     let sc = RewardShaping::AntmazeScaled.map(&[]).unwrap();
     assert_eq!(sc.apply(1.0), 2.0);
 }
+
+#[test]
+fn online_rows_put_back_into_a_rebuilt_buffer_give_the_same_buffer() {
+    // Offline 30 rows in a ring of 40; 0, 7, 40 and 95 online pushes (no
+    // wrap, filling up, one wrap, several wraps).
+    let v = view(30, RewardShaping::None);
+    for pushes in [0usize, 7, 40, 95] {
+        let mut b = RingBuffer::from_offline(&v, 40, 3).unwrap();
+        for k in 0..pushes {
+            let x = 1000.0 + k as f32;
+            b.push(
+                &[x, -x],
+                &[0.5],
+                x,
+                &[x + 1.0, 0.0],
+                (k % 3 != 0) as u8 as f32,
+            );
+        }
+        let rows = b.online_rows();
+        assert_eq!(rows.pushed, pushes as u64);
+        assert_eq!(rows.rewards.len(), pushes.min(40));
+        // Oldest first: the newest min(pushes, C) pushes in push order.
+        let first = pushes - pushes.min(40);
+        for (j, &r) in rows.rewards.iter().enumerate() {
+            assert_eq!(r, 1000.0 + (first + j) as f32);
+        }
+        let mut rebuilt = RingBuffer::from_offline(&v, 40, 3).unwrap();
+        rebuilt.restore_online(&rows).unwrap();
+        assert_eq!(rebuilt, b, "{pushes} pushes");
+        // Both go on identically.
+        let (mut r1, mut r2) = (Rng::new(5), Rng::new(5));
+        let (mut o1, mut o2) = (Batch::zeros(0, 2, 1), Batch::zeros(0, 2, 1));
+        assert_eq!(
+            b.sample(16, &mut r1, &mut o1),
+            rebuilt.sample(16, &mut r2, &mut o2)
+        );
+        assert_eq!(o1, o2);
+        // A restore into a buffer of another shape is refused.
+        let mut other = RingBuffer::from_offline(&view(30, RewardShaping::None), 20, 3).unwrap();
+        if pushes > 20 {
+            assert!(other.restore_online(&rows).is_err());
+        }
+    }
+}

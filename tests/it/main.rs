@@ -22,6 +22,7 @@ mod env_bandit;
 mod env_mujoco;
 mod env_parity;
 mod finetune_buffer;
+mod finetune_run;
 mod fused_paths;
 mod gradcheck;
 mod plot_figures;

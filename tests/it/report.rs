@@ -42,6 +42,8 @@ fn fake(dir: &Path, f: &Fake) -> PathBuf {
             log_every: 100,
             seed: f.seed,
             reward_shaping: RewardShaping::IqlLocomotion,
+            finetune_at: None,
+            buffer_size: 1_000_000,
         },
         dac,
     };
@@ -56,6 +58,7 @@ fn fake(dir: &Path, f: &Fake) -> PathBuf {
             evaluations: 10,
             env,
             preset: preset.into(),
+            online: None,
         };
         std::fs::write(dir.join("summary.json"), serde_json::to_string(&s).unwrap()).unwrap();
     }

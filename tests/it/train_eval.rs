@@ -218,7 +218,7 @@ fn checkpoint_tensors_round_trip_the_agent_exactly() {
         } else {
             agent(10, 0.0, 11)
         };
-        let (bytes, hollow) = tensors_to_bytes(&a).unwrap();
+        let (bytes, hollow) = tensors_to_bytes(&a, None).unwrap();
         assert_ne!(hollow, a);
         let json = serde_json::to_string(&hollow).unwrap();
         assert!(
@@ -240,7 +240,7 @@ fn checkpoint_tensors_round_trip_the_agent_exactly() {
         assert_eq!(st.tensor("critic.0.norm0.scale").is_ok(), ln);
         // A corrupted file is refused with the tensor named.
         let mut bad = back.clone();
-        let (_, mut hollow2) = tensors_to_bytes(&bad).unwrap();
+        let (_, mut hollow2) = tensors_to_bytes(&bad, None).unwrap();
         let err = tensors_from_bytes(
             &mut hollow2,
             &bytes[..bytes.len() / 2],
