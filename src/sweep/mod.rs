@@ -37,6 +37,8 @@
 //! eval_every = 10000                 # defaults are dac train's
 //! eval_episodes = 10
 //! log_every = 1000
+//! # finetune_at = 1000000            # online fine-tuning from this step (dac train --finetune-at)
+//! # buffer_size = 1000000            # its buffer (dac train --buffer-size)
 //! threads = 1                        # dac train --threads (default: cpus_per_task, else 1)
 //! cpus_per_task = 1                  # Slurm's --cpus-per-task (default: threads)
 //!
@@ -83,6 +85,7 @@ use crate::dac::DacConfig;
 use crate::dac::config::{PRESETS, preset_key, preset_task};
 use crate::task::Task;
 use crate::train::checkpoint;
+use crate::train::online::DEFAULT_BUFFER_SIZE;
 use crate::train::run::{
     DEFAULT_EVAL_EPISODES, DEFAULT_EVAL_EVERY, DEFAULT_LOG_EVERY, DEFAULT_STEPS, RunConfig,
     parse_env, read_config,
@@ -115,6 +118,10 @@ pub struct Protocol {
     pub eval_episodes: usize,
     /// `--log-every`.
     pub log_every: u64,
+    /// `--finetune-at` (online fine-tuning), if set.
+    pub finetune_at: Option<u64>,
+    /// `--buffer-size`, if set.
+    pub buffer_size: Option<u64>,
 }
 
 /// The `[slurm]` table of a plan.
@@ -227,6 +234,14 @@ fn get_str(v: &Option<toml::Value>, key: &str, ctx: &str) -> Result<Option<Strin
             type_name(v),
             v
         ),
+    }
+}
+
+fn get_count(v: &Option<toml::Value>, key: &str) -> Result<Option<u64>> {
+    match v {
+        None => Ok(None),
+        Some(toml::Value::Integer(i)) if *i >= 0 => Ok(Some(*i as u64)),
+        Some(v) => bail!("plan: `{key}` must be a non-negative integer, got {v}"),
     }
 }
 
@@ -369,6 +384,8 @@ struct PlanKeys {
     eval_every: Option<toml::Value>,
     eval_episodes: Option<toml::Value>,
     log_every: Option<toml::Value>,
+    finetune_at: Option<toml::Value>,
+    buffer_size: Option<toml::Value>,
     threads: Option<toml::Value>,
     cpus_per_task: Option<toml::Value>,
     dac: Option<toml::Value>,
@@ -490,7 +507,20 @@ impl Plan {
             eval_episodes: get_pos(&keys.eval_episodes, "eval_episodes")?
                 .map_or(DEFAULT_EVAL_EPISODES, |v| v as usize),
             log_every: get_pos(&keys.log_every, "log_every")?.unwrap_or(DEFAULT_LOG_EVERY),
+            finetune_at: get_count(&keys.finetune_at, "finetune_at")?,
+            buffer_size: get_pos(&keys.buffer_size, "buffer_size")?,
         };
+        if let Some(k) = protocol.finetune_at
+            && k >= protocol.steps
+        {
+            bail!(
+                "plan: `finetune_at` {k} must be below `steps` {}: online fine-tuning would never start",
+                protocol.steps
+            );
+        }
+        if protocol.buffer_size.is_some() && protocol.finetune_at.is_none() {
+            bail!("plan: `buffer_size` is the fine-tuning buffer's: it needs `finetune_at`");
+        }
         let threads = get_pos(&keys.threads, "threads")?;
         let cpus = get_pos(&keys.cpus_per_task, "cpus_per_task")?;
         let threads = threads.or(cpus).unwrap_or(1) as usize;
@@ -738,6 +768,14 @@ impl Cell {
         ] {
             a.extend([flag.into(), v.into()]);
         }
+        for (flag, v) in [
+            ("--finetune-at", p.finetune_at),
+            ("--buffer-size", p.buffer_size),
+        ] {
+            if let Some(v) = v {
+                a.extend([flag.into(), v.to_string().into()]);
+            }
+        }
         a.push("--out".into());
         a.push(self.dir.clone().into());
         a
@@ -826,6 +864,20 @@ impl Cell {
         for (k, have, want) in pairs {
             if have != want {
                 diffs.push(format!("{k} {have} (plan: {want})"));
+            }
+        }
+        let show = |v: Option<u64>| v.map_or("off".to_string(), |v| v.to_string());
+        if r.finetune_at != p.finetune_at {
+            diffs.push(format!(
+                "finetune_at {} (plan: {})",
+                show(r.finetune_at),
+                show(p.finetune_at)
+            ));
+        }
+        if p.finetune_at.is_some() {
+            let want = p.buffer_size.unwrap_or(DEFAULT_BUFFER_SIZE as u64);
+            if r.buffer_size as u64 != want {
+                diffs.push(format!("buffer_size {} (plan: {want})", r.buffer_size));
             }
         }
         let mut want = self.expected_config(plan)?;

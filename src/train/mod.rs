@@ -6,6 +6,7 @@
 //! - [`checkpoint`]: the whole run state as safetensors (weights, optimiser
 //!   moments) plus JSON (the rest), written atomically every evaluation.
 //! - [`run`]: the training loop and the run directory.
+//! - [`online`]: online fine-tuning after `--finetune-at K` steps.
 //!
 //! The protocol's defaults: 2,000,000 gradient steps, an evaluation of 10
 //! episodes every 10,000 steps, final score = the mean normalised score of
@@ -16,8 +17,9 @@
 //! | `config.toml` | `[run]` (dataset, env, preset, steps, intervals, seed, reward shaping) and `[dac]` (every [`crate::dac::DacConfig`] field) |
 //! | `metrics.csv` | every `log_every` steps and at each evaluation: the step and every [`crate::dac::StepStats`] field averaged over the steps since the previous row |
 //! | `eval.csv` | step, mean, median, std, min and max return, normalised score |
-//! | `curve.png` | normalised score and critic loss against steps |
-//! | `summary.json` | `final_score`, `best_score`, `steps`, `wall_s`, `updates_per_s` (written at the end) |
+//! | `online.csv` | with `--finetune-at`: per finished online episode, the step, episode index, return, normalised score, length, terminated (docs/ALGORITHM.md section 9) |
+//! | `curve.png` | normalised score (evaluations; with `--finetune-at` also the online episodes and the switch) and critic loss against steps |
+//! | `summary.json` | `final_score`, `best_score`, `steps`, `wall_s`, `updates_per_s` (written at the end); with `--finetune-at` also `online`: environment steps, episodes, the last 10 episodes' mean return and score, online and offline iterations per second |
 //! | `checkpoints/` | the newest two checkpoints and `latest` |
 //!
 //! `--config FILE.toml` overrides any [`crate::dac::DacConfig`] key of the

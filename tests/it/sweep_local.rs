@@ -590,3 +590,68 @@ fn slurm_script_skips_finished_and_resumes_checkpointed_cells_by_itself() {
     ));
     assert!(e.contains("sbatch not found on PATH"), "{e}");
 }
+
+#[test]
+fn plans_set_online_fine_tuning_for_every_cell() {
+    let d = dir("sweep_local", "finetune");
+    let data = d.join("hopper-medium-v2.hdf5");
+    std::fs::write(&data, b"x").unwrap();
+    let base = format!(
+        "out = \"{}\"\ndatasets = [\"{}\"]\nseeds = 2\nsteps = 300\n",
+        d.join("runs").display(),
+        data.display()
+    );
+    let plan = Plan::parse(
+        &format!("{base}finetune_at = 100\nbuffer_size = 5000\n"),
+        "ft",
+    )
+    .unwrap();
+    assert_eq!(plan.protocol.finetune_at, Some(100));
+    assert_eq!(plan.protocol.buffer_size, Some(5000));
+    for c in &plan.cells {
+        let args: Vec<String> = c
+            .train_args(&plan)
+            .iter()
+            .map(|a| a.to_string_lossy().into_owned())
+            .collect();
+        let line = args.join(" ");
+        assert!(
+            line.contains("--finetune-at 100") && line.contains("--buffer-size 5000"),
+            "{line}"
+        );
+    }
+    // Pure online from step 0 is allowed; without the key, no flag.
+    let p0 = Plan::parse(&format!("{base}finetune_at = 0\n"), "ft").unwrap();
+    assert_eq!(p0.protocol.finetune_at, Some(0));
+    let off = Plan::parse(&base, "ft").unwrap();
+    let line: Vec<String> = off.cells[0]
+        .train_args(&off)
+        .iter()
+        .map(|a| a.to_string_lossy().into_owned())
+        .collect();
+    assert!(!line.iter().any(|a| a == "--finetune-at"));
+    for (extra, needle) in [
+        (
+            "finetune_at = 300\n",
+            "`finetune_at` 300 must be below `steps` 300",
+        ),
+        (
+            "finetune_at = -1\n",
+            "`finetune_at` must be a non-negative integer",
+        ),
+        (
+            "buffer_size = 5000\n",
+            "`buffer_size` is the fine-tuning buffer's",
+        ),
+        (
+            "finetune_at = 10\nbuffer_size = 0\n",
+            "`buffer_size` must be a positive integer",
+        ),
+    ] {
+        let e = format!(
+            "{:#}",
+            Plan::parse(&format!("{base}{extra}"), "ft").unwrap_err()
+        );
+        assert!(e.contains(needle), "{extra}: {e}");
+    }
+}
