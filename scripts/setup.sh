@@ -33,7 +33,7 @@ if [ ${#missing[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${missing[@]}" >/dev/null
 fi
 
-# --- MuJoCo 3.17.0 library and Gymnasium 1.4.0 model files -------------------
+# --- MuJoCo 3.17.0 library, Gymnasium 1.4.0's and D4RL 1.1's model files ----
 # mujoco-rs =7.0.0 links libmujoco.so from .deps/mujoco/lib (see the [env]
 # entry in .cargo/config.toml; build.rs adds an rpath to it) and checks at run
 # time that it is 3.17.0. The wheel is the same library for every CPython, so
@@ -41,10 +41,12 @@ fi
 deps="$root/.deps"
 mj_lib="$deps/mujoco/lib"
 mj_assets="$deps/mujoco/assets"
-xmls=(hopper.xml walker2d.xml half_cheetah.xml)
+xmls=(hopper.xml walker2d.xml half_cheetah.xml ant.xml)
 have_mujoco=1
 [ -f "$mj_lib/libmujoco.so.3.17.0" ] && [ -e "$mj_lib/libmujoco.so" ] || have_mujoco=0
 for x in "${xmls[@]}"; do [ -f "$mj_assets/$x" ] || have_mujoco=0; done
+# D4RL's own ant model (antmaze's d4rl flavour), from the d4rl==1.1 wheel.
+[ -f "$mj_assets/d4rl_ant.xml" ] || have_mujoco=0
 if [ $have_mujoco -eq 0 ]; then
   echo "setup: fetching mujoco==3.17.0 and gymnasium==1.4.0 wheels from PyPI"
   case "$(uname -m)" in
@@ -64,6 +66,9 @@ if [ $have_mujoco -eq 0 ]; then
   unzip -q -o "$deps"/wheels/gymnasium-1.4.0-py3-none-any.whl \
     "${xmls[@]/#/gymnasium/envs/mujoco/assets/}" -d "$tmp"
   for x in "${xmls[@]}"; do cp "$tmp/gymnasium/envs/mujoco/assets/$x" "$mj_assets/"; done
+  python3 -m pip download -q --no-deps --only-binary=:all: -d "$deps/wheels" d4rl==1.1
+  unzip -q -o "$deps"/wheels/d4rl-1.1-py3-none-any.whl 'd4rl/locomotion/assets/ant.xml' -d "$tmp"
+  cp "$tmp/d4rl/locomotion/assets/ant.xml" "$mj_assets/d4rl_ant.xml"
   rm -rf "$tmp"
 fi
 

@@ -80,6 +80,7 @@ impl Env for Bandit {
             reward,
             terminated: true,
             truncated: false,
+            success: false,
         })
     }
 
@@ -101,6 +102,7 @@ impl Env for Bandit {
             steps: self.steps,
             running: self.running,
             rng: self.rng.clone(),
+            extra: Vec::new(),
         }
     }
     fn restore(&mut self, snap: &EnvSnapshot) -> Result<()> {

@@ -35,6 +35,7 @@
 //! # }
 //! ```
 
+pub mod antmaze;
 pub mod bandit;
 pub mod mujoco;
 
@@ -43,6 +44,7 @@ use serde::{Deserialize, Serialize};
 
 pub use crate::task::Task;
 use crate::tensor::Rng;
+pub use antmaze::{AntMaze, AntMazeSpec, Flavour, Maze};
 pub use bandit::{BANDIT_NOISE_STD, BANDIT_TARGET, Bandit, bandit_true_reward};
 pub use mujoco::{Locomotion, LocomotionSpec, MUJOCO_ASSETS_VAR, mujoco_assets_dir};
 
@@ -57,6 +59,9 @@ pub struct Step {
     pub terminated: bool,
     /// The time limit cut the episode (not a terminal state).
     pub truncated: bool,
+    /// The task's goal is reached in the new state (antmaze; always false
+    /// for tasks without a goal).
+    pub success: bool,
 }
 
 impl Step {
@@ -82,6 +87,9 @@ pub struct EnvSnapshot {
     pub running: bool,
     /// The environment's own generator (reset noise).
     pub rng: Rng,
+    /// Task state outside the simulator (antmaze: the goal), empty otherwise.
+    #[serde(default)]
+    pub extra: Vec<f64>,
 }
 
 /// An episodic environment with `f64` observations and actions.

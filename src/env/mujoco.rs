@@ -201,16 +201,23 @@ fn mujoco_message(message: &MjLogMessage) {
 
 static LOG_ROUTING: Once = Once::new();
 
-/// Loads the model of `spec` from the assets folder.
-fn load_model(spec: &LocomotionSpec) -> Result<MjModel> {
+/// Checks the library version and routes MuJoCo's messages; every model
+/// load in `dac` goes through here first.
+fn prepare_mujoco() -> Result<()> {
     check_library_version()?;
-    // All MuJoCo use in `dac` starts with a model load here, so no other
-    // thread runs MuJoCo while the first caller installs the handler (later
+    // All MuJoCo use in `dac` starts with a model load, so no other thread
+    // runs MuJoCo while the first caller installs the handler (later
     // callers wait on the `Once`).
     // SAFETY: see above; the handler is thread-safe (it only writes stderr).
     LOG_ROUTING.call_once(|| unsafe { set_log_handler(mujoco_message) });
+    Ok(())
+}
+
+/// The path of the model file `xml` in the assets folder, with a clear
+/// error when it is missing.
+pub(crate) fn asset_path(xml: &str) -> Result<PathBuf> {
     let dir = mujoco_assets_dir();
-    let path = dir.join(spec.xml);
+    let path = dir.join(xml);
     if !path.is_file() {
         let from = if std::env::var_os(MUJOCO_ASSETS_VAR).is_some_and(|d| !d.is_empty()) {
             format!("${MUJOCO_ASSETS_VAR}")
@@ -222,8 +229,23 @@ fn load_model(spec: &LocomotionSpec) -> Result<MjModel> {
             path.display()
         );
     }
+    Ok(path)
+}
+
+/// Loads the model of `spec` from the assets folder.
+fn load_model(spec: &LocomotionSpec) -> Result<MjModel> {
+    prepare_mujoco()?;
+    let path = asset_path(spec.xml)?;
     MjModel::from_xml(&path)
         .map_err(|e| anyhow::anyhow!("{}: cannot load the model: {e}", path.display()))
+}
+
+/// Compiles a model from MJCF text built in memory (`what` names it in
+/// errors).
+pub(crate) fn load_model_text(text: &str, what: &str) -> Result<MjModel> {
+    prepare_mujoco()?;
+    MjModel::from_xml_string(text)
+        .map_err(|e| anyhow::anyhow!("{what}: cannot load the model: {e}"))
 }
 
 /// A Hopper, Walker2d or HalfCheetah environment (Gymnasium v4).
@@ -382,6 +404,7 @@ impl Env for Locomotion {
             reward,
             terminated,
             truncated,
+            success: false,
         })
     }
 
@@ -427,6 +450,7 @@ impl Env for Locomotion {
             steps: self.steps,
             running: self.running,
             rng: self.rng.clone(),
+            extra: Vec::new(),
         }
     }
 
@@ -458,7 +482,7 @@ impl Env for Locomotion {
 /// MuJoCo's `mjSTATE_INTEGRATION`: everything `mj_step` reads, the
 /// solver's warm start included, so a restored simulation steps exactly as
 /// the original.
-const INTEGRATION_STATE: u32 = mujoco_rs::mujoco_c::mjtState::mjSTATE_INTEGRATION as u32;
+pub(crate) const INTEGRATION_STATE: u32 = mujoco_rs::mujoco_c::mjtState::mjSTATE_INTEGRATION as u32;
 
 impl Locomotion {
     /// Writes `(qpos, qvel)` and recomputes the derived quantities

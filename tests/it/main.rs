@@ -8,6 +8,7 @@
 #[path = "../support/mod.rs"]
 mod support;
 
+mod antmaze_parity;
 mod bandit_demo;
 mod bench_cli;
 mod checkpoint_format;

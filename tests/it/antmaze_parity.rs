@@ -1,0 +1,485 @@
+//! AntMaze (`dac::env::antmaze`) against its references
+//! (tests/python/antmaze_reference.py): the gym flavour against
+//! gymnasium-robotics 1.4.2's `AntMaze_{UMaze,Medium,Large}-v4`, the D4RL
+//! flavour against D4RL's rules written in Python over the mujoco 3.17.0
+//! bindings. Both sides start each case from the same qpos, qvel and goal
+//! and apply the same actions (seeded uniform, saturated, a start at the
+//! goal, a push against a wall, one episode to the time limit): every
+//! observation, goal, reward, flag, qpos and qvel agrees to 1e-9. Also: the
+//! compiled models' structure, reset statistics, and the frame map between
+//! the flavours.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use dac::env::Env;
+use dac::env::antmaze::{AntMaze, AntMazeSpec, Flavour, Maze};
+use dac::tensor::Rng;
+use serde_json::{Value, json};
+
+const TOL: f64 = 1e-9;
+
+fn python() -> PathBuf {
+    let py = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+    assert!(
+        py.is_file(),
+        "{} is missing: run `bash scripts/setup.sh --tests` to create the test venv",
+        py.display()
+    );
+    py
+}
+
+fn assets() -> PathBuf {
+    dac::env::mujoco_assets_dir()
+}
+
+/// One parity case: a start and the actions.
+struct Case {
+    qpos: Vec<f64>,
+    qvel: Vec<f64>,
+    goal: [f64; 2],
+    actions: Vec<Vec<f64>>,
+}
+
+fn gym(continuing: bool, reset_target: bool) -> Flavour {
+    Flavour::GymV4 {
+        continuing,
+        reset_target,
+    }
+}
+
+/// The cases of one maze in one flavour.
+fn cases(spec: AntMazeSpec, env: &AntMaze, rng: &mut Rng) -> Vec<Case> {
+    let q0 = env.init_qpos().to_vec();
+    let maze = spec.maze;
+    let goal_centre = spec.cell_centre(maze.goal_cell());
+    let start_centre = spec.cell_centre(maze.start_cell());
+    let goal = [goal_centre[0] + 0.7, goal_centre[1] + 0.3];
+    let at = |xy: [f64; 2]| {
+        let mut q = q0.clone();
+        q[0] = xy[0];
+        q[1] = xy[1];
+        q
+    };
+    let uniform = |rng: &mut Rng, n: usize, s: f64| -> Vec<Vec<f64>> {
+        (0..n)
+            .map(|_| (0..8).map(|_| s * rng.uniform(-1.0, 1.0)).collect())
+            .collect()
+    };
+    let saturated = |rng: &mut Rng, n: usize| -> Vec<Vec<f64>> {
+        (0..n)
+            .map(|_| {
+                (0..8)
+                    .map(|_| {
+                        if rng.uniform(0.0, 1.0) < 0.5 {
+                            -1.0
+                        } else {
+                            1.0
+                        }
+                    })
+                    .collect()
+            })
+            .collect()
+    };
+    let small_qvel = |rng: &mut Rng| -> Vec<f64> { (0..14).map(|_| 0.1 * rng.normal()).collect() };
+    // A wall next to the start: the cell left of it (column 0 is wall).
+    let wall = spec.cell_centre((maze.start_cell().0, 0));
+    let by_wall = [
+        0.45 * wall[0] + 0.55 * start_centre[0],
+        0.45 * wall[1] + 0.55 * start_centre[1],
+    ];
+    vec![
+        Case {
+            qpos: at(start_centre),
+            qvel: small_qvel(rng),
+            goal,
+            actions: uniform(rng, 300, 1.0),
+        },
+        Case {
+            qpos: at(start_centre),
+            qvel: vec![0.0; 14],
+            goal,
+            actions: saturated(rng, 300),
+        },
+        // At the goal: success at once, and the episodic flavours end.
+        Case {
+            qpos: at([goal[0] + 0.2, goal[1] - 0.1]),
+            qvel: vec![0.0; 14],
+            goal,
+            actions: uniform(rng, 100, 1.0),
+        },
+        // Just outside the radius, drifting: success may come later.
+        Case {
+            qpos: at([goal[0] + 0.6, goal[1]]),
+            qvel: small_qvel(rng),
+            goal,
+            actions: saturated(rng, 200),
+        },
+        Case {
+            qpos: at(by_wall),
+            qvel: small_qvel(rng),
+            goal,
+            actions: saturated(rng, 300),
+        },
+        // To the time limit, far from the goal.
+        Case {
+            qpos: at(start_centre),
+            qvel: vec![0.0; 14],
+            goal,
+            actions: uniform(rng, maze.max_episode_steps(), 0.3),
+        },
+    ]
+}
+
+fn floats(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Runs the reference on `cases`; returns its JSON.
+fn reference(spec: AntMazeSpec, cases: &[Case], dir: &Path) -> Value {
+    let (flavour, continuing, reset_target) = match spec.flavour {
+        Flavour::GymV4 {
+            continuing,
+            reset_target,
+        } => ("gym", continuing, reset_target),
+        _ => ("d4rl", false, false),
+    };
+    let input = json!({
+        "flavour": flavour,
+        "maze": spec.maze.name(),
+        "continuing": continuing,
+        "reset_target": reset_target,
+        "cases": cases.iter().map(|c| json!({
+            "qpos": c.qpos, "qvel": c.qvel, "goal": c.goal, "actions": c.actions,
+        })).collect::<Vec<_>>(),
+    });
+    let (inp, out) = (dir.join("in.json"), dir.join("out.json"));
+    std::fs::write(&inp, serde_json::to_vec(&input).unwrap()).unwrap();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/antmaze_reference.py");
+    let o = Command::new(python())
+        .arg(&script)
+        .arg(&inp)
+        .arg(&out)
+        .env("DAC_MUJOCO_ASSETS", assets())
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "reference failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap()
+}
+
+/// Compares the model structure with the reference's.
+fn same_structure(env: &AntMaze, want: &Value, what: &str) {
+    let m = env.model();
+    let f = m.ffi();
+    assert_eq!(f.nq as i64, want["nq"].as_i64().unwrap(), "{what}: nq");
+    assert_eq!(f.nv as i64, want["nv"].as_i64().unwrap(), "{what}: nv");
+    assert_eq!(f.nu as i64, want["nu"].as_i64().unwrap(), "{what}: nu");
+    assert_eq!(
+        f.ngeom as i64,
+        want["ngeom"].as_i64().unwrap(),
+        "{what}: ngeom"
+    );
+    assert_eq!(f.opt.timestep, want["timestep"].as_f64().unwrap(), "{what}");
+    assert_eq!(
+        f.opt.integrator as i64,
+        want["integrator"].as_i64().unwrap(),
+        "{what}: integrator"
+    );
+    let gear: Vec<f64> = m.actuator_gear().iter().map(|g| g[0]).collect();
+    assert_eq!(gear, floats(&want["gear"]), "{what}: gear");
+    let cr: Vec<f64> = m.actuator_ctrlrange().iter().flatten().copied().collect();
+    let want_cr: Vec<f64> = want["ctrlrange"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(floats)
+        .collect();
+    assert_eq!(cr, want_cr, "{what}: ctrlrange");
+    let blocks = want["blocks"].as_array().unwrap();
+    assert_eq!(
+        blocks.len(),
+        env.spec().maze.walls().len(),
+        "{what}: blocks"
+    );
+    for b in blocks {
+        let name = b["name"].as_str().unwrap();
+        let id = m
+            .geom(name)
+            .unwrap_or_else(|| panic!("{what}: no {name}"))
+            .id;
+        assert_eq!(
+            m.geom_pos()[id].to_vec(),
+            floats(&b["pos"]),
+            "{what}: {name}"
+        );
+        assert_eq!(
+            m.geom_size()[id].to_vec(),
+            floats(&b["size"]),
+            "{what}: {name}"
+        );
+    }
+}
+
+fn parity(spec: AntMazeSpec, seed: u64) {
+    let what = format!("{} {}", spec.maze, spec.flavour);
+    let dir = crate::support::dir("antmaze_parity", &what.replace(' ', "-"));
+    let mut env = AntMaze::many(spec, 0, 1).unwrap().pop().unwrap();
+    let mut rng = Rng::new(seed);
+    let cs = cases(spec, &env, &mut rng);
+    let want = reference(spec, &cs, &dir);
+    same_structure(&env, &want["model"], &what);
+    let radius = spec.flavour.goal_radius();
+    let mut successes = 0;
+    let mut terminations = 0;
+    for (k, (case, rows)) in cs.iter().zip(want["cases"].as_array().unwrap()).enumerate() {
+        env.reset(k as u64);
+        env.set_goal(case.goal);
+        env.set_state(&case.qpos, &case.qvel).unwrap();
+        let rows = rows.as_array().unwrap();
+        let mut n = 0;
+        for (t, (a, r)) in case.actions.iter().zip(rows).enumerate() {
+            let before = env.goal();
+            let st = env.step(a).unwrap();
+            let at = format!("{what}, case {k}, step {t}");
+            assert_eq!(st.terminated, r["terminated"].as_bool().unwrap(), "{at}");
+            assert_eq!(st.truncated, r["truncated"].as_bool().unwrap(), "{at}");
+            assert_eq!(st.success, r["success"].as_bool().unwrap(), "{at}");
+            assert_eq!(st.reward, r["reward"].as_f64().unwrap(), "{at}");
+            assert!(
+                max_abs_diff(&st.obs, &floats(&r["obs"])) <= TOL,
+                "{at}: obs"
+            );
+            assert!(
+                max_abs_diff(env.qpos(), &floats(&r["qpos"])) <= TOL,
+                "{at}: qpos"
+            );
+            assert!(
+                max_abs_diff(env.qvel(), &floats(&r["qvel"])) <= TOL,
+                "{at}: qvel"
+            );
+            assert!(
+                max_abs_diff(&env.xy(), &floats(&r["achieved_goal"])) <= TOL,
+                "{at}: achieved goal"
+            );
+            successes += st.success as usize;
+            terminations += st.terminated as usize;
+            n += 1;
+            let redrawn = env.goal() != before;
+            if redrawn {
+                // reset_target: both sides redraw the reached goal (from
+                // different generators); ours is a valid new goal.
+                assert_ne!(floats(&r["desired_goal"]), before.to_vec(), "{at}");
+                let g = env.goal();
+                let xy = env.xy();
+                assert!(((g[0] - xy[0]).powi(2) + (g[1] - xy[1]).powi(2)).sqrt() > radius);
+                break;
+            }
+            assert!(
+                max_abs_diff(&env.goal(), &floats(&r["desired_goal"])) <= TOL,
+                "{at}: goal"
+            );
+            if st.done() {
+                break;
+            }
+        }
+        if env.goal() == case.goal {
+            assert_eq!(n, rows.len(), "{what}, case {k}: same episode length");
+        }
+    }
+    assert!(successes > 0, "{what}: the goal case succeeds");
+    let episodic = !matches!(
+        spec.flavour,
+        Flavour::GymV4 {
+            continuing: true,
+            ..
+        }
+    );
+    assert_eq!(terminations > 0, episodic, "{what}: terminations");
+}
+
+#[test]
+fn d4rl_flavour_matches_d4rls_rules_in_python() {
+    for (k, maze) in Maze::ALL.into_iter().enumerate() {
+        parity(
+            AntMazeSpec {
+                maze,
+                flavour: Flavour::D4rlV0,
+            },
+            k as u64,
+        );
+    }
+}
+
+#[test]
+fn gym_flavour_matches_gymnasium_robotics_antmaze_v4() {
+    for (k, maze) in Maze::ALL.into_iter().enumerate() {
+        for flavour in [gym(true, false), gym(false, false), gym(true, true)] {
+            parity(AntMazeSpec { maze, flavour }, 10 + k as u64);
+        }
+    }
+}
+
+#[test]
+fn d4rl_models_have_the_known_geometry() {
+    for (maze, blocks, ngeom) in [
+        (Maze::Umaze, 18, 32),
+        (Maze::Medium, 38, 52),
+        (Maze::Large, 62, 76),
+    ] {
+        assert_eq!(maze.walls().len(), blocks);
+        let env = AntMaze::many(
+            AntMazeSpec {
+                maze,
+                flavour: Flavour::D4rlV2,
+            },
+            0,
+            1,
+        )
+        .unwrap()
+        .pop()
+        .unwrap();
+        let f = env.model().ffi();
+        assert_eq!((f.nq, f.nv, f.nu, f.ngeom), (15, 14, 8, ngeom), "{maze}");
+        assert_eq!(f.opt.timestep, 0.02);
+        assert_eq!(env.init_qpos()[..3], [0.0, 0.0, 0.75]);
+    }
+}
+
+/// Every wall's centre maps between the frames by a y mirror and a shift:
+/// gym = (x + 4 sj + 2 - 2 cols, 2 rows - 2 - (y + 4 si)).
+#[test]
+fn the_two_frames_map_onto_each_other() {
+    for maze in Maze::ALL {
+        let d = AntMaze::many(
+            AntMazeSpec {
+                maze,
+                flavour: Flavour::D4rlV0,
+            },
+            0,
+            1,
+        )
+        .unwrap()
+        .pop()
+        .unwrap();
+        let g = AntMaze::many(
+            AntMazeSpec {
+                maze,
+                flavour: gym(true, false),
+            },
+            0,
+            1,
+        )
+        .unwrap()
+        .pop()
+        .unwrap();
+        let (rows, cols) = maze.shape();
+        let (si, sj) = maze.start_cell();
+        for (i, j) in maze.walls() {
+            let name = format!("block_{i}_{j}");
+            let pd = d.model().geom_pos()[d.model().geom(&name).unwrap().id];
+            let pg = g.model().geom_pos()[g.model().geom(&name).unwrap().id];
+            let x = pd[0] + 4.0 * sj as f64 + 2.0 - 2.0 * cols as f64;
+            let y = 2.0 * rows as f64 - 2.0 - (pd[1] + 4.0 * si as f64);
+            assert_eq!([x, y, pd[2]], pg, "{maze} {name}");
+        }
+    }
+}
+
+#[test]
+fn reset_statistics_follow_the_start_and_goal_boxes() {
+    // D4RL: goal in the goal box (one-sided noise), start at the origin
+    // within 0.1; v0's goal fixed per environment, v2's per reset.
+    for (maze, lo) in [
+        (Maze::Umaze, [0.0, 8.0]),
+        (Maze::Medium, [20.0, 20.0]),
+        (Maze::Large, [32.0, 24.0]),
+    ] {
+        for flavour in [Flavour::D4rlV0, Flavour::D4rlV2] {
+            let mut env = AntMaze::many(AntMazeSpec { maze, flavour }, 5, 1)
+                .unwrap()
+                .pop()
+                .unwrap();
+            let mut goals = Vec::new();
+            let (mut gmin, mut gmax) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+            for s in 0..10_000u64 {
+                let obs = env.reset(s);
+                assert!(obs[0].abs() <= 0.1 && obs[1].abs() <= 0.1);
+                assert!((obs[2] - 0.75).abs() <= 0.1);
+                let g = env.goal();
+                for a in 0..2 {
+                    assert!(
+                        g[a] >= lo[a] && g[a] <= lo[a] + 1.5,
+                        "{maze} {flavour} {g:?}"
+                    );
+                    gmin[a] = gmin[a].min(g[a]);
+                    gmax[a] = gmax[a].max(g[a]);
+                }
+                goals.push(g);
+            }
+            if flavour == Flavour::D4rlV0 {
+                assert!(goals.iter().all(|g| *g == goals[0]), "v0: one goal");
+            } else {
+                for a in 0..2 {
+                    assert!(
+                        gmin[a] < lo[a] + 0.2 && gmax[a] > lo[a] + 1.3,
+                        "{maze} v2 spread"
+                    );
+                }
+            }
+        }
+        // Gym: goal within 1 of a free cell's centre, start within 1 of a
+        // free cell's centre more than 2 from the goal, qvel 0.
+        let spec = AntMazeSpec {
+            maze,
+            flavour: gym(true, false),
+        };
+        let mut env = AntMaze::many(spec, 5, 1).unwrap().pop().unwrap();
+        let centres: Vec<[f64; 2]> = maze
+            .free_cells()
+            .into_iter()
+            .map(|c| spec.cell_centre(c))
+            .collect();
+        let near = |p: [f64; 2]| {
+            centres
+                .iter()
+                .filter(|c| (p[0] - c[0]).abs() <= 1.0 && (p[1] - c[1]).abs() <= 1.0)
+                .count()
+        };
+        let mut goal_cells = std::collections::HashSet::new();
+        for s in 0..10_000u64 {
+            let obs = env.reset(s);
+            let g = env.goal();
+            assert_eq!(near(g), 1, "{maze}: goal {g:?}");
+            assert_eq!(near([obs[0], obs[1]]), 1, "{maze}: start");
+            assert!(obs[15..].iter().all(|&v| v == 0.0));
+            assert_eq!(obs[2..15], env.init_qpos()[2..15]);
+            goal_cells.insert(
+                centres
+                    .iter()
+                    .position(|c| (g[0] - c[0]).abs() <= 1.0 && (g[1] - c[1]).abs() <= 1.0)
+                    .unwrap(),
+            );
+        }
+        assert_eq!(
+            goal_cells.len(),
+            centres.len(),
+            "{maze}: every free cell is a goal cell"
+        );
+    }
+}
