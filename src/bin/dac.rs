@@ -45,9 +45,16 @@ struct TrainCli {
     /// The dataset (a D4RL-layout HDF5 file, e.g. hopper-medium-replay-v2.hdf5).
     #[arg(long)]
     dataset: Option<PathBuf>,
-    /// The task: hopper, walker2d or halfcheetah.
+    /// The task: hopper, walker2d, halfcheetah or antmaze.
     #[arg(long)]
     env: Option<String>,
+    /// The maze of an antmaze run: umaze, medium or large [default: from the file name].
+    #[arg(long)]
+    maze: Option<String>,
+    /// The AntMaze version evaluated in: d4rl-v0, d4rl-v2, gym-v4,
+    /// gym-v4-reset-target, gym-v4-episodic [default: from the file name, else d4rl-v0].
+    #[arg(long)]
+    antmaze_flavour: Option<String>,
     /// A preset of docs/ALGORITHM.md section 7 (default: inferred from the file name).
     #[arg(long)]
     preset: Option<String>,
@@ -178,6 +185,8 @@ fn main() -> ExitCode {
             resume: a.resume,
             finetune_at: a.finetune_at,
             buffer_size: a.buffer_size,
+            maze: a.maze,
+            antmaze_flavour: a.antmaze_flavour,
             halt_at: a.halt_at,
             progress: true,
         })

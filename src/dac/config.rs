@@ -385,5 +385,9 @@ pub fn preset_key(name: &str) -> Option<&'static str> {
             base = b;
         }
     }
-    PRESETS.iter().copied().find(|p| *p == base)
+    PRESETS
+        .iter()
+        .copied()
+        .find(|p| *p == base)
+        .or_else(|| crate::env::antmaze::identify(std::path::Path::new(name)).map(|a| a.preset))
 }

@@ -42,7 +42,8 @@ pub struct InfoArgs {
     #[arg(long, value_parser = parse_task)]
     pub env: Option<Task>,
     /// Reward shaping to report (iql_locomotion, antmaze_minus_one,
-    /// antmaze_scaled, antmaze_x100, none); the task's default when left out.
+    /// antmaze_scaled, antmaze_minus_quarter, antmaze_x100, none); the
+    /// task's default when left out.
     #[arg(long)]
     pub reward_shaping: Option<RewardShaping>,
     /// Print the summary as one JSON object instead of text.
@@ -100,10 +101,25 @@ pub fn info(args: &InfoArgs) -> Result<String> {
     if let Some(t) = args.env
         && s.normalized_score.is_some()
     {
+        if let Some(rate) = s.success_rate {
+            writeln!(
+                out,
+                "normalized_score {} (antmaze: 100 per episode that reached the goal; success rate {rate:.3})",
+                stats(s.normalized_score, 1)
+            )?;
+        } else {
+            writeln!(
+                out,
+                "normalized_score {} ({t} reference returns)",
+                stats(s.normalized_score, 1)
+            )?;
+        }
+    }
+    if let Some(a) = &s.antmaze {
         writeln!(
             out,
-            "normalized_score {} ({t} reference returns)",
-            stats(s.normalized_score, 1)
+            "antmaze       {} maze, {} (preset {}, from the name)",
+            a.maze, a.flavour, a.preset
         )?;
     }
 

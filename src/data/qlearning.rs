@@ -50,13 +50,15 @@ pub const BOUNDARY_TOL: f32 = 1e-6;
 #[serde(rename_all = "snake_case")]
 pub enum RewardShaping {
     /// `r * 1000 / (max trajectory return - min trajectory return)` (IQL's
-    /// locomotion rule; DAC's default on locomotion).
+    /// locomotion rule; DAC's default on locomotion and antmaze).
     #[default]
     IqlLocomotion,
     /// `r - 1` (IQL's antmaze rule).
     AntmazeMinusOne,
     /// `(r - 0.5) * 4`.
     AntmazeScaled,
+    /// `(r - 0.25) * 2`.
+    AntmazeMinusQuarter,
     /// `r * 100`.
     AntmazeX100,
     /// Rewards as stored.
@@ -65,10 +67,11 @@ pub enum RewardShaping {
 
 impl RewardShaping {
     /// Every rule, in a fixed order.
-    pub const ALL: [RewardShaping; 5] = [
+    pub const ALL: [RewardShaping; 6] = [
         RewardShaping::IqlLocomotion,
         RewardShaping::AntmazeMinusOne,
         RewardShaping::AntmazeScaled,
+        RewardShaping::AntmazeMinusQuarter,
         RewardShaping::AntmazeX100,
         RewardShaping::None,
     ];
@@ -79,18 +82,21 @@ impl RewardShaping {
             RewardShaping::IqlLocomotion => "iql_locomotion",
             RewardShaping::AntmazeMinusOne => "antmaze_minus_one",
             RewardShaping::AntmazeScaled => "antmaze_scaled",
+            RewardShaping::AntmazeMinusQuarter => "antmaze_minus_quarter",
             RewardShaping::AntmazeX100 => "antmaze_x100",
             RewardShaping::None => "none",
         }
     }
 
-    /// The rule DAC uses for a task: `antmaze_minus_one` on antmaze, `none`
-    /// on the bandit, `iql_locomotion` otherwise.
+    /// The rule DAC uses for a task: `none` on the bandit, otherwise
+    /// `iql_locomotion` (on antmaze too: the authors' published runs passed
+    /// no other rule).
     pub fn default_for(task: Task) -> RewardShaping {
         match task {
-            Task::Antmaze => RewardShaping::AntmazeMinusOne,
             Task::Bandit => RewardShaping::None,
-            Task::Hopper | Task::Walker2d | Task::Halfcheetah => RewardShaping::IqlLocomotion,
+            Task::Hopper | Task::Walker2d | Task::Halfcheetah | Task::Antmaze => {
+                RewardShaping::IqlLocomotion
+            }
         }
     }
 
@@ -115,6 +121,7 @@ impl RewardShaping {
             }
             RewardShaping::AntmazeMinusOne => (-1.0, 1.0),
             RewardShaping::AntmazeScaled => (-0.5, 4.0),
+            RewardShaping::AntmazeMinusQuarter => (-0.25, 2.0),
             RewardShaping::AntmazeX100 => (0.0, 100.0),
             RewardShaping::None => (0.0, 1.0),
         };

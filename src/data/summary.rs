@@ -3,8 +3,12 @@
 //! episodes, with their normalised score when the task is known:
 //!
 //! ```text
-//! score = 100 * (R - R_random) / (R_expert - R_random).
+//! score = 100 * (R - R_random) / (R_expert - R_random),
 //! ```
+//!
+//! and for antmaze the success-based score, 100 for an episode that
+//! reached the goal (a positive return) and 0 otherwise, with what the
+//! file's name says of its maze and version.
 
 use std::path::Path;
 
@@ -20,8 +24,22 @@ use crate::task::Task;
 /// or `/`) that names one, as in `hopper-medium-v2.hdf5` or
 /// `mujoco/hopper/medium-v0`.
 pub fn guess_task(path: &Path) -> Option<Task> {
+    if crate::env::antmaze::identify(path).is_some() {
+        return Some(Task::Antmaze);
+    }
     let s = path.to_string_lossy().to_ascii_lowercase();
     s.split(['/', '\\', '-', '.', '_']).find_map(Task::parse)
+}
+
+/// What an antmaze file's name says ([`crate::env::antmaze::identify`]).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct AntMazeNaming {
+    /// The DAC preset.
+    pub preset: String,
+    /// umaze, medium or large.
+    pub maze: String,
+    /// The version the data was recorded in (d4rl-v0, d4rl-v2, gym-v4).
+    pub flavour: String,
 }
 
 /// Minimum, mean and maximum of a set of values.
@@ -87,6 +105,13 @@ pub struct DatasetSummary {
     /// (every task but the bandit) and there are episodes.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub normalized_score: Option<MinMeanMax>,
+    /// antmaze: the fraction of counted episodes that reached the goal
+    /// (positive return).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub success_rate: Option<f64>,
+    /// antmaze: the maze, version and preset the file's name says.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub antmaze: Option<AntMazeNaming>,
 }
 
 /// Reads `path` and computes its [`DatasetSummary`]; with `env`, also checks the
@@ -113,11 +138,28 @@ pub fn summarize(
     let count = |v: &[bool]| v.iter().filter(|&&b| b).count();
     let returns = raw.episode_returns();
     let episode_return = MinMeanMax::of(&returns);
+    let antmaze = env == Some(Task::Antmaze);
+    let success: Vec<f64> = returns
+        .iter()
+        .map(|&r| if r > 0.0 { 100.0 } else { 0.0 })
+        .collect();
     let normalized_score = match (env, episode_return) {
+        (Some(Task::Antmaze), Some(_)) => MinMeanMax::of(&success),
         (Some(t), Some(s)) if t.ref_returns().is_some() => {
             Some(s.map(|r| t.normalized_score(r).unwrap_or(f64::NAN)))
         }
         _ => None,
+    };
+    let success_rate = (antmaze && !returns.is_empty())
+        .then(|| success.iter().filter(|&&v| v > 0.0).count() as f64 / returns.len() as f64);
+    let naming = if antmaze {
+        crate::env::antmaze::identify(path).map(|a| AntMazeNaming {
+            preset: a.preset.to_string(),
+            maze: a.maze.name().to_string(),
+            flavour: a.flavour.name().to_string(),
+        })
+    } else {
+        None
     };
     let summary = DatasetSummary {
         format,
@@ -130,6 +172,8 @@ pub fn summarize(
         timeouts: count(&raw.timeouts),
         episode_return,
         normalized_score,
+        success_rate,
+        antmaze: naming,
     };
     Ok((summary, raw, view))
 }

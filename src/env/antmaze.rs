@@ -50,9 +50,10 @@ pub enum Maze {
     Large,
 }
 
-/// Which AntMaze (module docs).
+/// Which AntMaze (module docs). Written in configs as its
+/// [`Flavour::name`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
+#[serde(into = "String", try_from = "String")]
 pub enum Flavour {
     /// D4RL v0: the goal drawn once per environment.
     D4rlV0,
@@ -249,10 +250,145 @@ impl Flavour {
     }
 }
 
+impl From<Flavour> for String {
+    fn from(f: Flavour) -> String {
+        f.name().to_string()
+    }
+}
+
+impl TryFrom<String> for Flavour {
+    type Error = String;
+    fn try_from(s: String) -> Result<Flavour, String> {
+        Flavour::parse(&s).ok_or_else(|| {
+            format!(
+                "unknown antmaze flavour '{s}' (choose {})",
+                Flavour::NAMES.join(", ")
+            )
+        })
+    }
+}
+
 impl std::fmt::Display for Flavour {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
     }
+}
+
+/// What a dataset's name says about it: the DAC preset, the maze and the
+/// flavour it was recorded in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct AntMazeDataset {
+    /// The preset (`antmaze-umaze`, ..., `antmaze-large-diverse`).
+    pub preset: &'static str,
+    /// The maze.
+    pub maze: Maze,
+    /// The flavour: `d4rl-v0` for D4RL's v0 files and names (and names
+    /// without a version), `d4rl-v2` for `-v2` names and `_fixed` files,
+    /// `gym-v4` for Minari's `antmaze/<name>-v1` folders.
+    pub flavour: Flavour,
+    /// Where that came from, for messages.
+    pub source: &'static str,
+}
+
+/// The presets by D4RL layout and goal setting: (maze, multigoal) ->
+/// preset. D4RL's umaze file without multigoal is `antmaze-umaze`, with it
+/// `-umaze-diverse`; the others are `-play` without and `-diverse` with.
+fn preset_of(maze: Maze, diverse: bool) -> &'static str {
+    match (maze, diverse) {
+        (Maze::Umaze, false) => "antmaze-umaze",
+        (Maze::Umaze, true) => "antmaze-umaze-diverse",
+        (Maze::Medium, false) => "antmaze-medium-play",
+        (Maze::Medium, true) => "antmaze-medium-diverse",
+        (Maze::Large, false) => "antmaze-large-play",
+        (Maze::Large, true) => "antmaze-large-diverse",
+    }
+}
+
+/// Recognises an antmaze dataset from its path: D4RL's file basenames
+/// (`Ant_maze_u-maze_noisy_multistart_False_multigoal_False_sparse.hdf5`,
+/// v2 with `_fixed`), D4RL names (`antmaze-medium-play-v2[.hdf5]`) and
+/// Minari folders (`.../antmaze/large-diverse-v1[/data/main_data.hdf5]`).
+pub fn identify(path: &std::path::Path) -> Option<AntMazeDataset> {
+    let parts: Vec<String> = path
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy().to_ascii_lowercase())
+        .collect();
+    let last = parts.last()?.clone();
+    let stem = last.strip_suffix(".hdf5").unwrap_or(&last).to_string();
+    // D4RL's original basenames.
+    if let Some(rest) = stem.strip_prefix("ant_maze_") {
+        let maze = if rest.starts_with("u-maze") {
+            Maze::Umaze
+        } else if rest.starts_with("big-maze") {
+            Maze::Medium
+        } else if rest.starts_with("hardest-maze") {
+            Maze::Large
+        } else {
+            return None;
+        };
+        let diverse = rest.contains("multigoal_true");
+        let fixed = rest.ends_with("_fixed");
+        return Some(AntMazeDataset {
+            preset: preset_of(maze, diverse),
+            maze,
+            flavour: if fixed {
+                Flavour::D4rlV2
+            } else {
+                Flavour::D4rlV0
+            },
+            source: "D4RL's file name",
+        });
+    }
+    let named = |name: &str| -> Option<(Maze, bool)> {
+        let (maze, rest) = match name.split_once('-') {
+            Some((m, r)) => (Maze::parse(m)?, r),
+            None => (Maze::parse(name)?, ""),
+        };
+        let diverse = match (maze, rest) {
+            (Maze::Umaze, "") => false,
+            (_, "diverse") => true,
+            (Maze::Medium | Maze::Large, "play") => false,
+            _ => return None,
+        };
+        Some((maze, diverse))
+    };
+    let split_version = |s: &str| -> (String, Option<String>) {
+        match s.rsplit_once("-v") {
+            Some((b, v)) if !v.is_empty() && v.bytes().all(|c| c.is_ascii_digit()) => {
+                (b.to_string(), Some(v.to_string()))
+            }
+            _ => (s.to_string(), None),
+        }
+    };
+    // D4RL names.
+    if let Some(rest) = stem.strip_prefix("antmaze-") {
+        let (base, version) = split_version(rest);
+        let (maze, diverse) = named(&base)?;
+        return Some(AntMazeDataset {
+            preset: preset_of(maze, diverse),
+            maze,
+            flavour: if version.as_deref() == Some("2") {
+                Flavour::D4rlV2
+            } else {
+                Flavour::D4rlV0
+            },
+            source: "the D4RL dataset name",
+        });
+    }
+    // Minari: a folder `<name>-v<k>` under `antmaze`, given as the folder
+    // or as its data file.
+    let i = parts.iter().rposition(|p| p == "antmaze")?;
+    let (base, _) = split_version(parts.get(i + 1)?);
+    let (maze, diverse) = named(&base)?;
+    Some(AntMazeDataset {
+        preset: preset_of(maze, diverse),
+        maze,
+        flavour: Flavour::GymV4 {
+            continuing: true,
+            reset_target: false,
+        },
+        source: "the Minari dataset folder",
+    })
 }
 
 /// One AntMaze task: a maze in a flavour.

@@ -38,6 +38,7 @@
 pub mod antmaze;
 pub mod bandit;
 pub mod mujoco;
+pub mod navigator;
 
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};

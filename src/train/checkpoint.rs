@@ -61,8 +61,11 @@ pub struct EvalRow {
     pub min: f64,
     /// Largest return.
     pub max: f64,
-    /// Normalised score of the mean return.
+    /// Normalised score of the mean return (antmaze: 100 x success rate).
     pub score: f64,
+    /// Fraction of episodes that reached the goal (antmaze only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub success_rate: Option<f64>,
 }
 
 /// Running sums of the statistics since the last `metrics.csv` row.

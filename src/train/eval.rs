@@ -41,8 +41,23 @@ pub struct Episode {
     pub ret: f64,
     /// Steps taken.
     pub length: usize,
-    /// Normalised D4RL score of the return (`None` for the bandit).
+    /// Normalised D4RL score (`None` for the bandit): of the return, or
+    /// for antmaze 100 if the goal was reached, else 0.
     pub score: Option<f64>,
+    /// The goal was reached at some step (antmaze; false for tasks
+    /// without a goal).
+    #[serde(default)]
+    pub success: bool,
+}
+
+/// The normalised score of one episode: antmaze's is 100 x success (its
+/// D4RL references are 0 and 1 and success is what they measure),
+/// otherwise [`Task::normalized_score`] of the return.
+pub fn episode_score(task: Task, ret: f64, success: bool) -> Option<f64> {
+    match task {
+        Task::Antmaze => Some(if success { 100.0 } else { 0.0 }),
+        _ => task.normalized_score(ret),
+    }
 }
 
 /// Summary of an evaluation.
@@ -62,8 +77,12 @@ pub struct EvalStats {
     pub min: f64,
     /// Largest return.
     pub max: f64,
-    /// Normalised score of the mean return (`None` for the bandit).
+    /// Normalised score (`None` for the bandit): of the mean return, or
+    /// for antmaze 100 x the success rate.
     pub score: Option<f64>,
+    /// Fraction of episodes that reached the goal (antmaze only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub success_rate: Option<f64>,
 }
 
 impl EvalStats {
@@ -84,6 +103,12 @@ impl EvalStats {
         } else {
             0.5 * (sorted[m / 2 - 1] + sorted[m / 2])
         };
+        let success_rate = (task == Task::Antmaze)
+            .then(|| episodes.iter().filter(|e| e.success).count() as f64 / n);
+        let score = match success_rate {
+            Some(s) => Some(100.0 * s),
+            None => task.normalized_score(mean),
+        };
         Ok(EvalStats {
             task,
             mean,
@@ -91,7 +116,8 @@ impl EvalStats {
             std,
             min: sorted[0],
             max: sorted[m - 1],
-            score: task.normalized_score(mean),
+            score,
+            success_rate,
             episodes,
         })
     }
@@ -138,14 +164,15 @@ pub fn act_per_episode<T: Float>(
 /// least as many environments as seeds): each step, `act(live, states)`
 /// gets the live episodes' indices and their states (one row each) and
 /// returns one action row per live episode; the actions are clipped to
-/// [-1, 1] and those environments stepped. Returns each episode's return
-/// and length. The one episode runner of `dac` (evaluation here, the
+/// [-1, 1] and those environments stepped. Returns each episode's return,
+/// length and whether it reached the goal at some step. The one episode
+/// runner of `dac` (evaluation here, the
 /// snapshots' evaluation of `dac collect`).
 pub fn run_episodes<T: Float>(
     envs: &mut [Box<dyn Env>],
     seeds: &[u64],
     mut act: impl FnMut(&[usize], &Tensor<T>) -> Tensor<T>,
-) -> Result<Vec<(f64, usize)>> {
+) -> Result<Vec<(f64, usize, bool)>> {
     let n = seeds.len();
     if n == 0 {
         bail!("an evaluation needs at least one episode");
@@ -161,6 +188,7 @@ pub fn run_episodes<T: Float>(
         .collect();
     let mut ret = vec![0.0f64; n];
     let mut len = vec![0usize; n];
+    let mut success = vec![false; n];
     let mut live: Vec<usize> = (0..n).collect();
     while !live.is_empty() {
         let states = Tensor::from_fn(live.len(), od, |r, j| T::from_f64(obs[live[r]][j]));
@@ -175,6 +203,7 @@ pub fn run_episodes<T: Float>(
                 .with_context(|| format!("evaluation episode {i} (seed {})", seeds[i]))?;
             ret[i] += step.reward;
             len[i] += 1;
+            success[i] |= step.success;
             let done = step.done();
             obs[i] = step.obs;
             if !done {
@@ -183,7 +212,12 @@ pub fn run_episodes<T: Float>(
         }
         live = still;
     }
-    Ok(ret.into_iter().zip(len).collect())
+    Ok(ret
+        .into_iter()
+        .zip(len)
+        .zip(success)
+        .map(|((r, l), s)| (r, l, s))
+        .collect())
 }
 
 /// Evaluates `agent` on one episode per seed ([`run_episodes`]), each step
@@ -220,11 +254,12 @@ pub fn evaluate<T: Float>(
     let episodes = results
         .into_iter()
         .zip(seeds)
-        .map(|((ret, length), &seed)| Episode {
+        .map(|((ret, length, success), &seed)| Episode {
             seed,
             ret,
             length,
-            score: task.normalized_score(ret),
+            score: episode_score(task, ret, success),
+            success,
         })
         .collect();
     EvalStats::from_episodes(task, episodes)

@@ -4,7 +4,7 @@
 //! Updates `0..K` are offline as usual. Update `i >= K` is preceded by one
 //! step of a fine-tuning environment (its own, not an evaluation
 //! environment, with reset seeds [`finetune_reset_seed`] from the run seed
-//! + 100):
+//! + 100, and for antmaze its own v0 goal drawn from the run seed + 100):
 //!
 //! ```text
 //! a       = act(s)                      N_a candidates, argmax of mean_h Q_tar_h
@@ -27,10 +27,11 @@
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
+use super::eval::episode_score;
 use crate::dac::Agent;
 use crate::dac::policy::Acting;
 use crate::data::{Batch, OnlineRows, RewardMap, RingBuffer, Transitions, online_mask};
-use crate::env::{Env, EnvSnapshot, Task, make_env};
+use crate::env::{Env, EnvSnapshot, Task};
 use crate::tensor::{Rng, Tensor};
 
 /// Mixed into the run seed to seed the buffer's offline subset.
@@ -68,6 +69,9 @@ pub struct OnlineEpisode {
     pub length: usize,
     /// Ended by a true termination (not the time limit).
     pub terminated: bool,
+    /// Reached the goal at some step (antmaze).
+    #[serde(default)]
+    pub success: bool,
 }
 
 /// The state of the online phase besides the buffer's rows.
@@ -81,6 +85,9 @@ pub struct OnlineState {
     pub episode: u64,
     /// Raw return of the running episode so far.
     pub ret: f64,
+    /// The running episode reached the goal so far (antmaze).
+    #[serde(default)]
+    pub success: bool,
     /// Environment steps of the running episode so far.
     pub length: usize,
     /// Environment steps in total.
@@ -114,17 +121,24 @@ pub struct Online {
 
 impl Online {
     /// Starts the phase: the buffer filled with the shaped offline `data`,
-    /// a fresh fine-tuning environment reset for episode 0.
-    pub fn start(data: &Transitions, task: Task, seed: u64, capacity: usize) -> Result<Online> {
+    /// the fresh fine-tuning environment `env` reset for episode 0 (`seed`
+    /// is the run seed).
+    pub fn start(
+        data: &Transitions,
+        mut env: Box<dyn Env>,
+        seed: u64,
+        capacity: usize,
+    ) -> Result<Online> {
         let buffer = RingBuffer::from_offline(data, capacity, seed ^ BUFFER_SALT)?;
         let map = data.shaping.map(&data.trajectory_returns)?;
-        let mut env = make_env(task)?;
+        let task = env.task();
         let obs = env.reset(finetune_reset_seed(seed, 0));
         let state = OnlineState {
             env: env.snapshot(),
             obs,
             episode: 0,
             ret: 0.0,
+            success: false,
             length: 0,
             env_steps: 0,
             act_rng: Rng::new(seed ^ ACT_SALT),
@@ -147,13 +161,14 @@ impl Online {
     /// environment restored.
     pub fn resume(
         data: &Transitions,
-        task: Task,
+        env: Box<dyn Env>,
         seed: u64,
         capacity: usize,
         state: OnlineState,
         rows: &OnlineRows,
     ) -> Result<Online> {
-        let mut o = Online::start(data, task, seed, capacity)?;
+        let task = env.task();
+        let mut o = Online::start(data, env, seed, capacity)?;
         o.buffer.restore_online(rows)?;
         o.env
             .restore(&state.env)
@@ -195,6 +210,7 @@ impl Online {
         self.buffer
             .push(&s, &a, r, &s2, online_mask(out.terminated, out.truncated));
         st.ret += out.reward;
+        st.success |= out.success;
         st.length += 1;
         st.env_steps += 1;
         let done = out.done();
@@ -206,13 +222,15 @@ impl Online {
             step,
             episode: st.episode,
             ret: st.ret,
-            score: self.task.normalized_score(st.ret),
+            score: episode_score(self.task, st.ret, st.success),
+            success: st.success,
             length: st.length,
             terminated: out.terminated && !out.truncated,
         };
         st.episodes.push(ep.clone());
         st.episode += 1;
         st.ret = 0.0;
+        st.success = false;
         st.length = 0;
         st.obs = self
             .env

@@ -17,6 +17,7 @@ use crate::atomic::write_atomic;
 use crate::dac::config::{PRESETS, preset_key, preset_task};
 use crate::dac::{Agent, Batch, DacConfig, StepStats};
 use crate::data::{self, Batcher, RewardShaping, Sampling, Transitions, ViewOptions};
+use crate::env::antmaze::{self, AntMaze, AntMazeSpec, Flavour, Maze};
 use crate::env::{Env, Task, make_envs};
 use crate::plot::{CurvesFigure, Panel, Series, curves_figure};
 use crate::runtime::thread_pool;
@@ -30,8 +31,11 @@ const BATCHER_SALT: u64 = 0xba7c_4e55;
 pub struct RunSettings {
     /// The dataset file.
     pub dataset: PathBuf,
-    /// The task (hopper, walker2d, halfcheetah).
+    /// The task (hopper, walker2d, halfcheetah, antmaze).
     pub env: Task,
+    /// The maze and flavour of an antmaze run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub antmaze: Option<AntMazeSpec>,
     /// The preset used, or `default` for the spec's defaults.
     pub preset: String,
     /// Training steps.
@@ -146,6 +150,10 @@ pub struct TrainArgs {
     pub finetune_at: Option<u64>,
     /// `--buffer-size` (default 1,000,000).
     pub buffer_size: Option<usize>,
+    /// `--maze` (antmaze; default from the file name).
+    pub maze: Option<String>,
+    /// `--antmaze-flavour` (antmaze; default from the file name, else d4rl-v0).
+    pub antmaze_flavour: Option<String>,
     /// Stop (as if killed) once this many steps are done; for tests.
     pub halt_at: Option<u64>,
     /// Show the progress bar (on a terminal).
@@ -163,15 +171,68 @@ pub const DEFAULT_LOG_EVERY: u64 = 1_000;
 /// The final score averages this many last evaluations.
 pub const FINAL_EVALS: usize = 5;
 
-/// Parses `--env`: the three locomotion tasks; antmaze gets a plain "not yet".
+/// Parses `--env`: the three locomotion tasks and antmaze.
 pub fn parse_env(name: &str) -> Result<Task> {
     match Task::parse(name) {
-        Some(t @ (Task::Hopper | Task::Walker2d | Task::Halfcheetah)) => Ok(t),
-        Some(Task::Antmaze) => bail!(
-            "--env antmaze: antmaze datasets cannot be trained with `dac train` yet, \
-             because dac has no maze environment to evaluate in (the antmaze presets are kept)"
+        Some(t @ (Task::Hopper | Task::Walker2d | Task::Halfcheetah | Task::Antmaze)) => Ok(t),
+        _ => bail!("unknown --env '{name}' (choose hopper, walker2d, halfcheetah or antmaze)"),
+    }
+}
+
+/// The maze and flavour of an antmaze run: `--maze` and
+/// `--antmaze-flavour` if given (the maze checked against what the file's
+/// name says), else what the name says, the flavour defaulting to d4rl-v0.
+pub fn resolve_antmaze(
+    dataset: &Path,
+    maze: Option<&str>,
+    flavour: Option<&str>,
+) -> Result<AntMazeSpec> {
+    let named = antmaze::identify(dataset);
+    let given = maze
+        .map(|m| {
+            Maze::parse(m)
+                .with_context(|| format!("unknown --maze '{m}' (choose umaze, medium or large)"))
+        })
+        .transpose()?;
+    let maze = match (given, named) {
+        (Some(g), Some(n)) if g != n.maze => bail!(
+            "--maze {g} does not fit {}: {} says {} ({})",
+            dataset.display(),
+            n.source,
+            n.maze,
+            n.preset
         ),
-        _ => bail!("unknown --env '{name}' (choose hopper, walker2d or halfcheetah)"),
+        (Some(g), _) => g,
+        (None, Some(n)) => n.maze,
+        (None, None) => bail!(
+            "{}: the file name does not say which maze it is: pass --maze umaze|medium|large",
+            dataset.display()
+        ),
+    };
+    let flavour = match flavour {
+        Some(f) => Flavour::parse(f).with_context(|| {
+            format!(
+                "unknown --antmaze-flavour '{f}' (choose {})",
+                Flavour::NAMES.join(", ")
+            )
+        })?,
+        None => named.map_or(Flavour::D4rlV0, |n| n.flavour),
+    };
+    Ok(AntMazeSpec { maze, flavour })
+}
+
+/// `n` evaluation (or fine-tuning) environments of a run; an antmaze v0
+/// goal is drawn from `goal_seed`.
+pub fn make_run_envs(run: &RunSettings, n: usize, goal_seed: u64) -> Result<Vec<Box<dyn Env>>> {
+    match (run.env, run.antmaze) {
+        (Task::Antmaze, Some(spec)) => Ok(AntMaze::many(spec, goal_seed, n)?
+            .into_iter()
+            .map(|e| Box::new(e) as Box<dyn Env>)
+            .collect()),
+        (Task::Antmaze, None) => {
+            bail!("an antmaze run needs its maze and flavour (config.toml [run.antmaze])")
+        }
+        (t, _) => make_envs(t, n),
     }
 }
 
@@ -193,7 +254,27 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
         .file_name()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let from_file = preset_key(&file_name);
+    let from_file =
+        preset_key(&file_name).or_else(|| antmaze::identify(&dataset).map(|a| a.preset));
+    let antmaze = if env == Task::Antmaze {
+        let spec = resolve_antmaze(
+            &dataset,
+            args.maze.as_deref(),
+            args.antmaze_flavour.as_deref(),
+        )?;
+        if let Some(p) = args.preset.as_deref().and_then(preset_key)
+            && p.starts_with("antmaze-")
+            && !p.starts_with(&format!("antmaze-{}", spec.maze))
+        {
+            bail!("--preset {p} is for another maze than {}", spec.maze);
+        }
+        Some(spec)
+    } else {
+        if args.maze.is_some() || args.antmaze_flavour.is_some() {
+            bail!("--maze and --antmaze-flavour are for --env antmaze");
+        }
+        None
+    };
     if let Some(t) = preset_task(&file_name)
         && t != env
     {
@@ -254,6 +335,7 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
         run: RunSettings {
             dataset,
             env,
+            antmaze,
             preset,
             steps,
             eval_every,
@@ -316,6 +398,16 @@ fn resolve_resume(args: &TrainArgs, out: &Path) -> Result<RunConfig> {
     {
         return Err(differs("--env"));
     }
+    if let Some(m) = &args.maze
+        && r.antmaze.is_none_or(|a| a.maze.name() != m.as_str())
+    {
+        return Err(differs("--maze"));
+    }
+    if let Some(f) = &args.antmaze_flavour
+        && r.antmaze.is_none_or(|a| a.flavour.name() != f.as_str())
+    {
+        return Err(differs("--antmaze-flavour"));
+    }
     let checks = [
         ("--steps", args.steps.map(|v| v != r.steps)),
         ("--eval-every", args.eval_every.map(|v| v != r.eval_every)),
@@ -368,6 +460,16 @@ fn metrics_header() -> String {
 }
 const EVAL_HEADER: &str =
     "step,mean_return,median_return,std_return,min_return,max_return,normalized_score\n";
+/// antmaze's `eval.csv` header: the success rate added.
+const EVAL_HEADER_ANTMAZE: &str = "step,mean_return,median_return,std_return,min_return,max_return,normalized_score,success_rate\n";
+
+fn eval_header(task: Task) -> &'static str {
+    if task == Task::Antmaze {
+        EVAL_HEADER_ANTMAZE
+    } else {
+        EVAL_HEADER
+    }
+}
 const ONLINE_HEADER: &str = "step,episode,return,normalized_score,length,terminated\n";
 
 fn online_line(e: &OnlineEpisode) -> String {
@@ -392,10 +494,15 @@ fn metrics_line(step: u64, s: &StepStats) -> String {
 }
 
 fn eval_line(e: &EvalRow) -> String {
-    format!(
-        "{},{},{},{},{},{},{}\n",
+    let mut l = format!(
+        "{},{},{},{},{},{},{}",
         e.step, e.mean, e.median, e.std, e.min, e.max, e.score
-    )
+    );
+    if let Some(s) = e.success_rate {
+        write!(l, ",{s}").unwrap();
+    }
+    l.push('\n');
+    l
 }
 
 /// An append-only CSV file that can be cut back to a saved length.
@@ -569,7 +676,7 @@ fn write_curve(
 
 /// Evaluates `agent` the way the run does after `agent.step` steps.
 pub fn evaluate_run(agent: &Agent<f32>, run: &RunSettings, episodes: usize) -> Result<EvalStats> {
-    let mut envs = make_envs(run.env, episodes)?;
+    let mut envs = make_run_envs(run, episodes, run.seed)?;
     evaluate(
         agent,
         &mut envs,
@@ -584,7 +691,7 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
     let run = &cfg.run;
     // The environments are made before training so a missing MuJoCo set-up
     // fails now, not at the first evaluation.
-    let mut envs = make_envs(run.env, run.eval_episodes)?;
+    let mut envs = make_run_envs(run, run.eval_episodes, run.seed)?;
     let mut lp = start_or_resume(args, &out, &cfg, &data)?;
     if lp.agent.step >= run.steps {
         println!(
@@ -622,7 +729,8 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
                         "step {}: online fine-tuning starts (buffer of {} rows)",
                         lp.agent.step, run.buffer_size
                     ));
-                    lp.online = Some(Online::start(&data, run.env, run.seed, run.buffer_size)?);
+                    let env = make_run_envs(run, 1, run.seed.wrapping_add(100))?.remove(0);
+                    lp.online = Some(Online::start(&data, env, run.seed, run.buffer_size)?);
                 }
                 let o = lp.online.as_mut().expect("started above");
                 if let Some(ep) = o.env_step(&lp.agent, lp.agent.step + 1)? {
@@ -752,8 +860,15 @@ fn start_or_resume(
         };
         let online = match (ck.state.online.clone(), &ck.online_rows) {
             (Some(st), Some(rows)) => Some(
-                Online::resume(data, run.env, run.seed, run.buffer_size, st, rows)
-                    .with_context(|| format!("{}: resuming the online phase", out.display()))?,
+                Online::resume(
+                    data,
+                    make_run_envs(run, 1, run.seed.wrapping_add(100))?.remove(0),
+                    run.seed,
+                    run.buffer_size,
+                    st,
+                    rows,
+                )
+                .with_context(|| format!("{}: resuming the online phase", out.display()))?,
             ),
             _ => None,
         };
@@ -789,7 +904,7 @@ fn start_or_resume(
         batcher: Batcher::new(data.len, Sampling::Shuffled, run.seed ^ BATCHER_SALT)?,
         state: LoopState::default(),
         metrics: Csv::create(out.join("metrics.csv"), &metrics_header())?,
-        evalf: Csv::create(out.join("eval.csv"), EVAL_HEADER)?,
+        evalf: Csv::create(out.join("eval.csv"), eval_header(run.env))?,
         online_csv: run
             .finetune_at
             .map(|_| Csv::create(out.join("online.csv"), ONLINE_HEADER))
@@ -845,6 +960,7 @@ fn evaluate_and_checkpoint(
         min: ev.min,
         max: ev.max,
         score: ev.score.unwrap_or(f64::NAN),
+        success_rate: ev.success_rate,
     };
     lp.evalf.append(&eval_line(&row))?;
     lp.state.evals.push(row);

@@ -94,6 +94,10 @@ fn every_shaping_rule() {
         vec![2., 6., 10., 14., 18., 26.]
     );
     assert_eq!(
+        r(RewardShaping::AntmazeMinusQuarter),
+        vec![1.5, 3.5, 5.5, 7.5, 9.5, 13.5]
+    );
+    assert_eq!(
         r(RewardShaping::AntmazeX100),
         vec![100., 200., 300., 400., 500., 700.]
     );
@@ -166,9 +170,10 @@ fn task_check_and_names() {
         );
     }
     assert_eq!(RewardShaping::default(), RewardShaping::IqlLocomotion);
+    // The authors' antmaze runs used the trajectory-return rule too.
     assert_eq!(
         RewardShaping::default_for(Task::Antmaze),
-        RewardShaping::AntmazeMinusOne
+        RewardShaping::IqlLocomotion
     );
     assert!("antmaze".parse::<RewardShaping>().is_err());
 }

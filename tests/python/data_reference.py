@@ -79,6 +79,8 @@ def postprocess(o, a, r, no, d, shaping):
         r = r - np.float32(1)
     elif shaping == "antmaze_scaled":
         r = (r - np.float32(0.5)) * np.float32(4)
+    elif shaping == "antmaze_minus_quarter":
+        r = (r - np.float32(0.25)) * np.float32(2)
     elif shaping == "antmaze_x100":
         r = r * np.float32(100)
     elif shaping != "none":

@@ -97,10 +97,25 @@ pub fn out_dir(args: &CollectArgs) -> Result<PathBuf> {
     Ok(match &args.out {
         Some(d) => d.clone(),
         None => {
-            let env = crate::train::run::parse_env(&args.env)?;
+            let env = parse_sac_env(&args.env)?;
             PathBuf::from(format!("runs/collect-{env}-s{}", args.seed.unwrap_or(0)))
         }
     })
+}
+
+/// The task of a SAC collection: hopper, walker2d or halfcheetah.
+pub fn parse_sac_env(name: &str) -> Result<Task> {
+    match Task::parse(name) {
+        Some(t @ (Task::Hopper | Task::Walker2d | Task::Halfcheetah)) => Ok(t),
+        Some(Task::Antmaze) => bail!(
+            "--env antmaze: name the maze, as in --env antmaze-umaze, antmaze-medium or antmaze-large \
+             (the scripted navigator)"
+        ),
+        _ => bail!(
+            "unknown --env '{name}' (choose hopper, walker2d, halfcheetah, antmaze-umaze, \
+             antmaze-medium or antmaze-large)"
+        ),
+    }
 }
 
 /// What a call of [`collect`] ended with.
@@ -169,8 +184,51 @@ pub fn collect(args: &CollectArgs, progress: bool) -> Result<Outcome> {
     })
 }
 
+/// `dac collect --env antmaze-MAZE`: the scripted navigator's file
+/// ([`crate::env::navigator`]); only `--rows` (default 100,000), `--seed`
+/// and `--out` apply.
+fn run_antmaze(args: &CollectArgs, maze: crate::env::Maze) -> Result<()> {
+    let sac_only = [
+        ("--train-steps", args.train_steps.is_some()),
+        ("--resume", args.resume),
+        ("--warmup", args.warmup.is_some()),
+        ("--snapshot-every", args.snapshot_every.is_some()),
+        ("--checkpoint-every", args.checkpoint_every.is_some()),
+        ("--eval-episodes", args.eval_episodes.is_some()),
+        ("--hidden", args.hidden.is_some()),
+    ];
+    if let Some((flag, _)) = sac_only.iter().find(|(_, given)| *given) {
+        bail!(
+            "{flag} is for SAC collection; `dac collect --env {}` (the scripted navigator) takes --rows, --seed and --out",
+            args.env
+        );
+    }
+    let seed = args.seed.unwrap_or(0);
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("runs/collect-{}-s{seed}", args.env)));
+    let rows = args.rows.unwrap_or(100_000);
+    let t = Instant::now();
+    let c = crate::env::navigator::collect_antmaze(maze, rows, seed, &out)?;
+    println!(
+        "wrote {} ({} rows, {} episodes, {} reached the goal ({:.3}, {:.3})) in {:.1} s",
+        c.file.display(),
+        c.rows,
+        c.episodes,
+        c.successes,
+        c.goal[0],
+        c.goal[1],
+        t.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
 /// `dac collect` from the command line, with a progress bar.
 pub fn run(args: &CollectArgs) -> Result<()> {
+    if let Some(maze) = crate::env::navigator::parse_collect_maze(&args.env) {
+        return run_antmaze(args, maze);
+    }
     match collect(args, true)? {
         Outcome::Done(_) => Ok(()),
         Outcome::Halted(step) => {

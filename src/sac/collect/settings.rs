@@ -5,13 +5,15 @@ use super::*;
 /// Arguments of `dac collect`.
 #[derive(Clone, Debug, clap::Args)]
 pub struct CollectArgs {
-    /// The task: hopper, walker2d or halfcheetah.
+    /// The task: hopper, walker2d or halfcheetah (SAC), or antmaze-umaze,
+    /// antmaze-medium, antmaze-large (the scripted navigator).
     #[arg(long)]
     pub env: String,
     /// SAC environment steps [default: 1000000].
     #[arg(long)]
     pub train_steps: Option<u64>,
-    /// Rows of the medium and expert files [default: 1000000].
+    /// Rows of the medium and expert files [default: 1000000]; of the
+    /// antmaze file [default: 100000].
     #[arg(long)]
     pub rows: Option<usize>,
     /// Random seed [default: 0].
@@ -73,7 +75,7 @@ pub struct CollectSettings {
 impl CollectSettings {
     /// The settings `args` ask for (defaults filled in), checked.
     pub fn from_args(args: &CollectArgs) -> Result<CollectSettings> {
-        let env = crate::train::run::parse_env(&args.env)?;
+        let env = parse_sac_env(&args.env)?;
         let mut sac = SacConfig::new(env.obs_dim(), env.act_dim());
         if let Some(h) = args.hidden {
             sac.hidden = h;
