@@ -9,6 +9,7 @@
 mod support;
 
 mod antmaze_parity;
+mod antmaze_train;
 mod bandit_demo;
 mod bench_cli;
 mod checkpoint_format;

@@ -35,6 +35,7 @@ fn fake(dir: &Path, f: &Fake) -> PathBuf {
         run: RunSettings {
             dataset: PathBuf::from(format!("/data/{}.hdf5", f.dataset)),
             env,
+            antmaze: None,
             preset: preset.into(),
             steps: 1000,
             eval_every: 100,

@@ -155,6 +155,7 @@ fn statistics_and_normalised_scores_of_known_returns() {
             ret: r,
             length: 10,
             score: Task::Hopper.normalized_score(r),
+            success: false,
         })
         .collect();
     let s = EvalStats::from_episodes(Task::Hopper, eps).unwrap();
@@ -178,8 +179,25 @@ fn statistics_and_normalised_scores_of_known_returns() {
             ret: r,
             length: 1,
             score: None,
+            success: false,
         })
         .collect();
+    assert_eq!(s.success_rate, None, "no success rate off antmaze");
+    // antmaze: the score is 100 x the success rate, whatever the returns.
+    let am: Vec<Episode> = [(0.0, false), (3.0, true), (1.0, true), (0.0, false)]
+        .iter()
+        .map(|&(r, ok)| Episode {
+            seed: 0,
+            ret: r,
+            length: 5,
+            score: dac::train::eval::episode_score(Task::Antmaze, r, ok),
+            success: ok,
+        })
+        .collect();
+    let a = EvalStats::from_episodes(Task::Antmaze, am).unwrap();
+    assert_eq!(a.success_rate, Some(0.5));
+    assert_eq!(a.score, Some(50.0));
+    assert_eq!(a.episodes[1].score, Some(100.0));
     assert_eq!(
         EvalStats::from_episodes(Task::Hopper, three)
             .unwrap()
