@@ -79,6 +79,76 @@ struct Args {
     /// Where --sweep writes its table and plot.
     #[arg(long, default_value = "bench-sweep")]
     sweep_out: PathBuf,
+    /// Instead: environment steps/s of every simulated task (the three
+    /// locomotion tasks, the three mazes in both AntMaze flavours), one
+    /// thread, uniform random actions, median of 5 windows with min and max.
+    #[arg(long)]
+    env_steps: bool,
+}
+
+/// `--env-steps`: steps/s per environment (see [`Args::env_steps`]).
+fn env_steps(args: &Args) -> Result<()> {
+    use dac::env::antmaze::{AntMaze, AntMazeSpec, Flavour, Maze};
+    use dac::env::{Env, Task, make_env};
+    let window = if args.quick {
+        0.2
+    } else {
+        (args.seconds / 5.0).max(0.2)
+    };
+    let mut envs: Vec<(String, Box<dyn Env>)> = Vec::new();
+    for t in [Task::Hopper, Task::Walker2d, Task::Halfcheetah] {
+        envs.push((t.name().to_string(), make_env(t)?));
+    }
+    for flavour in [
+        Flavour::D4rlV0,
+        Flavour::GymV4 {
+            continuing: true,
+            reset_target: false,
+        },
+    ] {
+        for maze in Maze::ALL {
+            let e = AntMaze::many(AntMazeSpec { maze, flavour }, 0, 1)?.remove(0);
+            envs.push((format!("antmaze-{maze} ({flavour})"), Box::new(e)));
+        }
+    }
+    println!("environment steps/s, one thread, uniform random actions ({window:.1} s windows):");
+    println!("| environment | median | min | max |");
+    println!("|---|---|---|---|");
+    let mut rows = Vec::new();
+    for (name, mut env) in envs {
+        let mut rng = Rng::new(1);
+        let d = env.act_dim();
+        let mut episode = 0;
+        env.reset(episode);
+        let mut rates = Vec::new();
+        for _ in 0..5 {
+            let t0 = Instant::now();
+            let mut n = 0u64;
+            while t0.elapsed().as_secs_f64() < window {
+                let a: Vec<f64> = (0..d).map(|_| rng.uniform(-1.0, 1.0)).collect();
+                if env.step(&a)?.done() {
+                    episode += 1;
+                    env.reset(episode);
+                }
+                n += 1;
+            }
+            rates.push(n as f64 / t0.elapsed().as_secs_f64());
+        }
+        rates.sort_by(f64::total_cmp);
+        println!(
+            "| {name} | {:.0} | {:.0} | {:.0} |",
+            rates[2], rates[0], rates[4]
+        );
+        rows.push(json!({"env": name, "median": rates[2], "min": rates[0], "max": rates[4]}));
+    }
+    if let Some(p) = &args.json {
+        std::fs::write(
+            p,
+            serde_json::to_string_pretty(&json!({ "env_steps": rows }))?,
+        )
+        .with_context(|| format!("writing {}", p.display()))?;
+    }
+    Ok(())
 }
 
 /// The sweep's axes: name, values, and how a value changes the settings.
@@ -340,6 +410,9 @@ fn run(args: Args) -> Result<()> {
     }
     if !(args.seconds.is_finite() && args.seconds > 0.0) {
         bail!("--seconds must be a positive number");
+    }
+    if args.env_steps {
+        return env_steps(&args);
     }
     let pool = dac::runtime::thread_pool(args.threads)?;
     if args.sweep {

@@ -111,3 +111,35 @@ fn quick_sweep_writes_table_and_plot() {
     assert_eq!(&png[1..4], b"PNG");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn env_steps_reports_every_environment() {
+    let out = std::env::temp_dir().join(format!("dac-bench-env-{}.json", std::process::id()));
+    let o = Command::new(env!("CARGO_BIN_EXE_dac-bench"))
+        .args(["--env-steps", "--quick", "--json"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    let rows = v["env_steps"].as_array().unwrap();
+    let names: Vec<&str> = rows.iter().map(|r| r["env"].as_str().unwrap()).collect();
+    assert_eq!(names.len(), 9, "{names:?}");
+    for m in ["umaze", "medium", "large"] {
+        for f in ["d4rl-v0", "gym-v4"] {
+            assert!(
+                names.contains(&format!("antmaze-{m} ({f})").as_str()),
+                "{names:?}"
+            );
+        }
+    }
+    for r in rows {
+        let (lo, med, hi) = (
+            r["min"].as_f64().unwrap(),
+            r["median"].as_f64().unwrap(),
+            r["max"].as_f64().unwrap(),
+        );
+        assert!(0.0 < lo && lo <= med && med <= hi, "{r}");
+    }
+    let _ = std::fs::remove_file(&out);
+}

@@ -655,3 +655,68 @@ fn plans_set_online_fine_tuning_for_every_cell() {
         assert!(e.contains(needle), "{extra}: {e}");
     }
 }
+
+#[test]
+fn the_shipped_antmaze_plan_is_the_papers_protocol() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("plans/antmaze.toml");
+    let plan = Plan::from_file(&path).unwrap();
+    assert_eq!(plan.cells.len(), 48);
+    assert_eq!(
+        (
+            plan.protocol.steps,
+            plan.protocol.eval_every,
+            plan.protocol.eval_episodes
+        ),
+        (2_000_000, 10_000, 10)
+    );
+    let presets = [
+        "antmaze-umaze",
+        "antmaze-umaze-diverse",
+        "antmaze-medium-play",
+        "antmaze-medium-diverse",
+        "antmaze-large-play",
+        "antmaze-large-diverse",
+    ];
+    for (k, c) in plan.cells.iter().enumerate() {
+        assert_eq!(c.env, dac::env::Task::Antmaze);
+        assert_eq!(c.seed, (k % 8) as u64);
+        let p = presets[k / 8];
+        let a = dac::env::antmaze::identify(&c.dataset).unwrap();
+        assert_eq!(a.preset, p, "{}", c.name);
+        assert_eq!(a.flavour, dac::env::Flavour::D4rlV0);
+        let cfg = c.expected_config(&plan).unwrap();
+        assert_eq!(
+            cfg,
+            dac::dac::DacConfig::preset(p)
+                .map(|mut d| {
+                    d.total_steps = 2_000_000;
+                    d
+                })
+                .unwrap(),
+            "{}",
+            c.name
+        );
+        let want_rho = if p == "antmaze-large-play" { 1.1 } else { 1.0 };
+        assert_eq!((cfg.rho, cfg.eta, cfg.eta_lr), (want_rho, 0.1, 0.0), "{p}");
+        let want_lr = if p.starts_with("antmaze-large") {
+            1e-3
+        } else {
+            dac::dac::DacConfig::default().critic_lr
+        };
+        assert_eq!(cfg.critic_lr, want_lr, "{p}");
+    }
+    let d = dir("sweep_local", "shipped-antmaze");
+    let o = Command::new(env!("CARGO_BIN_EXE_dac"))
+        .args(["sweep", path.to_str().unwrap(), "--dry-run"])
+        .current_dir(&d)
+        .output()
+        .unwrap();
+    let out = ok(&o);
+    assert_eq!(
+        out.lines()
+            .filter(|l| l.contains(" train --dataset "))
+            .count(),
+        48
+    );
+    assert!(out.contains("--env antmaze"), "{out}");
+}
