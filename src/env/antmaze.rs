@@ -5,11 +5,12 @@
 //!   model (timestep 0.02, RK4, motors with ctrlrange +-30), what DAC's
 //!   antmaze numbers are on. The start cell is the origin and the row index
 //!   grows along y: wall cell (i, j) is a box at `(4j - 4, 4i - 4, 1)` of
-//!   half-sizes `(2, 2, 1)`. Actions map to `ctrl = clip(-30 + (a + 1) / 2
-//!   * 60, -30, 30)`. Reset: `qpos = qpos0 + U(-0.1, 0.1)`, `qvel = 0.1
-//!   N(0, 1)`. Goal: the goal cell's corner `4 (j - 1, i - 1)` + `U(0, 1) +
-//!   U(0, 0.5)` per axis, floored at 0; v0 draws it once per environment
-//!   (from the goal seed), v2 at every reset. Reward 1 and termination when
+//!   half-sizes `(2, 2, 1)`. Actions map to
+//!   `ctrl = clip(-30 + (a + 1) / 2 * 60, -30, 30)`. Reset:
+//!   `qpos = qpos0 + U(-0.1, 0.1)`, `qvel = 0.1 N(0, 1)`. Goal: the goal
+//!   cell's position `4 (j - 1, i - 1)` plus `U(0, 1) + U(0, 0.5)` per
+//!   axis, floored at 0; v0 draws it once per environment (from the goal
+//!   seed), v2 at every reset. Reward 1 and termination when
 //!   `||xy - goal|| <= 0.5`.
 //! - [`Flavour::GymV4`]: gymnasium-robotics 1.4.2's `AntMaze_*-v4` on
 //!   Gymnasium's ant model (timestep 0.01, ctrlrange +-1, gear 150;

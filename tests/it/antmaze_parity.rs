@@ -187,14 +187,10 @@ fn reference(spec: AntMazeSpec, cases: &[Case], dir: &Path) -> Value {
 fn same_structure(env: &AntMaze, want: &Value, what: &str) {
     let m = env.model();
     let f = m.ffi();
-    assert_eq!(f.nq as i64, want["nq"].as_i64().unwrap(), "{what}: nq");
-    assert_eq!(f.nv as i64, want["nv"].as_i64().unwrap(), "{what}: nv");
-    assert_eq!(f.nu as i64, want["nu"].as_i64().unwrap(), "{what}: nu");
-    assert_eq!(
-        f.ngeom as i64,
-        want["ngeom"].as_i64().unwrap(),
-        "{what}: ngeom"
-    );
+    assert_eq!(f.nq, want["nq"].as_i64().unwrap(), "{what}: nq");
+    assert_eq!(f.nv, want["nv"].as_i64().unwrap(), "{what}: nv");
+    assert_eq!(f.nu, want["nu"].as_i64().unwrap(), "{what}: nu");
+    assert_eq!(f.ngeom, want["ngeom"].as_i64().unwrap(), "{what}: ngeom");
     assert_eq!(f.opt.timestep, want["timestep"].as_f64().unwrap(), "{what}");
     assert_eq!(
         f.opt.integrator as i64,

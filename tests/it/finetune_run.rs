@@ -203,7 +203,7 @@ fn the_online_phase_steps_the_environment_once_per_update_and_records_real_trans
     let st = ck.state.online.unwrap();
     assert_eq!(st.episode, episode);
     assert_eq!(st.obs, obs);
-    assert_eq!(st.env.physics.len() > 0, true);
+    assert!(!st.env.physics.is_empty());
 
     // The curve has the online episodes and the switch (its legend).
     assert!(run.join("curve.png").is_file());
