@@ -709,8 +709,8 @@ fn resolve_task(file: &Path, env: Option<Task>) -> Result<Task> {
         (Some(t), _) => parse_env(t.name()),
         (None, Some(e)) => Ok(e),
         (None, None) => bail!(
-            "plan: the task of dataset {} is not in its file name: set `env` (hopper, walker2d \
-             or halfcheetah)",
+            "plan: the task of dataset {} is not in its file name: set `env` (hopper, walker2d, \
+             halfcheetah or antmaze; an antmaze file's name must also say its maze)",
             file.display()
         ),
     }
