@@ -405,3 +405,143 @@ fn bad_antmaze_input_fails_with_one_line() {
     ));
     assert!(e.contains("--train-steps is for SAC collection"), "{e}");
 }
+
+/// A Minari-layout antmaze dataset recorded in the gym flavour (umaze):
+/// dictionary observations, continuing episodes cut at 60 steps; every
+/// other episode starts at the goal, so returns differ.
+fn minari_umaze(root: &Path) -> PathBuf {
+    use dac::env::Env;
+    let folder = root.join("D4RL").join("antmaze").join("umaze-v1");
+    std::fs::create_dir_all(folder.join("data")).unwrap();
+    let f = hdf5::File::create(folder.join("data").join("main_data.hdf5")).unwrap();
+    let spec = AntMazeSpec {
+        maze: Maze::Umaze,
+        flavour: Flavour::GymV4 {
+            continuing: true,
+            reset_target: false,
+        },
+    };
+    let mut env = dac::env::AntMaze::many(spec, 0, 1).unwrap().remove(0);
+    let mut rng = dac::tensor::Rng::new(3);
+    for e in 0..8usize {
+        let mut obs = env.reset(e as u64);
+        if e % 2 == 0 {
+            let g = env.goal();
+            let mut q = env.qpos().to_vec();
+            q[0] = g[0] + 0.1;
+            q[1] = g[1];
+            let v = env.qvel().to_vec();
+            obs = env.set_state(&q, &v).unwrap();
+        }
+        let t = 60;
+        let (mut ag, mut ob, mut dg) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut acts, mut rew) = (Vec::new(), Vec::new());
+        let mut push_obs = |o: &[f64], goal: [f64; 2]| {
+            ag.extend(o[..2].iter().map(|&x| x as f32));
+            ob.extend(o[2..].iter().map(|&x| x as f32));
+            dg.extend(goal.iter().map(|&x| x as f32));
+        };
+        push_obs(&obs, env.goal());
+        for _ in 0..t {
+            let a: Vec<f64> = (0..8).map(|_| rng.uniform(-1.0, 1.0)).collect();
+            let st = env.step(&a).unwrap();
+            acts.extend(a.iter().map(|&x| x as f32));
+            rew.push(st.reward);
+            push_obs(&st.obs, env.goal());
+        }
+        let g = f.create_group(&format!("episode_{e}")).unwrap();
+        let o = g.create_group("observations").unwrap();
+        for (name, cols, v) in [
+            ("achieved_goal", 2, ag),
+            ("observation", 27, ob),
+            ("desired_goal", 2, dg),
+        ] {
+            o.new_dataset::<f32>()
+                .shape((t + 1, cols))
+                .create(name)
+                .unwrap()
+                .write_raw(&v)
+                .unwrap();
+        }
+        g.new_dataset::<f32>()
+            .shape((t, 8))
+            .create("actions")
+            .unwrap()
+            .write_raw(&acts)
+            .unwrap();
+        g.new_dataset::<f64>()
+            .shape(t)
+            .create("rewards")
+            .unwrap()
+            .write_raw(&rew)
+            .unwrap();
+        let trunc: Vec<bool> = (0..t).map(|s| s + 1 == t).collect();
+        for (name, v) in [("terminations", vec![false; t]), ("truncations", trunc)] {
+            g.new_dataset::<bool>()
+                .shape(t)
+                .create(name)
+                .unwrap()
+                .write_raw(&v)
+                .unwrap();
+        }
+    }
+    folder
+}
+
+#[test]
+fn a_minari_antmaze_folder_trains_in_the_gym_flavour() {
+    let d = dir("minari");
+    let folder = minari_umaze(&d);
+    let cfg = small_config(&d);
+    let info = ok(&dac(
+        &[
+            "dataset",
+            "info",
+            folder.to_str().unwrap(),
+            "--env",
+            "antmaze",
+            "--json",
+        ],
+        &[],
+    ));
+    let v: serde_json::Value = serde_json::from_str(&info).unwrap();
+    assert_eq!(
+        (v["obs_dim"].as_u64(), v["episodes"].as_u64()),
+        (Some(29), Some(8))
+    );
+    assert_eq!(
+        v["antmaze"]["flavour"], "gym-v4",
+        "Minari's folder: the gym flavour"
+    );
+    assert!(v["success_rate"].as_f64().unwrap() > 0.0);
+    let out = d.join("run");
+    let o = ok(&dac(
+        &[
+            "train",
+            "--dataset",
+            folder.to_str().unwrap(),
+            "--env",
+            "antmaze",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--steps",
+            "100",
+            "--eval-every",
+            "50",
+            "--eval-episodes",
+            "1",
+            "--threads",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &[],
+    ));
+    assert!(o.contains("preset antmaze-umaze"), "{o}");
+    let t = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(
+        t.contains("maze = \"umaze\"") && t.contains("flavour = \"gym-v4\""),
+        "{t}"
+    );
+    assert_eq!(support::summary(&out).evaluations, 2);
+}
