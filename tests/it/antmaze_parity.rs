@@ -243,6 +243,7 @@ fn parity(spec: AntMazeSpec, seed: u64) {
     let radius = spec.flavour.goal_radius();
     let mut successes = 0;
     let mut terminations = 0;
+    let mut truncations = 0;
     for (k, (case, rows)) in cs.iter().zip(want["cases"].as_array().unwrap()).enumerate() {
         env.reset(k as u64);
         env.set_goal(case.goal);
@@ -275,6 +276,7 @@ fn parity(spec: AntMazeSpec, seed: u64) {
             );
             successes += st.success as usize;
             terminations += st.terminated as usize;
+            truncations += st.truncated as usize;
             n += 1;
             let redrawn = env.goal() != before;
             if redrawn {
@@ -299,6 +301,7 @@ fn parity(spec: AntMazeSpec, seed: u64) {
         }
     }
     assert!(successes > 0, "{what}: the goal case succeeds");
+    assert!(truncations > 0, "{what}: an episode reaches the time limit");
     let episodic = !matches!(
         spec.flavour,
         Flavour::GymV4 {
