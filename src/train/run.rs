@@ -256,6 +256,14 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
         .unwrap_or_default();
     let from_file =
         preset_key(&file_name).or_else(|| antmaze::identify(&dataset).map(|a| a.preset));
+    if let Some(t) = preset_task(&file_name)
+        && t != env
+    {
+        bail!(
+            "{}: the file name says a {t} dataset but --env is {env}",
+            dataset.display()
+        );
+    }
     let antmaze = if env == Task::Antmaze {
         let spec = resolve_antmaze(
             &dataset,
@@ -275,14 +283,6 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
         }
         None
     };
-    if let Some(t) = preset_task(&file_name)
-        && t != env
-    {
-        bail!(
-            "{}: the file name says a {t} dataset but --env is {env}",
-            dataset.display()
-        );
-    }
     let preset = match &args.preset {
         Some(p) => {
             let k = preset_key(p).with_context(|| {

@@ -394,9 +394,19 @@ fn bad_arguments_fail_with_one_clear_line() {
     };
     assert_fails(
         &base("ant", ds),
-        &["unknown --env 'ant'", "hopper, walker2d or halfcheetah"],
+        &[
+            "unknown --env 'ant'",
+            "hopper, walker2d, halfcheetah or antmaze",
+        ],
     );
-    assert_fails(&base("antmaze", ds), &["antmaze", "no maze environment"]);
+    assert_fails(
+        &base("antmaze", ds),
+        &[
+            "hopper-medium-v2.hdf5",
+            "hopper dataset",
+            "--env is antmaze",
+        ],
+    );
     assert_fails(
         &base("walker2d", ds),
         &[
