@@ -11,8 +11,10 @@
 //! - [`bandit`]: the paper's 2-D bandit (section 8), `dac`'s main job.
 //! - [`task`]: the tasks `dac` knows, their sizes and score references.
 //! - [`data`]: D4RL and Minari files, the Q-learning view, batches (section 6).
-//! - [`env`]: environments: the bandit and the MuJoCo locomotion tasks.
-//! - [`train`]: `dac train` and `dac eval`: the protocol of section 7, checkpoints.
+//! - [`env`]: environments: the bandit, the MuJoCo locomotion tasks, AntMaze in
+//!   its D4RL and gymnasium-robotics flavours (section 10), the scripted navigator.
+//! - [`train`]: `dac train` and `dac eval`: the protocol of section 7, checkpoints,
+//!   online fine-tuning (section 9).
 //! - [`sac`]: online SAC on the same engine, behind `dac collect`.
 //! - [`sweep`]: `dac sweep`: grids of runs, locally or on Slurm.
 //! - [`report`]: `dac report`: the results table of run folders.

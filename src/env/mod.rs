@@ -1,6 +1,9 @@
-//! Environments a policy acts in: the paper's 2-D bandit (docs/ALGORITHM.md section 8)
-//! and the MuJoCo locomotion tasks Hopper, Walker2d and HalfCheetah with
-//! Gymnasium v4 semantics (the task definitions behind D4RL's `*-v2` data).
+//! Environments a policy acts in: the paper's 2-D bandit (docs/ALGORITHM.md section 8),
+//! the MuJoCo locomotion tasks Hopper, Walker2d and HalfCheetah with
+//! Gymnasium v4 semantics (the task definitions behind D4RL's `*-v2` data),
+//! and AntMaze in D4RL's and gymnasium-robotics' versions ([`antmaze`],
+//! section 10; made with [`AntMaze::many`], as they need a maze and a goal
+//! seed) with its scripted navigator ([`navigator`]).
 //!
 //! Every environment implements [`Env`]: `reset(seed)` starts an episode and
 //! returns the first observation; `step(action)` advances it and returns a
@@ -147,7 +150,7 @@ pub trait Env: Send + std::fmt::Debug {
 }
 
 /// A fresh environment for `task`. The MuJoCo tasks load their model file
-/// (see [`mujoco_assets_dir`]); antmaze has no simulator in `dac` yet.
+/// (see [`mujoco_assets_dir`]); antmaze needs its maze ([`AntMaze::many`]).
 pub fn make_env(task: Task) -> Result<Box<dyn Env>> {
     Ok(make_envs(task, 1)?.pop().expect("one environment"))
 }
@@ -164,7 +167,8 @@ pub fn make_envs(task: Task, n: usize) -> Result<Vec<Box<dyn Env>>> {
             .map(|e| Box::new(e) as Box<dyn Env>)
             .collect()),
         Task::Antmaze => bail!(
-            "antmaze has no simulator in dac yet: its datasets can be trained on but not evaluated"
+            "an antmaze environment needs its maze and flavour: use AntMaze::many (dac train \
+             takes them from the file name, --maze and --antmaze-flavour)"
         ),
     }
 }

@@ -14,9 +14,9 @@
 //!
 //! | file | content |
 //! |---|---|
-//! | `config.toml` | `[run]` (dataset, env, preset, steps, intervals, seed, reward shaping) and `[dac]` (every [`crate::dac::DacConfig`] field) |
+//! | `config.toml` | `[run]` (dataset, env, preset, steps, intervals, seed, reward shaping, `finetune_at` and `buffer_size`, antmaze's `[run.antmaze]` maze and flavour) and `[dac]` (every [`crate::dac::DacConfig`] field) |
 //! | `metrics.csv` | every `log_every` steps and at each evaluation: the step and every [`crate::dac::StepStats`] field averaged over the steps since the previous row |
-//! | `eval.csv` | step, mean, median, std, min and max return, normalised score |
+//! | `eval.csv` | step, mean, median, std, min and max return, normalised score (antmaze: 100 x the success rate, and a `success_rate` column) |
 //! | `online.csv` | with `--finetune-at`: per finished online episode, the step, episode index, return, normalised score, length, terminated (docs/ALGORITHM.md section 9) |
 //! | `curve.png` | normalised score (evaluations; with `--finetune-at` also the online episodes and the switch) and critic loss against steps |
 //! | `summary.json` | `final_score`, `best_score`, `steps`, `wall_s`, `updates_per_s` (written at the end); with `--finetune-at` also `online`: environment steps, episodes, the last 10 episodes' mean return and score, online and offline iterations per second |
