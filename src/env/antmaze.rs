@@ -35,7 +35,9 @@ use anyhow::{Result, bail};
 use mujoco_rs::prelude::{MjData, MjModel};
 use serde::{Deserialize, Serialize};
 
-use super::mujoco::{INTEGRATION_STATE, asset_path, load_model_text};
+use super::mujoco::{
+    INTEGRATION_STATE, asset_path, load_model_text, put_checked_state, restore_physics, write_state,
+};
 use super::{Env, EnvSnapshot, Step, Task, check_action};
 use crate::tensor::Rng;
 
@@ -576,12 +578,6 @@ impl AntMaze {
     pub fn at_goal(&self) -> bool {
         dist(self.xy(), self.goal) <= self.spec.flavour.goal_radius()
     }
-
-    fn put_state(&mut self, qpos: &[f64], qvel: &[f64]) {
-        self.data.qpos_mut().copy_from_slice(qpos);
-        self.data.qvel_mut().copy_from_slice(qvel);
-        self.data.forward();
-    }
 }
 
 impl Env for AntMaze {
@@ -629,7 +625,7 @@ impl Env for AntMaze {
         };
         self.steps = 0;
         self.running = true;
-        self.put_state(&qpos, &qvel);
+        write_state(&mut self.data, &qpos, &qvel);
         self.observation()
     }
 
@@ -697,17 +693,7 @@ impl Env for AntMaze {
     }
 
     fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>> {
-        if qpos.len() != 15 || qvel.len() != 14 {
-            bail!(
-                "antmaze: set_state got qpos of {} and qvel of {} entries, the ant has 15 and 14",
-                qpos.len(),
-                qvel.len()
-            );
-        }
-        if qpos.iter().chain(qvel).any(|x| !x.is_finite()) {
-            bail!("antmaze: set_state got a non-finite qpos/qvel entry");
-        }
-        self.put_state(qpos, qvel);
+        put_checked_state(&mut self.data, Task::Antmaze, qpos, qvel)?;
         Ok(self.observation())
     }
 
@@ -722,26 +708,13 @@ impl Env for AntMaze {
     }
 
     fn restore(&mut self, snap: &EnvSnapshot) -> Result<()> {
-        let want = self.data.model().state_size(INTEGRATION_STATE);
-        if snap.physics.len() != want || snap.extra.len() != 2 {
+        if snap.extra.len() != 2 || snap.extra.iter().any(|x| !x.is_finite()) {
             bail!(
-                "antmaze: the snapshot has {} physics values and {} goal values, this maze needs {want} and 2",
-                snap.physics.len(),
+                "antmaze: the snapshot's goal has {} values, expected 2 finite ones",
                 snap.extra.len()
             );
         }
-        if snap
-            .physics
-            .iter()
-            .chain(&snap.extra)
-            .any(|x| !x.is_finite())
-        {
-            bail!("antmaze: the snapshot has a non-finite value");
-        }
-        self.data
-            .set_state(&snap.physics, INTEGRATION_STATE)
-            .map_err(|e| anyhow::anyhow!("antmaze: cannot restore the snapshot: {e}"))?;
-        self.data.forward();
+        restore_physics(&mut self.data, Task::Antmaze, &snap.physics)?;
         self.steps = snap.steps;
         self.running = snap.running;
         self.rng = snap.rng.clone();

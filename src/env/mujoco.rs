@@ -372,7 +372,7 @@ impl Env for Locomotion {
         }
         self.steps = 0;
         self.running = true;
-        self.put_state(&qpos, &qvel);
+        write_state(&mut self.data, &qpos, &qvel);
         self.observation()
     }
 
@@ -428,19 +428,7 @@ impl Env for Locomotion {
     }
 
     fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>> {
-        let task = self.spec.task;
-        let (nq, nv) = (self.data.qpos().len(), self.data.qvel().len());
-        if qpos.len() != nq || qvel.len() != nv {
-            bail!(
-                "{task}: set_state got qpos of {} and qvel of {} entries, the model has {nq} and {nv}",
-                qpos.len(),
-                qvel.len()
-            );
-        }
-        if qpos.iter().chain(qvel).any(|x| !x.is_finite()) {
-            bail!("{task}: set_state got a non-finite qpos/qvel entry");
-        }
-        self.put_state(qpos, qvel);
+        put_checked_state(&mut self.data, self.spec.task, qpos, qvel)?;
         Ok(self.observation())
     }
 
@@ -455,23 +443,13 @@ impl Env for Locomotion {
     }
 
     fn restore(&mut self, snap: &EnvSnapshot) -> Result<()> {
-        let task = self.spec.task;
-        let want = self.data.model().state_size(INTEGRATION_STATE);
-        if snap.physics.len() != want {
+        if !snap.extra.is_empty() {
             bail!(
-                "{task}: the snapshot has {} physics values, this model's integration state has {want}",
-                snap.physics.len()
+                "{}: the snapshot is of another task (it has a goal)",
+                self.spec.task
             );
         }
-        if snap.physics.iter().any(|x| !x.is_finite()) {
-            bail!("{task}: the snapshot has a non-finite physics value");
-        }
-        self.data
-            .set_state(&snap.physics, INTEGRATION_STATE)
-            .map_err(|e| anyhow::anyhow!("{task}: cannot restore the snapshot: {e}"))?;
-        // Positions of bodies etc. follow from the restored state; the next
-        // step recomputes them anyway, and the observation reads qpos/qvel.
-        self.data.forward();
+        restore_physics(&mut self.data, self.spec.task, &snap.physics)?;
         self.steps = snap.steps;
         self.running = snap.running;
         self.rng = snap.rng.clone();
@@ -479,20 +457,66 @@ impl Env for Locomotion {
     }
 }
 
+/// Writes `(qpos, qvel)` into `data` after checking their sizes and
+/// values, and recomputes the derived quantities (`mj_forward`), as
+/// Gymnasium's `set_state` does. Shared by the MuJoCo environments.
+pub(crate) fn put_checked_state(
+    data: &mut MjData<Arc<MjModel>>,
+    task: Task,
+    qpos: &[f64],
+    qvel: &[f64],
+) -> Result<()> {
+    let (nq, nv) = (data.qpos().len(), data.qvel().len());
+    if qpos.len() != nq || qvel.len() != nv {
+        bail!(
+            "{task}: set_state got qpos of {} and qvel of {} entries, the model has {nq} and {nv}",
+            qpos.len(),
+            qvel.len()
+        );
+    }
+    if qpos.iter().chain(qvel).any(|x| !x.is_finite()) {
+        bail!("{task}: set_state got a non-finite qpos/qvel entry");
+    }
+    write_state(data, qpos, qvel);
+    Ok(())
+}
+
+/// Writes `(qpos, qvel)` (of the model's sizes) and runs `mj_forward`.
+pub(crate) fn write_state(data: &mut MjData<Arc<MjModel>>, qpos: &[f64], qvel: &[f64]) {
+    data.qpos_mut().copy_from_slice(qpos);
+    data.qvel_mut().copy_from_slice(qvel);
+    data.forward();
+}
+
+/// Puts a snapshot's integration state ([`INTEGRATION_STATE`]) back into
+/// `data`, checked against the model. Shared by the MuJoCo environments.
+pub(crate) fn restore_physics(
+    data: &mut MjData<Arc<MjModel>>,
+    task: Task,
+    physics: &[f64],
+) -> Result<()> {
+    let want = data.model().state_size(INTEGRATION_STATE);
+    if physics.len() != want {
+        bail!(
+            "{task}: the snapshot has {} physics values, this model's integration state has {want}",
+            physics.len()
+        );
+    }
+    if physics.iter().any(|x| !x.is_finite()) {
+        bail!("{task}: the snapshot has a non-finite physics value");
+    }
+    data.set_state(physics, INTEGRATION_STATE)
+        .map_err(|e| anyhow::anyhow!("{task}: cannot restore the snapshot: {e}"))?;
+    // Positions of bodies etc. follow from the restored state; the next
+    // step recomputes them anyway, and the observation reads qpos/qvel.
+    data.forward();
+    Ok(())
+}
+
 /// MuJoCo's `mjSTATE_INTEGRATION`: everything `mj_step` reads, the
 /// solver's warm start included, so a restored simulation steps exactly as
 /// the original.
 pub(crate) const INTEGRATION_STATE: u32 = mujoco_rs::mujoco_c::mjtState::mjSTATE_INTEGRATION as u32;
-
-impl Locomotion {
-    /// Writes `(qpos, qvel)` and recomputes the derived quantities
-    /// (`mj_forward`), as Gymnasium's `set_state` does.
-    fn put_state(&mut self, qpos: &[f64], qvel: &[f64]) {
-        self.data.qpos_mut().copy_from_slice(qpos);
-        self.data.qvel_mut().copy_from_slice(qvel);
-        self.data.forward();
-    }
-}
 
 #[cfg(test)]
 mod tests {
