@@ -1055,4 +1055,7 @@ pub fn print_eval(r: &EvalReport) {
     if let Some(s) = e.score {
         println!("normalised score {s:.2}");
     }
+    if let Some(r) = e.success_rate {
+        println!("success rate {r:.3}");
+    }
 }
