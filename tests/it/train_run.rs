@@ -553,5 +553,38 @@ fn walker2d_and_halfcheetah_train_end_to_end() {
                 .unwrap();
         assert_eq!(s.steps, 100);
         assert!((s.final_score - 0.5 * (e[0][6] + e[1][6])).abs() < 1e-9);
+
+        // And fine-tuned online for the last 40 steps.
+        let ft = d.join("finetune");
+        ok(&dac(
+            &[
+                "train",
+                "--dataset",
+                data.to_str().unwrap(),
+                "--env",
+                name,
+                "--config",
+                cfg.to_str().unwrap(),
+                "--steps",
+                "100",
+                "--eval-every",
+                "50",
+                "--eval-episodes",
+                "1",
+                "--threads",
+                "1",
+                "--finetune-at",
+                "60",
+                "--buffer-size",
+                "4000",
+                "--out",
+                ft.to_str().unwrap(),
+            ],
+            &[],
+        ));
+        let on = support::summary(&ft).online.unwrap();
+        assert_eq!((on.finetune_at, on.env_steps), (60, 40), "{name}");
+        let rows = checkpoint::load_latest(&ft).unwrap().online_rows.unwrap();
+        assert_eq!(rows.rewards.len(), 40, "{name}");
     }
 }
