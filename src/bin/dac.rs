@@ -52,7 +52,7 @@ struct TrainCli {
     #[arg(long)]
     maze: Option<String>,
     /// The AntMaze version evaluated in: d4rl-v0, d4rl-v2, gym-v4,
-    /// gym-v4-reset-target, gym-v4-episodic [default: from the file name, else d4rl-v0].
+    /// gym-v4-reset-target, gym-v4-episodic, gym-v4-diverse-gr [default: from the file name, else d4rl-v0].
     #[arg(long)]
     antmaze_flavour: Option<String>,
     /// A preset of docs/ALGORITHM.md section 7 (default: inferred from the file name).

@@ -24,7 +24,11 @@
 //!   reached goal is redrawn (until it is farther than 0.45) after the
 //!   step's reward.
 //!
-//! Both: 5 MuJoCo steps per environment step, observation `qpos (15) ++
+//! - [`Flavour::GymV4DiverseGr`]: gymnasium-robotics'
+//!   `AntMaze_{Medium,Large}_Diverse_GR-v4`, the continuing gym flavour with
+//!   goals and starts drawn from the map's marked cells only.
+//!
+//! All: 5 MuJoCo steps per environment step, observation `qpos (15) ++
 //! qvel (14)` (the gym flavour's `[achieved_goal, observation]`), time
 //! limit 700 steps in umaze and 1000 in medium and large, success = the
 //! reward condition in the new state.
@@ -69,6 +73,11 @@ pub enum Flavour {
         /// With `continuing`: a reached goal is redrawn.
         reset_target: bool,
     },
+    /// gymnasium-robotics `AntMaze_{Medium,Large}_Diverse_GR-v4` (what
+    /// Minari's medium-diverse and large-diverse data were recorded on):
+    /// `GymV4` continuing, with goals and starts drawn only from the
+    /// map's marked cells ([`Maze::diverse_gr_cells`]).
+    GymV4DiverseGr,
 }
 
 /// The D4RL flavour's success radius.
@@ -167,6 +176,26 @@ impl Maze {
         unreachable!("every map has its R and G")
     }
 
+    /// The cells gymnasium-robotics' `*_Diverse_GR` maps mark as both goal
+    /// and start cells (row-major), for medium and large; umaze has no such
+    /// map.
+    pub fn diverse_gr_cells(self) -> Option<&'static [(usize, usize)]> {
+        match self {
+            Maze::Umaze => None,
+            Maze::Medium => Some(&[(1, 1), (2, 6), (5, 1), (6, 5)]),
+            Maze::Large => Some(&[
+                (1, 1),
+                (1, 6),
+                (3, 5),
+                (3, 10),
+                (5, 2),
+                (7, 4),
+                (7, 6),
+                (7, 9),
+            ]),
+        }
+    }
+
     /// Steps after which an episode is truncated: 700 in umaze, else 1000.
     pub fn max_episode_steps(self) -> usize {
         match self {
@@ -196,6 +225,7 @@ impl Flavour {
                 reset_target: true, ..
             } => "gym-v4-reset-target",
             Flavour::GymV4 { .. } => "gym-v4",
+            Flavour::GymV4DiverseGr => "gym-v4-diverse-gr",
         }
     }
 
@@ -216,17 +246,19 @@ impl Flavour {
                 continuing: false,
                 reset_target: false,
             },
+            "gym-v4-diverse-gr" => Flavour::GymV4DiverseGr,
             _ => return None,
         })
     }
 
     /// Every name [`Flavour::parse`] takes.
-    pub const NAMES: [&'static str; 5] = [
+    pub const NAMES: [&'static str; 6] = [
         "d4rl-v0",
         "d4rl-v2",
         "gym-v4",
         "gym-v4-reset-target",
         "gym-v4-episodic",
+        "gym-v4-diverse-gr",
     ];
 
     /// D4RL's flavours (D4RL's ant model and frame).
@@ -386,9 +418,13 @@ pub fn identify(path: &std::path::Path) -> Option<AntMazeDataset> {
     Some(AntMazeDataset {
         preset: preset_of(maze, diverse),
         maze,
-        flavour: Flavour::GymV4 {
-            continuing: true,
-            reset_target: false,
+        flavour: if diverse && maze != Maze::Umaze {
+            Flavour::GymV4DiverseGr
+        } else {
+            Flavour::GymV4 {
+                continuing: true,
+                reset_target: false,
+            }
         },
         source: "the Minari dataset folder",
     })
@@ -463,9 +499,18 @@ impl AntMazeSpec {
             );
             [(cx + nx + mx).max(0.0), (cy + ny + my).max(0.0)]
         } else {
-            let cells = self.maze.free_cells();
+            let cells = self.gym_cells();
             let c = self.cell_centre(cells[rng.below(cells.len())]);
             self.gym_noise(c, rng)
+        }
+    }
+
+    /// The gym flavours' goal and start cells: every free cell, or the
+    /// `Diverse_GR` map's marked ones.
+    pub fn gym_cells(&self) -> Vec<(usize, usize)> {
+        match (self.flavour, self.maze.diverse_gr_cells()) {
+            (Flavour::GymV4DiverseGr, Some(c)) => c.to_vec(),
+            _ => self.maze.free_cells(),
         }
     }
 
@@ -480,7 +525,7 @@ impl AntMazeSpec {
     /// The gym flavour's start position for `goal`: a free cell's centre
     /// redrawn while within 2 of the goal, plus noise.
     fn gym_start(&self, goal: [f64; 2], rng: &mut Rng) -> [f64; 2] {
-        let cells = self.maze.free_cells();
+        let cells = self.gym_cells();
         let mut c = goal;
         while dist(c, goal) <= 0.5 * CELL {
             c = self.cell_centre(cells[rng.below(cells.len())]);
@@ -510,8 +555,11 @@ impl AntMaze {
     /// is drawn from `goal_seed` (the same in all `n`); the other
     /// flavours draw theirs at every reset.
     pub fn many(spec: AntMazeSpec, goal_seed: u64, n: usize) -> Result<Vec<AntMaze>> {
-        let text = spec.mjcf()?;
         let what = format!("antmaze {} ({})", spec.maze, spec.flavour);
+        if spec.flavour == Flavour::GymV4DiverseGr && spec.maze.diverse_gr_cells().is_none() {
+            bail!("{what}: gymnasium-robotics has no Diverse_GR umaze (use gym-v4)");
+        }
+        let text = spec.mjcf()?;
         let model = Arc::new(load_model_text(&text, &what)?);
         let (nq, nv, nu) = {
             let m = model.ffi();
@@ -614,7 +662,7 @@ impl Env for AntMaze {
                 let qvel: Vec<f64> = (0..nv).map(|_| 0.1 * self.rng.normal()).collect();
                 (qpos, qvel)
             }
-            Flavour::GymV4 { .. } => {
+            Flavour::GymV4 { .. } | Flavour::GymV4DiverseGr => {
                 self.goal = self.spec.draw_goal(&mut self.rng);
                 let start = self.spec.gym_start(self.goal, &mut self.rng);
                 let mut qpos = self.init_qpos.clone();
@@ -654,6 +702,7 @@ impl Env for AntMaze {
         let terminated = match self.spec.flavour {
             Flavour::D4rlV0 | Flavour::D4rlV2 => success,
             Flavour::GymV4 { continuing, .. } => !continuing && success,
+            Flavour::GymV4DiverseGr => false,
         };
         let truncated = self.steps >= self.max_episode_steps();
         let obs = self.observation();

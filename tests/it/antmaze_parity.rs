@@ -154,6 +154,7 @@ fn reference(spec: AntMazeSpec, cases: &[Case], dir: &Path) -> Value {
             continuing,
             reset_target,
         } => ("gym", continuing, reset_target),
+        Flavour::GymV4DiverseGr => ("gym", true, false),
         _ => ("d4rl", false, false),
     };
     let input = json!({
@@ -161,6 +162,7 @@ fn reference(spec: AntMazeSpec, cases: &[Case], dir: &Path) -> Value {
         "maze": spec.maze.name(),
         "continuing": continuing,
         "reset_target": reset_target,
+        "diverse_gr": spec.flavour == Flavour::GymV4DiverseGr,
         "cases": cases.iter().map(|c| json!({
             "qpos": c.qpos, "qvel": c.qvel, "goal": c.goal, "actions": c.actions,
         })).collect::<Vec<_>>(),
@@ -307,7 +309,7 @@ fn parity(spec: AntMazeSpec, seed: u64) {
         Flavour::GymV4 {
             continuing: true,
             ..
-        }
+        } | Flavour::GymV4DiverseGr
     );
     assert_eq!(terminations > 0, episodic, "{what}: terminations");
 }
@@ -331,7 +333,61 @@ fn gym_flavour_matches_gymnasium_robotics_antmaze_v4() {
         for flavour in [gym(true, false), gym(false, false), gym(true, true)] {
             parity(AntMazeSpec { maze, flavour }, 10 + k as u64);
         }
+        if maze != Maze::Umaze {
+            parity(
+                AntMazeSpec {
+                    maze,
+                    flavour: Flavour::GymV4DiverseGr,
+                },
+                20 + k as u64,
+            );
+        }
     }
+}
+
+/// The Diverse_GR mazes draw goals and starts from their marked cells
+/// only, every one of them; the plain gym maze from every free cell.
+#[test]
+fn diverse_gr_resets_use_the_marked_cells() {
+    for maze in [Maze::Medium, Maze::Large] {
+        let spec = AntMazeSpec {
+            maze,
+            flavour: Flavour::GymV4DiverseGr,
+        };
+        let marked: Vec<[f64; 2]> = maze
+            .diverse_gr_cells()
+            .unwrap()
+            .iter()
+            .map(|&c| spec.cell_centre(c))
+            .collect();
+        let mut env = AntMaze::many(spec, 0, 1).unwrap().pop().unwrap();
+        let which = |p: [f64; 2]| {
+            marked
+                .iter()
+                .position(|c| (p[0] - c[0]).abs() <= 1.0 && (p[1] - c[1]).abs() <= 1.0)
+        };
+        let (mut goals, mut starts) = (vec![0usize; marked.len()], vec![0usize; marked.len()]);
+        for s in 0..4000u64 {
+            let obs = env.reset(s);
+            goals[which(env.goal()).expect("goal in a marked cell")] += 1;
+            starts[which([obs[0], obs[1]]).expect("start in a marked cell")] += 1;
+        }
+        assert!(
+            goals.iter().all(|&n| n > 0) && starts.iter().all(|&n| n > 0),
+            "{maze}"
+        );
+    }
+    assert!(
+        AntMaze::many(
+            AntMazeSpec {
+                maze: Maze::Umaze,
+                flavour: Flavour::GymV4DiverseGr
+            },
+            0,
+            1
+        )
+        .is_err()
+    );
 }
 
 #[test]

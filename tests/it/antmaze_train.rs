@@ -299,6 +299,18 @@ fn antmaze_dataset_names_say_the_preset_maze_and_flavour() {
             "~/.minari/datasets/D4RL/antmaze/large-diverse-v1",
             "antmaze-large-diverse",
             Maze::Large,
+            Flavour::GymV4DiverseGr,
+        ),
+        (
+            "D4RL/antmaze/medium-play-v1",
+            "antmaze-medium-play",
+            Maze::Medium,
+            gym,
+        ),
+        (
+            "D4RL/antmaze/umaze-diverse-v1",
+            "antmaze-umaze-diverse",
+            Maze::Umaze,
             gym,
         ),
         (

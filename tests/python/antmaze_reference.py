@@ -3,11 +3,12 @@
 Usage: antmaze_reference.py IN.json OUT.json
 
 IN.json: {"flavour": "gym" | "d4rl", "maze": "umaze" | "medium" | "large",
-          "continuing": bool, "reset_target": bool,
+          "continuing": bool, "reset_target": bool, "diverse_gr": bool,
           "cases": [{"qpos": [15], "qvel": [14], "goal": [2],
                      "actions": [[8], ...]}, ...]}
 
-gym: gymnasium-robotics 1.4.2's AntMaze_{UMaze,Medium,Large}-v4 (through
+gym: gymnasium-robotics 1.4.2's AntMaze_{UMaze,Medium,Large}-v4, or with
+diverse_gr AntMaze_{Medium,Large}_Diverse_GR-v4 (through
 gym.make, so with its time limit), reset, then the case's qpos, qvel and
 goal put in place. d4rl: D4RL's antmaze rules (D4RL's ant model with the
 maze boxes added to its worldbody, actions scaled to the +-30 controls,
@@ -32,6 +33,7 @@ warnings.filterwarnings("ignore")
 import mujoco  # noqa: E402
 
 GYM_IDS = {"umaze": "AntMaze_UMaze-v4", "medium": "AntMaze_Medium-v4", "large": "AntMaze_Large-v4"}
+DIVERSE_GR_IDS = {"medium": "AntMaze_Medium_Diverse_GR-v4", "large": "AntMaze_Large_Diverse_GR-v4"}
 
 # D4RL's maps: 1 wall, 0 free, R start, G goal.
 D4RL_MAPS = {
@@ -107,7 +109,8 @@ def run_gym(spec):
     import gymnasium as gym
     import gymnasium_robotics
     gym.register_envs(gymnasium_robotics)
-    env = gym.make(GYM_IDS[spec["maze"]], continuing_task=spec["continuing"],
+    ids = DIVERSE_GR_IDS if spec.get("diverse_gr") else GYM_IDS
+    env = gym.make(ids[spec["maze"]], continuing_task=spec["continuing"],
                    reset_target=spec["reset_target"])
     base = env.unwrapped
     out = []
