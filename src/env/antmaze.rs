@@ -24,9 +24,10 @@
 //!   reached goal is redrawn (until it is farther than 0.45) after the
 //!   step's reward.
 //!
-//! - [`Flavour::GymV4DiverseGr`]: gymnasium-robotics'
-//!   `AntMaze_{Medium,Large}_Diverse_GR-v4`, the continuing gym flavour with
-//!   goals and starts drawn from the map's marked cells only.
+//! - The Diverse_GR mazes ([`Flavour::GymV4DiverseGr`]) are
+//!   gymnasium-robotics' `AntMaze_{Medium,Large}_Diverse_GR-v4`: the
+//!   continuing gym flavour with goals and starts drawn from the map's
+//!   marked cells only.
 //!
 //! All: 5 MuJoCo steps per environment step, observation `qpos (15) ++
 //! qvel (14)` (the gym flavour's `[achieved_goal, observation]`), time
