@@ -107,7 +107,7 @@ fn env_steps(args: &Args) -> Result<()> {
         },
     ] {
         for maze in Maze::ALL {
-            let e = AntMaze::many(AntMazeSpec { maze, flavour }, 0, 1)?.remove(0);
+            let e = AntMaze::many(AntMazeSpec::new(maze, flavour), 0, 1)?.remove(0);
             envs.push((format!("antmaze-{maze} ({flavour})"), Box::new(e)));
         }
     }

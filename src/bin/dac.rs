@@ -45,9 +45,14 @@ struct TrainCli {
     /// The dataset (a D4RL-layout HDF5 file, e.g. hopper-medium-replay-v2.hdf5).
     #[arg(long)]
     dataset: Option<PathBuf>,
-    /// The task: hopper, walker2d, halfcheetah or antmaze.
+    /// The task: hopper, walker2d, halfcheetah or antmaze [default: from the
+    /// dataset's Minari metadata, else its file name].
     #[arg(long)]
     env: Option<String>,
+    /// Gymnasium's version of a locomotion task: v4 or v5 [default: from the
+    /// metadata, else v5 for Minari `mujoco/` folders, else v4].
+    #[arg(long)]
+    env_version: Option<String>,
     /// The maze of an antmaze run: umaze, medium or large [default: from the file name].
     #[arg(long)]
     maze: Option<String>,
@@ -187,6 +192,7 @@ fn main() -> ExitCode {
             buffer_size: a.buffer_size,
             maze: a.maze,
             antmaze_flavour: a.antmaze_flavour,
+            env_version: a.env_version,
             halt_at: a.halt_at,
             progress: true,
         })

@@ -189,24 +189,7 @@ impl Default for DacConfig {
     }
 }
 
-/// The names of every preset (docs/ALGORITHM.md section 7's datasets).
-pub const PRESETS: [&str; 15] = [
-    "halfcheetah-medium",
-    "halfcheetah-medium-replay",
-    "halfcheetah-medium-expert",
-    "hopper-medium",
-    "hopper-medium-replay",
-    "hopper-medium-expert",
-    "walker2d-medium",
-    "walker2d-medium-replay",
-    "walker2d-medium-expert",
-    "antmaze-umaze",
-    "antmaze-umaze-diverse",
-    "antmaze-medium-play",
-    "antmaze-medium-diverse",
-    "antmaze-large-play",
-    "antmaze-large-diverse",
-];
+pub use crate::task::names::{PRESETS, preset_key, preset_task};
 
 impl DacConfig {
     /// The published settings of one dataset (section 7), by name such as
@@ -362,32 +345,3 @@ impl DacConfig {
     }
 }
 
-/// The task a preset or D4RL dataset name is for (`hopper-medium-v2.hdf5`
-/// is hopper); `None` when the name names no preset.
-pub fn preset_task(name: &str) -> Option<crate::task::Task> {
-    preset_key(name)
-        .and_then(|k| k.split('-').next())
-        .and_then(crate::task::Task::parse)
-}
-
-/// Normalises a preset or dataset name: lowercase, no directory, no
-/// `.hdf5`, no `-v0`/`-v2` suffix; `None` if it names no preset.
-pub fn preset_key(name: &str) -> Option<&'static str> {
-    let base = name
-        .rsplit(['/', '\\'])
-        .next()
-        .unwrap_or(name)
-        .to_ascii_lowercase();
-    let base = base.strip_suffix(".hdf5").unwrap_or(&base).to_string();
-    let mut base = base.as_str();
-    for v in ["-v0", "-v1", "-v2", "-v3", "-v4"] {
-        if let Some(b) = base.strip_suffix(v) {
-            base = b;
-        }
-    }
-    PRESETS
-        .iter()
-        .copied()
-        .find(|p| *p == base)
-        .or_else(|| crate::env::antmaze::identify(std::path::Path::new(name)).map(|a| a.preset))
-}

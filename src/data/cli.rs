@@ -21,7 +21,8 @@ use std::path::PathBuf;
 use anyhow::Result;
 
 use super::qlearning::{ACTION_CLIP, RewardShaping, check_task};
-use super::summary::{MinMeanMax, guess_task, min_max, summarize};
+use super::summary::{MinMeanMax, min_max, summarize};
+use crate::task::guess_task;
 use super::{Format, h5};
 use crate::task::Task;
 
@@ -98,29 +99,65 @@ pub fn info(args: &InfoArgs) -> Result<String> {
     writeln!(out, "terminals     {}", s.terminals)?;
     writeln!(out, "timeouts      {}", s.timeouts)?;
     writeln!(out, "return        {}", stats(s.episode_return, 3))?;
-    if let Some(t) = args.env
-        && s.normalized_score.is_some()
-    {
-        if let Some(rate) = s.success_rate {
-            writeln!(
-                out,
-                "normalized_score {} (antmaze: 100 per episode that reached the goal; success rate {rate:.3})",
-                stats(s.normalized_score, 1)
-            )?;
-        } else {
-            writeln!(
-                out,
-                "normalized_score {} ({t} reference returns)",
-                stats(s.normalized_score, 1)
-            )?;
-        }
-    }
-    if let Some(a) = &s.antmaze {
+    let id = &s.identity;
+    if s.normalized_score.is_some() {
+        let rate = s
+            .success_rate
+            .map_or(String::new(), |r| format!("; success rate {r:.3}"));
         writeln!(
             out,
-            "antmaze       {} maze, {} (preset {}, from the name)",
-            a.maze, a.flavour, a.preset
+            "normalized_score {} ({}{rate})",
+            stats(s.normalized_score, 1),
+            id.normalisation
         )?;
+    }
+    match (&id.metadata, &id.env_id) {
+        (Some(m), Some(e)) => writeln!(out, "metadata      {m}: env_spec {e}")?,
+        (Some(m), None) => writeln!(out, "metadata      {m} (no env_spec)")?,
+        _ => {}
+    }
+    if let Some(d) = &id.dataset_id {
+        writeln!(out, "dataset_id    {d}")?;
+    }
+    if let Some(e) = &id.eval_env_id {
+        writeln!(out, "eval env      {e} (the metadata's eval_env_spec)")?;
+    }
+    if let Some(v) = &id.version {
+        writeln!(
+            out,
+            "environment   {} {v}, {} steps (from the {})",
+            id.task.map_or("?", |t| t.name()),
+            id.max_episode_steps.unwrap_or(0),
+            id.from
+        )?;
+    }
+    if let Some(a) = &s.antmaze {
+        let cells = |c: &[(usize, usize)]| {
+            if c.len() > 6 {
+                format!("{} cells", c.len())
+            } else {
+                c.iter()
+                    .map(|(i, j)| format!("({i},{j})"))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            }
+        };
+        writeln!(
+            out,
+            "antmaze       {} maze, {}, {} steps (preset {}, from the {}); goals {}, starts {}",
+            a.maze,
+            a.flavour,
+            a.max_episode_steps,
+            a.preset.as_deref().unwrap_or("none"),
+            id.from,
+            cells(&a.goal_cells),
+            cells(&a.start_cells)
+        )?;
+        for row in &a.map {
+            writeln!(out, "  {row}")?;
+        }
+    } else if let Some(p) = &id.preset {
+        writeln!(out, "preset        {p} (from the {})", id.from)?;
     }
 
     let size = std::fs::metadata(super::minari::data_file(path))

@@ -19,10 +19,11 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Result, bail};
+use anyhow::{Result, anyhow, bail};
 
 use super::d4rl::{NextObsSource, RawDataset, check_finite};
 use super::h5;
+use crate::task::minari::{AttrValue, MinariMetadata};
 
 /// The HDF5 file of a Minari dataset given its folder (or the file itself).
 pub fn data_file(path: &Path) -> PathBuf {
@@ -36,6 +37,40 @@ pub fn data_file(path: &Path) -> PathBuf {
     } else {
         path.to_path_buf()
     }
+}
+
+/// The Minari metadata of the dataset at `path` (folder or
+/// `main_data.hdf5`): `data/metadata.json` if it exists, else the
+/// attributes of `main_data.hdf5` that older Minari versions wrote; `None`
+/// when neither has any (see [`crate::task::minari`] for the keys). A
+/// garbled file is an error naming it.
+pub fn metadata(path: &Path) -> Result<Option<MinariMetadata>> {
+    if let Some(json) = MinariMetadata::json_path(path) {
+        return MinariMetadata::read_json(&json).map(Some).map_err(|e| anyhow!(e));
+    }
+    let file = data_file(path);
+    if !file.is_file() {
+        return Ok(None);
+    }
+    let f = h5::open(&file)?;
+    if !is_minari(&f) {
+        return Ok(None);
+    }
+    let mut attrs = Vec::new();
+    for name in f.attr_names().unwrap_or_default() {
+        let Ok(a) = f.attr(&name) else { continue };
+        let value = if let Ok(s) = a.read_scalar::<hdf5::types::VarLenUnicode>() {
+            AttrValue::Text(s.as_str().to_string())
+        } else if let Ok(s) = a.read_scalar::<hdf5::types::VarLenAscii>() {
+            AttrValue::Text(s.as_str().to_string())
+        } else if let Ok(x) = a.read_scalar::<f64>() {
+            AttrValue::Number(x)
+        } else {
+            continue;
+        };
+        attrs.push((name, value));
+    }
+    MinariMetadata::from_attrs(&file, &attrs).map_err(|e| anyhow!(e))
 }
 
 /// Whether an open file looks like Minari's layout (episode groups, no

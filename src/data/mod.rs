@@ -31,7 +31,8 @@ pub use d4rl::{Columns, Extras, MetaValue, NextObsSource, RawDataset};
 pub use h5::TRUNCATED_HINT;
 pub use qlearning::{RewardMap, RewardShaping, Transitions, ViewOptions, check_task};
 pub use ring::{OnlineRows, RingBuffer, online_mask};
-pub use summary::{DatasetSummary, MinMeanMax, guess_task, summarize};
+pub use crate::task::guess_task;
+pub use summary::{DatasetSummary, MinMeanMax, summarize};
 
 /// The two file layouts understood.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -62,6 +63,13 @@ pub fn detect_format(path: &Path) -> Result<Format> {
     } else {
         Format::D4rl
     })
+}
+
+/// What the dataset at `path` is ([`crate::task::identify`]): from its
+/// Minari metadata where it has some, else from its path.
+pub fn identify(path: &Path) -> Result<crate::task::DatasetIdentity> {
+    let meta = minari::metadata(path)?;
+    crate::task::identify(path, meta.as_ref()).map_err(|e| anyhow::anyhow!(e))
 }
 
 /// Reads a D4RL file or a Minari dataset, whichever `path` is.

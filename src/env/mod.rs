@@ -1,6 +1,7 @@
 //! Environments a policy acts in: the paper's 2-D bandit (docs/ALGORITHM.md section 8),
 //! the MuJoCo locomotion tasks Hopper, Walker2d and HalfCheetah with
-//! Gymnasium v4 semantics (the task definitions behind D4RL's `*-v2` data),
+//! Gymnasium v4 semantics (the task definitions behind D4RL's `*-v2` data)
+//! and v5 semantics (Minari's `mujoco/*` data),
 //! and AntMaze in D4RL's and gymnasium-robotics' versions ([`antmaze`],
 //! section 10; made with [`AntMaze::many`], as they need a maze and a goal
 //! seed) with its scripted navigator ([`navigator`]).
@@ -46,7 +47,7 @@ pub mod navigator;
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
-pub use crate::task::Task;
+pub use crate::task::{EnvVersion, SimSpec, Task};
 use crate::tensor::Rng;
 pub use antmaze::{AntMaze, AntMazeSpec, Flavour, Maze};
 pub use bandit::{BANDIT_NOISE_STD, BANDIT_TARGET, Bandit, bandit_true_reward};
@@ -170,6 +171,31 @@ pub fn make_envs(task: Task, n: usize) -> Result<Vec<Box<dyn Env>>> {
             "an antmaze environment needs its maze and flavour: use AntMaze::many (dac train \
              takes them from the file name, --maze and --antmaze-flavour)"
         ),
+    }
+}
+
+/// `n` environments of exactly `sim` (version, time limit, maze map,
+/// flavour); an antmaze v0 goal is drawn from `goal_seed`.
+pub fn make_sim_envs(sim: &SimSpec, n: usize, goal_seed: u64) -> Result<Vec<Box<dyn Env>>> {
+    match sim {
+        SimSpec::Locomotion {
+            task,
+            version,
+            max_episode_steps,
+        } => {
+            let Some(mut spec) = LocomotionSpec::of_version(*task, *version) else {
+                bail!("{task} is not a MuJoCo locomotion task");
+            };
+            spec.max_episode_steps = *max_episode_steps;
+            Ok(Locomotion::many_of(spec, n)?
+                .into_iter()
+                .map(|e| Box::new(e) as Box<dyn Env>)
+                .collect())
+        }
+        SimSpec::AntMaze(spec) => Ok(AntMaze::many(spec.clone(), goal_seed, n)?
+            .into_iter()
+            .map(|e| Box::new(e) as Box<dyn Env>)
+            .collect()),
     }
 }
 

@@ -1,7 +1,7 @@
-//! MuJoCo locomotion tasks with Gymnasium v4 semantics (Hopper-v4,
+//! MuJoCo locomotion tasks with Gymnasium's v4 semantics (Hopper-v4,
 //! Walker2d-v4, HalfCheetah-v4; D4RL's `*-v2` datasets were recorded on the
-//! same definitions), simulated by the MuJoCo 3.17.0 library through
-//! `mujoco-rs`.
+//! same definitions) and v5 semantics (Minari's `mujoco/*` datasets),
+//! simulated by the MuJoCo 3.17.0 library through `mujoco-rs`.
 //!
 //! One environment step applies the action as the control for `frame_skip`
 //! MuJoCo steps (hopper 4, walker2d 4, halfcheetah 5), so
@@ -13,8 +13,12 @@
 //! ```
 //!
 //! with `w_fwd = 1` and `w_ctrl = 1e-3` (hopper, walker2d) or `0.1`
-//! (halfcheetah); the healthy reward is 1 on every step, the terminal one
-//! included, for hopper and walker2d and absent for halfcheetah.
+//! (halfcheetah); the healthy reward is 1 for hopper and walker2d and
+//! absent for halfcheetah. v4 gives it on every step, the terminal
+//! (unhealthy) one included; v5 only in a healthy state, so the step that
+//! falls gets none. v5's walker2d loads `walker2d_v5.xml` (both feet with
+//! friction 1.9; v4's right foot has 0.9); everything else is the same in
+//! both versions.
 //!
 //! Health (all bounds strict; unhealthy = terminated):
 //! - hopper: every entry of `(qpos, qvel)[2..]` in (-100, 100),
@@ -24,7 +28,8 @@
 //!
 //! Observation: `(qpos[1..], qvel)`, the x position left out; hopper and
 //! walker2d clip the velocities to [-10, 10] in the observation (not in the
-//! simulation). Episodes are truncated after 1000 steps.
+//! simulation). Episodes are truncated after 1000 steps (or a dataset's
+//! `max_episode_steps`).
 //!
 //! Reset: MuJoCo's default data (`mj_resetData`), then
 //! `qpos = qpos0 + U(-c, c)` and `qvel = U(-c, c)` with `c = 5e-3`
@@ -46,6 +51,7 @@ use mujoco_rs::prelude::{MjData, MjModel};
 use mujoco_rs::wrappers::mj_logging::{MjLogMessage, MjtLogLevel};
 
 use super::{Env, EnvSnapshot, Step, Task, check_action};
+use crate::task::EnvVersion;
 use crate::tensor::Rng;
 
 /// Environment variable naming the folder that holds hopper.xml,
@@ -86,11 +92,13 @@ pub struct HealthRules {
     pub state_range: Option<(f64, f64)>,
 }
 
-/// The v4 definition of one locomotion task.
+/// The v4 or v5 definition of one locomotion task.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LocomotionSpec {
     /// The task.
     pub task: Task,
+    /// Gymnasium's version of it.
+    pub version: EnvVersion,
     /// Model file name inside the assets folder.
     pub xml: &'static str,
     /// MuJoCo steps per environment step.
@@ -112,8 +120,15 @@ pub struct LocomotionSpec {
 impl LocomotionSpec {
     /// The Gymnasium v4 definition of `task`; `None` for non-MuJoCo tasks.
     pub fn of(task: Task) -> Option<LocomotionSpec> {
+        LocomotionSpec::of_version(task, EnvVersion::V4)
+    }
+
+    /// The Gymnasium definition of `task` in `version`; `None` for
+    /// non-MuJoCo tasks.
+    pub fn of_version(task: Task, version: EnvVersion) -> Option<LocomotionSpec> {
         let base = LocomotionSpec {
             task,
+            version,
             xml: "",
             frame_skip: 4,
             forward_reward_weight: 1.0,
@@ -135,7 +150,10 @@ impl LocomotionSpec {
                 ..base
             }),
             Task::Walker2d => Some(LocomotionSpec {
-                xml: "walker2d.xml",
+                xml: match version {
+                    EnvVersion::V4 => "walker2d.xml",
+                    EnvVersion::V5 => "walker2d_v5.xml",
+                },
                 health: Some(HealthRules {
                     healthy_reward: 1.0,
                     z_range: (0.8, 2.0),
@@ -263,15 +281,24 @@ pub struct Locomotion {
 }
 
 impl Locomotion {
-    /// A fresh environment for `task` (needs a `reset` before stepping).
+    /// A fresh v4 environment for `task` (needs a `reset` before stepping).
     pub fn new(task: Task) -> Result<Locomotion> {
         Ok(Self::many(task, 1)?.pop().expect("one environment"))
     }
 
-    /// `n` environments sharing one loaded model.
+    /// `n` v4 environments sharing one loaded model.
     pub fn many(task: Task, n: usize) -> Result<Vec<Locomotion>> {
         let spec = LocomotionSpec::of(task)
             .with_context(|| format!("{task} is not a MuJoCo locomotion task"))?;
+        Self::many_of(spec, n)
+    }
+
+    /// `n` environments of `spec` sharing one loaded model.
+    pub fn many_of(spec: LocomotionSpec, n: usize) -> Result<Vec<Locomotion>> {
+        let task = spec.task;
+        if spec.max_episode_steps == 0 {
+            bail!("{task}: the time limit must be at least 1 step");
+        }
         let model = Arc::new(load_model(&spec)?);
         let (nq, nv, nu) = {
             let m = model.ffi();
@@ -280,10 +307,11 @@ impl Locomotion {
         if nq + nv != task.obs_dim() + 1 || nu != task.act_dim() {
             bail!(
                 "{}: the model has nq {nq}, nv {nv}, nu {nu}, which does not fit {task} \
-                 (observation {}, action {}): is it the Gymnasium v4 model file?",
+                 (observation {}, action {}): is it the Gymnasium {} model file?",
                 Path::new(spec.xml).display(),
                 task.obs_dim(),
-                task.act_dim()
+                task.act_dim(),
+                spec.version
             );
         }
         let dt = model.ffi().opt.timestep * spec.frame_skip as f64;
@@ -391,11 +419,16 @@ impl Env for Locomotion {
         let x_velocity = (x_after - x_before) / self.dt;
         let ctrl_cost = self.spec.ctrl_cost_weight * action.iter().fold(0.0, |s, a| s + a * a);
         let forward_reward = self.spec.forward_reward_weight * x_velocity;
+        let healthy = self.is_healthy();
         let reward = match self.spec.health {
-            Some(h) => (forward_reward + h.healthy_reward) - ctrl_cost,
+            // v4 pays the healthy reward on the falling step too, v5 not.
+            Some(h) if healthy || self.spec.version == EnvVersion::V4 => {
+                (forward_reward + h.healthy_reward) - ctrl_cost
+            }
+            Some(_) => (forward_reward + 0.0) - ctrl_cost,
             None => forward_reward - ctrl_cost,
         };
-        let terminated = !self.is_healthy();
+        let terminated = !healthy;
         self.steps += 1;
         let truncated = self.steps >= self.spec.max_episode_steps;
         self.running = !(terminated || truncated);

@@ -70,7 +70,7 @@ pub struct Navigator {
 impl Navigator {
     /// A navigator for the ant in `env` (a `d4rl-*` flavour).
     pub fn new(env: &AntMaze) -> Result<Navigator> {
-        let spec = env.spec();
+        let spec = env.spec().clone();
         if !spec.flavour.is_d4rl() {
             bail!(
                 "the scripted navigator walks D4RL's ant (a d4rl-* flavour), not {}",
@@ -234,11 +234,8 @@ pub fn collect_antmaze(
     if rows == 0 {
         bail!("--rows must be at least 1");
     }
-    let spec = AntMazeSpec {
-        maze,
-        flavour: Flavour::D4rlV0,
-    };
-    let mut env = AntMaze::many(spec, seed, 1)?.remove(0);
+    let spec = AntMazeSpec::new(maze, Flavour::D4rlV0);
+    let mut env = AntMaze::many(spec.clone(), seed, 1)?.remove(0);
     let goal = env.goal();
     let mut nav = Navigator::new(&env)?;
     let mut rng = Rng::new(seed ^ 0xa17_3a2e);

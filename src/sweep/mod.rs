@@ -82,7 +82,7 @@ use serde::Deserialize;
 
 use crate::atomic::write_atomic;
 use crate::dac::DacConfig;
-use crate::dac::config::{PRESETS, preset_key, preset_task};
+use crate::dac::config::{PRESETS, preset_key};
 use crate::task::Task;
 use crate::train::checkpoint;
 use crate::train::online::DEFAULT_BUFFER_SIZE;
@@ -698,29 +698,42 @@ impl Plan {
     }
 }
 
-/// The task of a dataset file: from its D4RL name, else the plan's `env`.
+/// What a dataset file is ([`crate::task::identify`]): its Minari metadata
+/// when it exists and has some, else its name.
+fn identify_file(file: &Path) -> Result<crate::task::DatasetIdentity> {
+    if file.exists() {
+        crate::data::identify(file)
+    } else {
+        crate::task::identify(file, None).map_err(|e| anyhow::anyhow!(e))
+    }
+}
+
+/// The task of a dataset file: from its metadata or name, else the plan's
+/// `env`.
 fn resolve_task(file: &Path, env: Option<Task>) -> Result<Task> {
-    let from_name = preset_task(&file.to_string_lossy());
-    match (from_name, env) {
+    let id = identify_file(file)?;
+    match (id.task, env) {
         (Some(t), Some(e)) if t != e => bail!(
-            "plan: dataset {} is a {t} dataset but `env` is {e}",
-            file.display()
+            "plan: dataset {} is a {t} dataset ({}) but `env` is {e}",
+            file.display(),
+            id.source
         ),
         (Some(t), _) => parse_env(t.name()),
         (None, Some(e)) => Ok(e),
         (None, None) => bail!(
-            "plan: the task of dataset {} is not in its file name: set `env` (hopper, walker2d, \
-             halfcheetah or antmaze; an antmaze file's name must also say its maze)",
+            "plan: neither Minari metadata nor the file name of dataset {} says its task: set \
+             `env` (hopper, walker2d, halfcheetah or antmaze; an antmaze file's name must also \
+             say its maze)",
             file.display()
         ),
     }
 }
 
 /// The settings `dac train` starts a cell from before `[dac]`: the given
-/// preset, else the file name's, else the defaults.
+/// preset, else the dataset's (metadata or name), else the defaults.
 fn effective_base(file: &Path, preset: Option<&str>) -> DacConfig {
     preset
-        .or_else(|| preset_key(&file.to_string_lossy()))
+        .or_else(|| identify_file(file).ok().and_then(|id| id.preset))
         .and_then(DacConfig::preset)
         .unwrap_or_default()
 }

@@ -15,8 +15,10 @@
 //!
 //! Statistics: mean, median (mean of the two middle values for an even
 //! count), population standard deviation, min and max of the returns; the
-//! normalised score is `Task::normalized_score` of the mean return (equal
-//! to the mean of the per-episode scores, the map being affine).
+//! normalised score is the run's [`Scoring`] of the mean return (D4RL's
+//! reference returns, or Minari's `ref_min_score` / `ref_max_score`; equal
+//! to the mean of the per-episode scores, the map being affine), or for
+//! antmaze without Minari references 100 x the success rate.
 
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
@@ -26,6 +28,7 @@ use rayon::prelude::*;
 use crate::dac::Agent;
 use crate::dac::policy::Acting;
 use crate::env::{Env, Task};
+use crate::task::Scoring;
 use crate::tensor::{Float, Rng, Tensor};
 
 /// Mixed into an episode's seed to seed its policy generator (so the
@@ -54,10 +57,7 @@ pub struct Episode {
 /// D4RL references are 0 and 1 and success is what they measure),
 /// otherwise [`Task::normalized_score`] of the return.
 pub fn episode_score(task: Task, ret: f64, success: bool) -> Option<f64> {
-    match task {
-        Task::Antmaze => Some(if success { 100.0 } else { 0.0 }),
-        _ => task.normalized_score(ret),
-    }
+    Scoring::of_task(task).score(ret, success)
 }
 
 /// Summary of an evaluation.
@@ -86,8 +86,18 @@ pub struct EvalStats {
 }
 
 impl EvalStats {
-    /// The statistics of `episodes` (at least one).
+    /// The statistics of `episodes` (at least one), scored by the task's
+    /// default ([`Scoring::of_task`]).
     pub fn from_episodes(task: Task, episodes: Vec<Episode>) -> Result<EvalStats> {
+        EvalStats::from_episodes_scored(task, Scoring::of_task(task), episodes)
+    }
+
+    /// The statistics of `episodes` (at least one), scored by `scoring`.
+    pub fn from_episodes_scored(
+        task: Task,
+        scoring: Scoring,
+        episodes: Vec<Episode>,
+    ) -> Result<EvalStats> {
         if episodes.is_empty() {
             bail!("an evaluation needs at least one episode");
         }
@@ -105,9 +115,10 @@ impl EvalStats {
         };
         let success_rate = (task == Task::Antmaze)
             .then(|| episodes.iter().filter(|e| e.success).count() as f64 / n);
-        let score = match success_rate {
-            Some(s) => Some(100.0 * s),
-            None => task.normalized_score(mean),
+        let score = match (scoring, success_rate) {
+            (Scoring::Success, Some(s)) => Some(100.0 * s),
+            (Scoring::Success, None) => None,
+            (sc, _) => sc.score(mean, false),
         };
         Ok(EvalStats {
             task,
@@ -222,11 +233,25 @@ pub fn run_episodes<T: Float>(
 
 /// Evaluates `agent` on one episode per seed ([`run_episodes`]), each step
 /// one batched policy call ([`act_per_episode`]) for the live episodes, and
-/// summarises them.
+/// summarises them with the task's default scoring.
 pub fn evaluate<T: Float>(
     agent: &Agent<T>,
     envs: &mut [Box<dyn Env>],
     seeds: &[u64],
+) -> Result<EvalStats> {
+    let Some(first) = envs.first() else {
+        bail!("an evaluation needs at least one environment");
+    };
+    let scoring = Scoring::of_task(first.task());
+    evaluate_scored(agent, envs, seeds, scoring)
+}
+
+/// [`evaluate`] with the scores of `scoring`.
+pub fn evaluate_scored<T: Float>(
+    agent: &Agent<T>,
+    envs: &mut [Box<dyn Env>],
+    seeds: &[u64],
+    scoring: Scoring,
 ) -> Result<EvalStats> {
     let Some(first) = envs.first() else {
         bail!("an evaluation needs at least one environment");
@@ -258,9 +283,9 @@ pub fn evaluate<T: Float>(
             seed,
             ret,
             length,
-            score: episode_score(task, ret, success),
+            score: scoring.score(ret, success),
             success,
         })
         .collect();
-    EvalStats::from_episodes(task, episodes)
+    EvalStats::from_episodes_scored(task, scoring, episodes)
 }

@@ -27,11 +27,11 @@
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
-use super::eval::episode_score;
+use crate::task::Scoring;
 use crate::dac::Agent;
 use crate::dac::policy::Acting;
 use crate::data::{Batch, OnlineRows, RewardMap, RingBuffer, Transitions, online_mask};
-use crate::env::{Env, EnvSnapshot, Task};
+use crate::env::{Env, EnvSnapshot};
 use crate::tensor::{Rng, Tensor};
 
 /// Mixed into the run seed to seed the buffer's offline subset.
@@ -115,7 +115,9 @@ pub struct Online {
     pub map: RewardMap,
     /// The rest of the state.
     pub state: OnlineState,
-    task: Task,
+    /// How the online episodes are scored (the task's default unless the
+    /// run sets its own).
+    pub scoring: Scoring,
     run_seed: u64,
 }
 
@@ -151,7 +153,7 @@ impl Online {
             env,
             map,
             state,
-            task,
+            scoring: Scoring::of_task(task),
             run_seed: seed,
         })
     }
@@ -222,7 +224,7 @@ impl Online {
             step,
             episode: st.episode,
             ret: st.ret,
-            score: episode_score(self.task, st.ret, st.success),
+            score: self.scoring.score(st.ret, st.success),
             success: st.success,
             length: st.length,
             terminated: out.terminated && !out.truncated,

@@ -11,14 +11,16 @@ use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
 use super::checkpoint::{self, EvalRow, LoopState};
-use super::eval::{EvalStats, eval_seeds, evaluate};
+use super::eval::{EvalStats, eval_seeds, evaluate_scored};
 use super::online::{DEFAULT_BUFFER_SIZE, Online, OnlineEpisode};
 use crate::atomic::write_atomic;
-use crate::dac::config::{PRESETS, preset_key, preset_task};
 use crate::dac::{Agent, Batch, DacConfig, StepStats};
 use crate::data::{self, Batcher, RewardShaping, Sampling, Transitions, ViewOptions};
-use crate::env::antmaze::{self, AntMaze, AntMazeSpec, Flavour, Maze};
-use crate::env::{Env, Task, make_envs};
+use crate::env::{Env, Task, make_sim_envs};
+use crate::task::{
+    AntMazeSpec, DatasetIdentity, EnvVersion, Flavour, Maze, PRESETS, RefScores, Scoring, SimSpec,
+    preset_key,
+};
 use crate::plot::{CurvesFigure, Panel, Series, curves_figure};
 use crate::runtime::thread_pool;
 
@@ -33,9 +35,21 @@ pub struct RunSettings {
     pub dataset: PathBuf,
     /// The task (hopper, walker2d, halfcheetah, antmaze).
     pub env: Task,
-    /// The maze and flavour of an antmaze run.
+    /// The maze and flavour of an antmaze run (with the map, time limit
+    /// and reward when a dataset's metadata gives other ones).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub antmaze: Option<AntMazeSpec>,
+    /// Gymnasium's version of a locomotion task (absent: v4, as in runs
+    /// made before v5 was simulated).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub env_version: Option<EnvVersion>,
+    /// A locomotion time limit other than 1000 steps (from the metadata).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_episode_steps: Option<usize>,
+    /// Minari's reference returns for the normalised score (absent:
+    /// D4RL's, or the success rate for antmaze).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ref_scores: Option<RefScores>,
     /// The preset used, or `default` for the spec's defaults.
     pub preset: String,
     /// Training steps.
@@ -61,6 +75,37 @@ pub struct RunSettings {
 
 fn default_buffer_size() -> usize {
     DEFAULT_BUFFER_SIZE
+}
+
+impl RunSettings {
+    /// The environment the run evaluates (and fine-tunes) in.
+    pub fn sim(&self) -> Result<SimSpec> {
+        match (self.env, &self.antmaze) {
+            (Task::Antmaze, Some(spec)) => Ok(SimSpec::AntMaze(spec.clone())),
+            (Task::Antmaze, None) => {
+                bail!("an antmaze run needs its maze and flavour (config.toml [run.antmaze])")
+            }
+            (t @ (Task::Hopper | Task::Walker2d | Task::Halfcheetah), _) => {
+                Ok(SimSpec::Locomotion {
+                    task: t,
+                    version: self.env_version.unwrap_or_default(),
+                    max_episode_steps: self.max_episode_steps.unwrap_or(1000),
+                })
+            }
+            (t, _) => bail!("{t} is not a task dac train runs"),
+        }
+    }
+
+    /// How the run's episodes are scored.
+    pub fn scoring(&self) -> Scoring {
+        Scoring::with_refs(self.env, self.ref_scores)
+    }
+
+    /// Whether the figure in eval.csv is a success rate in percent rather
+    /// than a normalised return (antmaze without Minari references).
+    pub fn scores_success(&self) -> bool {
+        self.scoring() == Scoring::Success
+    }
 }
 
 /// `config.toml`: the effective settings of a run.
@@ -154,6 +199,9 @@ pub struct TrainArgs {
     pub maze: Option<String>,
     /// `--antmaze-flavour` (antmaze; default from the file name, else d4rl-v0).
     pub antmaze_flavour: Option<String>,
+    /// `--env-version` (locomotion: v4 or v5; default from the metadata or
+    /// the folder, else v4).
+    pub env_version: Option<String>,
     /// Stop (as if killed) once this many steps are done; for tests.
     pub halt_at: Option<u64>,
     /// Show the progress bar (on a terminal).
@@ -179,28 +227,71 @@ pub fn parse_env(name: &str) -> Result<Task> {
     }
 }
 
-/// The maze and flavour of an antmaze run: `--maze` and
-/// `--antmaze-flavour` if given (the maze checked against what the file's
-/// name says), else what the name says, the flavour defaulting to d4rl-v0.
+/// The maze and flavour of an antmaze run. With metadata, the metadata's
+/// evaluation environment, and `--maze` / `--antmaze-flavour` must agree
+/// with it. Otherwise `--maze` and `--antmaze-flavour` if given (the maze
+/// checked against what the file's name says), else what the name says,
+/// the flavour defaulting to d4rl-v0.
 pub fn resolve_antmaze(
     dataset: &Path,
+    id: &DatasetIdentity,
     maze: Option<&str>,
     flavour: Option<&str>,
 ) -> Result<AntMazeSpec> {
-    let named = antmaze::identify(dataset);
     let given = maze
         .map(|m| {
             Maze::parse(m)
                 .with_context(|| format!("unknown --maze '{m}' (choose umaze, medium or large)"))
         })
         .transpose()?;
+    let given_flavour = flavour
+        .map(|f| {
+            Flavour::parse(f).with_context(|| {
+                format!(
+                    "unknown --antmaze-flavour '{f}' (choose {})",
+                    Flavour::NAMES.join(", ")
+                )
+            })
+        })
+        .transpose()?;
+    let named = id.antmaze();
+    if id.from_metadata {
+        let Some(spec) = named else {
+            bail!(
+                "{}: the metadata ({}) names no AntMaze environment",
+                dataset.display(),
+                id.source
+            );
+        };
+        let env_id = id.eval_env_id.as_ref().or(id.env_id.as_ref());
+        let env_id = env_id.map_or(String::new(), |i| format!(" {i}"));
+        if let Some(g) = given
+            && g != spec.maze
+        {
+            bail!(
+                "--maze {g} contradicts the metadata ({}): its environment{env_id} is the {} maze",
+                id.source,
+                spec.maze
+            );
+        }
+        if let Some(f) = given_flavour
+            && f != spec.flavour
+        {
+            bail!(
+                "--antmaze-flavour {f} contradicts the metadata ({}): its environment{env_id} is {}",
+                id.source,
+                spec.flavour
+            );
+        }
+        return Ok(spec.clone());
+    }
     let maze = match (given, named) {
         (Some(g), Some(n)) if g != n.maze => bail!(
             "--maze {g} does not fit {}: {} says {} ({})",
             dataset.display(),
-            n.source,
+            id.source,
             n.maze,
-            n.preset
+            id.preset.unwrap_or("no preset")
         ),
         (Some(g), _) => g,
         (None, Some(n)) => n.maze,
@@ -209,31 +300,18 @@ pub fn resolve_antmaze(
             dataset.display()
         ),
     };
-    let flavour = match flavour {
-        Some(f) => Flavour::parse(f).with_context(|| {
-            format!(
-                "unknown --antmaze-flavour '{f}' (choose {})",
-                Flavour::NAMES.join(", ")
-            )
-        })?,
-        None => named.map_or(Flavour::D4rlV0, |n| n.flavour),
-    };
-    Ok(AntMazeSpec { maze, flavour })
+    let flavour = given_flavour.unwrap_or(named.map_or(Flavour::D4rlV0, |n| n.flavour));
+    let spec = AntMazeSpec::new(maze, flavour);
+    if flavour == Flavour::GymV4DiverseGr && maze.diverse_gr_cells().is_none() {
+        bail!("gymnasium-robotics has no Diverse_GR umaze: use --antmaze-flavour gym-v4");
+    }
+    Ok(spec)
 }
 
 /// `n` evaluation (or fine-tuning) environments of a run; an antmaze v0
 /// goal is drawn from `goal_seed`.
 pub fn make_run_envs(run: &RunSettings, n: usize, goal_seed: u64) -> Result<Vec<Box<dyn Env>>> {
-    match (run.env, run.antmaze) {
-        (Task::Antmaze, Some(spec)) => Ok(AntMaze::many(spec, goal_seed, n)?
-            .into_iter()
-            .map(|e| Box::new(e) as Box<dyn Env>)
-            .collect()),
-        (Task::Antmaze, None) => {
-            bail!("an antmaze run needs its maze and flavour (config.toml [run.antmaze])")
-        }
-        (t, _) => make_envs(t, n),
-    }
+    make_sim_envs(&run.sim()?, n, goal_seed)
 }
 
 /// Applies the keys of the TOML file `path` on top of `base`.
@@ -246,27 +324,45 @@ pub fn apply_overrides(base: &DacConfig, path: &Path) -> Result<DacConfig> {
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 
+/// The task of a new run: `--env`, checked against the metadata or the
+/// file name, else what they say.
+fn resolve_task(dataset: &Path, id: &DatasetIdentity, env: Option<&str>) -> Result<Task> {
+    let given = env.map(parse_env).transpose()?;
+    match (given, id.task) {
+        (Some(g), Some(t)) if g != t => {
+            if id.from_metadata {
+                bail!(
+                    "--env {g} contradicts the metadata ({}): its environment{} is {t}",
+                    id.source,
+                    id.env_id
+                        .as_ref()
+                        .map_or(String::new(), |i| format!(" {i}"))
+                )
+            }
+            bail!(
+                "{}: the file name says a {t} dataset but --env is {g}",
+                dataset.display()
+            )
+        }
+        (Some(g), _) => Ok(g),
+        (None, Some(t)) => parse_env(t.name()),
+        (None, None) => bail!(
+            "{}: neither Minari metadata nor the file name says the task: pass --env \
+             hopper|walker2d|halfcheetah|antmaze",
+            dataset.display()
+        ),
+    }
+}
+
 /// Resolves the settings of a new run from the typed options.
 pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
     let dataset = args.dataset.clone().context("--dataset FILE is required")?;
-    let env = parse_env(args.env.as_deref().context("--env is required")?)?;
-    let file_name = dataset
-        .file_name()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let from_file =
-        preset_key(&file_name).or_else(|| antmaze::identify(&dataset).map(|a| a.preset));
-    if let Some(t) = preset_task(&file_name)
-        && t != env
-    {
-        bail!(
-            "{}: the file name says a {t} dataset but --env is {env}",
-            dataset.display()
-        );
-    }
+    let id = data::identify(&dataset)?;
+    let env = resolve_task(&dataset, &id, args.env.as_deref())?;
     let antmaze = if env == Task::Antmaze {
         let spec = resolve_antmaze(
             &dataset,
+            &id,
             args.maze.as_deref(),
             args.antmaze_flavour.as_deref(),
         )?;
@@ -283,6 +379,42 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
         }
         None
     };
+    let (env_version, max_episode_steps) = if antmaze.is_none() {
+        let named = id.version();
+        let given = args
+            .env_version
+            .as_deref()
+            .map(|v| {
+                EnvVersion::parse(v)
+                    .with_context(|| format!("unknown --env-version '{v}' (choose v4 or v5)"))
+            })
+            .transpose()?;
+        if let (Some(g), Some(n), true) = (given, named, id.from_metadata)
+            && g != n
+        {
+            bail!(
+                "--env-version {g} contradicts the metadata ({}): its environment {} is {n}",
+                id.source,
+                id.eval_env_id
+                    .as_ref()
+                    .or(id.env_id.as_ref())
+                    .map_or("", |s| s.as_str())
+            );
+        }
+        let limit = match &id.eval {
+            Some(SimSpec::Locomotion {
+                max_episode_steps, ..
+            }) if *max_episode_steps != 1000 => Some(*max_episode_steps),
+            _ => None,
+        };
+        (Some(given.or(named).unwrap_or_default()), limit)
+    } else {
+        if args.env_version.is_some() {
+            bail!("--env-version is for the locomotion tasks (hopper, walker2d, halfcheetah)");
+        }
+        (None, None)
+    };
+    let from_file = id.preset;
     let preset = match &args.preset {
         Some(p) => {
             let k = preset_key(p).with_context(|| {
@@ -336,6 +468,9 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
             dataset,
             env,
             antmaze,
+            env_version,
+            max_episode_steps,
+            ref_scores: id.ref_scores,
             preset,
             steps,
             eval_every,
@@ -399,14 +534,22 @@ fn resolve_resume(args: &TrainArgs, out: &Path) -> Result<RunConfig> {
         return Err(differs("--env"));
     }
     if let Some(m) = &args.maze
-        && r.antmaze.is_none_or(|a| a.maze.name() != m.as_str())
+        && r.antmaze.as_ref().is_none_or(|a| a.maze.name() != m.as_str())
     {
         return Err(differs("--maze"));
     }
     if let Some(f) = &args.antmaze_flavour
-        && r.antmaze.is_none_or(|a| a.flavour.name() != f.as_str())
+        && r.antmaze
+            .as_ref()
+            .is_none_or(|a| a.flavour.name() != f.as_str())
     {
         return Err(differs("--antmaze-flavour"));
+    }
+    if let Some(v) = &args.env_version
+        && (r.env == Task::Antmaze
+            || EnvVersion::parse(v) != Some(r.env_version.unwrap_or_default()))
+    {
+        return Err(differs("--env-version"));
     }
     let checks = [
         ("--steps", args.steps.map(|v| v != r.steps)),
@@ -462,12 +605,23 @@ const EVAL_HEADER: &str =
     "step,mean_return,median_return,std_return,min_return,max_return,normalized_score\n";
 /// antmaze's `eval.csv` header: the success rate added.
 const EVAL_HEADER_ANTMAZE: &str = "step,mean_return,median_return,std_return,min_return,max_return,normalized_score,success_rate\n";
+/// The gym flavours' header without Minari references: the figure is 100 x
+/// the success rate, not a D4RL normalised score, and is named so.
+const EVAL_HEADER_GYM_SUCCESS: &str = "step,mean_return,median_return,std_return,min_return,max_return,success_percent,success_rate\n";
 
-fn eval_header(task: Task) -> &'static str {
-    if task == Task::Antmaze {
-        EVAL_HEADER_ANTMAZE
-    } else {
-        EVAL_HEADER
+fn eval_header(run: &RunSettings) -> &'static str {
+    match &run.antmaze {
+        Some(a) if !a.flavour.is_d4rl() && run.scores_success() => EVAL_HEADER_GYM_SUCCESS,
+        Some(_) => EVAL_HEADER_ANTMAZE,
+        None => EVAL_HEADER,
+    }
+}
+
+/// The name of the score figure in curves and messages.
+fn score_label(run: &RunSettings) -> &'static str {
+    match &run.antmaze {
+        Some(a) if !a.flavour.is_d4rl() && run.scores_success() => "success (%)",
+        _ => "normalised score",
     }
 }
 const ONLINE_HEADER: &str = "step,episode,return,normalized_score,length,terminated\n";
@@ -658,7 +812,7 @@ fn write_curve(
         ),
         panels: vec![
             Panel {
-                y_label: "normalised score".into(),
+                y_label: score_label(&cfg.run).into(),
                 series: score_series,
                 ..Panel::default()
             },
@@ -677,10 +831,11 @@ fn write_curve(
 /// Evaluates `agent` the way the run does after `agent.step` steps.
 pub fn evaluate_run(agent: &Agent<f32>, run: &RunSettings, episodes: usize) -> Result<EvalStats> {
     let mut envs = make_run_envs(run, episodes, run.seed)?;
-    evaluate(
+    evaluate_scored(
         agent,
         &mut envs,
         &eval_seeds(run.seed, agent.step, episodes),
+        run.scoring(),
     )
 }
 
@@ -730,7 +885,9 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
                         lp.agent.step, run.buffer_size
                     ));
                     let env = make_run_envs(run, 1, run.seed.wrapping_add(100))?.remove(0);
-                    lp.online = Some(Online::start(&data, env, run.seed, run.buffer_size)?);
+                    let mut o = Online::start(&data, env, run.seed, run.buffer_size)?;
+                    o.scoring = run.scoring();
+                    lp.online = Some(o);
                 }
                 let o = lp.online.as_mut().expect("started above");
                 if let Some(ep) = o.env_step(&lp.agent, lp.agent.step + 1)? {
@@ -868,7 +1025,11 @@ fn start_or_resume(
                     st,
                     rows,
                 )
-                .with_context(|| format!("{}: resuming the online phase", out.display()))?,
+                .with_context(|| format!("{}: resuming the online phase", out.display()))
+                .map(|mut o| {
+                    o.scoring = run.scoring();
+                    o
+                })?,
             ),
             _ => None,
         };
@@ -904,7 +1065,7 @@ fn start_or_resume(
         batcher: Batcher::new(data.len, Sampling::Shuffled, run.seed ^ BATCHER_SALT)?,
         state: LoopState::default(),
         metrics: Csv::create(out.join("metrics.csv"), &metrics_header())?,
-        evalf: Csv::create(out.join("eval.csv"), eval_header(run.env))?,
+        evalf: Csv::create(out.join("eval.csv"), eval_header(run))?,
         online_csv: run
             .finetune_at
             .map(|_| Csv::create(out.join("online.csv"), ONLINE_HEADER))
@@ -947,10 +1108,11 @@ fn evaluate_and_checkpoint(
 ) -> Result<f64> {
     let run = &cfg.run;
     let step = lp.agent.step;
-    let ev = evaluate(
+    let ev = evaluate_scored(
         &lp.agent,
         envs,
         &eval_seeds(run.seed, step, run.eval_episodes),
+        run.scoring(),
     )?;
     let row = EvalRow {
         step,

@@ -5,9 +5,27 @@
 //! score = 100 * (R - R_random) / (R_expert - R_random)
 //! ```
 //!
-//! (docs/ALGORITHM.md section 7).
+//! (docs/ALGORITHM.md section 7), and what a dataset is: the one place
+//! that answers which task, environment version, maze, flavour, preset and
+//! normalisation a file stands for (docs/ALGORITHM.md section 11), below
+//! `env`, `data` and `dac`:
+//!
+//! - [`maze`]: AntMaze as a description (layouts, maps, flavours, specs);
+//! - [`names`]: what a path says (D4RL names and basenames, Minari folders);
+//! - [`minari`]: Minari's metadata and the simulator it names;
+//! - [`identify`]: both combined into a [`DatasetIdentity`].
+
+pub mod identify;
+pub mod maze;
+pub mod minari;
+pub mod names;
 
 use serde::{Deserialize, Serialize};
+
+pub use identify::{DatasetIdentity, identify};
+pub use maze::{AntMazeSpec, Flavour, Maze, MazeMap, RewardType};
+pub use minari::{GymSpec, MinariMetadata, SimSpec};
+pub use names::{PRESETS, guess_task, preset_key, preset_task};
 
 /// A task a dataset is recorded on and a policy is evaluated in.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -94,6 +112,100 @@ impl Task {
     pub fn normalized_score(self, ret: f64) -> Option<f64> {
         self.ref_returns()
             .map(|(lo, hi)| 100.0 * (ret - lo) / (hi - lo))
+    }
+}
+
+/// Gymnasium's version of a locomotion task: v4 (D4RL's `*-v2` data) or
+/// v5 (Minari's `mujoco/*` data). v5 gives the healthy reward only while
+/// healthy (hopper, walker2d; v4 also on the step that falls) and walker2d
+/// gets a new model file (`walker2d_v5.xml`: both feet with friction 1.9);
+/// halfcheetah is the same in both.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EnvVersion {
+    /// Hopper-v4, Walker2d-v4, HalfCheetah-v4.
+    #[default]
+    V4,
+    /// Hopper-v5, Walker2d-v5, HalfCheetah-v5.
+    V5,
+}
+
+impl EnvVersion {
+    /// `v4` or `v5`.
+    pub fn name(self) -> &'static str {
+        match self {
+            EnvVersion::V4 => "v4",
+            EnvVersion::V5 => "v5",
+        }
+    }
+
+    /// Parses `v4` / `v5` (also `4` / `5`).
+    pub fn parse(s: &str) -> Option<EnvVersion> {
+        match s.to_ascii_lowercase().as_str() {
+            "v4" | "4" => Some(EnvVersion::V4),
+            "v5" | "5" => Some(EnvVersion::V5),
+            _ => None,
+        }
+    }
+}
+
+impl std::fmt::Display for EnvVersion {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Reference returns of a dataset's task, `score = 100 (R - min) / (max -
+/// min)`, with where they came from.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RefScores {
+    /// The random policy's return.
+    pub min: f64,
+    /// The expert's return.
+    pub max: f64,
+}
+
+/// How an episode is scored.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Scoring {
+    /// `100 (R - min) / (max - min)` of the return: D4RL's table or
+    /// Minari's `ref_min_score` / `ref_max_score`.
+    Returns(RefScores),
+    /// 100 if the goal was reached, else 0 (antmaze without reference
+    /// returns; D4RL's antmaze references are 0 and 1, so this is D4RL's
+    /// normalised score there).
+    Success,
+    /// No score (the bandit).
+    Unscored,
+}
+
+impl Scoring {
+    /// The default of a task: D4RL's reference returns, success for
+    /// antmaze, none for the bandit.
+    pub fn of_task(task: Task) -> Scoring {
+        match task {
+            Task::Antmaze => Scoring::Success,
+            t => t
+                .ref_returns()
+                .map_or(Scoring::Unscored, |(min, max)| {
+                    Scoring::Returns(RefScores { min, max })
+                }),
+        }
+    }
+
+    /// With Minari's reference returns if given, else [`Scoring::of_task`].
+    pub fn with_refs(task: Task, refs: Option<RefScores>) -> Scoring {
+        refs.map_or(Scoring::of_task(task), Scoring::Returns)
+    }
+
+    /// The score of an episode with return `ret` that reached the goal or
+    /// not.
+    pub fn score(self, ret: f64, success: bool) -> Option<f64> {
+        match self {
+            Scoring::Returns(r) => Some(100.0 * (ret - r.min) / (r.max - r.min)),
+            Scoring::Success => Some(if success { 100.0 } else { 0.0 }),
+            Scoring::Unscored => None,
+        }
     }
 }
 
