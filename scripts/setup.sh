@@ -41,7 +41,8 @@ fi
 deps="$root/.deps"
 mj_lib="$deps/mujoco/lib"
 mj_assets="$deps/mujoco/assets"
-xmls=(hopper.xml walker2d.xml half_cheetah.xml ant.xml)
+# walker2d_v5.xml: Gymnasium's Walker2d-v5 model (both feet friction 1.9).
+xmls=(hopper.xml walker2d.xml walker2d_v5.xml half_cheetah.xml ant.xml)
 have_mujoco=1
 [ -f "$mj_lib/libmujoco.so.3.17.0" ] && [ -e "$mj_lib/libmujoco.so" ] || have_mujoco=0
 for x in "${xmls[@]}"; do [ -f "$mj_assets/$x" ] || have_mujoco=0; done

@@ -49,11 +49,21 @@ fn gym(continuing: bool, reset_target: bool) -> Flavour {
 }
 
 /// The cases of one maze in one flavour.
-fn cases(spec: AntMazeSpec, env: &AntMaze, rng: &mut Rng) -> Vec<Case> {
+fn cases(spec: &AntMazeSpec, env: &AntMaze, rng: &mut Rng) -> Vec<Case> {
     let q0 = env.init_qpos().to_vec();
     let maze = spec.maze;
-    let goal_centre = spec.cell_centre(maze.goal_cell());
-    let start_centre = spec.cell_centre(maze.start_cell());
+    // D4RL's start and goal cells, or on a map of its own its first start
+    // cell and last goal cell.
+    let (goal_cell, start_cell) = if spec.custom_map() {
+        (
+            *spec.gym_goal_cells().last().unwrap(),
+            spec.gym_reset_cells()[0],
+        )
+    } else {
+        (maze.goal_cell(), maze.start_cell())
+    };
+    let goal_centre = spec.cell_centre(goal_cell);
+    let start_centre = spec.cell_centre(start_cell);
     let goal = [goal_centre[0] + 0.7, goal_centre[1] + 0.3];
     let at = |xy: [f64; 2]| {
         let mut q = q0.clone();
@@ -83,7 +93,7 @@ fn cases(spec: AntMazeSpec, env: &AntMaze, rng: &mut Rng) -> Vec<Case> {
     };
     let small_qvel = |rng: &mut Rng| -> Vec<f64> { (0..14).map(|_| 0.1 * rng.normal()).collect() };
     // A wall next to the start: the cell left of it (column 0 is wall).
-    let wall = spec.cell_centre((maze.start_cell().0, 0));
+    let wall = spec.cell_centre((start_cell.0, 0));
     let by_wall = [
         0.45 * wall[0] + 0.55 * start_centre[0],
         0.45 * wall[1] + 0.55 * start_centre[1],
@@ -126,7 +136,7 @@ fn cases(spec: AntMazeSpec, env: &AntMaze, rng: &mut Rng) -> Vec<Case> {
             qpos: at(start_centre),
             qvel: vec![0.0; 14],
             goal,
-            actions: uniform(rng, maze.max_episode_steps(), 0.3),
+            actions: uniform(rng, spec.max_episode_steps, 0.3),
         },
     ]
 }
@@ -147,22 +157,66 @@ fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Runs the reference on `cases`; returns its JSON.
-fn reference(spec: AntMazeSpec, cases: &[Case], dir: &Path) -> Value {
-    let (flavour, continuing, reset_target) = match spec.flavour {
+/// gymnasium-robotics' `gym.make` arguments for `spec`: the layout's id
+/// and the spec's own map (as Minari writes `maze_map`), flags, reward and
+/// time limit, so the reference is built from exactly what the spec holds.
+pub fn gym_make_args(spec: &AntMazeSpec) -> Value {
+    let (continuing, reset_target) = match spec.flavour {
         Flavour::GymV4 {
             continuing,
             reset_target,
-        } => ("gym", continuing, reset_target),
-        Flavour::GymV4DiverseGr => ("gym", true, false),
-        _ => ("d4rl", false, false),
+        } => (continuing, reset_target),
+        _ => (true, false),
     };
+    let id = match spec.maze {
+        Maze::Umaze => "AntMaze_UMaze-v4",
+        Maze::Medium => "AntMaze_Medium-v4",
+        Maze::Large => "AntMaze_Large-v4",
+    };
+    json!({
+        "id": id,
+        "max_episode_steps": spec.max_episode_steps,
+        "kwargs": {
+            "maze_map": maze_map_json(&spec.map),
+            "continuing_task": continuing,
+            "reset_target": reset_target,
+            "reward_type": match spec.reward {
+                dac::task::RewardType::Sparse => "sparse",
+                dac::task::RewardType::Dense => "dense",
+            },
+        },
+    })
+}
+
+/// A map as Minari's `maze_map`: 1, 0, "r", "g", "c".
+pub fn maze_map_json(map: &dac::task::MazeMap) -> Value {
+    Value::Array(
+        map.rows()
+            .iter()
+            .map(|r| {
+                Value::Array(
+                    r.chars()
+                        .map(|c| match c {
+                            '#' => json!(1),
+                            '.' => json!(0),
+                            'R' => json!("r"),
+                            'G' => json!("g"),
+                            _ => json!("c"),
+                        })
+                        .collect(),
+                )
+            })
+            .collect(),
+    )
+}
+
+/// Runs the reference on `cases`; returns its JSON.
+fn reference(spec: &AntMazeSpec, cases: &[Case], dir: &Path) -> Value {
+    let flavour = if spec.flavour.is_d4rl() { "d4rl" } else { "gym" };
     let input = json!({
         "flavour": flavour,
         "maze": spec.maze.name(),
-        "continuing": continuing,
-        "reset_target": reset_target,
-        "diverse_gr": spec.flavour == Flavour::GymV4DiverseGr,
+        "make": gym_make_args(spec),
         "cases": cases.iter().map(|c| json!({
             "qpos": c.qpos, "qvel": c.qvel, "goal": c.goal, "actions": c.actions,
         })).collect::<Vec<_>>(),
@@ -212,7 +266,7 @@ fn same_structure(env: &AntMaze, want: &Value, what: &str) {
     let blocks = want["blocks"].as_array().unwrap();
     assert_eq!(
         blocks.len(),
-        env.spec().maze.walls().len(),
+        env.spec().map.walls().len(),
         "{what}: blocks"
     );
     for b in blocks {
@@ -236,12 +290,31 @@ fn same_structure(env: &AntMaze, want: &Value, what: &str) {
 
 fn parity(spec: AntMazeSpec, seed: u64) {
     let what = format!("{} {}", spec.maze, spec.flavour);
+    let what = if spec.custom_map() {
+        format!("{what} custom-{seed}")
+    } else {
+        what
+    };
     let dir = crate::support::dir("antmaze_parity", &what.replace(' ', "-"));
-    let mut env = AntMaze::many(spec, 0, 1).unwrap().pop().unwrap();
+    let mut env = AntMaze::many(spec.clone(), 0, 1).unwrap().pop().unwrap();
     let mut rng = Rng::new(seed);
-    let cs = cases(spec, &env, &mut rng);
-    let want = reference(spec, &cs, &dir);
+    let cs = cases(&spec, &env, &mut rng);
+    let want = reference(&spec, &cs, &dir);
     same_structure(&env, &want["model"], &what);
+    if !spec.flavour.is_d4rl() {
+        // The goal and start cells, in gymnasium-robotics' order.
+        let centres = |cells: Vec<(usize, usize)>| -> Vec<Vec<f64>> {
+            cells
+                .into_iter()
+                .map(|c| spec.cell_centre(c).to_vec())
+                .collect()
+        };
+        let theirs = |k: &str| -> Vec<Vec<f64>> {
+            want["model"][k].as_array().unwrap().iter().map(floats).collect()
+        };
+        assert_eq!(centres(spec.gym_goal_cells()), theirs("goal_cells"), "{what}: goal cells");
+        assert_eq!(centres(spec.gym_reset_cells()), theirs("reset_cells"), "{what}: start cells");
+    }
     let radius = spec.flavour.goal_radius();
     let mut successes = 0;
     let mut terminations = 0;
@@ -259,7 +332,14 @@ fn parity(spec: AntMazeSpec, seed: u64) {
             assert_eq!(st.terminated, r["terminated"].as_bool().unwrap(), "{at}");
             assert_eq!(st.truncated, r["truncated"].as_bool().unwrap(), "{at}");
             assert_eq!(st.success, r["success"].as_bool().unwrap(), "{at}");
-            assert_eq!(st.reward, r["reward"].as_f64().unwrap(), "{at}");
+            // Exact for the sparse reward; the dense one's exp may differ
+            // in the last bit between libm and numpy.
+            assert!(
+                (st.reward - r["reward"].as_f64().unwrap()).abs() <= TOL,
+                "{at}: reward {} vs {}",
+                st.reward,
+                r["reward"]
+            );
             assert!(
                 max_abs_diff(&st.obs, &floats(&r["obs"])) <= TOL,
                 "{at}: obs"
@@ -318,10 +398,7 @@ fn parity(spec: AntMazeSpec, seed: u64) {
 fn d4rl_flavour_matches_d4rls_rules_in_python() {
     for (k, maze) in Maze::ALL.into_iter().enumerate() {
         parity(
-            AntMazeSpec {
-                maze,
-                flavour: Flavour::D4rlV0,
-            },
+            AntMazeSpec::new(maze, Flavour::D4rlV0),
             k as u64,
         );
     }
@@ -331,14 +408,11 @@ fn d4rl_flavour_matches_d4rls_rules_in_python() {
 fn gym_flavour_matches_gymnasium_robotics_antmaze_v4() {
     for (k, maze) in Maze::ALL.into_iter().enumerate() {
         for flavour in [gym(true, false), gym(false, false), gym(true, true)] {
-            parity(AntMazeSpec { maze, flavour }, 10 + k as u64);
+            parity(AntMazeSpec::new(maze, flavour), 10 + k as u64);
         }
         if maze != Maze::Umaze {
             parity(
-                AntMazeSpec {
-                    maze,
-                    flavour: Flavour::GymV4DiverseGr,
-                },
+                AntMazeSpec::new(maze, Flavour::GymV4DiverseGr),
                 20 + k as u64,
             );
         }
@@ -350,10 +424,7 @@ fn gym_flavour_matches_gymnasium_robotics_antmaze_v4() {
 #[test]
 fn diverse_gr_resets_use_the_marked_cells() {
     for maze in [Maze::Medium, Maze::Large] {
-        let spec = AntMazeSpec {
-            maze,
-            flavour: Flavour::GymV4DiverseGr,
-        };
+        let spec = AntMazeSpec::new(maze, Flavour::GymV4DiverseGr);
         let marked: Vec<[f64; 2]> = maze
             .diverse_gr_cells()
             .unwrap()
@@ -379,10 +450,7 @@ fn diverse_gr_resets_use_the_marked_cells() {
     }
     assert!(
         AntMaze::many(
-            AntMazeSpec {
-                maze: Maze::Umaze,
-                flavour: Flavour::GymV4DiverseGr
-            },
+            AntMazeSpec::new(Maze::Umaze, Flavour::GymV4DiverseGr),
             0,
             1
         )
@@ -399,10 +467,7 @@ fn d4rl_models_have_the_known_geometry() {
     ] {
         assert_eq!(maze.walls().len(), blocks);
         let env = AntMaze::many(
-            AntMazeSpec {
-                maze,
-                flavour: Flavour::D4rlV2,
-            },
+            AntMazeSpec::new(maze, Flavour::D4rlV2),
             0,
             1,
         )
@@ -422,10 +487,7 @@ fn d4rl_models_have_the_known_geometry() {
 fn the_two_frames_map_onto_each_other() {
     for maze in Maze::ALL {
         let d = AntMaze::many(
-            AntMazeSpec {
-                maze,
-                flavour: Flavour::D4rlV0,
-            },
+            AntMazeSpec::new(maze, Flavour::D4rlV0),
             0,
             1,
         )
@@ -433,10 +495,7 @@ fn the_two_frames_map_onto_each_other() {
         .pop()
         .unwrap();
         let g = AntMaze::many(
-            AntMazeSpec {
-                maze,
-                flavour: gym(true, false),
-            },
+            AntMazeSpec::new(maze, gym(true, false)),
             0,
             1,
         )
@@ -466,7 +525,7 @@ fn reset_statistics_follow_the_start_and_goal_boxes() {
         (Maze::Large, [32.0, 24.0]),
     ] {
         for flavour in [Flavour::D4rlV0, Flavour::D4rlV2] {
-            let mut env = AntMaze::many(AntMazeSpec { maze, flavour }, 5, 1)
+            let mut env = AntMaze::many(AntMazeSpec::new(maze, flavour), 5, 1)
                 .unwrap()
                 .pop()
                 .unwrap();
@@ -500,11 +559,8 @@ fn reset_statistics_follow_the_start_and_goal_boxes() {
         }
         // Gym: goal within 1 of a free cell's centre, start within 1 of a
         // free cell's centre more than 2 from the goal, qvel 0.
-        let spec = AntMazeSpec {
-            maze,
-            flavour: gym(true, false),
-        };
-        let mut env = AntMaze::many(spec, 5, 1).unwrap().pop().unwrap();
+        let spec = AntMazeSpec::new(maze, gym(true, false));
+        let mut env = AntMaze::many(spec.clone(), 5, 1).unwrap().pop().unwrap();
         let centres: Vec<[f64; 2]> = maze
             .free_cells()
             .into_iter()
@@ -536,5 +592,124 @@ fn reset_statistics_follow_the_start_and_goal_boxes() {
             centres.len(),
             "{maze}: every free cell is a goal cell"
         );
+    }
+}
+
+/// A Minari `env_spec` as JSON, read the way `dac` reads metadata.
+fn spec_from_metadata(id: &str, kwargs: Value, max_episode_steps: Option<usize>) -> AntMazeSpec {
+    let v = json!({"id": id, "kwargs": kwargs, "max_episode_steps": max_episode_steps});
+    // Minari stores the EnvSpec as a JSON string.
+    let g = dac::task::GymSpec::from_value(&Value::String(v.to_string()), "test").unwrap();
+    match g.sim("test").unwrap() {
+        dac::task::SimSpec::AntMaze(a) => a,
+        other => panic!("not antmaze: {other:?}"),
+    }
+}
+
+/// Mazes built from metadata: Minari's evaluation maps (one start, one
+/// goal cell), a map of its own with walls, start, goal and combined
+/// cells, episodic with the dense reward and its own time limit, and
+/// reset_target with a single goal cell (never redrawn): each against
+/// gymnasium-robotics made from the same arguments.
+#[test]
+fn metadata_built_mazes_match_gymnasium_robotics() {
+    let medium_eval = json!([
+        [1, 1, 1, 1, 1, 1, 1, 1],
+        [1, "r", 0, 1, 1, 0, 0, 1],
+        [1, 0, 0, 1, 0, 0, 0, 1],
+        [1, 1, 0, 0, 0, 1, 1, 1],
+        [1, 0, 0, 1, 0, 0, 0, 1],
+        [1, 0, 1, 0, 0, 1, 0, 1],
+        [1, 0, 0, 0, 1, 0, "g", 1],
+        [1, 1, 1, 1, 1, 1, 1, 1]
+    ]);
+    let spec = spec_from_metadata(
+        "AntMaze_Medium-v4",
+        json!({"maze_map": medium_eval, "continuing_task": true, "reset_target": false}),
+        Some(1000),
+    );
+    assert!(spec.custom_map());
+    assert_eq!(spec.gym_goal_cells(), vec![(6, 6)]);
+    assert_eq!(spec.gym_reset_cells(), vec![(1, 1)]);
+    parity(spec, 31);
+
+    let own = json!([
+        [1, 1, 1, 1, 1, 1, 1],
+        [1, "r", 0, 1, "c", 0, 1],
+        [1, 0, 0, 1, 0, 1, 1],
+        [1, 0, 0, 0, 0, "g", 1],
+        [1, 1, 1, 1, 1, 1, 1]
+    ]);
+    let spec = spec_from_metadata(
+        "AntMaze_UMaze-v4",
+        json!({"maze_map": own, "continuing_task": false, "reward_type": "dense"}),
+        Some(300),
+    );
+    assert_eq!(spec.max_episode_steps, 300);
+    assert_eq!(spec.map.shape(), (5, 7));
+    assert_eq!(spec.gym_goal_cells(), vec![(3, 5), (1, 4)]);
+    assert_eq!(spec.gym_reset_cells(), vec![(1, 1), (1, 4)]);
+    parity(spec, 32);
+
+    let single = json!([
+        [1, 1, 1, 1, 1],
+        [1, "r", 0, 0, 1],
+        [1, 1, 1, 0, 1],
+        [1, "g", 0, 0, 1],
+        [1, 1, 1, 1, 1]
+    ]);
+    let spec = spec_from_metadata(
+        "AntMaze_UMaze-v4",
+        json!({"maze_map": single, "continuing_task": true, "reset_target": true}),
+        None,
+    );
+    assert_eq!(spec.max_episode_steps, 700);
+    parity(spec, 33);
+}
+
+/// Resets of a metadata-built maze against gymnasium-robotics': the same
+/// joint positions and zero velocities, the goal and the start in the same
+/// (single) cells.
+#[test]
+fn fixed_cell_resets_match_gymnasium_robotics() {
+    let map = json!([
+        [1, 1, 1, 1, 1, 1, 1, 1],
+        [1, "r", 0, 1, 1, 0, 0, 1],
+        [1, 0, 0, 1, 0, 0, 0, 1],
+        [1, 1, 0, 0, 0, 1, 1, 1],
+        [1, 0, 0, 1, 0, 0, 0, 1],
+        [1, 0, 1, 0, 0, 1, 0, 1],
+        [1, 0, 0, 0, 1, 0, "g", 1],
+        [1, 1, 1, 1, 1, 1, 1, 1]
+    ]);
+    let spec = spec_from_metadata(
+        "AntMaze_Medium-v4",
+        json!({"maze_map": map, "continuing_task": true}),
+        Some(1000),
+    );
+    let dir = crate::support::dir("antmaze_parity", "fixed-resets");
+    let input = json!({"flavour": "gym", "maze": "medium", "make": gym_make_args(&spec),
+                       "cases": [], "resets": 50});
+    let (inp, out) = (dir.join("in.json"), dir.join("out.json"));
+    std::fs::write(&inp, serde_json::to_vec(&input).unwrap()).unwrap();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/antmaze_reference.py");
+    let o = Command::new(python())
+        .arg(&script)
+        .arg(&inp)
+        .arg(&out)
+        .env("DAC_MUJOCO_ASSETS", assets())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let want: Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    let mut env = AntMaze::many(spec.clone(), 0, 1).unwrap().pop().unwrap();
+    let (g, r) = (spec.cell_centre((6, 6)), spec.cell_centre((1, 1)));
+    let inside = |p: &[f64], c: [f64; 2]| (p[0] - c[0]).abs() <= 1.0 && (p[1] - c[1]).abs() <= 1.0;
+    for (s, theirs) in want["resets"].as_array().unwrap().iter().enumerate() {
+        let obs = env.reset(s as u64);
+        let (tobs, tgoal) = (floats(&theirs["obs"]), floats(&theirs["goal"]));
+        assert_eq!(obs[2..], tobs[2..], "reset {s}: joints and velocities");
+        assert!(inside(&obs, r) && inside(&tobs, r), "reset {s}: start cell");
+        assert!(inside(&env.goal(), g) && inside(&tgoal, g), "reset {s}: goal cell");
     }
 }

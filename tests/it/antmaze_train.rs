@@ -355,10 +355,7 @@ fn the_navigator_plans_through_free_cells() {
     // umaze: around the wall, 3 + 2 + 2 moves.
     let p = shortest_path(Maze::Umaze, (1, 1), (3, 1)).unwrap();
     assert_eq!(p.len(), 7);
-    let _ = AntMazeSpec {
-        maze: Maze::Umaze,
-        flavour: Flavour::D4rlV0,
-    };
+    let _ = AntMazeSpec::new(Maze::Umaze, Flavour::D4rlV0);
 }
 
 #[test]
@@ -426,13 +423,13 @@ fn minari_umaze(root: &Path) -> PathBuf {
     let folder = root.join("D4RL").join("antmaze").join("umaze-v1");
     std::fs::create_dir_all(folder.join("data")).unwrap();
     let f = hdf5::File::create(folder.join("data").join("main_data.hdf5")).unwrap();
-    let spec = AntMazeSpec {
-        maze: Maze::Umaze,
-        flavour: Flavour::GymV4 {
+    let spec = AntMazeSpec::new(
+        Maze::Umaze,
+        Flavour::GymV4 {
             continuing: true,
             reset_target: false,
         },
-    };
+    );
     let mut env = dac::env::AntMaze::many(spec, 0, 1).unwrap().remove(0);
     let mut rng = dac::tensor::Rng::new(3);
     for e in 0..8usize {

@@ -1,5 +1,6 @@
 //! Parity of the Rust locomotion environments with Gymnasium 1.4.0's v4
-//! environments on the same MuJoCo 3.17.0 (tests/python/env_parity.py).
+//! and v5 environments on the same MuJoCo 3.17.0
+//! (tests/python/env_parity.py).
 //!
 //! Both sides start every episode from the same explicit `(qpos, qvel)`
 //! (set after a reset), apply the same 1000 seeded uniform actions in
@@ -10,7 +11,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use dac::env::{Env, Task, make_env};
+use dac::env::{Env, EnvVersion, SimSpec, Task, make_sim_envs};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -95,8 +96,17 @@ fn run_rust(
 }
 
 fn parity(task: Task, action_bound: f64) {
+    parity_in(task, EnvVersion::V4, action_bound);
+}
+
+fn parity_in(task: Task, version: EnvVersion, action_bound: f64) {
     let py = python();
-    let mut env = make_env(task).unwrap();
+    let sim = SimSpec::Locomotion {
+        task,
+        version,
+        max_episode_steps: 1000,
+    };
+    let mut env = make_sim_envs(&sim, 1, 0).unwrap().pop().unwrap();
     let (obs_dim, act_dim) = (env.obs_dim(), env.act_dim());
 
     // Explicit episode starts: one per possible episode, drawn by Rust's own
@@ -118,7 +128,7 @@ fn parity(task: Task, action_bound: f64) {
         .collect();
 
     let dir = std::env::temp_dir().join(format!(
-        "dac-env-parity-{task}-{action_bound}-{}",
+        "dac-env-parity-{task}-{version}-{action_bound}-{}",
         std::process::id()
     ));
     std::fs::create_dir_all(&dir).unwrap();
@@ -131,6 +141,7 @@ fn parity(task: Task, action_bound: f64) {
         .arg(&script)
         .arg(task.name())
         .arg(&dir)
+        .arg(version.name())
         .current_dir(&dir)
         .output()
         .unwrap();
@@ -179,7 +190,7 @@ fn parity(task: Task, action_bound: f64) {
         .filter(|&t| rs_steps[t][obs_dim + 2] == 1.0)
         .collect();
     println!(
-        "{task} (actions in +-{action_bound}): {} episodes ({terminations} terminated, truncated at steps {truncations:?}); max |diff|: \
+        "{task} {version} (actions in +-{action_bound}): {} episodes ({terminations} terminated, truncated at steps {truncations:?}); max |diff|: \
          start obs {d_start:.3e}, obs {d_obs:.3e}, reward {d_rew:.3e}, qpos/qvel {d_state:.3e} (nq {nq})",
         rs_starts.len()
     );
@@ -189,7 +200,7 @@ fn parity(task: Task, action_bound: f64) {
         ("reward", d_rew),
         ("qpos/qvel", d_state),
     ] {
-        assert!(d <= TOL, "{task}: {what} differ by {d:e} > {TOL:e}");
+        assert!(d <= TOL, "{task} {version}: {what} differ by {d:e} > {TOL:e}");
     }
     match task {
         // Random actions topple hopper and walker2d: resets were exercised.
@@ -227,4 +238,71 @@ fn halfcheetah_matches_gymnasium() {
 fn out_of_range_actions_match_gymnasium() {
     parity(Task::Halfcheetah, 1.5);
     parity(Task::Hopper, 1.5);
+}
+
+/// Gymnasium's v5 (Minari's `mujoco/*` data): the same cases, among them
+/// the falling steps whose reward v5 gives without the healthy bonus.
+#[test]
+fn v5_environments_match_gymnasium() {
+    for task in [Task::Hopper, Task::Walker2d, Task::Halfcheetah] {
+        parity_in(task, EnvVersion::V5, 1.0);
+    }
+    parity_in(Task::Hopper, EnvVersion::V5, 1.5);
+}
+
+/// v4 and v5 differ where Gymnasium says they do: the falling step's
+/// reward (hopper, walker2d) by the healthy reward, walker2d's dynamics by
+/// the new foot friction; halfcheetah not at all.
+#[test]
+fn v4_and_v5_differ_where_gymnasium_says() {
+    let run = |task: Task, version: EnvVersion| {
+        let sim = SimSpec::Locomotion {
+            task,
+            version,
+            max_episode_steps: 1000,
+        };
+        let mut env = make_sim_envs(&sim, 1, 0).unwrap().pop().unwrap();
+        let mut rng = Pcg64::seed_from_u64(7);
+        // Episodes of small random actions from seeded resets; the first
+        // one's rows.
+        let mut episodes = Vec::new();
+        for seed in 0..20u64 {
+            let mut rows = Vec::new();
+            env.reset(seed);
+            for _ in 0..1000 {
+                let a: Vec<f64> = (0..env.act_dim())
+                    .map(|_| rng.random_range(-0.5..0.5))
+                    .collect();
+                let st = env.step(&a).unwrap();
+                rows.push((st.obs.clone(), st.reward, st.terminated));
+                if st.done() {
+                    break;
+                }
+            }
+            episodes.push(rows);
+        }
+        episodes
+    };
+    let (h4, h5) = (run(Task::Hopper, EnvVersion::V4), run(Task::Hopper, EnvVersion::V5));
+    let (h4, h5) = (&h4[0], &h5[0]);
+    assert_eq!(h4.len(), h5.len());
+    let last = h4.len() - 1;
+    assert!(h4[last].2 && h5[last].2, "hopper falls");
+    for t in 0..last {
+        assert_eq!(h4[t], h5[t], "hopper step {t}: the same until it falls");
+    }
+    assert_eq!(h4[last].0, h5[last].0);
+    assert!((h4[last].1 - h5[last].1 - 1.0).abs() < 1e-12, "v5 drops the healthy reward");
+    let (w4, w5) = (run(Task::Walker2d, EnvVersion::V4), run(Task::Walker2d, EnvVersion::V5));
+    // Observations, not rewards (those differ on the falling steps anyway).
+    let differing = w4
+        .iter()
+        .zip(&w5)
+        .filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.0 != y.0))
+        .count();
+    assert!(differing > 0, "walker2d's v5 model changes the dynamics");
+    assert_eq!(
+        run(Task::Halfcheetah, EnvVersion::V4),
+        run(Task::Halfcheetah, EnvVersion::V5)
+    );
 }

@@ -3,14 +3,16 @@
 Usage: antmaze_reference.py IN.json OUT.json
 
 IN.json: {"flavour": "gym" | "d4rl", "maze": "umaze" | "medium" | "large",
-          "continuing": bool, "reset_target": bool, "diverse_gr": bool,
+          "make": {"id": ..., "kwargs": {...}, "max_episode_steps": n},
           "cases": [{"qpos": [15], "qvel": [14], "goal": [2],
                      "actions": [[8], ...]}, ...]}
 
-gym: gymnasium-robotics 1.4.2's AntMaze_{UMaze,Medium,Large}-v4, or with
-diverse_gr AntMaze_{Medium,Large}_Diverse_GR-v4 (through
-gym.make, so with its time limit), reset, then the case's qpos, qvel and
-goal put in place. d4rl: D4RL's antmaze rules (D4RL's ant model with the
+gym: gymnasium-robotics 1.4.2's environment made with
+gym.make(make.id, max_episode_steps=..., **make.kwargs) (the map, flags,
+reward and time limit exactly as the Rust spec holds them, as a Minari
+dataset's env_spec gives them), reset, then the case's qpos, qvel and goal
+put in place. The model info adds the maze's goal and reset locations in
+gymnasium-robotics' order. d4rl: D4RL's antmaze rules (D4RL's ant model with the
 maze boxes added to its worldbody, actions scaled to the +-30 controls,
 five MuJoCo steps, success radius 0.5, termination at the goal, time
 limits 700 / 1000), written here over the mujoco 3.17.0 bindings.
@@ -31,9 +33,6 @@ import numpy as np
 warnings.filterwarnings("ignore")
 
 import mujoco  # noqa: E402
-
-GYM_IDS = {"umaze": "AntMaze_UMaze-v4", "medium": "AntMaze_Medium-v4", "large": "AntMaze_Large-v4"}
-DIVERSE_GR_IDS = {"medium": "AntMaze_Medium_Diverse_GR-v4", "large": "AntMaze_Large_Diverse_GR-v4"}
 
 # D4RL's maps: 1 wall, 0 free, R start, G goal.
 D4RL_MAPS = {
@@ -109,11 +108,15 @@ def run_gym(spec):
     import gymnasium as gym
     import gymnasium_robotics
     gym.register_envs(gymnasium_robotics)
-    ids = DIVERSE_GR_IDS if spec.get("diverse_gr") else GYM_IDS
-    env = gym.make(ids[spec["maze"]], continuing_task=spec["continuing"],
-                   reset_target=spec["reset_target"])
+    make = spec["make"]
+    env = gym.make(make["id"], max_episode_steps=make["max_episode_steps"], **make["kwargs"])
     base = env.unwrapped
     out = []
+    resets = []
+    for s in range(spec.get("resets", 0)):
+        obs, _ = env.reset(seed=s)
+        resets.append({"obs": np.concatenate([obs["achieved_goal"], obs["observation"]]).tolist(),
+                       "goal": base.goal.tolist()})
     for k, case in enumerate(spec["cases"]):
         env.reset(seed=k)
         base.goal = np.array(case["goal"], dtype=np.float64)
@@ -132,7 +135,11 @@ def run_gym(spec):
             if term or trunc:
                 break
         out.append(rows)
-    return model_info(base.ant_env.model), out
+    info = model_info(base.ant_env.model)
+    info["goal_cells"] = [np.asarray(p).tolist() for p in base.maze.unique_goal_locations]
+    info["reset_cells"] = [np.asarray(p).tolist() for p in base.maze.unique_reset_locations]
+    info["resets"] = resets
+    return info, out
 
 
 def run_d4rl(spec):
@@ -155,7 +162,7 @@ def main():
         spec = json.load(f)
     model, cases = run_gym(spec) if spec["flavour"] == "gym" else run_d4rl(spec)
     with open(sys.argv[2], "w") as f:
-        json.dump({"model": model, "cases": cases}, f)
+        json.dump({"model": model, "cases": cases, "resets": model.pop("resets", [])}, f)
 
 
 if __name__ == "__main__":

@@ -1,10 +1,10 @@
 """Reference side of the environment parity test (tests/env_parity.rs).
 
-Usage: env_parity.py TASK DIR
+Usage: env_parity.py TASK DIR [VERSION]
 
 Reads DIR/states.f64 (rows of qpos ++ qvel, the explicit episode starts)
 and DIR/actions.f64 (rows of act_dim actions), both raw little-endian
-float64. Runs Gymnasium's v4 environment for TASK (with its 1000-step time
+float64. Runs Gymnasium's VERSION (v4 by default, or v5) environment for TASK (with its 1000-step time
 limit): reset, put the first state, apply the actions in order; whenever an
 episode ends, reset and put the next state. Writes
 
@@ -21,12 +21,13 @@ import numpy as np
 warnings.filterwarnings("ignore")
 import gymnasium as gym  # noqa: E402
 
-ENV_IDS = {"hopper": "Hopper-v4", "walker2d": "Walker2d-v4", "halfcheetah": "HalfCheetah-v4"}
+ENV_IDS = {"hopper": "Hopper", "walker2d": "Walker2d", "halfcheetah": "HalfCheetah"}
 
 
 def main():
     task, out = sys.argv[1], sys.argv[2]
-    env = gym.make(ENV_IDS[task])
+    version = sys.argv[3] if len(sys.argv) > 3 else "v4"
+    env = gym.make(f"{ENV_IDS[task]}-{version}")
     base = env.unwrapped
     nq, nv = base.model.nq, base.model.nv
     act_dim = env.action_space.shape[0]
