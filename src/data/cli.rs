@@ -22,9 +22,9 @@ use anyhow::Result;
 
 use super::qlearning::{ACTION_CLIP, RewardShaping, check_task};
 use super::summary::{MinMeanMax, min_max, summarize};
-use crate::task::guess_task;
 use super::{Format, h5};
 use crate::task::Task;
+use crate::task::guess_task;
 
 /// `dac dataset <command>`.
 #[derive(Debug, clap::Subcommand)]
@@ -170,9 +170,12 @@ pub fn info(args: &InfoArgs) -> Result<String> {
             writeln!(out, "  {line}")?;
         }
     }
-    let task = args.env.or_else(|| guess_task(path));
+    let task = args.env.or(id.task).or_else(|| guess_task(path));
     match (args.env, task) {
         (Some(t), _) => writeln!(out, "task          {t} (--env): sizes match")?,
+        (None, Some(t)) if id.from == "metadata" => {
+            writeln!(out, "task          {t} (from the metadata): sizes match")?
+        }
         (None, Some(t)) => match check_task(&view, t) {
             Ok(()) => writeln!(
                 out,

@@ -46,13 +46,19 @@ pub fn data_file(path: &Path) -> PathBuf {
 /// garbled file is an error naming it.
 pub fn metadata(path: &Path) -> Result<Option<MinariMetadata>> {
     if let Some(json) = MinariMetadata::json_path(path) {
-        return MinariMetadata::read_json(&json).map(Some).map_err(|e| anyhow!(e));
+        return MinariMetadata::read_json(&json)
+            .map(Some)
+            .map_err(|e| anyhow!(e));
     }
     let file = data_file(path);
     if !file.is_file() {
         return Ok(None);
     }
-    let f = h5::open(&file)?;
+    // A file HDF5 cannot open has no metadata to give; reading its arrays
+    // reports what is wrong with it.
+    let Ok(f) = h5::open(&file) else {
+        return Ok(None);
+    };
     if !is_minari(&f) {
         return Ok(None);
     }

@@ -26,12 +26,12 @@ use std::path::Path;
 
 use anyhow::Result;
 
+pub use crate::task::guess_task;
 pub use batch::{Batch, Batcher, Sampling};
 pub use d4rl::{Columns, Extras, MetaValue, NextObsSource, RawDataset};
 pub use h5::TRUNCATED_HINT;
 pub use qlearning::{RewardMap, RewardShaping, Transitions, ViewOptions, check_task};
 pub use ring::{OnlineRows, RingBuffer, online_mask};
-pub use crate::task::guess_task;
 pub use summary::{DatasetSummary, MinMeanMax, summarize};
 
 /// The two file layouts understood.

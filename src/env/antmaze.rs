@@ -43,7 +43,6 @@
 
 use std::sync::Arc;
 
-
 use anyhow::{Result, bail};
 use mujoco_rs::prelude::{MjData, MjModel};
 

@@ -714,7 +714,7 @@ fn resolve_task(file: &Path, env: Option<Task>) -> Result<Task> {
     let id = identify_file(file)?;
     match (id.task, env) {
         (Some(t), Some(e)) if t != e => bail!(
-            "plan: dataset {} is a {t} dataset ({}) but `env` is {e}",
+            "plan: dataset {} is a {t} dataset but `env` is {e} (the task is from {})",
             file.display(),
             id.source
         ),

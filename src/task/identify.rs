@@ -69,9 +69,7 @@ impl DatasetIdentity {
                 Scoring::Returns(r),
                 format!(
                     "Minari's ref_min_score {} / ref_max_score {} ({})",
-                    r.min,
-                    r.max,
-                    self.source
+                    r.min, r.max, self.source
                 ),
             ),
             None => match Scoring::of_task(task) {
@@ -171,8 +169,9 @@ fn from_path(path: &Path) -> DatasetIdentity {
         .windows(2)
         .any(|w| w[0] == "mujoco" && Task::parse(&w[1]).is_some());
     let sim = match task {
-        Some(Task::Antmaze) => identify_antmaze(path)
-            .map(|a| SimSpec::AntMaze(AntMazeSpec::new(a.maze, a.flavour))),
+        Some(Task::Antmaze) => {
+            identify_antmaze(path).map(|a| SimSpec::AntMaze(AntMazeSpec::new(a.maze, a.flavour)))
+        }
         Some(t @ (Task::Hopper | Task::Walker2d | Task::Halfcheetah)) => {
             Some(SimSpec::Locomotion {
                 task: t,

@@ -498,9 +498,7 @@ impl Maze {
 
     /// The built-in layout with the walls of `map`, if any.
     pub fn with_walls(map: &MazeMap) -> Option<Maze> {
-        Maze::ALL
-            .into_iter()
-            .find(|m| m.d4rl_map().same_walls(map))
+        Maze::ALL.into_iter().find(|m| m.d4rl_map().same_walls(map))
     }
 }
 
@@ -627,7 +625,10 @@ impl AntMazeSpec {
     /// The same task with another reward (gym flavours only).
     pub fn with_reward(mut self, reward: RewardType) -> Result<AntMazeSpec, String> {
         if self.flavour.is_d4rl() && reward != RewardType::Sparse {
-            return Err(format!("the {} flavour has only the sparse reward", self.flavour));
+            return Err(format!(
+                "the {} flavour has only the sparse reward",
+                self.flavour
+            ));
         }
         self.reward = reward;
         Ok(self)

@@ -125,7 +125,11 @@ impl GymSpec {
             None | Some(Value::Null) => None,
             Some(v) => match v.as_u64() {
                 Some(n) if n >= 1 => Some(n as usize),
-                _ => return Err(format!("{what}: max_episode_steps is {v}, expected a count")),
+                _ => {
+                    return Err(format!(
+                        "{what}: max_episode_steps is {v}, expected a count"
+                    ));
+                }
             },
         };
         Ok(GymSpec {
@@ -237,6 +241,8 @@ impl GymSpec {
                 }
             }
         }
+        // gymnasium-robotics redraws reached goals only in continuing tasks.
+        let reset_target = reset_target && continuing;
         // The flavour: the Diverse_GR flavour is the continuing task on its
         // map; anything else is the plain gym flavour with its flags.
         let map = spec.map.clone();
@@ -253,7 +259,9 @@ impl GymSpec {
             }
         };
         spec.map = map;
-        spec = spec.with_reward(reward).map_err(|e| format!("{what}: {e}"))?;
+        spec = spec
+            .with_reward(reward)
+            .map_err(|e| format!("{what}: {e}"))?;
         if let Some(t) = self.max_episode_steps {
             spec = spec
                 .with_max_episode_steps(t)
@@ -277,7 +285,11 @@ impl GymSpec {
         };
         for (k, v) in &self.kwargs {
             let default = match k.as_str() {
-                "render_mode" | "width" | "height" | "camera_id" | "camera_name"
+                "render_mode"
+                | "width"
+                | "height"
+                | "camera_id"
+                | "camera_name"
                 | "default_camera_config" => continue,
                 "forward_reward_weight" => Value::from(1.0),
                 "ctrl_cost_weight" => Value::from(ctrl),
@@ -356,9 +368,13 @@ pub fn parse_maze_map(v: &Value) -> Result<MazeMap, String> {
                         "r" | "reset" => Ok(Cell::Reset),
                         "g" | "goal" => Ok(Cell::Goal),
                         "c" | "combined" => Ok(Cell::Combined),
-                        _ => Err(format!("row {i} has the cell {c} (cells are 0, 1, r, g, c)")),
+                        _ => Err(format!(
+                            "row {i} has the cell {c} (cells are 0, 1, r, g, c)"
+                        )),
                     },
-                    _ => Err(format!("row {i} has the cell {c} (cells are 0, 1, r, g, c)")),
+                    _ => Err(format!(
+                        "row {i} has the cell {c} (cells are 0, 1, r, g, c)"
+                    )),
                 })
                 .collect::<Result<Vec<Cell>, String>>()
         })
@@ -381,7 +397,10 @@ impl MinariMetadata {
     /// its `data` folder or `main_data.hdf5`), if there is one.
     pub fn json_path(path: &Path) -> Option<PathBuf> {
         let candidates = if path.is_dir() {
-            vec![path.join("data").join("metadata.json"), path.join("metadata.json")]
+            vec![
+                path.join("data").join("metadata.json"),
+                path.join("metadata.json"),
+            ]
         } else if path.file_name().is_some_and(|n| n == "main_data.hdf5") {
             vec![path.with_file_name("metadata.json")]
         } else {
@@ -393,9 +412,10 @@ impl MinariMetadata {
     /// Reads `metadata.json` at `file`.
     pub fn read_json(file: &Path) -> Result<MinariMetadata, String> {
         let shown = file.display();
-        let text = std::fs::read_to_string(file).map_err(|e| format!("{shown}: cannot read: {e}"))?;
-        let v: Value = serde_json::from_str(&text)
-            .map_err(|e| format!("{shown}: not valid JSON ({e})"))?;
+        let text =
+            std::fs::read_to_string(file).map_err(|e| format!("{shown}: cannot read: {e}"))?;
+        let v: Value =
+            serde_json::from_str(&text).map_err(|e| format!("{shown}: not valid JSON ({e})"))?;
         let Value::Object(o) = v else {
             return Err(format!("{shown}: not a JSON object"));
         };

@@ -185,11 +185,9 @@ impl Scoring {
     pub fn of_task(task: Task) -> Scoring {
         match task {
             Task::Antmaze => Scoring::Success,
-            t => t
-                .ref_returns()
-                .map_or(Scoring::Unscored, |(min, max)| {
-                    Scoring::Returns(RefScores { min, max })
-                }),
+            t => t.ref_returns().map_or(Scoring::Unscored, |(min, max)| {
+                Scoring::Returns(RefScores { min, max })
+            }),
         }
     }
 

@@ -216,4 +216,3 @@ pub fn identify_antmaze(path: &Path) -> Option<AntMazeDataset> {
         source: "the Minari dataset folder",
     })
 }
-

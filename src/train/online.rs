@@ -27,11 +27,11 @@
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
-use crate::task::Scoring;
 use crate::dac::Agent;
 use crate::dac::policy::Acting;
 use crate::data::{Batch, OnlineRows, RewardMap, RingBuffer, Transitions, online_mask};
 use crate::env::{Env, EnvSnapshot};
+use crate::task::Scoring;
 use crate::tensor::{Rng, Tensor};
 
 /// Mixed into the run seed to seed the buffer's offline subset.

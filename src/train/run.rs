@@ -17,12 +17,12 @@ use crate::atomic::write_atomic;
 use crate::dac::{Agent, Batch, DacConfig, StepStats};
 use crate::data::{self, Batcher, RewardShaping, Sampling, Transitions, ViewOptions};
 use crate::env::{Env, Task, make_sim_envs};
+use crate::plot::{CurvesFigure, Panel, Series, curves_figure};
+use crate::runtime::thread_pool;
 use crate::task::{
     AntMazeSpec, DatasetIdentity, EnvVersion, Flavour, Maze, PRESETS, RefScores, Scoring, SimSpec,
     preset_key,
 };
-use crate::plot::{CurvesFigure, Panel, Series, curves_figure};
-use crate::runtime::thread_pool;
 
 /// Mixed into the run seed to seed the batch sampler.
 const BATCHER_SALT: u64 = 0xba7c_4e55;
@@ -534,7 +534,9 @@ fn resolve_resume(args: &TrainArgs, out: &Path) -> Result<RunConfig> {
         return Err(differs("--env"));
     }
     if let Some(m) = &args.maze
-        && r.antmaze.as_ref().is_none_or(|a| a.maze.name() != m.as_str())
+        && r.antmaze
+            .as_ref()
+            .is_none_or(|a| a.maze.name() != m.as_str())
     {
         return Err(differs("--maze"));
     }

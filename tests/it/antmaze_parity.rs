@@ -212,7 +212,11 @@ pub fn maze_map_json(map: &dac::task::MazeMap) -> Value {
 
 /// Runs the reference on `cases`; returns its JSON.
 fn reference(spec: &AntMazeSpec, cases: &[Case], dir: &Path) -> Value {
-    let flavour = if spec.flavour.is_d4rl() { "d4rl" } else { "gym" };
+    let flavour = if spec.flavour.is_d4rl() {
+        "d4rl"
+    } else {
+        "gym"
+    };
     let input = json!({
         "flavour": flavour,
         "maze": spec.maze.name(),
@@ -264,11 +268,7 @@ fn same_structure(env: &AntMaze, want: &Value, what: &str) {
         .collect();
     assert_eq!(cr, want_cr, "{what}: ctrlrange");
     let blocks = want["blocks"].as_array().unwrap();
-    assert_eq!(
-        blocks.len(),
-        env.spec().map.walls().len(),
-        "{what}: blocks"
-    );
+    assert_eq!(blocks.len(), env.spec().map.walls().len(), "{what}: blocks");
     for b in blocks {
         let name = b["name"].as_str().unwrap();
         let id = m
@@ -310,10 +310,23 @@ fn parity(spec: AntMazeSpec, seed: u64) {
                 .collect()
         };
         let theirs = |k: &str| -> Vec<Vec<f64>> {
-            want["model"][k].as_array().unwrap().iter().map(floats).collect()
+            want["model"][k]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(floats)
+                .collect()
         };
-        assert_eq!(centres(spec.gym_goal_cells()), theirs("goal_cells"), "{what}: goal cells");
-        assert_eq!(centres(spec.gym_reset_cells()), theirs("reset_cells"), "{what}: start cells");
+        assert_eq!(
+            centres(spec.gym_goal_cells()),
+            theirs("goal_cells"),
+            "{what}: goal cells"
+        );
+        assert_eq!(
+            centres(spec.gym_reset_cells()),
+            theirs("reset_cells"),
+            "{what}: start cells"
+        );
     }
     let radius = spec.flavour.goal_radius();
     let mut successes = 0;
@@ -397,10 +410,7 @@ fn parity(spec: AntMazeSpec, seed: u64) {
 #[test]
 fn d4rl_flavour_matches_d4rls_rules_in_python() {
     for (k, maze) in Maze::ALL.into_iter().enumerate() {
-        parity(
-            AntMazeSpec::new(maze, Flavour::D4rlV0),
-            k as u64,
-        );
+        parity(AntMazeSpec::new(maze, Flavour::D4rlV0), k as u64);
     }
 }
 
@@ -448,14 +458,7 @@ fn diverse_gr_resets_use_the_marked_cells() {
             "{maze}"
         );
     }
-    assert!(
-        AntMaze::many(
-            AntMazeSpec::new(Maze::Umaze, Flavour::GymV4DiverseGr),
-            0,
-            1
-        )
-        .is_err()
-    );
+    assert!(AntMaze::many(AntMazeSpec::new(Maze::Umaze, Flavour::GymV4DiverseGr), 0, 1).is_err());
 }
 
 #[test]
@@ -466,14 +469,10 @@ fn d4rl_models_have_the_known_geometry() {
         (Maze::Large, 62, 76),
     ] {
         assert_eq!(maze.walls().len(), blocks);
-        let env = AntMaze::many(
-            AntMazeSpec::new(maze, Flavour::D4rlV2),
-            0,
-            1,
-        )
-        .unwrap()
-        .pop()
-        .unwrap();
+        let env = AntMaze::many(AntMazeSpec::new(maze, Flavour::D4rlV2), 0, 1)
+            .unwrap()
+            .pop()
+            .unwrap();
         let f = env.model().ffi();
         assert_eq!((f.nq, f.nv, f.nu, f.ngeom), (15, 14, 8, ngeom), "{maze}");
         assert_eq!(f.opt.timestep, 0.02);
@@ -486,22 +485,14 @@ fn d4rl_models_have_the_known_geometry() {
 #[test]
 fn the_two_frames_map_onto_each_other() {
     for maze in Maze::ALL {
-        let d = AntMaze::many(
-            AntMazeSpec::new(maze, Flavour::D4rlV0),
-            0,
-            1,
-        )
-        .unwrap()
-        .pop()
-        .unwrap();
-        let g = AntMaze::many(
-            AntMazeSpec::new(maze, gym(true, false)),
-            0,
-            1,
-        )
-        .unwrap()
-        .pop()
-        .unwrap();
+        let d = AntMaze::many(AntMazeSpec::new(maze, Flavour::D4rlV0), 0, 1)
+            .unwrap()
+            .pop()
+            .unwrap();
+        let g = AntMaze::many(AntMazeSpec::new(maze, gym(true, false)), 0, 1)
+            .unwrap()
+            .pop()
+            .unwrap();
         let (rows, cols) = maze.shape();
         let (si, sj) = maze.start_cell();
         for (i, j) in maze.walls() {
@@ -710,6 +701,9 @@ fn fixed_cell_resets_match_gymnasium_robotics() {
         let (tobs, tgoal) = (floats(&theirs["obs"]), floats(&theirs["goal"]));
         assert_eq!(obs[2..], tobs[2..], "reset {s}: joints and velocities");
         assert!(inside(&obs, r) && inside(&tobs, r), "reset {s}: start cell");
-        assert!(inside(&env.goal(), g) && inside(&tgoal, g), "reset {s}: goal cell");
+        assert!(
+            inside(&env.goal(), g) && inside(&tgoal, g),
+            "reset {s}: goal cell"
+        );
     }
 }

@@ -123,10 +123,11 @@ fn hopper_score(r: f64) -> f64 {
     100.0 * (r - -20.272305) / (3234.3 - -20.272305)
 }
 
-const SUMMARY_KEYS: [&str; 9] = [
+const SUMMARY_KEYS: [&str; 10] = [
     "act_dim",
     "episodes",
     "format",
+    "identity",
     "obs_dim",
     "return",
     "rows",
@@ -188,7 +189,7 @@ fn info_text_has_the_fields_and_more() {
         "timeouts      1",
         "return        min 6.000, mean 8.000, max 10.000",
         &format!(
-            "normalized_score min {:.1}, mean {:.1}, max {:.1} (hopper reference returns)",
+            "normalized_score min {:.1}, mean {:.1}, max {:.1} (D4RL's hopper reference returns)",
             hopper_score(6.0),
             hopper_score(8.0),
             hopper_score(10.0)

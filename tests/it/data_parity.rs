@@ -69,7 +69,9 @@ fn assert_info_matches_python(file: &Path) {
     );
     let got: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let (g, w) = (got.as_object().unwrap(), want.as_object().unwrap());
-    let mut gk: Vec<_> = g.keys().collect();
+    // `identity` says what the file is (tests/it/minari_meta.rs pins it);
+    // the rest is what the arrays hold, computed on both sides.
+    let mut gk: Vec<_> = g.keys().filter(|k| *k != "identity").collect();
     let mut wk: Vec<_> = w.keys().collect();
     gk.sort();
     wk.sort();

@@ -200,7 +200,10 @@ fn parity_in(task: Task, version: EnvVersion, action_bound: f64) {
         ("reward", d_rew),
         ("qpos/qvel", d_state),
     ] {
-        assert!(d <= TOL, "{task} {version}: {what} differ by {d:e} > {TOL:e}");
+        assert!(
+            d <= TOL,
+            "{task} {version}: {what} differ by {d:e} > {TOL:e}"
+        );
     }
     match task {
         // Random actions topple hopper and walker2d: resets were exercised.
@@ -283,7 +286,10 @@ fn v4_and_v5_differ_where_gymnasium_says() {
         }
         episodes
     };
-    let (h4, h5) = (run(Task::Hopper, EnvVersion::V4), run(Task::Hopper, EnvVersion::V5));
+    let (h4, h5) = (
+        run(Task::Hopper, EnvVersion::V4),
+        run(Task::Hopper, EnvVersion::V5),
+    );
     let (h4, h5) = (&h4[0], &h5[0]);
     assert_eq!(h4.len(), h5.len());
     let last = h4.len() - 1;
@@ -292,8 +298,14 @@ fn v4_and_v5_differ_where_gymnasium_says() {
         assert_eq!(h4[t], h5[t], "hopper step {t}: the same until it falls");
     }
     assert_eq!(h4[last].0, h5[last].0);
-    assert!((h4[last].1 - h5[last].1 - 1.0).abs() < 1e-12, "v5 drops the healthy reward");
-    let (w4, w5) = (run(Task::Walker2d, EnvVersion::V4), run(Task::Walker2d, EnvVersion::V5));
+    assert!(
+        (h4[last].1 - h5[last].1 - 1.0).abs() < 1e-12,
+        "v5 drops the healthy reward"
+    );
+    let (w4, w5) = (
+        run(Task::Walker2d, EnvVersion::V4),
+        run(Task::Walker2d, EnvVersion::V5),
+    );
     // Observations, not rewards (those differ on the falling steps anyway).
     let differing = w4
         .iter()
