@@ -24,7 +24,7 @@ enum Cmd {
     /// Inspect offline datasets (D4RL HDF5 files, Minari datasets).
     Dataset {
         #[command(subcommand)]
-        cmd: dac::data::cli::DatasetCommand,
+        cmd: DatasetCmd,
     },
     /// Train on a D4RL dataset with the paper's protocol (evaluations,
     /// checkpoints, logs, curve) into --out DIR.
@@ -38,6 +38,15 @@ enum Cmd {
     /// Make D4RL-style datasets (medium, medium-replay, expert,
     /// medium-expert) with an online SAC into --out DIR.
     Collect(dac::sac::collect::CollectArgs),
+}
+
+#[derive(Subcommand)]
+enum DatasetCmd {
+    #[command(flatten)]
+    Data(dac::data::cli::DatasetCommand),
+    /// Replay a file's recorded states in dac's simulator (each version) and
+    /// report how closely its next observations and rewards are reproduced.
+    Replay(dac::env::replay::ReplayArgs),
 }
 
 #[derive(clap::Args)]
@@ -174,7 +183,12 @@ fn main() -> ExitCode {
                 FigureArg::Paper => dac::bandit::FigureLayout::Paper,
             },
         }),
-        Cmd::Dataset { cmd } => dac::data::cli::run(&cmd),
+        Cmd::Dataset {
+            cmd: DatasetCmd::Data(cmd),
+        } => dac::data::cli::run(&cmd),
+        Cmd::Dataset {
+            cmd: DatasetCmd::Replay(a),
+        } => dac::env::replay::run(&a),
         Cmd::Train(a) => dac::train::train(&dac::train::TrainArgs {
             dataset: a.dataset,
             env: a.env,

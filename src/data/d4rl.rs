@@ -355,3 +355,67 @@ fn write_meta(meta: &hdf5::Group, key: &str, value: &MetaValue) -> hdf5::Result<
         }
     }
 }
+
+/// The simulator states a D4RL-layout file may carry: `infos/qpos` and
+/// `infos/qvel` (and antmaze's `infos/goal`), read as `f64` whatever their
+/// stored float type.
+#[derive(Clone, Debug, PartialEq)]
+pub struct States {
+    /// Positions per row.
+    pub nq: usize,
+    /// Velocities per row.
+    pub nv: usize,
+    /// (N, nq), row-major.
+    pub qpos: Vec<f64>,
+    /// (N, nv), row-major.
+    pub qvel: Vec<f64>,
+    /// (N, 2), antmaze's goal per row, when stored.
+    pub goal: Option<Vec<f64>>,
+    /// Whether the states are stored as float32 (so a state put back is
+    /// the recorded one rounded to about 7 digits).
+    pub f32_stored: bool,
+}
+
+/// Reads the states of a D4RL-layout file with `rows` rows; `None` when
+/// it has no `infos/qpos` and `infos/qvel`.
+pub fn read_states(path: &Path, rows: usize) -> Result<Option<States>> {
+    let file = h5::open(path)?;
+    if !h5::has(&file, "infos/qpos") || !h5::has(&file, "infos/qvel") {
+        return Ok(None);
+    }
+    let p = path.display();
+    let read = |name: &str| -> Result<(usize, Vec<f64>, bool)> {
+        let what = format!("{p}: key '{name}'");
+        let ds = h5::dataset(&file, name, &what)?;
+        let f32_stored = ds.dtype().map(|t| t.size() == 4).unwrap_or(false);
+        let shape = ds.shape();
+        let cols = match shape.as_slice() {
+            [r, c] if *r == rows => *c,
+            s => bail!("{what}: shape {s:?}, expected ({rows}, columns)"),
+        };
+        let v = ds.read_raw::<f64>().map_err(|e| h5::h5_error(&what, e))?;
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            bail!("{what}: row {} has a non-finite value", i / cols.max(1));
+        }
+        Ok((cols, v, f32_stored))
+    };
+    let (nq, qpos, f1) = read("infos/qpos")?;
+    let (nv, qvel, f2) = read("infos/qvel")?;
+    let goal = if h5::has(&file, "infos/goal") {
+        let (c, g, _) = read("infos/goal")?;
+        if c != 2 {
+            bail!("{p}: key 'infos/goal' has {c} columns, expected 2");
+        }
+        Some(g)
+    } else {
+        None
+    };
+    Ok(Some(States {
+        nq,
+        nv,
+        qpos,
+        qvel,
+        goal,
+        f32_stored: f1 || f2,
+    }))
+}

@@ -310,6 +310,14 @@ impl Env for AntMaze {
         }
     }
 
+    fn set_goal(&mut self, goal: [f64; 2]) -> Result<()> {
+        if goal.iter().any(|g| !g.is_finite()) {
+            bail!("antmaze: the goal {goal:?} is not finite");
+        }
+        self.goal = goal;
+        Ok(())
+    }
+
     fn restore(&mut self, snap: &EnvSnapshot) -> Result<()> {
         if snap.extra.len() != 2 || snap.extra.iter().any(|x| !x.is_finite()) {
             bail!(

@@ -43,6 +43,7 @@ pub mod antmaze;
 pub mod bandit;
 pub mod mujoco;
 pub mod navigator;
+pub mod replay;
 
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
@@ -148,6 +149,13 @@ pub trait Env: Send + std::fmt::Debug {
     /// Puts the environment in the state `snap` (taken from an environment
     /// of the same task); fails if it does not fit this environment.
     fn restore(&mut self, snap: &EnvSnapshot) -> Result<()>;
+
+    /// Sets the goal of a goal-reaching task (antmaze); fails for tasks
+    /// without one.
+    fn set_goal(&mut self, goal: [f64; 2]) -> Result<()> {
+        let _ = goal;
+        bail!("{} has no goal to set", self.task())
+    }
 }
 
 /// A fresh environment for `task`. The MuJoCo tasks load their model file

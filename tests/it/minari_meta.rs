@@ -1,0 +1,539 @@
+//! The data picks its simulator (docs/ALGORITHM.md section 11): Minari
+//! datasets written by Minari 0.5.4's own DataCollector
+//! (tests/python/minari_datasets.py) are identified from their
+//! `metadata.json`, whatever their folder is called; `dac train` evaluates
+//! in exactly the environment the metadata names (version, map, cells,
+//! time limit, normalisation); contradicting, garbled and unsimulated
+//! metadata is a one-line error; `dac dataset replay` reports how closely
+//! the simulator reproduces a file's recorded transitions, per version.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+use dac::data::{self, Columns, Extras, RawDataset};
+use dac::env::{EnvVersion, SimSpec, Task, make_sim_envs};
+use dac::task::{Flavour, Maze};
+use serde_json::Value;
+
+use crate::support::{SMALL_DAC, dac, dir, fails, ok};
+
+fn python() -> PathBuf {
+    let py = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+    assert!(
+        py.is_file(),
+        "{} is missing: run `bash scripts/setup.sh --tests`",
+        py.display()
+    );
+    py
+}
+
+/// The datasets of tests/python/minari_datasets.py, written once.
+fn minari_root() -> &'static Path {
+    static ROOT: OnceLock<PathBuf> = OnceLock::new();
+    ROOT.get_or_init(|| {
+        let root = dir("minari_meta", "datasets");
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/minari_datasets.py");
+        let o = Command::new(python())
+            .arg(&script)
+            .arg(&root)
+            .current_dir(&root)
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{} failed: {}",
+            script.display(),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        root
+    })
+}
+
+/// A copy of dataset `id` under the folder name `name` (as a user copies
+/// a dataset somewhere else).
+fn copy_as(id: &str, group: &str, name: &str) -> PathBuf {
+    let to = dir("minari_meta", group).join(name);
+    let from = minari_root().join(id);
+    std::fs::create_dir_all(to.join("data")).unwrap();
+    for f in ["main_data.hdf5", "metadata.json"] {
+        std::fs::copy(from.join("data").join(f), to.join("data").join(f)).unwrap();
+    }
+    to
+}
+
+fn info(path: &Path, extra: &[&str]) -> Value {
+    let mut args = vec!["dataset", "info", "--json", path.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    serde_json::from_str(&ok(&dac(&args, &[]))).unwrap()
+}
+
+fn train(data: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
+    let cfg = out.with_extension("toml");
+    std::fs::write(&cfg, SMALL_DAC).unwrap();
+    let mut args = vec![
+        "train",
+        "--dataset",
+        data.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+        "--steps",
+        "200",
+        "--eval-every",
+        "100",
+        "--eval-episodes",
+        "2",
+        "--threads",
+        "1",
+    ];
+    args.extend_from_slice(extra);
+    dac(&args, &[])
+}
+
+#[test]
+fn an_antmaze_folder_of_any_name_is_what_its_metadata_says() {
+    // Minari's own AntMaze_UMaze-v4 data under a name no path rule knows.
+    let d = copy_as("test/antmaze-umaze-random-v0", "anyname", "my-ant-data");
+    let m = info(&d, &[]);
+    let id = &m["identity"];
+    assert_eq!(id["from"], "metadata");
+    assert_eq!(id["task"], "antmaze");
+    assert_eq!(id["env_id"], "AntMaze_UMaze-v4");
+    assert_eq!(id["max_episode_steps"], 700);
+    let a = &m["antmaze"];
+    assert_eq!(a["maze"], "umaze");
+    assert_eq!(a["flavour"], "gym-v4");
+    assert_eq!(
+        a["map"],
+        serde_json::json!(["#####", "#...#", "###.#", "#...#", "#####"])
+    );
+    assert_eq!(a["goal_cells"].as_array().unwrap().len(), 7);
+    // A continuing gym maze without Minari references: a success rate.
+    assert!(
+        id["normalisation"]
+            .as_str()
+            .unwrap()
+            .contains("success rate"),
+        "{id}"
+    );
+    // --env antmaze is optional, and --maze umaze agrees.
+    let out = dir("minari_meta", "anyname-run").join("run");
+    ok(&train(&d, &out, &["--maze", "umaze"]));
+    let cfg = dac::train::run::read_config(&out).unwrap();
+    let spec = cfg.run.antmaze.as_ref().unwrap();
+    assert_eq!((spec.maze, spec.flavour.name()), (Maze::Umaze, "gym-v4"));
+    assert_eq!(spec.max_episode_steps, 700);
+    // eval.csv names the figure a success percentage.
+    let csv = std::fs::read_to_string(out.join("eval.csv")).unwrap();
+    assert!(csv.starts_with("step,mean_return,median_return,std_return,min_return,max_return,success_percent,success_rate\n"), "{csv}");
+    assert_eq!(csv.lines().count(), 3);
+}
+
+#[test]
+fn the_eval_env_spec_decides_the_evaluation_cells_and_scores() {
+    let d = minari_root().join("D4RL/antmaze/medium-play-v1");
+    let m = info(&d, &[]);
+    let (id, a) = (&m["identity"], &m["antmaze"]);
+    assert_eq!(id["dataset_id"], "D4RL/antmaze/medium-play-v1");
+    assert_eq!(id["eval_env_id"], "AntMaze_Medium-v4");
+    assert_eq!(id["preset"], "antmaze-medium-play");
+    assert_eq!(a["goal_cells"], serde_json::json!([[6, 6]]));
+    assert_eq!(a["start_cells"], serde_json::json!([[1, 1]]));
+    // The eval spec's limit (1000), not the recording one's (150).
+    assert_eq!(a["max_episode_steps"], 1000);
+    assert!(
+        id["normalisation"]
+            .as_str()
+            .unwrap()
+            .contains("ref_max_score 80"),
+        "{id}"
+    );
+
+    let out = dir("minari_meta", "eval-cells").join("run");
+    ok(&train(&d, &out, &[]));
+    let cfg = dac::train::run::read_config(&out).unwrap();
+    assert_eq!(cfg.run.preset, "antmaze-medium-play");
+    let spec = cfg.run.antmaze.clone().unwrap();
+    assert_eq!(spec.gym_goal_cells(), vec![(6, 6)]);
+    assert_eq!(spec.gym_reset_cells(), vec![(1, 1)]);
+    let refs = cfg.run.ref_scores.unwrap();
+    assert_eq!((refs.min, refs.max), (0.0, 80.0));
+    // The evaluation environment starts every episode in cell (1, 1) with
+    // the goal in cell (6, 6), as gymnasium-robotics does for this spec
+    // (tests/it/antmaze_parity.rs pins the resets against it).
+    let mut envs = dac::train::run::make_run_envs(&cfg.run, 2, cfg.run.seed).unwrap();
+    let (g, r) = (spec.cell_centre((6, 6)), spec.cell_centre((1, 1)));
+    for (k, env) in envs.iter_mut().enumerate() {
+        let obs = env.reset(k as u64);
+        assert!((obs[0] - r[0]).abs() <= 1.0 && (obs[1] - r[1]).abs() <= 1.0);
+        assert_eq!(env.max_episode_steps(), 1000);
+        let _ = g;
+    }
+    // Scores are Minari's: 100 (R - 0) / 80 of the mean return.
+    let csv = std::fs::read_to_string(out.join("eval.csv")).unwrap();
+    assert!(csv.starts_with("step,mean_return,median_return,std_return,min_return,max_return,normalized_score,success_rate\n"), "{csv}");
+    for line in csv.lines().skip(1) {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        assert!((v[6] - 100.0 * v[1] / 80.0).abs() < 1e-9, "{line}");
+    }
+    // What the metadata says cannot be overridden by a contradiction.
+    let e = fails(&train(&d, &out.with_file_name("x"), &["--maze", "large"]));
+    assert!(
+        e.contains("--maze large contradicts the metadata") && e.contains("medium"),
+        "{e}"
+    );
+    let e = fails(&train(
+        &d,
+        &out.with_file_name("x"),
+        &["--antmaze-flavour", "d4rl-v0"],
+    ));
+    assert!(
+        e.contains("--antmaze-flavour d4rl-v0 contradicts") && e.contains("gym-v4"),
+        "{e}"
+    );
+    let e = fails(&train(&d, &out.with_file_name("x"), &["--env", "hopper"]));
+    assert!(
+        e.contains("--env hopper contradicts the metadata") && e.contains("antmaze"),
+        "{e}"
+    );
+    assert!(!out.with_file_name("x").exists(), "nothing written");
+}
+
+#[test]
+fn a_map_of_its_own_with_its_flags_and_time_limit() {
+    let d = copy_as("test/antmaze-own-map-v0", "own-map", "data");
+    let m = info(&d, &[]);
+    let a = &m["antmaze"];
+    assert_eq!(
+        a["map"],
+        serde_json::json!(["#######", "#R.#C.#", "#..#.##", "#....G#", "#######"])
+    );
+    assert_eq!(a["flavour"], "gym-v4-episodic");
+    assert_eq!(a["max_episode_steps"], 120);
+    let out = dir("minari_meta", "own-map-run").join("run");
+    ok(&train(&d, &out, &[]));
+    let cfg = dac::train::run::read_config(&out).unwrap();
+    let spec = cfg.run.antmaze.clone().unwrap();
+    assert!(spec.custom_map());
+    assert_eq!(spec.max_episode_steps, 120);
+    assert_eq!(
+        spec.flavour,
+        Flavour::GymV4 {
+            continuing: false,
+            reset_target: false
+        }
+    );
+    // config.toml keeps the map, and reads back to the same spec.
+    let text = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(
+        text.contains("#R.#C.#") && text.contains("max_episode_steps = 120"),
+        "{text}"
+    );
+    let envs = dac::train::run::make_run_envs(&cfg.run, 1, 0).unwrap();
+    assert_eq!(envs[0].max_episode_steps(), 120);
+}
+
+#[test]
+fn minari_locomotion_is_gymnasium_v5() {
+    for (id, task) in [
+        ("mujoco/hopper/random-v0", Task::Hopper),
+        ("mujoco/walker2d/random-v0", Task::Walker2d),
+    ] {
+        // Under any folder name: the metadata says Hopper-v5.
+        let d = copy_as(id, "v5", &format!("{task}-copy"));
+        let m = info(&d, &[]);
+        assert_eq!(m["identity"]["version"], "v5", "{id}");
+        assert_eq!(
+            m["identity"]["env_id"],
+            format!(
+                "{}-v5",
+                if task == Task::Hopper {
+                    "Hopper"
+                } else {
+                    "Walker2d"
+                }
+            )
+        );
+        let out = dir("minari_meta", &format!("v5-run-{task}")).join("run");
+        ok(&train(&d, &out, &[]));
+        let cfg = dac::train::run::read_config(&out).unwrap();
+        assert_eq!(cfg.run.env, task);
+        assert_eq!(cfg.run.env_version, Some(EnvVersion::V5));
+        assert_eq!(
+            cfg.run.sim().unwrap(),
+            SimSpec::Locomotion {
+                task,
+                version: EnvVersion::V5,
+                max_episode_steps: 1000
+            }
+        );
+        let e = fails(&train(
+            &d,
+            &out.with_file_name("y"),
+            &["--env-version", "v4"],
+        ));
+        assert!(
+            e.contains("--env-version v4 contradicts the metadata") && e.contains("v5"),
+            "{e}"
+        );
+    }
+}
+
+#[test]
+fn bad_metadata_is_one_line_and_writes_nothing() {
+    let base = copy_as("mujoco/hopper/random-v0", "bad", "hopper-data");
+    let meta = base.join("data/metadata.json");
+    let good = std::fs::read_to_string(&meta).unwrap();
+    let cases: Vec<(String, &str)> = vec![
+        ("{not json".into(), "not valid JSON"),
+        ("[1, 2]".into(), "not a JSON object"),
+        (
+            good.replace("Hopper-v5", "Humanoid-v5"),
+            "does not simulate the environment 'Humanoid-v5'",
+        ),
+        (
+            good.replace("Hopper-v5", "Hopper-v3"),
+            "does not simulate the environment 'Hopper-v3'",
+        ),
+    ];
+    for (k, (text, want)) in cases.into_iter().enumerate() {
+        std::fs::write(&meta, &text).unwrap();
+        let e = fails(&dac(&["dataset", "info", base.to_str().unwrap()], &[]));
+        assert!(
+            e.contains(want) && e.contains("metadata.json"),
+            "case {k}: {e}"
+        );
+        let out = dir("minari_meta", &format!("bad-run-{k}")).join("run");
+        let e = fails(&train(&base, &out, &[]));
+        assert!(e.contains(want), "case {k}: {e}");
+        assert!(!out.exists(), "case {k}: nothing written");
+    }
+    // A keyword dac does not simulate is named.
+    let v: Value = serde_json::from_str(&good).unwrap();
+    let mut spec: Value = serde_json::from_str(v["env_spec"].as_str().unwrap()).unwrap();
+    spec["kwargs"]["ctrl_cost_weight"] = serde_json::json!(0.5);
+    let mut v2 = v.clone();
+    v2["env_spec"] = Value::String(spec.to_string());
+    std::fs::write(&meta, v2.to_string()).unwrap();
+    let e = fails(&dac(&["dataset", "info", base.to_str().unwrap()], &[]));
+    assert!(e.contains("ctrl_cost_weight=0.5"), "{e}");
+    // Only one of the two reference scores.
+    let mut v3 = v.clone();
+    v3["ref_min_score"] = serde_json::json!(1.0);
+    v3.as_object_mut().unwrap().remove("ref_max_score");
+    std::fs::write(&meta, v3.to_string()).unwrap();
+    let e = fails(&dac(&["dataset", "info", base.to_str().unwrap()], &[]));
+    assert!(e.contains("ref_min_score without ref_max_score"), "{e}");
+    // --env that contradicts the metadata.
+    std::fs::write(&meta, &good).unwrap();
+    let e = fails(&dac(
+        &[
+            "dataset",
+            "info",
+            base.to_str().unwrap(),
+            "--env",
+            "walker2d",
+        ],
+        &[],
+    ));
+    assert!(
+        e.contains("--env walker2d contradicts the metadata") && e.contains("hopper"),
+        "{e}"
+    );
+}
+
+/// A D4RL-layout file of episodes in `sim` with random actions and its
+/// states stored as float64 (`f64_states`) or float32.
+fn recorded_file(path: &Path, sim: &SimSpec, rows: usize, f64_states: bool) {
+    let mut env = make_sim_envs(sim, 1, 0).unwrap().pop().unwrap();
+    let mut rng = dac::tensor::Rng::new(11);
+    let (od, ad) = (env.obs_dim(), env.act_dim());
+    let mut raw = RawDataset {
+        obs_dim: od,
+        act_dim: ad,
+        next_observations: Some(Vec::new()),
+        ..Default::default()
+    };
+    let (mut qpos, mut qvel) = (Vec::new(), Vec::new());
+    let mut ep = 0;
+    while raw.len < rows {
+        let mut obs = env.reset(ep);
+        ep += 1;
+        loop {
+            qpos.extend_from_slice(env.qpos());
+            qvel.extend_from_slice(env.qvel());
+            let a: Vec<f64> = (0..ad).map(|_| rng.uniform(-1.0, 1.0)).collect();
+            let st = env.step(&a).unwrap();
+            raw.observations.extend(obs.iter().map(|&v| v as f32));
+            raw.actions.extend(a.iter().map(|&v| v as f32));
+            raw.rewards.push(st.reward as f32);
+            raw.terminals.push(st.terminated);
+            raw.timeouts.push(st.truncated);
+            raw.next_observations
+                .as_mut()
+                .unwrap()
+                .extend(st.obs.iter().map(|&v| v as f32));
+            raw.len += 1;
+            obs = st.obs.clone();
+            if st.done() {
+                break;
+            }
+        }
+    }
+    let (nq, nv) = (env.qpos().len(), env.qvel().len());
+    let extras = Extras {
+        qpos: Some(Columns {
+            cols: nq,
+            data: qpos.iter().map(|&v| v as f32).collect(),
+        }),
+        qvel: Some(Columns {
+            cols: nv,
+            data: qvel.iter().map(|&v| v as f32).collect(),
+        }),
+        metadata: Vec::new(),
+    };
+    data::d4rl::write(path, &raw, &extras).unwrap();
+    if f64_states {
+        let f = hdf5::File::open_rw(path).unwrap();
+        let infos = f.group("infos").unwrap();
+        for (name, v, c) in [("qpos", &qpos, nq), ("qvel", &qvel, nv)] {
+            infos.unlink(name).unwrap();
+            infos
+                .new_dataset::<f64>()
+                .shape((raw.len, c))
+                .create(name)
+                .unwrap()
+                .write_raw(v)
+                .unwrap();
+        }
+    }
+}
+
+fn replay_json(path: &Path, extra: &[&str]) -> Value {
+    let mut args = vec![
+        "dataset",
+        "replay",
+        "--json",
+        "--rows",
+        "400",
+        path.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    serde_json::from_str(&ok(&dac(&args, &[]))).unwrap()
+}
+
+fn version<'a>(r: &'a Value, name: &str) -> &'a Value {
+    r["versions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|v| v["env"].as_str().unwrap().starts_with(name))
+        .unwrap_or_else(|| panic!("no {name} in {r}"))
+}
+
+#[test]
+fn replay_reproduces_its_own_files_and_shows_the_other_version() {
+    let d = dir("minari_meta", "replay");
+    // Hopper recorded in v4 with float64 states: v4 reproduces every row
+    // to float32 output precision (not bit for bit: a state put back
+    // starts MuJoCo's solver from a cold warm start, which the recording
+    // had warm); v5 misses the healthy reward on the falling rows.
+    let sim = |task, version| SimSpec::Locomotion {
+        task,
+        version,
+        max_episode_steps: 1000,
+    };
+    let h = d.join("hopper-v4-states.hdf5");
+    recorded_file(&h, &sim(Task::Hopper, EnvVersion::V4), 1500, true);
+    let r = replay_json(&h, &[]);
+    assert_eq!(r["f32_states"], false);
+    let v4 = version(&r, "hopper v4");
+    assert_eq!(v4["obs_at_state"]["max"], 0.0);
+    for k in ["next_obs", "reward"] {
+        assert!(v4[k]["max"].as_f64().unwrap() <= 1e-5, "v4 {k}: {v4}");
+    }
+    assert!(v4["within_1e6"].as_f64().unwrap() >= 0.95, "{v4}");
+    assert_eq!(v4["within_1e3"], 1.0);
+    let v5 = version(&r, "hopper v5");
+    assert!(
+        (v5["reward"]["max"].as_f64().unwrap() - 1.0).abs() < 1e-6,
+        "{v5}"
+    );
+    assert!(v5["within_1e6"].as_f64().unwrap() < 1.0);
+    // Walker2d recorded in v5: v4's right foot slides differently.
+    let w = d.join("walker2d-v5-states.hdf5");
+    recorded_file(&w, &sim(Task::Walker2d, EnvVersion::V5), 3000, true);
+    let r = replay_json(&w, &["--env", "walker2d"]);
+    let (w4, w5) = (version(&r, "walker2d v4"), version(&r, "walker2d v5"));
+    assert!(w5["within_1e6"].as_f64().unwrap() >= 0.95, "{w5}");
+    assert_eq!(w5["within_1e3"], 1.0, "{w5}");
+    assert!(w4["next_obs"]["max"].as_f64().unwrap() > 1e-3, "{w4}");
+    // Float32 states (D4RL's dtype, and dac collect's): the simulator's
+    // own version agrees to float32 precision.
+    let h32 = d.join("hopper-v4-f32.hdf5");
+    recorded_file(&h32, &sim(Task::Hopper, EnvVersion::V4), 1500, false);
+    let r = replay_json(&h32, &["--env-version", "v4"]);
+    assert_eq!(r["f32_states"], true);
+    assert_eq!(r["versions"].as_array().unwrap().len(), 1);
+    let v4 = version(&r, "hopper v4");
+    assert_eq!(v4["obs_at_state"]["max"], 0.0);
+    assert!(v4["next_obs"]["median"].as_f64().unwrap() < 1e-5, "{v4}");
+    assert!(v4["within_1e3"].as_f64().unwrap() >= 0.99, "{v4}");
+    // Bad input: no states, a Minari folder, zero rows.
+    let plain = crate::support::hopper_dataset(&d, "hopper-plain.hdf5");
+    let e = fails(&dac(&["dataset", "replay", plain.to_str().unwrap()], &[]));
+    assert!(e.contains("no simulator states"), "{e}");
+    let m = minari_root().join("mujoco/hopper/random-v0");
+    let e = fails(&dac(&["dataset", "replay", m.to_str().unwrap()], &[]));
+    assert!(
+        e.contains("Minari dataset stores no simulator states"),
+        "{e}"
+    );
+    let e = fails(&dac(
+        &["dataset", "replay", "--rows", "0", h.to_str().unwrap()],
+        &[],
+    ));
+    assert!(e.contains("--rows must be at least 1"), "{e}");
+}
+
+#[test]
+fn replay_of_a_dac_collect_file() {
+    let d = dir("minari_meta", "collect");
+    let out = d.join("c");
+    ok(&dac(
+        &[
+            "collect",
+            "--env",
+            "hopper",
+            "--train-steps",
+            "1500",
+            "--rows",
+            "1500",
+            "--warmup",
+            "500",
+            "--snapshot-every",
+            "500",
+            "--eval-episodes",
+            "1",
+            "--hidden",
+            "16",
+            "--threads",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &[],
+    ));
+    let r = replay_json(&out.join("hopper-medium.hdf5"), &[]);
+    let v4 = version(&r, "hopper v4");
+    assert_eq!(v4["obs_at_state"]["max"], 0.0);
+    assert!(v4["reward"]["max"].as_f64().unwrap() < 1e-5, "{v4}");
+    assert!(v4["within_1e3"].as_f64().unwrap() >= 0.99, "{v4}");
+    let v5 = version(&r, "hopper v5");
+    assert!(
+        (v5["reward"]["max"].as_f64().unwrap() - 1.0).abs() < 1e-5,
+        "{v5}"
+    );
+}
