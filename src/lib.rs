@@ -9,7 +9,8 @@
 //! - [`nn`]: layers, MLPs, tape-free backprop, Adam and friends.
 //! - [`dac`]: the algorithm (sections 1-5): schedule, networks, sampler, the update, acting.
 //! - [`bandit`]: the paper's 2-D bandit (section 8), `dac`'s main job.
-//! - [`task`]: the tasks `dac` knows, their sizes and score references.
+//! - [`task`]: the tasks `dac` knows, their sizes and score references, and what a
+//!   dataset is (Minari metadata, D4RL names, maze maps; section 11).
 //! - [`data`]: D4RL and Minari files, the Q-learning view, batches (section 6).
 //! - [`env`]: environments: the bandit, the MuJoCo locomotion tasks, AntMaze in
 //!   its D4RL and gymnasium-robotics flavours (section 10), the scripted navigator.

@@ -283,6 +283,9 @@ impl std::fmt::Display for Flavour {
     }
 }
 
+/// A cell's (row, column).
+pub type CellIndex = (usize, usize);
+
 /// One cell of a [`MazeMap`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Cell {
@@ -419,7 +422,7 @@ impl MazeMap {
     }
 
     /// The gym flavours' goal cells and start cells (module docs).
-    pub fn gym_goal_and_reset_cells(&self) -> (Vec<(usize, usize)>, Vec<(usize, usize)>) {
+    pub fn gym_goal_and_reset_cells(&self) -> (Vec<CellIndex>, Vec<CellIndex>) {
         let mut goals = self.cells_of(Cell::Goal);
         let mut resets = self.cells_of(Cell::Reset);
         let mut combined = self.cells_of(Cell::Combined);
@@ -732,4 +735,98 @@ impl AntMazeSpec {
 /// Euclidean distance in the plane.
 pub fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cells(rows: &[&str]) -> (Vec<CellIndex>, Vec<CellIndex>) {
+        MazeMap::parse(rows).unwrap().gym_goal_and_reset_cells()
+    }
+
+    /// gymnasium-robotics' four cases of marks.
+    #[test]
+    fn goal_and_start_cells_follow_the_marks() {
+        let free = vec![(1, 1), (1, 2), (1, 3)];
+        assert_eq!(cells(&["#####", "#...#", "#####"]), (free.clone(), free));
+        assert_eq!(
+            cells(&["#####", "#G..#", "#####"]),
+            (vec![(1, 1)], vec![(1, 2), (1, 3)])
+        );
+        assert_eq!(
+            cells(&["#####", "#.R.#", "#####"]),
+            (vec![(1, 1), (1, 3)], vec![(1, 2)])
+        );
+        // Combined cells join both lists after the unique ones; free cells
+        // are then in neither.
+        assert_eq!(
+            cells(&["#####", "#RCG#", "#.C.#", "#####"]),
+            (vec![(1, 3), (1, 2), (2, 2)], vec![(1, 1), (1, 2), (2, 2)])
+        );
+    }
+
+    #[test]
+    fn bad_maps_are_refused() {
+        assert!(
+            MazeMap::parse(&["###", "##"])
+                .unwrap_err()
+                .contains("row 1")
+        );
+        assert!(
+            MazeMap::parse(&["###", "###"])
+                .unwrap_err()
+                .contains("no free cell")
+        );
+        assert!(MazeMap::parse(&["#x#"]).unwrap_err().contains("'x'"));
+        assert!(MazeMap::parse(&[] as &[&str]).is_err());
+        let spec = AntMazeSpec::new(Maze::Umaze, Flavour::D4rlV0);
+        assert!(spec.with_map(Maze::Medium.d4rl_map()).is_err());
+    }
+
+    /// config.toml: the defaults stay two keys (as before maps existed), a
+    /// map of its own is written and read back.
+    #[test]
+    fn specs_round_trip_through_toml() {
+        #[derive(Serialize, Deserialize, PartialEq, Debug)]
+        struct T {
+            antmaze: AntMazeSpec,
+        }
+        let d = T {
+            antmaze: AntMazeSpec::new(Maze::Medium, Flavour::GymV4DiverseGr),
+        };
+        let text = toml::to_string(&d).unwrap();
+        assert_eq!(
+            text,
+            "[antmaze]\nmaze = \"medium\"\nflavour = \"gym-v4-diverse-gr\"\n"
+        );
+        assert_eq!(toml::from_str::<T>(&text).unwrap(), d);
+        let own = T {
+            antmaze: AntMazeSpec::new(
+                Maze::Umaze,
+                Flavour::GymV4 {
+                    continuing: false,
+                    reset_target: false,
+                },
+            )
+            .with_map(MazeMap::parse(&["#####", "#R.G#", "#####"]).unwrap())
+            .unwrap()
+            .with_max_episode_steps(50)
+            .unwrap()
+            .with_reward(RewardType::Dense)
+            .unwrap(),
+        };
+        let text = toml::to_string(&own).unwrap();
+        assert!(
+            text.contains("map = [") && text.contains("max_episode_steps = 50"),
+            "{text}"
+        );
+        assert_eq!(toml::from_str::<T>(&text).unwrap(), own);
+        assert!(
+            toml::from_str::<T>(
+                "[antmaze]\nmaze = \"umaze\"\nflavour = \"gym-v4\"\nmap = [\"##\"]\n"
+            )
+            .is_err()
+        );
+    }
 }

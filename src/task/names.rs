@@ -216,3 +216,73 @@ pub fn identify_antmaze(path: &Path) -> Option<AntMazeDataset> {
         source: "the Minari dataset folder",
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn d4rl_antmaze_basenames_of_every_version() {
+        for (name, maze, flavour, preset) in [
+            (
+                "Ant_maze_u-maze_noisy_multistart_False_multigoal_False_sparse.hdf5",
+                Maze::Umaze,
+                Flavour::D4rlV0,
+                "antmaze-umaze",
+            ),
+            (
+                "Ant_maze_big-maze_noisy_multistart_True_multigoal_True_sparse_fixed.hdf5",
+                Maze::Medium,
+                Flavour::D4rlV2,
+                "antmaze-medium-diverse",
+            ),
+            (
+                "Ant_maze_umaze_noisy_multistart_True_multigoal_True_sparse.hdf5",
+                Maze::Umaze,
+                Flavour::D4rlV0,
+                "antmaze-umaze-diverse",
+            ),
+            (
+                "Ant_maze_medium_noisy_multistart_True_multigoal_False_sparse.hdf5",
+                Maze::Medium,
+                Flavour::D4rlV0,
+                "antmaze-medium-play",
+            ),
+            (
+                "Ant_maze_large_noisy_multistart_True_multigoal_True_sparse.hdf5",
+                Maze::Large,
+                Flavour::D4rlV0,
+                "antmaze-large-diverse",
+            ),
+        ] {
+            let a = identify_antmaze(Path::new(name)).unwrap_or_else(|| panic!("{name}"));
+            assert_eq!(
+                (a.maze, a.flavour, a.preset),
+                (maze, flavour, preset),
+                "{name}"
+            );
+            assert_eq!(preset_key(name), Some(preset));
+        }
+        assert!(identify_antmaze(Path::new("Ant_maze_huge_noisy.hdf5")).is_none());
+    }
+
+    #[test]
+    fn the_name_is_the_file_or_the_minari_folder() {
+        assert_eq!(
+            dataset_name(Path::new("/data/hopper-runs/walker2d-medium-v2.hdf5")),
+            "walker2d-medium-v2.hdf5"
+        );
+        assert_eq!(
+            guess_task(Path::new("/data/hopper-runs/walker2d-medium-v2.hdf5")),
+            Some(Task::Walker2d)
+        );
+        assert_eq!(
+            dataset_name(Path::new(
+                "/x/hopper/mujoco/walker2d/medium-v0/data/main_data.hdf5"
+            )),
+            "mujoco/walker2d/medium-v0"
+        );
+        // A folder the dataset sits in says nothing.
+        assert_eq!(guess_task(Path::new("/tmp/hopper-tests/data.hdf5")), None);
+    }
+}

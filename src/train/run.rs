@@ -1177,6 +1177,10 @@ pub struct EvalReport {
     pub step: u64,
     /// The evaluation.
     pub eval: EvalStats,
+    /// What the score is: `normalised score`, or `success (%)` in the gym
+    /// mazes without Minari references.
+    #[serde(default)]
+    pub score_name: String,
 }
 
 /// `dac eval`: evaluates the run's newest checkpoint with `episodes`
@@ -1199,6 +1203,7 @@ pub fn eval_run(
         run: run_dir.to_path_buf(),
         step: ck.agent.step,
         eval,
+        score_name: score_label(&cfg.run).to_string(),
     })
 }
 
@@ -1217,7 +1222,7 @@ pub fn print_eval(r: &EvalReport) {
         e.mean, e.median, e.std, e.min, e.max
     );
     if let Some(s) = e.score {
-        println!("normalised score {s:.2}");
+        println!("{} {s:.2}", r.score_name);
     }
     if let Some(r) = e.success_rate {
         println!("success rate {r:.3}");
