@@ -537,3 +537,69 @@ fn replay_of_a_dac_collect_file() {
         "{v5}"
     );
 }
+
+/// A sweep plan lists Minari folders without `env`: each cell trains in
+/// the environment its metadata names; `dac eval` names the figure.
+#[test]
+fn sweep_plans_take_the_task_from_the_metadata() {
+    let d = dir("minari_meta", "sweep");
+    let ant = copy_as(
+        "D4RL/antmaze/medium-play-v1",
+        "sweep-data",
+        "medium-play-v1",
+    );
+    let hop = copy_as("mujoco/hopper/random-v0", "sweep-data2", "random-v0");
+    let plan = d.join("plan.toml");
+    let small: String = SMALL_DAC.lines().map(|l| format!("{l}\n")).collect();
+    std::fs::write(
+        &plan,
+        format!(
+            "out = \"{}\"\ndatasets = [\"{}\", \"{}\"]\nseeds = 1\nsteps = 100\neval_every = 100\n\
+             eval_episodes = 1\nlog_every = 50\n[dac]\n{small}",
+            d.join("runs").display(),
+            ant.display(),
+            hop.display()
+        ),
+    )
+    .unwrap();
+    let out = ok(&dac(
+        &["sweep", plan.to_str().unwrap(), "--local", "2"],
+        &[],
+    ));
+    assert!(
+        out.contains("2 finished") || out.contains("finished"),
+        "{out}"
+    );
+    let run = |name: &str| {
+        dac::train::run::read_config(&d.join("runs").join(format!("{name}__seed=0"))).unwrap()
+    };
+    let a = run("medium-play-v1");
+    assert_eq!(
+        (a.run.env, a.run.preset.as_str()),
+        (Task::Antmaze, "antmaze-medium-play")
+    );
+    assert_eq!(a.run.antmaze.unwrap().gym_goal_cells(), vec![(6, 6)]);
+    let h = run("random-v0");
+    assert_eq!(
+        (h.run.env, h.run.env_version),
+        (Task::Hopper, Some(EnvVersion::V5))
+    );
+    let e = ok(&dac(
+        &[
+            "eval",
+            "--run",
+            d.join("runs/medium-play-v1__seed=0").to_str().unwrap(),
+        ],
+        &[],
+    ));
+    // Minari's references: a normalised score; the success rate beside it.
+    assert!(
+        e.contains("normalised score") && e.contains("success rate"),
+        "{e}"
+    );
+    let own = copy_as("test/antmaze-own-map-v0", "sweep-own", "own");
+    let out2 = dir("minari_meta", "sweep-own-run").join("run");
+    ok(&train(&own, &out2, &[]));
+    let e = ok(&dac(&["eval", "--run", out2.to_str().unwrap()], &[]));
+    assert!(e.contains("success (%)"), "{e}");
+}
