@@ -25,6 +25,35 @@ fn temp_path(path: &Path) -> Result<(PathBuf, PathBuf)> {
 /// file themselves, such as HDF5's, use this).
 pub fn write_atomic_with(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     let (dir, tmp) = temp_path(path)?;
+    finish_atomic(path, &dir, &tmp, write)
+}
+
+/// [`write_atomic_with`] with a temporary name that keeps `path`'s
+/// extension (`.NAME.tmpPID.png`), for writers that pick the format from
+/// it (the PNG figures).
+pub fn write_atomic_keeping_extension(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<()>,
+) -> Result<()> {
+    let (dir, tmp) = temp_path(path)?;
+    let tmp = match path.extension() {
+        Some(e) => tmp.with_file_name(format!(
+            "{}.{}",
+            tmp.file_name().expect("a name").to_string_lossy(),
+            e.to_string_lossy()
+        )),
+        None => tmp,
+    };
+    finish_atomic(path, &dir, &tmp, write)
+}
+
+fn finish_atomic(
+    path: &Path,
+    dir: &Path,
+    tmp: &Path,
+    write: impl FnOnce(&Path) -> Result<()>,
+) -> Result<()> {
+    let tmp = tmp.to_path_buf();
     if let Err(e) = write(&tmp) {
         let _ = std::fs::remove_file(&tmp);
         return Err(e);

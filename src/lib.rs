@@ -23,11 +23,14 @@
 //! - [`progress`]: the commands' progress bars.
 //! - [`codec`]: the one checkpoint codec (named tensors in safetensors, the rest JSON).
 //! - [`atomic`]: atomic file writes (checkpoints, reports, datasets).
+//! - [`checksum`]: the content hash of run files and dataset fingerprints.
+//! - [`runlock`]: one writer per run folder.
 //! - [`runtime`]: the thread pool, freed-memory and subnormal settings.
 
 pub mod atomic;
 pub mod autograd;
 pub mod bandit;
+pub mod checksum;
 pub mod codec;
 pub mod dac;
 pub mod data;
@@ -36,6 +39,7 @@ pub mod nn;
 pub mod plot;
 pub mod progress;
 pub mod report;
+pub mod runlock;
 pub mod runtime;
 pub mod sac;
 pub mod sweep;

@@ -5,8 +5,9 @@ use anyhow::{Context, Result};
 
 /// A thread pool of `threads` workers (all cores when `None`).
 pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
-    let n = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    anyhow::ensure!(n >= 1, "--threads must be at least 1");
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let n = threads.unwrap_or(cores);
+    check_threads(n)?;
     rayon::ThreadPoolBuilder::new()
         .num_threads(n)
         .build()
@@ -73,4 +74,42 @@ impl Drop for FlushDenormals {
             std::arch::x86_64::_mm_setcsr(self.saved)
         };
     }
+}
+
+/// `--threads n`: at least 1; more than the cores here is allowed with a
+/// warning (every thread then waits for a core, so an update gets slower,
+/// not faster).
+pub fn check_threads(n: usize) -> Result<()> {
+    anyhow::ensure!(n >= 1, "--threads must be at least 1");
+    let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+    if n > cores {
+        eprintln!(
+            "warning: --threads {n} is more than the {cores} cores of this machine: the threads \
+             take turns and training gets slower; --threads {cores} is the most that helps"
+        );
+    }
+    Ok(())
+}
+
+/// The machine's memory in bytes (`MemTotal` of /proc/meminfo), if known.
+pub fn memory_bytes() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024.0)
+}
+
+/// Fails with a one-line error naming `what` when `bytes` exceed the
+/// machine's memory.
+pub fn check_fits(what: &str, bytes: f64) -> Result<()> {
+    if let Some(total) = memory_bytes()
+        && bytes > total
+    {
+        anyhow::bail!(
+            "{what} needs at least {:.1} GiB, more than this machine's {:.1} GiB: choose smaller sizes",
+            bytes / (1u64 << 30) as f64,
+            total / (1u64 << 30) as f64
+        );
+    }
+    Ok(())
 }

@@ -58,6 +58,15 @@ struct TrainCli {
     /// dataset's Minari metadata, else its file name].
     #[arg(long)]
     env: Option<String>,
+    /// Reward shaping of the dataset view: iql_locomotion (the task's rule,
+    /// the default), antmaze_minus_one, antmaze_scaled, antmaze_minus_quarter,
+    /// antmaze_x100 or none.
+    #[arg(long)]
+    reward_shaping: Option<dac::data::RewardShaping>,
+    /// With --resume: go on although the dataset is not the one the run
+    /// trained on (its fingerprint differs).
+    #[arg(long)]
+    allow_other_dataset: bool,
     /// Gymnasium's version of a locomotion task: v4 or v5 [default: from the
     /// metadata, else v5 for Minari `mujoco/` folders, else v4].
     #[arg(long)]
@@ -207,6 +216,8 @@ fn main() -> ExitCode {
             maze: a.maze,
             antmaze_flavour: a.antmaze_flavour,
             env_version: a.env_version,
+            allow_other_dataset: a.allow_other_dataset,
+            reward_shaping: a.reward_shaping,
             halt_at: a.halt_at,
             progress: true,
         })

@@ -291,6 +291,22 @@ impl DacConfig {
             .map_err(|e: toml::de::Error| e.message().to_string())
     }
 
+    /// A rough lower bound of the memory one update needs, in bytes: the
+    /// networks four times over (weights, targets, two Adam moments) and
+    /// the activations of the largest batched pass, the `batch x N_a`
+    /// next actions through `T` actor steps and the `E` critics. Used to
+    /// refuse sizes the machine cannot hold before anything is allocated.
+    pub fn memory_estimate(&self) -> f64 {
+        let (h, l) = (self.hidden as f64, self.layers as f64);
+        let (o, a) = (self.obs_dim as f64, self.act_dim as f64);
+        let member = (o + a) * h + (l - 1.0).max(0.0) * h * h + h;
+        let actor = (o + a + h) * h + (l - 1.0).max(0.0) * h * h + h * a;
+        let params = actor + self.ensemble as f64 * member;
+        let rows = (self.batch_size * self.n_a) as f64;
+        let acts = rows * h * l * (self.diffusion_steps as f64 + self.ensemble as f64);
+        4.0 * (4.0 * params + acts)
+    }
+
     /// Checks that the settings make sense; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
         let pos = [
@@ -337,6 +353,18 @@ impl DacConfig {
         }
         if self.tau > 1.0 {
             return Err(format!("config: `tau` must be in [0, 1], got {}", self.tau));
+        }
+        if self.gamma > 1.0 {
+            return Err(format!(
+                "config: `gamma` must be in [0, 1], got {}",
+                self.gamma
+            ));
+        }
+        if !self.eta_max.is_finite() {
+            return Err(format!(
+                "config: `eta_max` must be finite, got {}",
+                self.eta_max
+            ));
         }
         if self.actor_ema_every == 0 {
             return Err("config: `actor_ema_every` must be at least 1".into());

@@ -49,6 +49,17 @@ pub fn open(path: &Path) -> Result<hdf5::File> {
     if meta.is_dir() {
         bail!("{shown}: is a directory, expected an HDF5 file");
     }
+    if !meta.is_file() {
+        bail!("{shown}: not a regular file (a FIFO, socket or device), expected an HDF5 file");
+    }
+    if let Err(e) = std::fs::File::open(path) {
+        if e.kind() == std::io::ErrorKind::PermissionDenied {
+            bail!(
+                "{shown}: permission denied: this user cannot read it (check the file's permissions)"
+            );
+        }
+        bail!("{shown}: cannot open: {e}");
+    }
     if meta.len() == 0 {
         bail!("{shown}: the file is empty; it may be an incomplete download");
     }

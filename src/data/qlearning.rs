@@ -226,6 +226,30 @@ pub struct Transitions {
 }
 
 impl Transitions {
+    /// The data's identity, `rows x obs_dim x act_dim:hash`: the size and
+    /// [`crate::checksum`] of the arrays the learner trains on (states,
+    /// actions, shaped rewards, next states, masks), so another file with
+    /// the same row count, or the same file shaped another way, differs.
+    pub fn fingerprint(&self) -> String {
+        let mut h = crate::checksum::Hasher::new();
+        for v in [
+            &self.obs,
+            &self.actions,
+            &self.rewards,
+            &self.next_obs,
+            &self.masks,
+        ] {
+            h.update(bytemuck::cast_slice(v));
+        }
+        format!(
+            "{}x{}x{}:{:016x}",
+            self.len,
+            self.obs_dim,
+            self.act_dim,
+            h.finish()
+        )
+    }
+
     /// Builds the view of `raw` (see the module docs). Errors (without the
     /// file name, which callers add) when an action lies more than
     /// [`ACTION_RANGE_TOL`] outside `[-1, 1]` or when no transition is left.

@@ -125,7 +125,7 @@ const CONTOUR: RGBColor = RGBColor(50, 50, 50);
 
 /// Writes the bandit figure `fig` to the PNG file `path`.
 pub fn bandit_figure(path: impl AsRef<Path>, fig: &BanditFigure) -> Result<()> {
-    render(path.as_ref(), fig).map(|_| ())
+    super::atomic_figure(path.as_ref(), |tmp| render(tmp, fig).map(|_| ()))
 }
 
 /// Draws [`bandit_figure`]; returns each panel's frame.

@@ -52,7 +52,7 @@ impl Default for BarChart {
 
 /// Writes the bar chart `fig` to the PNG file `path`.
 pub fn bar_chart(path: impl AsRef<Path>, fig: &BarChart) -> Result<()> {
-    render(path.as_ref(), fig).map(|_| ())
+    super::atomic_figure(path.as_ref(), |tmp| render(tmp, fig).map(|_| ()))
 }
 
 /// Bar `s` of group `g` spans `[left, right]` in data x.

@@ -112,7 +112,7 @@ impl Default for LineGrid {
 
 /// Writes the training-curve figure `fig` to the PNG file `path`.
 pub fn curves_figure(path: impl AsRef<Path>, fig: &CurvesFigure) -> Result<()> {
-    render_curves(path.as_ref(), fig).map(|_| ())
+    super::atomic_figure(path.as_ref(), |tmp| render_curves(tmp, fig).map(|_| ()))
 }
 
 /// Draws [`curves_figure`]; returns each panel's frame.
@@ -153,7 +153,7 @@ pub(crate) fn render_curves(path: &Path, fig: &CurvesFigure) -> Result<Vec<Frame
 
 /// Writes the panel grid `fig` to the PNG file `path`.
 pub fn line_plot_grid(path: impl AsRef<Path>, fig: &LineGrid) -> Result<()> {
-    render_grid(path.as_ref(), fig).map(|_| ())
+    super::atomic_figure(path.as_ref(), |tmp| render_grid(tmp, fig).map(|_| ()))
 }
 
 /// Draws [`line_plot_grid`]; returns each panel's frame.

@@ -169,6 +169,20 @@ impl Frame {
     }
 }
 
+/// Draws a figure with `draw` into a temporary `.png` beside `path` and
+/// renames it over `path` ([`crate::atomic`]): a full disk or a kill leaves
+/// the old figure, never a truncated one.
+fn atomic_figure(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("creating directory {} for a figure", dir.display()))?;
+    }
+    crate::atomic::write_atomic_keeping_extension(path, draw).map_err(|e| {
+        // The temporary name means nothing to the user: name the figure.
+        anyhow!("{}: {e:#}", path.display())
+    })
+}
+
 /// Opens a white canvas of `size` pixels writing to `path` (creating the
 /// parent directory), after checking the font and the size.
 fn canvas(path: &Path, size: (u32, u32)) -> Result<DrawingArea<BitMapBackend<'_>, Shift>> {

@@ -53,8 +53,14 @@ pub struct ReportCli {
 pub struct Run {
     /// The folder.
     pub dir: PathBuf,
-    /// The dataset's name (file name without `.hdf5`).
+    /// The dataset's row label: its name (file name without `.hdf5`), with
+    /// its folder added when another dataset of the report has that name.
     pub dataset: String,
+    /// The dataset's identity: its fingerprint as the run recorded it,
+    /// else its path. Runs are grouped by this, never by the name alone.
+    pub dataset_key: String,
+    /// The dataset's path as the run has it.
+    pub dataset_path: PathBuf,
     /// The seed.
     pub seed: u64,
     /// Steps the run is set to train.
@@ -122,6 +128,8 @@ pub struct Report {
     pub entries: Vec<Vec<Option<Entry>>>,
     /// Runs without `summary.json`, by folder.
     pub unfinished: Vec<Run>,
+    /// Run folders that could not be read, with the reason.
+    pub unreadable: Vec<(PathBuf, String)>,
 }
 
 /// Every run folder (a directory with `config.toml`) at or below `dir`;
@@ -179,12 +187,65 @@ pub fn load_run(dir: &Path) -> Result<Run> {
     Ok(Run {
         dir: dir.to_path_buf(),
         dataset: dataset_stem(&r.dataset),
+        dataset_key: r.dataset_fingerprint.clone().unwrap_or_else(|| {
+            r.dataset
+                .canonicalize()
+                .unwrap_or_else(|_| r.dataset.clone())
+                .display()
+                .to_string()
+        }),
+        dataset_path: r.dataset.clone(),
         seed: r.seed,
         steps: r.steps,
         settings,
         summary,
         checkpoint,
     })
+}
+
+/// Row labels: a dataset's name, or where two datasets of the report share
+/// a name, the name with its folder (and, for one folder, its
+/// fingerprint), so that different data are never one row.
+fn label_datasets(mut runs: Vec<Run>) -> Vec<Run> {
+    let mut keys_of: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for r in &runs {
+        keys_of
+            .entry(r.dataset.clone())
+            .or_default()
+            .insert(r.dataset_key.clone());
+    }
+    // The first run's dataset path per key, for the folder in the label.
+    let mut folder_of: BTreeMap<String, String> = BTreeMap::new();
+    for r in &runs {
+        folder_of.entry(r.dataset_key.clone()).or_insert_with(|| {
+            r.dataset_path
+                .parent()
+                .map(|d| d.display().to_string())
+                .unwrap_or_default()
+        });
+    }
+    let folders_of: BTreeMap<String, BTreeSet<String>> = keys_of
+        .iter()
+        .map(|(name, keys)| {
+            (
+                name.clone(),
+                keys.iter().map(|k| folder_of[k].clone()).collect(),
+            )
+        })
+        .collect();
+    for r in &mut runs {
+        if keys_of[&r.dataset].len() > 1 {
+            let folder = &folder_of[&r.dataset_key];
+            r.dataset = if folders_of[&r.dataset].len() == keys_of[&r.dataset].len() {
+                format!("{} ({folder})", r.dataset)
+            } else {
+                let short: String = r.dataset_key.chars().rev().take(8).collect();
+                let short: String = short.chars().rev().collect();
+                format!("{} ({folder}, data {short})", r.dataset)
+            };
+        }
+    }
+    runs
 }
 
 /// Orders setting values as numbers when both are numbers, else as text.
@@ -198,6 +259,7 @@ fn value_cmp(a: &str, b: &str) -> std::cmp::Ordering {
 impl Report {
     /// Groups `runs` into the table.
     pub fn build(runs: Vec<Run>) -> Report {
+        let runs = label_datasets(runs);
         let mut by_dataset: BTreeMap<String, Vec<&Run>> = BTreeMap::new();
         for r in &runs {
             by_dataset.entry(r.dataset.clone()).or_default().push(r);
@@ -272,6 +334,7 @@ impl Report {
             datasets,
             entries,
             unfinished,
+            unreadable: Vec::new(),
         }
     }
 
@@ -338,6 +401,14 @@ impl Report {
                 }
             }
             md.push('\n');
+        }
+        if !self.unreadable.is_empty() {
+            md.push_str(
+                "\n## Unreadable runs (not in the table)\n\n| run | problem |\n|---|---|\n",
+            );
+            for (d, e) in &self.unreadable {
+                writeln!(md, "| {} | {} |", d.display(), e.replace('|', "/")).unwrap();
+            }
         }
         if !self.unfinished.is_empty() {
             md.push_str("\n## Unfinished runs (not in the table)\n\n");
@@ -464,11 +535,26 @@ pub fn run(cli: &ReportCli) -> Result<()> {
                 .join(", ")
         );
     }
-    let runs = dirs
-        .iter()
-        .map(|d| load_run(d))
-        .collect::<Result<Vec<_>>>()?;
-    let report = Report::build(runs);
+    let mut runs = Vec::new();
+    let mut unreadable = Vec::new();
+    for d in &dirs {
+        match load_run(d) {
+            Ok(r) => runs.push(r),
+            Err(e) => {
+                eprintln!("warning: {}: not readable, left out: {e:#}", d.display());
+                unreadable.push((d.clone(), format!("{e:#}")));
+            }
+        }
+    }
+    if runs.is_empty() {
+        bail!(
+            "none of the {} run folders could be read (the first: {})",
+            dirs.len(),
+            unreadable[0].1
+        );
+    }
+    let mut report = Report::build(runs);
+    report.unreadable = unreadable;
     for (d, row) in report.datasets.iter().zip(&report.entries) {
         for (c, e) in row.iter().enumerate() {
             if let Some(e) = e

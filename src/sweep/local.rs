@@ -4,11 +4,19 @@
 //! `dac train ... --threads T` (T = the plan's `threads`, 1 by default, so N
 //! workers on N cores), with stdout and stderr appended to the cell's
 //! `train.log`. Finished cells are skipped, cells with a checkpoint are
-//! resumed, the others start from the beginning (a run that stopped before
-//! its first checkpoint is cleared first). Failures do not stop the other
-//! cells; they are listed at the end and make the command fail.
+//! resumed, the others start from the beginning (`dac train` clears a run
+//! that stopped before its first checkpoint). Failures do not stop the
+//! other cells; they are listed at the end and make the command fail.
+//!
+//! The children die with the sweep: each is started with the kernel's
+//! parent-death signal (`PR_SET_PDEATHSIG`, SIGTERM) from the worker
+//! thread that waits for it, so a SIGTERM or SIGKILL to the sweep ends its
+//! `dac train` children too. A cell whose folder is locked by a live
+//! process ([`crate::runlock`], e.g. an orphan of a sweep started before
+//! this rule) is not touched and is listed as failed, naming the pid.
 
 use std::io::Write as _;
+use std::os::unix::process::CommandExt as _;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::Mutex;
@@ -19,22 +27,35 @@ use anyhow::{Context, Result, bail};
 use super::{Cell, Plan, Status, shell_line, this_exe};
 use crate::train::Summary;
 
-/// The files of a run that started but wrote no checkpoint yet; removed
-/// before it starts again.
-pub const RESTART_FILES: [&str; 4] = ["config.toml", "metrics.csv", "eval.csv", "curve.png"];
-
 /// Runs the plan's unfinished cells with `workers` concurrent workers.
 pub fn run(plan: &Plan, workers: usize) -> Result<()> {
     let exe = this_exe()?;
     std::fs::create_dir_all(&plan.out)
         .with_context(|| format!("creating {}", plan.out.display()))?;
-    // Check every started run against the plan before anything runs.
+    // Check every started run against the plan before anything runs: a
+    // started run with other settings stops the sweep; a cell whose folder
+    // cannot be read (a damaged config.toml) fails alone.
+    let mut unreadable: Vec<String> = Vec::new();
     for c in &plan.cells {
-        c.prepare(plan)?;
+        if let Err(e) = c.prepare(plan) {
+            if c.dir.join("config.toml").exists()
+                && let Err(r) = crate::train::run::read_config(&c.dir)
+            {
+                unreadable.push(format!("{}: {r:#}", c.name));
+                continue;
+            }
+            return Err(e);
+        }
     }
     let mut todo: Vec<(&Cell, Status)> = Vec::new();
     let (mut finished, mut resume) = (0, 0);
     for c in &plan.cells {
+        if unreadable
+            .iter()
+            .any(|u| u.starts_with(&format!("{}: ", c.name)))
+        {
+            continue;
+        }
         match c.status()? {
             Status::Finished => finished += 1,
             s => {
@@ -80,7 +101,9 @@ pub fn run(plan: &Plan, workers: usize) -> Result<()> {
             });
         }
     });
-    let failures = failures.into_inner().expect("no worker panics");
+    let mut failures = failures.into_inner().expect("no worker panics");
+    let total = total + unreadable.len();
+    failures.extend(unreadable);
     if !failures.is_empty() {
         for f in &failures {
             eprintln!("failed: {f}");
@@ -101,18 +124,15 @@ pub fn run(plan: &Plan, workers: usize) -> Result<()> {
 
 /// Runs one cell to its end; the message says how it ended.
 fn run_cell(exe: &Path, plan: &Plan, cell: &Cell, status: Status) -> Result<String> {
+    if let Some(pid) = crate::runlock::holder(&cell.dir)? {
+        bail!(
+            "{} is being written by another process (pid {pid}); not touched",
+            cell.dir.display()
+        );
+    }
     let args = match status {
         Status::Resume(_) => cell.resume_args(plan),
-        _ => {
-            for f in RESTART_FILES {
-                let p = cell.dir.join(f);
-                if p.exists() {
-                    std::fs::remove_file(&p)
-                        .with_context(|| format!("removing {}", p.display()))?;
-                }
-            }
-            cell.train_args(plan)
-        }
+        _ => cell.train_args(plan),
     };
     let log_path = cell.log_file();
     let mut log = std::fs::OpenOptions::new()
@@ -121,11 +141,27 @@ fn run_cell(exe: &Path, plan: &Plan, cell: &Cell, status: Status) -> Result<Stri
         .open(&log_path)
         .with_context(|| format!("opening {}", log_path.display()))?;
     writeln!(log, "== dac sweep --local: {}", shell_line(exe, &args))?;
-    let st = Command::new(exe)
-        .args(&args)
+    let parent = std::process::id() as libc::pid_t;
+    let mut cmd = Command::new(exe);
+    cmd.args(&args)
         .stdin(Stdio::null())
         .stdout(log.try_clone()?)
-        .stderr(log)
+        .stderr(log);
+    // SAFETY: between fork and exec only async-signal-safe calls (prctl,
+    // getppid, _exit).
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            // The sweep may have died before the signal was armed.
+            if libc::getppid() != parent {
+                libc::_exit(1);
+            }
+            Ok(())
+        });
+    }
+    let st = cmd
         .status()
         .with_context(|| format!("starting {}", exe.display()))?;
     if !st.success() {

@@ -476,6 +476,10 @@ impl Plan {
             .context("plan: `datasets` (a list of files, D4RL names or globs) is required")?;
         let seeds: Vec<u64> = match &keys.seeds {
             None => bail!("plan: `seeds` is required (a count like 8, or a list like [0, 1, 2])"),
+            Some(toml::Value::Integer(n)) if *n > MAX_SEEDS as i64 => bail!(
+                "plan: `seeds = {n}` is more than {MAX_SEEDS} seeds; a plan's cells each train a \
+                 whole run"
+            ),
             Some(toml::Value::Integer(n)) if *n >= 1 => (0..*n as u64).collect(),
             Some(v @ toml::Value::Array(a)) if !a.is_empty() => {
                 let s: Option<Vec<u64>> = a
@@ -707,6 +711,9 @@ fn identify_file(file: &Path) -> Result<crate::task::DatasetIdentity> {
         crate::task::identify(file, None).map_err(|e| anyhow::anyhow!(e))
     }
 }
+
+/// The most seeds a plan may ask for.
+pub const MAX_SEEDS: usize = 10_000;
 
 /// The task of a dataset file: from its metadata or name, else the plan's
 /// `env`.

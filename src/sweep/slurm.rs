@@ -21,7 +21,6 @@ use std::process::Command;
 
 use anyhow::{Context, Result, bail};
 
-use super::local::RESTART_FILES;
 use super::{Plan, Status, shell_quote, this_exe};
 use crate::atomic::write_atomic;
 
@@ -118,10 +117,6 @@ pub fn script(plan: &Plan, exe: &Path) -> Result<String> {
         "--threads".into(),
         plan.threads.to_string().into(),
     ])?;
-    let restart: Vec<String> = RESTART_FILES
-        .iter()
-        .map(|f| format!("\"$run/{f}\""))
-        .collect();
     write!(
         s,
         r#"mkdir -p "$run"
@@ -131,15 +126,13 @@ if [ -f "$run/summary.json" ]; then
   echo "$run: finished, nothing to do" | tee -a "$log"
   exit 0
 fi
-if [ -f "$run/checkpoints/latest" ]; then
+if ls "$run"/checkpoints/step-*.json >/dev/null 2>&1; then
   echo "== dac sweep --slurm, job $job: resuming $run" | tee -a "$log"
   exec "$dac" train --out "$run" {resume} >>"$log" 2>&1
 fi
-rm -f {restart}
 echo "== dac sweep --slurm, job $job: starting $run" | tee -a "$log"
 exec "$dac" "${{args[@]}}" >>"$log" 2>&1
-"#,
-        restart = restart.join(" ")
+"#
     )?;
     Ok(s)
 }

@@ -25,6 +25,15 @@
 //! tensors first, then the JSON, then `latest`; so a run killed at any
 //! moment leaves `latest` naming a complete, readable pair. The previous
 //! pair is kept too; older ones are removed.
+//!
+//! The JSON carries two checksums ([`crate::checksum`]): of the tensor
+//! file's bytes (`tensors_checksum`), and of itself (`checksum`, over the
+//! JSON as written with that field left out), both verified on load, so
+//! flipped bytes, a truncation or a hand edit is an error naming the file,
+//! never a different run. [`load_latest`] falls back from a damaged newest
+//! pair (or a garbled or missing `latest`) to the newest intact one, with a
+//! warning naming both. Checkpoints written before the checksums (format 1
+//! without them, as the fixture in tests/fixtures) still load, unverified.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -170,6 +179,26 @@ pub struct CheckpointMeta {
     /// them are the `online.*` tensors), once the online phase started.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub online_pushed: Option<u64>,
+    /// [`crate::checksum::hex`] of the tensor file's bytes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tensors_checksum: Option<String>,
+    /// [`crate::checksum::hex`] of this JSON as serialised without this
+    /// field.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checksum: Option<String>,
+}
+
+impl CheckpointMeta {
+    /// The checksum of the JSON without its `checksum` field.
+    fn own_checksum(&self) -> Result<String> {
+        let bare = CheckpointMeta {
+            checksum: None,
+            ..self.clone()
+        };
+        Ok(crate::checksum::hex(
+            &serde_json::to_vec(&bare).context("serialising the checkpoint")?,
+        ))
+    }
 }
 
 /// A loaded checkpoint.
@@ -310,14 +339,17 @@ pub fn save(
     let (tpath, jpath) = pair(&dir, step);
     let (tbytes, hollow) = tensors_to_bytes(agent, online)?;
     write_atomic(&tpath, &tbytes, fault.as_deref() == Some("tensors"))?;
-    let meta = CheckpointMeta {
+    let mut meta = CheckpointMeta {
         format: FORMAT,
         step,
         agent: hollow,
         batcher: batcher.clone(),
         state: state.clone(),
         online_pushed: online.map(|r| r.pushed),
+        tensors_checksum: Some(crate::checksum::hex(&tbytes)),
+        checksum: None,
     };
+    meta.checksum = Some(meta.own_checksum()?);
     let json = serde_json::to_vec(&meta).context("serialising the checkpoint")?;
     write_atomic(&jpath, &json, fault.as_deref() == Some("json"))?;
     write_atomic(
@@ -353,27 +385,43 @@ fn list_steps(dir: &Path) -> Result<Vec<u64>> {
     Ok(out)
 }
 
-/// The step of the run's newest complete checkpoint, `None` if there is none.
+/// The step of the run's newest checkpoint, `None` if there is none: what
+/// `latest` names, or when `latest` is missing or garbled the newest pair
+/// in the folder (loading it may still find it damaged: [`load_latest`]).
 pub fn latest_step(run: &Path) -> Result<Option<u64>> {
     let p = checkpoint_dir(run).join("latest");
-    match std::fs::read_to_string(&p) {
-        Ok(s) => s
-            .trim()
-            .parse()
-            .map(Some)
-            .with_context(|| format!("{}: not a step number", p.display())),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(e).with_context(|| format!("reading {}", p.display())),
+    let named = std::fs::read_to_string(&p)
+        .ok()
+        .and_then(|s| s.trim().parse::<u64>().ok());
+    if named.is_some() {
+        return Ok(named);
     }
+    let dir = checkpoint_dir(run);
+    if !dir.is_dir() {
+        return Ok(None);
+    }
+    Ok(list_steps(&dir)?.into_iter().max())
 }
 
 /// Loads the checkpoint written after `step` steps.
 pub fn load(run: &Path, step: u64) -> Result<Checkpoint> {
     let (tpath, jpath) = pair(&checkpoint_dir(run), step);
     let json = std::fs::read(&jpath).with_context(|| format!("reading {}", jpath.display()))?;
-    let meta: CheckpointMeta = serde_json::from_slice(&json)
-        .with_context(|| format!("{}: not a dac checkpoint", jpath.display()))?;
+    let meta: CheckpointMeta = serde_json::from_slice(&json).map_err(|e| {
+        anyhow::anyhow!(
+            "{}: not a readable dac checkpoint (damaged or truncated?): {e}",
+            jpath.display()
+        )
+    })?;
     check_format(&jpath, "checkpoint", meta.format, FORMAT)?;
+    if let Some(want) = &meta.checksum
+        && meta.own_checksum()? != *want
+    {
+        bail!(
+            "{}: its checksum does not match: the file was edited or damaged",
+            jpath.display()
+        );
+    }
     if meta.step != step {
         bail!(
             "{}: holds step {}, expected step {step}",
@@ -382,6 +430,17 @@ pub fn load(run: &Path, step: u64) -> Result<Checkpoint> {
         );
     }
     let bytes = std::fs::read(&tpath).with_context(|| format!("reading {}", tpath.display()))?;
+    if let Some(want) = &meta.tensors_checksum
+        && crate::checksum::hex(&bytes) != *want
+    {
+        bail!(
+            "{}: its checksum does not match the one in {}: the tensors are damaged",
+            tpath.display(),
+            jpath
+                .file_name()
+                .map_or(String::new(), |n| n.to_string_lossy().into_owned())
+        );
+    }
     let mut agent = meta.agent;
     tensors_from_bytes(&mut agent, &bytes, &tpath)?;
     let online_rows = match meta.online_pushed {
@@ -408,15 +467,57 @@ pub fn load(run: &Path, step: u64) -> Result<Checkpoint> {
     })
 }
 
-/// Loads the run's newest checkpoint; a clear error when there is none.
+/// Loads the run's newest intact checkpoint: the one `latest` names, or
+/// when that one is damaged (or `latest` is garbled or missing) the newest
+/// pair that loads, with a warning on stderr naming both. An error when
+/// none is intact, or when there is none.
 pub fn load_latest(run: &Path) -> Result<Checkpoint> {
-    match latest_step(run)? {
-        Some(s) => load(run, s),
-        None => bail!(
+    let dir = checkpoint_dir(run);
+    let named = std::fs::read_to_string(dir.join("latest"))
+        .ok()
+        .and_then(|s| s.trim().parse::<u64>().ok());
+    let mut steps = if dir.is_dir() {
+        list_steps(&dir)?
+    } else {
+        Vec::new()
+    };
+    steps.sort_unstable_by(|a, b| b.cmp(a));
+    let mut order: Vec<u64> = named.into_iter().collect();
+    order.extend(steps.into_iter().filter(|s| Some(*s) != named));
+    if order.is_empty() {
+        bail!(
             "{}: no checkpoint found (expected {}); train first with `dac train --out {}`",
             run.display(),
-            checkpoint_dir(run).join("latest").display(),
+            dir.join("latest").display(),
             run.display()
-        ),
+        );
     }
+    let mut failed: Vec<(u64, anyhow::Error)> = Vec::new();
+    for s in order {
+        match load(run, s) {
+            Ok(ck) => {
+                if let Some((bad, e)) = failed.first() {
+                    eprintln!(
+                        "warning: {}: the checkpoint at step {bad} is not usable ({e:#}); using the \
+                         one at step {s}",
+                        run.display()
+                    );
+                } else if named.is_none() {
+                    eprintln!(
+                        "warning: {}: checkpoints/latest is missing or garbled; using the newest \
+                         checkpoint, step {s}",
+                        run.display()
+                    );
+                }
+                return Ok(ck);
+            }
+            Err(e) => failed.push((s, e)),
+        }
+    }
+    let (s, e) = &failed[0];
+    bail!(
+        "{}: no intact checkpoint ({} tried; the newest, step {s}: {e:#})",
+        run.display(),
+        failed.len()
+    )
 }

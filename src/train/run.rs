@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use crate::progress;
+use crate::runlock::{self, RunLock};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
@@ -50,6 +51,10 @@ pub struct RunSettings {
     /// D4RL's, or the success rate for antmaze).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ref_scores: Option<RefScores>,
+    /// The identity of the data trained on ([`Transitions::fingerprint`]:
+    /// its size and a hash of its arrays); `--resume` refuses other data.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dataset_fingerprint: Option<String>,
     /// The preset used, or `default` for the spec's defaults.
     pub preset: String,
     /// Training steps.
@@ -202,6 +207,11 @@ pub struct TrainArgs {
     /// `--env-version` (locomotion: v4 or v5; default from the metadata or
     /// the folder, else v4).
     pub env_version: Option<String>,
+    /// `--reward-shaping` (default: the task's rule, docs/ALGORITHM.md
+    /// section 6).
+    pub reward_shaping: Option<RewardShaping>,
+    /// `--allow-other-dataset`: resume on data whose fingerprint differs.
+    pub allow_other_dataset: bool,
     /// Stop (as if killed) once this many steps are done; for tests.
     pub halt_at: Option<u64>,
     /// Show the progress bar (on a terminal).
@@ -471,13 +481,16 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
             env_version,
             max_episode_steps,
             ref_scores: id.ref_scores,
+            dataset_fingerprint: None,
             preset,
             steps,
             eval_every,
             eval_episodes,
             log_every,
             seed: args.seed.unwrap_or(0),
-            reward_shaping: RewardShaping::default_for(env),
+            reward_shaping: args
+                .reward_shaping
+                .unwrap_or(RewardShaping::default_for(env)),
             finetune_at: args.finetune_at,
             buffer_size,
         },
@@ -503,7 +516,23 @@ pub fn out_dir(args: &TrainArgs) -> Result<PathBuf> {
     Ok(PathBuf::from("runs").join(format!("{stem}-s{}", args.seed.unwrap_or(0))))
 }
 
-/// Reads a run's `config.toml`.
+/// The last line of a `config.toml` `dac` writes: a TOML comment with the
+/// [`crate::checksum`] of everything above it.
+const CONFIG_CHECKSUM: &str = "# dac checksum ";
+
+/// `config.toml`'s text: the settings, then their checksum line.
+pub fn config_text(cfg: &RunConfig) -> Result<String> {
+    let mut text = toml::to_string(cfg).context("writing the settings as TOML")?;
+    let sum = crate::checksum::hex(text.as_bytes());
+    text.push_str(&format!(
+        "{CONFIG_CHECKSUM}{sum} (of the lines above; do not edit)\n"
+    ));
+    Ok(text)
+}
+
+/// Reads a run's `config.toml`, verifying its checksum line when it has
+/// one (every file `dac` 0.1 wrote since the checksums: a hand edit is an
+/// error, not a different run).
 pub fn read_config(run: &Path) -> Result<RunConfig> {
     let p = run.join("config.toml");
     let text = std::fs::read_to_string(&p).with_context(|| {
@@ -512,6 +541,19 @@ pub fn read_config(run: &Path) -> Result<RunConfig> {
             run.display()
         )
     })?;
+    let body = text.trim_end_matches('\n');
+    if let Some(at) = body.rfind('\n').map(|i| i + 1).or(Some(0))
+        && let Some(rest) = body[at..].strip_prefix(CONFIG_CHECKSUM)
+    {
+        let want = rest.split_whitespace().next().unwrap_or("");
+        if crate::checksum::hex(&text.as_bytes()[..at]) != want {
+            bail!(
+                "{}: the settings do not match their checksum: the file was edited or damaged \
+                 (a run's settings cannot change; start a new run with --out elsewhere)",
+                p.display()
+            );
+        }
+    }
     toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {}", p.display(), e.message()))
 }
 
@@ -575,6 +617,9 @@ fn resolve_resume(args: &TrainArgs, out: &Path) -> Result<RunConfig> {
         if d == Some(true) {
             return Err(differs(name));
         }
+    }
+    if args.reward_shaping.is_some_and(|s| s != r.reward_shaping) {
+        return Err(differs("--reward-shaping"));
     }
     if args.preset.is_some() || args.config.is_some() {
         bail!(
@@ -844,7 +889,7 @@ pub fn evaluate_run(agent: &Agent<f32>, run: &RunSettings, episodes: usize) -> R
 /// `dac train`: trains (or with `--resume` continues) a run and returns its
 /// summary. See the module docs of [`crate::train`] for the files.
 pub fn train(args: &TrainArgs) -> Result<Summary> {
-    let (out, cfg, data) = prepare(args)?;
+    let (out, cfg, data, _lock) = prepare(args)?;
     let run = &cfg.run;
     // The environments are made before training so a missing MuJoCo set-up
     // fails now, not at the first evaluation.
@@ -943,28 +988,91 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
 
 /// The run folder, its settings (new or from `config.toml` on `--resume`)
 /// and the dataset's Q-learning view, with the sizes set from the data.
-fn prepare(args: &TrainArgs) -> Result<(PathBuf, RunConfig, Transitions)> {
+/// The files a start writes before its first checkpoint; a folder holding
+/// only these (and no checkpoint) is a start that failed or was killed,
+/// and a new start clears them and begins again.
+pub const START_FILES: [&str; 6] = [
+    "config.toml",
+    "metrics.csv",
+    "eval.csv",
+    "online.csv",
+    "curve.png",
+    "summary.json",
+];
+
+/// Settings, data and the folder's lock of a run about to train. A new
+/// run's settings and data are checked before anything is written; then
+/// the folder is locked ([`crate::runlock`]) and its state looked at
+/// under the lock.
+fn prepare(args: &TrainArgs) -> Result<(PathBuf, RunConfig, Transitions, RunLock)> {
     let out = out_dir(args)?;
-    let have_ckpt = checkpoint::latest_step(&out)?.is_some();
-    let cfg = if args.resume {
-        if !have_ckpt {
-            checkpoint::load_latest(&out)?;
-        }
-        resolve_resume(args, &out)?
+    if let Some(t) = args.threads {
+        crate::runtime::check_threads(t)?;
+    }
+    let fresh = if args.resume {
+        None
     } else {
-        if have_ckpt || out.join("config.toml").exists() {
-            bail!(
-                "{} already holds a run: pass --resume to continue it, or choose another --out",
-                out.display()
-            );
-        }
-        resolve_new(args)?
+        let cfg = resolve_new(args)?;
+        crate::runtime::check_fits(
+            "the networks and one update of these settings",
+            cfg.dac.memory_estimate(),
+        )?;
+        // Every evaluation episode has its own simulator (MuJoCo data of
+        // about a megabyte for the largest task).
+        crate::runtime::check_fits(
+            &format!("{} evaluation environments", cfg.run.eval_episodes),
+            cfg.run.eval_episodes as f64 * 1.0e6,
+        )?;
+        let data = load_data(&cfg.run)?;
+        Some((cfg, data))
     };
-    let data = load_data(&cfg.run)?;
+    let lock = runlock::acquire(&out, "dac train")?;
+    let have_ckpt = checkpoint::latest_step(&out)?.is_some();
+    let (cfg, data) = match fresh {
+        None => {
+            if !have_ckpt {
+                if out.join("config.toml").exists() {
+                    bail!(
+                        "{}: the run stopped before its first checkpoint, so there is nothing to \
+                         resume: start it again without --resume (same options)",
+                        out.display()
+                    );
+                }
+                checkpoint::load_latest(&out)?;
+            }
+            let cfg = resolve_resume(args, &out)?;
+            let data = load_data(&cfg.run)?;
+            (cfg, data)
+        }
+        Some((mut cfg, data)) => {
+            if have_ckpt {
+                bail!(
+                    "{} already holds a run: pass --resume to continue it, or choose another --out",
+                    out.display()
+                );
+            }
+            if out.join("config.toml").exists() {
+                // A start that never reached its first checkpoint.
+                for f in START_FILES {
+                    let p = out.join(f);
+                    if p.exists() {
+                        std::fs::remove_file(&p)
+                            .with_context(|| format!("removing {}", p.display()))?;
+                    }
+                }
+                println!(
+                    "{}: the earlier start wrote no checkpoint; starting again",
+                    out.display()
+                );
+            }
+            cfg.run.dataset_fingerprint = Some(data.fingerprint());
+            (cfg, data)
+        }
+    };
     let mut dac = cfg.dac.clone();
     dac.obs_dim = data.obs_dim;
     dac.act_dim = data.act_dim;
-    Ok((out, RunConfig { dac, ..cfg }, data))
+    Ok((out, RunConfig { dac, ..cfg }, data, lock))
 }
 
 /// What the training loop carries: the learner, the batch sampler, the
@@ -997,6 +1105,17 @@ fn start_or_resume(
                 "{}: the checkpoint's settings differ from config.toml",
                 out.display()
             );
+        }
+        if let Some(want) = &run.dataset_fingerprint {
+            let got = data.fingerprint();
+            if got != *want && !args.allow_other_dataset {
+                bail!(
+                    "{}: {} is not the data this run trained on (fingerprint {got}, the run's {want}): \
+                     point --dataset at the original file, or pass --allow-other-dataset to go on anyway",
+                    out.display(),
+                    run.dataset.display()
+                );
+            }
         }
         if ck.batcher.len() != data.len {
             bail!(
@@ -1060,8 +1179,7 @@ fn start_or_resume(
         }
     );
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let text = toml::to_string(cfg).context("writing the settings as TOML")?;
-    write_atomic(&out.join("config.toml"), text.as_bytes())?;
+    write_atomic(&out.join("config.toml"), config_text(cfg)?.as_bytes())?;
     Ok(Loop {
         agent: Agent::new(cfg.dac.clone(), run.seed).map_err(|e| anyhow::anyhow!("{e}"))?,
         batcher: Batcher::new(data.len, Sampling::Shuffled, run.seed ^ BATCHER_SALT)?,

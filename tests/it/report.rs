@@ -39,6 +39,7 @@ fn fake(dir: &Path, f: &Fake) -> PathBuf {
             env_version: None,
             max_episode_steps: None,
             ref_scores: None,
+            dataset_fingerprint: None,
             preset: preset.into(),
             steps: 1000,
             eval_every: 100,

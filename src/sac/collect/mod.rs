@@ -131,6 +131,14 @@ pub enum Outcome {
 pub fn collect(args: &CollectArgs, progress: bool) -> Result<Outcome> {
     let out = out_dir(args)?;
     let ckpt = out.join(CHECKPOINT_FILE);
+    // New settings are checked before anything is written; then one writer
+    // per folder.
+    let fresh = if args.resume {
+        None
+    } else {
+        Some(CollectSettings::from_args(args)?)
+    };
+    let _lock = crate::runlock::acquire(&out, "dac collect")?;
     let mut run = if args.resume {
         if !ckpt.exists() {
             bail!(
@@ -144,7 +152,7 @@ pub fn collect(args: &CollectArgs, progress: bool) -> Result<Outcome> {
         println!("resuming {} from step {}", out.display(), run.state.step);
         run
     } else {
-        let settings = CollectSettings::from_args(args)?;
+        let settings = fresh.expect("checked above");
         if ckpt.exists() || out.join(REPORT_FILE).exists() {
             bail!(
                 "{} already holds a collect run: pass --resume to continue it, or choose another --out",

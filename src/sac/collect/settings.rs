@@ -113,6 +113,19 @@ impl CollectSettings {
                 s.train_steps
             );
         }
+        // The replay buffer holds every training step and each file `rows`
+        // (observations, next observations, actions, states, flags; f32).
+        let task = s.env;
+        let per_row = 4.0 * (2 * task.obs_dim() + task.act_dim() + 2 * task.obs_dim() + 4) as f64;
+        crate::runtime::check_fits(
+            "the replay buffer and the datasets of these --train-steps and --rows",
+            per_row * (s.train_steps as f64 + 2.0 * s.rows as f64),
+        )?;
+        let h = s.sac.hidden as f64;
+        crate::runtime::check_fits(
+            &format!("--hidden {}", s.sac.hidden),
+            4.0 * 4.0 * 3.0 * h * h,
+        )?;
         Ok(s)
     }
 
