@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let n = threads.unwrap_or(cores);
-    check_threads(n)?;
+    anyhow::ensure!(n >= 1, "--threads must be at least 1");
     rayon::ThreadPoolBuilder::new()
         .num_threads(n)
         .build()

@@ -456,6 +456,7 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
         bail!("--steps, --eval-every, --eval-episodes and --log-every must be at least 1");
     }
     dac.total_steps = steps;
+    dac.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
     let buffer_size = args.buffer_size.unwrap_or(DEFAULT_BUFFER_SIZE);
     if args.buffer_size.is_some() && args.finetune_at.is_none() {
         bail!("--buffer-size is the fine-tuning buffer's: it needs --finetune-at");

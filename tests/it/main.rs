@@ -30,6 +30,7 @@ mod gradcheck;
 mod minari_meta;
 mod plot_figures;
 mod report;
+mod run_folders;
 mod sac;
 mod sac_ops;
 mod sweep_local;

@@ -133,3 +133,75 @@ pub fn rel<T: dac::tensor::Float>(a: &dac::tensor::Tensor<T>, b: &dac::tensor::T
 pub fn central_difference(f: impl Fn(f64) -> f64, h: f64) -> f64 {
     (f(h) - f(-h)) / (2.0 * h)
 }
+
+/// Tiny `[dac]` settings for runs of a few hundred steps, written as
+/// `d/small.toml`.
+pub fn small_config(d: &Path) -> PathBuf {
+    let p = d.join("small.toml");
+    std::fs::write(
+        &p,
+        "hidden = 32\nlayers = 2\nensemble = 2\nn_q = 2\nn_a = 2\nbatch_size = 32\nactor_ema_start = 10\n",
+    )
+    .unwrap();
+    p
+}
+
+/// `dac train` arguments for a small hopper run of `steps` steps into
+/// `out` (evaluation every 100 steps, 2 episodes, seed 3, one thread);
+/// `extra` replaces the value of a flag given here and adds the rest.
+pub fn train_args(data: &Path, cfg: &Path, out: &Path, steps: u64, extra: &[&str]) -> Vec<String> {
+    let mut a: Vec<String> = [
+        "train",
+        "--dataset",
+        data.to_str().unwrap(),
+        "--env",
+        "hopper",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--steps",
+        &steps.to_string(),
+        "--eval-every",
+        "100",
+        "--eval-episodes",
+        "2",
+        "--log-every",
+        "50",
+        "--seed",
+        "3",
+        "--threads",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let mut i = 0;
+    while i < extra.len() {
+        let flag = extra[i];
+        let value = extra.get(i + 1).filter(|v| !v.starts_with("--"));
+        match (a.iter().position(|x| x == flag), value) {
+            (Some(k), Some(v)) => {
+                a[k + 1] = v.to_string();
+                i += 2;
+            }
+            (_, Some(v)) => {
+                a.push(flag.to_string());
+                a.push(v.to_string());
+                i += 2;
+            }
+            (_, None) => {
+                a.push(flag.to_string());
+                i += 1;
+            }
+        }
+    }
+    a
+}
+
+/// The `dac` binary as a command with `args`.
+pub fn dac_cmd(args: &[String]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_dac"));
+    c.args(args);
+    c
+}
