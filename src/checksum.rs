@@ -4,14 +4,16 @@
 //! edits and other files, not an adversary.
 //!
 //! ```text
-//! h_0 = 0x9e3779b97f4a7c15 ^ len
-//! h_{k+1} = rotl(h_k ^ mix(w_k), 27) * 0x100000001b3 + 0x632be59bd9b4e019
-//! mix(w) = (w ^ (w >> 33)) * 0xff51afd7ed558ccd
+//! step(h, w) = rotl(h ^ mix(w), 27) * 0x100000001b3 + 0x632be59bd9b4e019
+//! mix(w)     = (w ^ (w >> 33)) * 0xff51afd7ed558ccd
 //! ```
 //!
 //! over the little-endian 64-bit words `w_k` of the bytes (the last one
-//! zero-padded), then a final avalanche. Word-wise, so it runs at memory
-//! speed (BENCHMARKS.md: run-folder checksums).
+//! zero-padded): four lanes, word `k` of each 32-byte block into lane
+//! `k mod 4` (the words after the last whole block, and each string's
+//! length, into lane 0), so four independent multiply chains run at once;
+//! then the lanes are folded together and avalanched. It runs at several
+//! GB/s (BENCHMARKS.md, "Run files").
 
 /// The hash of `bytes` as 16 lowercase hex digits.
 pub fn hex(bytes: &[u8]) -> String {
@@ -29,7 +31,7 @@ pub fn hash(bytes: &[u8]) -> u64 {
 /// on their concatenation and on where each one ends.
 #[derive(Clone, Debug)]
 pub struct Hasher {
-    h: u64,
+    h: [u64; 4],
 }
 
 impl Default for Hasher {
@@ -42,36 +44,53 @@ impl Hasher {
     /// A fresh hasher.
     pub fn new() -> Hasher {
         Hasher {
-            h: 0x9e37_79b9_7f4a_7c15,
+            h: [
+                0x9e37_79b9_7f4a_7c15,
+                0xbf58_476d_1ce4_e5b9,
+                0x94d0_49bb_1331_11eb,
+                0x2545_f491_4f6c_dd1d,
+            ],
         }
     }
 
-    fn word(&mut self, w: u64) {
+    #[inline(always)]
+    fn step(h: u64, w: u64) -> u64 {
         let m = (w ^ (w >> 33)).wrapping_mul(0xff51_afd7_ed55_8ccd);
-        self.h = (self.h ^ m)
+        (h ^ m)
             .rotate_left(27)
             .wrapping_mul(0x0000_0100_0000_01b3)
-            .wrapping_add(0x632b_e59b_d9b4_e019);
+            .wrapping_add(0x632b_e59b_d9b4_e019)
     }
 
     /// Adds one byte string (its length too).
     pub fn update(&mut self, bytes: &[u8]) {
-        self.word(bytes.len() as u64);
-        let mut chunks = bytes.chunks_exact(8);
-        for c in &mut chunks {
-            self.word(u64::from_le_bytes(c.try_into().expect("8 bytes")));
+        let word = |c: &[u8]| u64::from_le_bytes(c.try_into().expect("8 bytes"));
+        self.h[0] = Self::step(self.h[0], bytes.len() as u64);
+        let mut blocks = bytes.chunks_exact(32);
+        for b in &mut blocks {
+            for k in 0..4 {
+                self.h[k] = Self::step(self.h[k], word(&b[8 * k..8 * k + 8]));
+            }
         }
-        let rest = chunks.remainder();
+        let tail = blocks.remainder();
+        let mut words = tail.chunks_exact(8);
+        for c in &mut words {
+            self.h[0] = Self::step(self.h[0], word(c));
+        }
+        let rest = words.remainder();
         if !rest.is_empty() {
             let mut last = [0u8; 8];
             last[..rest.len()].copy_from_slice(rest);
-            self.word(u64::from_le_bytes(last));
+            self.h[0] = Self::step(self.h[0], u64::from_le_bytes(last));
         }
     }
 
     /// The hash so far.
     pub fn finish(&self) -> u64 {
-        let mut x = self.h;
+        let mut x = self.h[0];
+        for k in 1..4 {
+            x = Self::step(x, self.h[k].rotate_left(16 * k as u32));
+        }
         x ^= x >> 33;
         x = x.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
         x ^= x >> 29;
