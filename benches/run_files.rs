@@ -32,6 +32,11 @@ fn time(n: usize, mut f: impl FnMut()) -> (f64, f64, f64) {
 }
 
 fn main() {
+    // `cargo test --all-targets` runs benches once as tests: skip there.
+    if !std::env::args().any(|a| a == "--bench") {
+        println!("run_files: a benchmark; run it with `cargo bench --bench run_files`");
+        return;
+    }
     let rows = 2_000_000;
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("bench-run-files");
     std::fs::create_dir_all(&dir).unwrap();

@@ -5,7 +5,9 @@
 //!   actions clipped to [-1, 1], returns and normalised D4RL scores.
 //! - [`checkpoint`]: the whole run state as safetensors (weights, optimiser
 //!   moments) plus JSON (the rest), written atomically every evaluation.
-//! - [`run`]: the training loop and the run directory.
+//! - [`settings`]: the run's settings and their resolution (new runs, `--resume`).
+//! - [`files`]: the CSV logs, `summary.json` and `curve.png`.
+//! - [`run`]: the run folder's lock and state, the training loop.
 //! - [`online`]: online fine-tuning after `--finetune-at K` steps.
 //!
 //! The protocol's defaults: 2,000,000 gradient steps, an evaluation of 10
@@ -32,8 +34,10 @@
 
 pub mod checkpoint;
 pub mod eval;
+pub mod files;
 pub mod online;
 pub mod run;
+pub mod settings;
 
 pub use eval::{Episode, EvalStats, act_per_episode, eval_seeds, evaluate, run_episodes};
 pub use run::{EvalReport, RunConfig, RunSettings, Summary, TrainArgs, eval_run, train};

@@ -1,0 +1,588 @@
+//! The settings of a run and how they are resolved: `config.toml`'s
+//! [`RunConfig`] (its `[run]` table [`RunSettings`] and `[dac]`), the typed
+//! options of `dac train` ([`TrainArgs`]), and what a new run or a
+//! `--resume` makes of them (the task and environment from the dataset,
+//! docs/ALGORITHM.md section 11; the preset; the protocol of section 7).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+
+use super::online::DEFAULT_BUFFER_SIZE;
+use crate::dac::DacConfig;
+use crate::data::{self, RewardShaping, Transitions, ViewOptions};
+use crate::env::{Env, Task, make_sim_envs};
+use crate::task::{
+    AntMazeSpec, DatasetIdentity, EnvVersion, Flavour, Maze, PRESETS, RefScores, Scoring, SimSpec,
+    preset_key,
+};
+
+/// The run settings of `config.toml`'s `[run]` table.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSettings {
+    /// The dataset file.
+    pub dataset: PathBuf,
+    /// The task (hopper, walker2d, halfcheetah, antmaze).
+    pub env: Task,
+    /// The maze and flavour of an antmaze run (with the map, time limit
+    /// and reward when a dataset's metadata gives other ones).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub antmaze: Option<AntMazeSpec>,
+    /// Gymnasium's version of a locomotion task (absent: v4, as in runs
+    /// made before v5 was simulated).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub env_version: Option<EnvVersion>,
+    /// A locomotion time limit other than 1000 steps (from the metadata).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_episode_steps: Option<usize>,
+    /// Minari's reference returns for the normalised score (absent:
+    /// D4RL's, or the success rate for antmaze).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ref_scores: Option<RefScores>,
+    /// The identity of the data trained on ([`Transitions::fingerprint`]:
+    /// its size and a hash of its arrays); `--resume` refuses other data.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dataset_fingerprint: Option<String>,
+    /// The preset used, or `default` for the spec's defaults.
+    pub preset: String,
+    /// Training steps.
+    pub steps: u64,
+    /// Evaluate (and checkpoint) every this many steps.
+    pub eval_every: u64,
+    /// Episodes per evaluation.
+    pub eval_episodes: usize,
+    /// Write a `metrics.csv` row every this many steps.
+    pub log_every: u64,
+    /// The run seed.
+    pub seed: u64,
+    /// Reward shaping of the dataset view.
+    pub reward_shaping: RewardShaping,
+    /// Online fine-tuning from this update on (`--finetune-at`); none =
+    /// offline only (docs/ALGORITHM.md section 9).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub finetune_at: Option<u64>,
+    /// Capacity of the fine-tuning buffer (`--buffer-size`).
+    #[serde(default = "default_buffer_size")]
+    pub buffer_size: usize,
+}
+
+pub(crate) fn default_buffer_size() -> usize {
+    DEFAULT_BUFFER_SIZE
+}
+
+impl RunSettings {
+    /// The environment the run evaluates (and fine-tunes) in.
+    pub fn sim(&self) -> Result<SimSpec> {
+        match (self.env, &self.antmaze) {
+            (Task::Antmaze, Some(spec)) => Ok(SimSpec::AntMaze(spec.clone())),
+            (Task::Antmaze, None) => {
+                bail!("an antmaze run needs its maze and flavour (config.toml [run.antmaze])")
+            }
+            (t @ (Task::Hopper | Task::Walker2d | Task::Halfcheetah), _) => {
+                Ok(SimSpec::Locomotion {
+                    task: t,
+                    version: self.env_version.unwrap_or_default(),
+                    max_episode_steps: self.max_episode_steps.unwrap_or(1000),
+                })
+            }
+            (t, _) => bail!("{t} is not a task dac train runs"),
+        }
+    }
+
+    /// How the run's episodes are scored.
+    pub fn scoring(&self) -> Scoring {
+        Scoring::with_refs(self.env, self.ref_scores)
+    }
+
+    /// Whether the figure in eval.csv is a success rate in percent rather
+    /// than a normalised return (antmaze without Minari references).
+    pub fn scores_success(&self) -> bool {
+        self.scoring() == Scoring::Success
+    }
+}
+
+/// `config.toml`: the effective settings of a run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// How the run goes.
+    pub run: RunSettings,
+    /// The learner's settings.
+    pub dac: DacConfig,
+}
+
+/// Options of `dac train` as typed; `None` means "not given".
+#[derive(Clone, Debug, Default)]
+pub struct TrainArgs {
+    /// `--dataset`.
+    pub dataset: Option<PathBuf>,
+    /// `--env`.
+    pub env: Option<String>,
+    /// `--preset`.
+    pub preset: Option<String>,
+    /// `--config`: a TOML file of [`DacConfig`] keys overriding the preset.
+    pub config: Option<PathBuf>,
+    /// `--steps` (default 2,000,000).
+    pub steps: Option<u64>,
+    /// `--eval-every` (default 10,000).
+    pub eval_every: Option<u64>,
+    /// `--eval-episodes` (default 10).
+    pub eval_episodes: Option<usize>,
+    /// `--log-every` (default 1,000).
+    pub log_every: Option<u64>,
+    /// `--seed` (default 0).
+    pub seed: Option<u64>,
+    /// `--threads` (default all cores).
+    pub threads: Option<usize>,
+    /// `--out` (default `runs/<dataset name>-s<seed>`).
+    pub out: Option<PathBuf>,
+    /// `--resume`.
+    pub resume: bool,
+    /// `--finetune-at` (default: offline only).
+    pub finetune_at: Option<u64>,
+    /// `--buffer-size` (default 1,000,000).
+    pub buffer_size: Option<usize>,
+    /// `--maze` (antmaze; default from the file name).
+    pub maze: Option<String>,
+    /// `--antmaze-flavour` (antmaze; default from the file name, else d4rl-v0).
+    pub antmaze_flavour: Option<String>,
+    /// `--env-version` (locomotion: v4 or v5; default from the metadata or
+    /// the folder, else v4).
+    pub env_version: Option<String>,
+    /// `--reward-shaping` (default: the task's rule, docs/ALGORITHM.md
+    /// section 6).
+    pub reward_shaping: Option<RewardShaping>,
+    /// `--allow-other-dataset`: resume on data whose fingerprint differs.
+    pub allow_other_dataset: bool,
+    /// Stop (as if killed) once this many steps are done; for tests.
+    pub halt_at: Option<u64>,
+    /// Show the progress bar (on a terminal).
+    pub progress: bool,
+}
+
+/// The spec's protocol: 2M steps.
+pub const DEFAULT_STEPS: u64 = 2_000_000;
+/// Evaluate every 10k steps.
+pub const DEFAULT_EVAL_EVERY: u64 = 10_000;
+/// 10 episodes per evaluation.
+pub const DEFAULT_EVAL_EPISODES: usize = 10;
+/// A metrics row every 1k steps.
+pub const DEFAULT_LOG_EVERY: u64 = 1_000;
+/// The final score averages this many last evaluations.
+pub const FINAL_EVALS: usize = 5;
+
+/// Parses `--env`: the three locomotion tasks and antmaze.
+pub fn parse_env(name: &str) -> Result<Task> {
+    match Task::parse(name) {
+        Some(t @ (Task::Hopper | Task::Walker2d | Task::Halfcheetah | Task::Antmaze)) => Ok(t),
+        _ => bail!("unknown --env '{name}' (choose hopper, walker2d, halfcheetah or antmaze)"),
+    }
+}
+
+/// The maze and flavour of an antmaze run. With metadata, the metadata's
+/// evaluation environment, and `--maze` / `--antmaze-flavour` must agree
+/// with it. Otherwise `--maze` and `--antmaze-flavour` if given (the maze
+/// checked against what the file's name says), else what the name says,
+/// the flavour defaulting to d4rl-v0.
+pub fn resolve_antmaze(
+    dataset: &Path,
+    id: &DatasetIdentity,
+    maze: Option<&str>,
+    flavour: Option<&str>,
+) -> Result<AntMazeSpec> {
+    let given = maze
+        .map(|m| {
+            Maze::parse(m)
+                .with_context(|| format!("unknown --maze '{m}' (choose umaze, medium or large)"))
+        })
+        .transpose()?;
+    let given_flavour = flavour
+        .map(|f| {
+            Flavour::parse(f).with_context(|| {
+                format!(
+                    "unknown --antmaze-flavour '{f}' (choose {})",
+                    Flavour::NAMES.join(", ")
+                )
+            })
+        })
+        .transpose()?;
+    let named = id.antmaze();
+    if id.from_metadata {
+        let Some(spec) = named else {
+            bail!(
+                "{}: the metadata ({}) names no AntMaze environment",
+                dataset.display(),
+                id.source
+            );
+        };
+        let env_id = id.eval_env_id.as_ref().or(id.env_id.as_ref());
+        let env_id = env_id.map_or(String::new(), |i| format!(" {i}"));
+        if let Some(g) = given
+            && g != spec.maze
+        {
+            bail!(
+                "--maze {g} contradicts the metadata ({}): its environment{env_id} is the {} maze",
+                id.source,
+                spec.maze
+            );
+        }
+        if let Some(f) = given_flavour
+            && f != spec.flavour
+        {
+            bail!(
+                "--antmaze-flavour {f} contradicts the metadata ({}): its environment{env_id} is {}",
+                id.source,
+                spec.flavour
+            );
+        }
+        return Ok(spec.clone());
+    }
+    let maze = match (given, named) {
+        (Some(g), Some(n)) if g != n.maze => bail!(
+            "--maze {g} does not fit {}: {} says {} ({})",
+            dataset.display(),
+            id.source,
+            n.maze,
+            id.preset.unwrap_or("no preset")
+        ),
+        (Some(g), _) => g,
+        (None, Some(n)) => n.maze,
+        (None, None) => bail!(
+            "{}: the file name does not say which maze it is: pass --maze umaze|medium|large",
+            dataset.display()
+        ),
+    };
+    let flavour = given_flavour.unwrap_or(named.map_or(Flavour::D4rlV0, |n| n.flavour));
+    let spec = AntMazeSpec::new(maze, flavour);
+    if flavour == Flavour::GymV4DiverseGr && maze.diverse_gr_cells().is_none() {
+        bail!("gymnasium-robotics has no Diverse_GR umaze: use --antmaze-flavour gym-v4");
+    }
+    Ok(spec)
+}
+
+/// `n` evaluation (or fine-tuning) environments of a run; an antmaze v0
+/// goal is drawn from `goal_seed`.
+pub fn make_run_envs(run: &RunSettings, n: usize, goal_seed: u64) -> Result<Vec<Box<dyn Env>>> {
+    make_sim_envs(&run.sim()?, n, goal_seed)
+}
+
+/// Applies the keys of the TOML file `path` on top of `base`.
+pub fn apply_overrides(base: &DacConfig, path: &Path) -> Result<DacConfig> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let over: toml::Table =
+        toml::from_str(&text).with_context(|| format!("{}: not valid TOML", path.display()))?;
+    base.with_overrides(&over)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+}
+
+/// The task of a new run: `--env`, checked against the metadata or the
+/// file name, else what they say.
+pub(crate) fn resolve_task(
+    dataset: &Path,
+    id: &DatasetIdentity,
+    env: Option<&str>,
+) -> Result<Task> {
+    let given = env.map(parse_env).transpose()?;
+    match (given, id.task) {
+        (Some(g), Some(t)) if g != t => {
+            if id.from_metadata {
+                bail!(
+                    "--env {g} contradicts the metadata ({}): its environment{} is {t}",
+                    id.source,
+                    id.env_id
+                        .as_ref()
+                        .map_or(String::new(), |i| format!(" {i}"))
+                )
+            }
+            bail!(
+                "{}: the file name says a {t} dataset but --env is {g}",
+                dataset.display()
+            )
+        }
+        (Some(g), _) => Ok(g),
+        (None, Some(t)) => parse_env(t.name()),
+        (None, None) => bail!(
+            "{}: neither Minari metadata nor the file name says the task: pass --env \
+             hopper|walker2d|halfcheetah|antmaze",
+            dataset.display()
+        ),
+    }
+}
+
+/// Resolves the settings of a new run from the typed options.
+pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
+    let dataset = args.dataset.clone().context("--dataset FILE is required")?;
+    let id = data::identify(&dataset)?;
+    let env = resolve_task(&dataset, &id, args.env.as_deref())?;
+    let antmaze = if env == Task::Antmaze {
+        let spec = resolve_antmaze(
+            &dataset,
+            &id,
+            args.maze.as_deref(),
+            args.antmaze_flavour.as_deref(),
+        )?;
+        if let Some(p) = args.preset.as_deref().and_then(preset_key)
+            && p.starts_with("antmaze-")
+            && !p.starts_with(&format!("antmaze-{}", spec.maze))
+        {
+            bail!("--preset {p} is for another maze than {}", spec.maze);
+        }
+        Some(spec)
+    } else {
+        if args.maze.is_some() || args.antmaze_flavour.is_some() {
+            bail!("--maze and --antmaze-flavour are for --env antmaze");
+        }
+        None
+    };
+    let (env_version, max_episode_steps) = if antmaze.is_none() {
+        let named = id.version();
+        let given = args
+            .env_version
+            .as_deref()
+            .map(|v| {
+                EnvVersion::parse(v)
+                    .with_context(|| format!("unknown --env-version '{v}' (choose v4 or v5)"))
+            })
+            .transpose()?;
+        if let (Some(g), Some(n), true) = (given, named, id.from_metadata)
+            && g != n
+        {
+            bail!(
+                "--env-version {g} contradicts the metadata ({}): its environment {} is {n}",
+                id.source,
+                id.eval_env_id
+                    .as_ref()
+                    .or(id.env_id.as_ref())
+                    .map_or("", |s| s.as_str())
+            );
+        }
+        let limit = match &id.eval {
+            Some(SimSpec::Locomotion {
+                max_episode_steps, ..
+            }) if *max_episode_steps != 1000 => Some(*max_episode_steps),
+            _ => None,
+        };
+        (Some(given.or(named).unwrap_or_default()), limit)
+    } else {
+        if args.env_version.is_some() {
+            bail!("--env-version is for the locomotion tasks (hopper, walker2d, halfcheetah)");
+        }
+        (None, None)
+    };
+    let from_file = id.preset;
+    let preset = match &args.preset {
+        Some(p) => {
+            let k = preset_key(p).with_context(|| {
+                format!(
+                    "unknown --preset '{p}' (choose one of {})",
+                    PRESETS.join(", ")
+                )
+            })?;
+            if !k.starts_with(env.name()) {
+                bail!("--preset {k} is for another task than --env {env}");
+            }
+            k.to_string()
+        }
+        None => from_file.map_or_else(|| "default".to_string(), |k| k.to_string()),
+    };
+    let mut dac = if preset == "default" {
+        DacConfig::default()
+    } else {
+        DacConfig::preset(&preset).expect("a known preset")
+    };
+    if let Some(c) = &args.config {
+        dac = apply_overrides(&dac, c)?;
+    }
+    let steps = args.steps.unwrap_or(DEFAULT_STEPS);
+    let eval_every = args.eval_every.unwrap_or(DEFAULT_EVAL_EVERY);
+    let eval_episodes = args.eval_episodes.unwrap_or(DEFAULT_EVAL_EPISODES);
+    let log_every = args.log_every.unwrap_or(DEFAULT_LOG_EVERY);
+    if steps == 0 || eval_every == 0 || eval_episodes == 0 || log_every == 0 {
+        bail!("--steps, --eval-every, --eval-episodes and --log-every must be at least 1");
+    }
+    dac.total_steps = steps;
+    dac.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let buffer_size = args.buffer_size.unwrap_or(DEFAULT_BUFFER_SIZE);
+    if args.buffer_size.is_some() && args.finetune_at.is_none() {
+        bail!("--buffer-size is the fine-tuning buffer's: it needs --finetune-at");
+    }
+    if let Some(k) = args.finetune_at {
+        if k >= steps {
+            bail!(
+                "--finetune-at {k}: online fine-tuning would never start, the run has --steps {steps}"
+            );
+        }
+        if buffer_size < dac.batch_size {
+            bail!(
+                "--buffer-size {buffer_size} is smaller than a batch ({} rows)",
+                dac.batch_size
+            );
+        }
+    }
+    Ok(RunConfig {
+        run: RunSettings {
+            dataset,
+            env,
+            antmaze,
+            env_version,
+            max_episode_steps,
+            ref_scores: id.ref_scores,
+            dataset_fingerprint: None,
+            preset,
+            steps,
+            eval_every,
+            eval_episodes,
+            log_every,
+            seed: args.seed.unwrap_or(0),
+            reward_shaping: args
+                .reward_shaping
+                .unwrap_or(RewardShaping::default_for(env)),
+            finetune_at: args.finetune_at,
+            buffer_size,
+        },
+        dac,
+    })
+}
+
+/// The output directory of the typed options.
+pub fn out_dir(args: &TrainArgs) -> Result<PathBuf> {
+    if let Some(o) = &args.out {
+        return Ok(o.clone());
+    }
+    let d = args
+        .dataset
+        .as_ref()
+        .context("--out DIR (or --dataset) is required")?;
+    let stem = preset_key(&d.to_string_lossy())
+        .map(str::to_string)
+        .unwrap_or_else(|| {
+            d.file_stem()
+                .map_or("run".into(), |s| s.to_string_lossy().into_owned())
+        });
+    Ok(PathBuf::from("runs").join(format!("{stem}-s{}", args.seed.unwrap_or(0))))
+}
+
+/// The last line of a `config.toml` `dac` writes: a TOML comment with the
+/// [`crate::checksum`] of everything above it.
+pub(crate) const CONFIG_CHECKSUM: &str = "# dac checksum ";
+
+/// `config.toml`'s text: the settings, then their checksum line.
+pub fn config_text(cfg: &RunConfig) -> Result<String> {
+    let mut text = toml::to_string(cfg).context("writing the settings as TOML")?;
+    let sum = crate::checksum::hex(text.as_bytes());
+    text.push_str(&format!(
+        "{CONFIG_CHECKSUM}{sum} (of the lines above; do not edit)\n"
+    ));
+    Ok(text)
+}
+
+/// Reads a run's `config.toml`, verifying its checksum line when it has
+/// one (every file `dac` 0.1 wrote since the checksums: a hand edit is an
+/// error, not a different run).
+pub fn read_config(run: &Path) -> Result<RunConfig> {
+    let p = run.join("config.toml");
+    let text = std::fs::read_to_string(&p).with_context(|| {
+        format!(
+            "{}: no config.toml here, so this is not a dac run directory",
+            run.display()
+        )
+    })?;
+    let body = text.trim_end_matches('\n');
+    if let Some(at) = body.rfind('\n').map(|i| i + 1).or(Some(0))
+        && let Some(rest) = body[at..].strip_prefix(CONFIG_CHECKSUM)
+    {
+        let want = rest.split_whitespace().next().unwrap_or("");
+        if crate::checksum::hex(&text.as_bytes()[..at]) != want {
+            bail!(
+                "{}: the settings do not match their checksum: the file was edited or damaged \
+                 (a run's settings cannot change; start a new run with --out elsewhere)",
+                p.display()
+            );
+        }
+    }
+    toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {}", p.display(), e.message()))
+}
+
+/// With `--resume`: the saved settings, checked against any option given.
+pub(crate) fn resolve_resume(args: &TrainArgs, out: &Path) -> Result<RunConfig> {
+    let cfg = read_config(out)?;
+    let r = &cfg.run;
+    let differs = |name: &str| {
+        anyhow::anyhow!(
+            "--resume: {name} differs from the run's {} (leave it out to use the saved value)",
+            out.join("config.toml").display()
+        )
+    };
+    if args.dataset.as_ref().is_some_and(|d| *d != r.dataset) {
+        return Err(differs("--dataset"));
+    }
+    if let Some(e) = &args.env
+        && parse_env(e)? != r.env
+    {
+        return Err(differs("--env"));
+    }
+    if let Some(m) = &args.maze
+        && r.antmaze
+            .as_ref()
+            .is_none_or(|a| a.maze.name() != m.as_str())
+    {
+        return Err(differs("--maze"));
+    }
+    if let Some(f) = &args.antmaze_flavour
+        && r.antmaze
+            .as_ref()
+            .is_none_or(|a| a.flavour.name() != f.as_str())
+    {
+        return Err(differs("--antmaze-flavour"));
+    }
+    if let Some(v) = &args.env_version
+        && (r.env == Task::Antmaze
+            || EnvVersion::parse(v) != Some(r.env_version.unwrap_or_default()))
+    {
+        return Err(differs("--env-version"));
+    }
+    let checks = [
+        ("--steps", args.steps.map(|v| v != r.steps)),
+        ("--eval-every", args.eval_every.map(|v| v != r.eval_every)),
+        (
+            "--eval-episodes",
+            args.eval_episodes.map(|v| v != r.eval_episodes),
+        ),
+        ("--log-every", args.log_every.map(|v| v != r.log_every)),
+        ("--seed", args.seed.map(|v| v != r.seed)),
+        (
+            "--finetune-at",
+            args.finetune_at.map(|v| Some(v) != r.finetune_at),
+        ),
+        (
+            "--buffer-size",
+            args.buffer_size.map(|v| v != r.buffer_size),
+        ),
+    ];
+    for (name, d) in checks {
+        if d == Some(true) {
+            return Err(differs(name));
+        }
+    }
+    if args.reward_shaping.is_some_and(|s| s != r.reward_shaping) {
+        return Err(differs("--reward-shaping"));
+    }
+    if args.preset.is_some() || args.config.is_some() {
+        bail!(
+            "--resume takes the settings from the run's config.toml: leave out --preset and --config"
+        );
+    }
+    Ok(cfg)
+}
+
+/// Loads the dataset's Q-learning view, checked against the task.
+pub fn load_data(run: &RunSettings) -> Result<Transitions> {
+    let opts = ViewOptions {
+        shaping: run.reward_shaping,
+        clip_actions: true,
+    };
+    data::load_transitions(&run.dataset, &opts, Some(run.env))
+}
