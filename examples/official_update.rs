@@ -13,7 +13,7 @@ fn main() {
     let cfg = DacConfig::default();
     let mut agent = Agent::<f32>::new(cfg, 0).unwrap();
     if std::env::args().nth(2).as_deref() == Some("reference") {
-        agent.engine.paths = dac::dac::fused::Paths::Reference;
+        agent.engine.paths = dac::dac::engine::Paths::Reference;
     }
     let mut rng = Rng::new(1);
     let b = Batch {

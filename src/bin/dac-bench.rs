@@ -28,7 +28,7 @@ use faer::{Accum, Par};
 use rayon::prelude::*;
 use serde_json::json;
 
-use dac::dac::fused::Paths;
+use dac::dac::engine::Paths;
 use dac::dac::policy::Acting;
 use dac::dac::{Agent, DacConfig};
 use dac::data::{self, Batcher, RewardShaping, Sampling, Transitions};

@@ -38,7 +38,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::config::{DacConfig, EtaUpdate, Guidance, QTarget, SampleReduce};
-use super::fused::Engine;
+use super::engine::Engine;
 use super::nets::{Actor, Critic, mean_of};
 use super::sampler::{ChainNoise, Guide, SamplerOpts};
 use super::schedule::NoiseSchedule;

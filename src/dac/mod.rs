@@ -4,6 +4,7 @@
 //! - [`nets`]: the actor eps_theta(s, x_t, t) and the critic ensemble.
 //! - [`sampler`]: DDPM with x0 clipping, DDIM, Q-guided sampling, and the
 //!   chain on a tape for the `denoised` guidance.
+//! - [`engine`]: the dispatcher between the fused paths and the simple ones.
 //! - [`fused`]: tape-free fused paths for the no-gradient work (targets,
 //!   guidance gradient, acting), with reusable workspaces.
 //! - [`policy`]: a frozen acting-only copy in a layout for a few states.
@@ -16,6 +17,7 @@ pub mod agent;
 pub mod bc;
 pub mod config;
 pub mod denoised;
+pub mod engine;
 pub mod fused;
 pub mod nets;
 pub mod policy;

@@ -10,7 +10,8 @@
 //! the largest magnitude of the reference, whole-step statistics at 1e-4.
 
 use dac::dac::config::{DacConfig, SamplerKind};
-use dac::dac::fused::{self, Paths, Workspaces};
+use dac::dac::engine::Paths;
+use dac::dac::fused::{self, Workspaces};
 use dac::dac::nets::{Actor, Critic};
 use dac::dac::policy::FrozenPolicy;
 use dac::dac::sampler::{SAMPLE_BLOCK_ROWS, SamplerOpts, sample};
