@@ -6,6 +6,7 @@
 //! evaluation; fine-tuning runs in the maze; names are recognised; bad
 //! input fails with one line.
 
+use crate::support::small_config;
 use crate::support;
 
 use std::path::{Path, PathBuf};
@@ -18,16 +19,6 @@ use support::{dac, fails, ok};
 
 fn dir(name: &str) -> PathBuf {
     support::dir("antmaze_train", name)
-}
-
-fn small_config(d: &Path) -> PathBuf {
-    let p = d.join("small.toml");
-    std::fs::write(
-        &p,
-        "hidden = 32\nlayers = 2\nensemble = 2\nn_q = 2\nn_a = 2\nbatch_size = 32\nactor_ema_start = 10\n",
-    )
-    .unwrap();
-    p
 }
 
 /// A collected umaze file of 3000 rows (seed 2).

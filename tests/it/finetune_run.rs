@@ -7,6 +7,7 @@
 //! the MuJoCo snapshot continues an episode exactly; bad options fail with
 //! one line.
 
+use crate::support::small_config;
 use crate::support;
 
 use std::path::{Path, PathBuf};
@@ -22,17 +23,6 @@ use support::{dac, fails, ok};
 
 fn dir(name: &str) -> PathBuf {
     support::dir("finetune_run", name)
-}
-
-/// Tiny networks so a few hundred steps take seconds.
-fn small_config(d: &Path) -> PathBuf {
-    let p = d.join("small.toml");
-    std::fs::write(
-        &p,
-        "hidden = 32\nlayers = 2\nensemble = 2\nn_q = 2\nn_a = 2\nbatch_size = 32\nactor_ema_start = 10\n",
-    )
-    .unwrap();
-    p
 }
 
 const K: u64 = 120;

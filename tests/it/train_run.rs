@@ -4,6 +4,7 @@
 //! in the middle of writing a checkpoint leaves the previous one readable;
 //! the divergence guard; bad arguments fail with one clear line.
 
+use crate::support::small_config;
 use crate::support;
 
 use std::path::{Path, PathBuf};
@@ -26,17 +27,6 @@ fn hopper_dataset(d: &Path, file: &str) -> PathBuf {
 /// 1500 transitions of a random policy in `task`.
 fn task_dataset(d: &Path, task: Task, file: &str) -> PathBuf {
     support::task_dataset(d, task, file, 1500)
-}
-
-/// Tiny networks so a few hundred steps take seconds.
-fn small_config(d: &Path) -> PathBuf {
-    let p = d.join("small.toml");
-    std::fs::write(
-        &p,
-        "hidden = 32\nlayers = 2\nensemble = 2\nn_q = 2\nn_a = 2\nbatch_size = 32\nactor_ema_start = 10\n",
-    )
-    .unwrap();
-    p
 }
 
 /// `dac train` on `data` into `out` with the small settings.
