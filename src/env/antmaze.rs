@@ -44,11 +44,9 @@
 use std::sync::Arc;
 
 use anyhow::{Result, bail};
-use mujoco_rs::prelude::{MjData, MjModel};
+use mujoco_rs::prelude::MjModel;
 
-use super::mujoco::{
-    INTEGRATION_STATE, asset_path, load_model_text, put_checked_state, restore_physics, write_state,
-};
+use super::mujoco::{SimState, asset_path, load_model_text};
 use super::{Env, EnvSnapshot, Step, Task, check_action};
 pub use crate::task::maze::{
     AntMazeSpec, CELL, Cell, D4RL_GOAL_RADIUS, Flavour, GYM_GOAL_RADIUS, Maze, MazeMap, RewardType,
@@ -90,12 +88,8 @@ pub fn mjcf(spec: &AntMazeSpec) -> Result<String> {
 #[derive(Debug)]
 pub struct AntMaze {
     spec: AntMazeSpec,
-    data: MjData<Arc<MjModel>>,
-    init_qpos: Vec<f64>,
+    sim: SimState,
     goal: [f64; 2],
-    rng: Rng,
-    steps: usize,
-    running: bool,
 }
 
 impl AntMaze {
@@ -123,17 +117,10 @@ impl AntMaze {
         let goal = spec.draw_goal(&mut Rng::new(goal_seed));
         (0..n)
             .map(|_| {
-                let data = MjData::try_new(model.clone())
-                    .map_err(|e| anyhow::anyhow!("{what}: cannot allocate MuJoCo data: {e}"))?;
-                let init_qpos = data.qpos().to_vec();
                 Ok(AntMaze {
                     spec: spec.clone(),
-                    data,
-                    init_qpos,
+                    sim: SimState::new(model.clone(), &what)?,
                     goal,
-                    rng: Rng::new(0),
-                    steps: 0,
-                    running: false,
                 })
             })
             .collect()
@@ -156,17 +143,17 @@ impl AntMaze {
 
     /// `qpos0` of the model.
     pub fn init_qpos(&self) -> &[f64] {
-        &self.init_qpos
+        &self.sim.init_qpos
     }
 
     /// The compiled model (for structure checks).
     pub fn model(&self) -> &MjModel {
-        self.data.model()
+        self.sim.data.model()
     }
 
     /// The torso's (x, y).
     pub fn xy(&self) -> [f64; 2] {
-        let q = self.data.qpos();
+        let q = self.sim.data.qpos();
         [q[0], q[1]]
     }
 
@@ -190,49 +177,47 @@ impl Env for AntMaze {
         self.spec.max_episode_steps
     }
     fn elapsed_steps(&self) -> usize {
-        self.steps
+        self.sim.steps
     }
 
     fn reset(&mut self, seed: u64) -> Vec<f64> {
-        self.rng = Rng::new(seed);
-        self.data.reset();
-        let nv = self.data.qvel().len();
+        self.sim.begin_reset(seed);
+        let nv = self.sim.data.qvel().len();
         let (qpos, qvel) = match self.spec.flavour {
             Flavour::D4rlV0 | Flavour::D4rlV2 => {
                 if self.spec.flavour == Flavour::D4rlV2 {
-                    self.goal = self.spec.draw_goal(&mut self.rng);
+                    self.goal = self.spec.draw_goal(&mut self.sim.rng);
                 }
                 let qpos: Vec<f64> = self
+                    .sim
                     .init_qpos
                     .iter()
-                    .map(|&q| q + self.rng.uniform(-0.1, 0.1))
+                    .map(|&q| q + self.sim.rng.uniform(-0.1, 0.1))
                     .collect();
-                let qvel: Vec<f64> = (0..nv).map(|_| 0.1 * self.rng.normal()).collect();
+                let qvel: Vec<f64> = (0..nv).map(|_| 0.1 * self.sim.rng.normal()).collect();
                 (qpos, qvel)
             }
             Flavour::GymV4 { .. } | Flavour::GymV4DiverseGr => {
-                self.goal = self.spec.draw_goal(&mut self.rng);
-                let start = self.spec.gym_start(self.goal, &mut self.rng);
-                let mut qpos = self.init_qpos.clone();
+                self.goal = self.spec.draw_goal(&mut self.sim.rng);
+                let start = self.spec.gym_start(self.goal, &mut self.sim.rng);
+                let mut qpos = self.sim.init_qpos.clone();
                 qpos[0] = start[0];
                 qpos[1] = start[1];
                 (qpos, vec![0.0; nv])
             }
         };
-        self.steps = 0;
-        self.running = true;
-        write_state(&mut self.data, &qpos, &qvel);
+        self.sim.start(&qpos, &qvel);
         self.observation()
     }
 
     fn step(&mut self, action: &[f64]) -> Result<Step> {
         check_action(Task::Antmaze, action, 8)?;
-        if !self.running {
+        if !self.sim.running {
             bail!("antmaze: step without a running episode (call reset first)");
         }
         let d4rl = self.spec.flavour.is_d4rl();
         {
-            let ctrl = self.data.ctrl_mut();
+            let ctrl = self.sim.data.ctrl_mut();
             for (c, &a) in ctrl.iter_mut().zip(action) {
                 *c = if d4rl {
                     (-30.0 + (a + 1.0) / 2.0 * 60.0).clamp(-30.0, 30.0)
@@ -242,9 +227,9 @@ impl Env for AntMaze {
             }
         }
         for _ in 0..5 {
-            self.data.step();
+            self.sim.data.step();
         }
-        self.steps += 1;
+        self.sim.steps += 1;
         let success = self.at_goal();
         let reward = match self.spec.reward {
             RewardType::Sparse => f64::from(u8::from(success)),
@@ -255,7 +240,7 @@ impl Env for AntMaze {
             Flavour::GymV4 { continuing, .. } => !continuing && success,
             Flavour::GymV4DiverseGr => false,
         };
-        let truncated = self.steps >= self.max_episode_steps();
+        let truncated = self.sim.steps >= self.max_episode_steps();
         let obs = self.observation();
         if let Flavour::GymV4 {
             continuing: true,
@@ -268,10 +253,10 @@ impl Env for AntMaze {
             // cell to draw.
             let xy = self.xy();
             while dist(xy, self.goal) <= GYM_GOAL_RADIUS {
-                self.goal = self.spec.draw_goal(&mut self.rng);
+                self.goal = self.spec.draw_goal(&mut self.sim.rng);
             }
         }
-        self.running = !(terminated || truncated);
+        self.sim.running = !(terminated || truncated);
         Ok(Step {
             obs,
             reward,
@@ -283,31 +268,25 @@ impl Env for AntMaze {
 
     fn observation(&self) -> Vec<f64> {
         let mut obs = Vec::with_capacity(29);
-        obs.extend_from_slice(self.data.qpos());
-        obs.extend_from_slice(self.data.qvel());
+        obs.extend_from_slice(self.sim.data.qpos());
+        obs.extend_from_slice(self.sim.data.qvel());
         obs
     }
 
     fn qpos(&self) -> &[f64] {
-        self.data.qpos()
+        self.sim.data.qpos()
     }
     fn qvel(&self) -> &[f64] {
-        self.data.qvel()
+        self.sim.data.qvel()
     }
 
     fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>> {
-        put_checked_state(&mut self.data, Task::Antmaze, qpos, qvel)?;
+        self.sim.set_state(Task::Antmaze, qpos, qvel)?;
         Ok(self.observation())
     }
 
     fn snapshot(&self) -> EnvSnapshot {
-        EnvSnapshot {
-            physics: self.data.state(INTEGRATION_STATE).into_vec(),
-            steps: self.steps,
-            running: self.running,
-            rng: self.rng.clone(),
-            extra: self.goal.to_vec(),
-        }
+        self.sim.snapshot(self.goal.to_vec())
     }
 
     fn set_goal(&mut self, goal: [f64; 2]) -> Result<()> {
@@ -325,10 +304,7 @@ impl Env for AntMaze {
                 snap.extra.len()
             );
         }
-        restore_physics(&mut self.data, Task::Antmaze, &snap.physics)?;
-        self.steps = snap.steps;
-        self.running = snap.running;
-        self.rng = snap.rng.clone();
+        self.sim.restore(Task::Antmaze, snap)?;
         self.goal = [snap.extra[0], snap.extra[1]];
         Ok(())
     }

@@ -266,18 +266,86 @@ pub(crate) fn load_model_text(text: &str, what: &str) -> Result<MjModel> {
         .map_err(|e| anyhow::anyhow!("{what}: cannot load the model: {e}"))
 }
 
-/// A Hopper, Walker2d or HalfCheetah environment (Gymnasium v4).
+/// The bookkeeping every MuJoCo environment of `dac` shares: the
+/// simulation data on a shared model, `qpos0`, the reset generator, the
+/// step count and whether an episode runs; with the checked `set_state`
+/// and the snapshot / restore of [`EnvSnapshot`], written once here.
+#[derive(Debug)]
+pub(crate) struct SimState {
+    /// MuJoCo's data on the shared model.
+    pub data: MjData<Arc<MjModel>>,
+    /// `qpos0` of the model: the state every reset perturbs.
+    pub init_qpos: Vec<f64>,
+    /// The environment's own generator (reset noise, goals).
+    pub rng: Rng,
+    /// Steps taken in the current episode.
+    pub steps: usize,
+    /// Whether an episode is running.
+    pub running: bool,
+}
+
+impl SimState {
+    /// Fresh data on `model`; `what` names the environment in errors.
+    pub fn new(model: Arc<MjModel>, what: &str) -> Result<SimState> {
+        let data = MjData::try_new(model)
+            .map_err(|e| anyhow::anyhow!("{what}: cannot allocate MuJoCo data: {e}"))?;
+        let init_qpos = data.qpos().to_vec();
+        Ok(SimState {
+            data,
+            init_qpos,
+            rng: Rng::new(0),
+            steps: 0,
+            running: false,
+        })
+    }
+
+    /// The first half of a reset: the generator from `seed`, MuJoCo's
+    /// default data.
+    pub fn begin_reset(&mut self, seed: u64) {
+        self.rng = Rng::new(seed);
+        self.data.reset();
+    }
+
+    /// The second half: the start state written, a new episode running.
+    pub fn start(&mut self, qpos: &[f64], qvel: &[f64]) {
+        self.steps = 0;
+        self.running = true;
+        write_state(&mut self.data, qpos, qvel);
+    }
+
+    /// [`Env::set_state`]: checked, the counters left alone.
+    pub fn set_state(&mut self, task: Task, qpos: &[f64], qvel: &[f64]) -> Result<()> {
+        put_checked_state(&mut self.data, task, qpos, qvel)
+    }
+
+    /// [`Env::snapshot`], with the task's own state `extra`.
+    pub fn snapshot(&self, extra: Vec<f64>) -> EnvSnapshot {
+        EnvSnapshot {
+            physics: self.data.state(INTEGRATION_STATE).into_vec(),
+            steps: self.steps,
+            running: self.running,
+            rng: self.rng.clone(),
+            extra,
+        }
+    }
+
+    /// [`Env::restore`] of everything but the task's own state.
+    pub fn restore(&mut self, task: Task, snap: &EnvSnapshot) -> Result<()> {
+        restore_physics(&mut self.data, task, &snap.physics)?;
+        self.steps = snap.steps;
+        self.running = snap.running;
+        self.rng = snap.rng.clone();
+        Ok(())
+    }
+}
+
+/// A Hopper, Walker2d or HalfCheetah environment (Gymnasium v4 or v5).
 #[derive(Debug)]
 pub struct Locomotion {
     spec: LocomotionSpec,
-    data: MjData<Arc<MjModel>>,
-    /// `qpos0` of the model: the state every reset perturbs.
-    init_qpos: Vec<f64>,
+    sim: SimState,
     /// Seconds per environment step, `timestep * frame_skip`.
     dt: f64,
-    rng: Rng,
-    steps: usize,
-    running: bool,
 }
 
 impl Locomotion {
@@ -317,17 +385,10 @@ impl Locomotion {
         let dt = model.ffi().opt.timestep * spec.frame_skip as f64;
         (0..n)
             .map(|_| {
-                let data = MjData::try_new(model.clone())
-                    .map_err(|e| anyhow::anyhow!("{task}: cannot allocate MuJoCo data: {e}"))?;
-                let init_qpos = data.qpos().to_vec();
                 Ok(Locomotion {
                     spec,
-                    data,
-                    init_qpos,
+                    sim: SimState::new(model.clone(), task.name())?,
                     dt,
-                    rng: Rng::new(0),
-                    steps: 0,
-                    running: false,
                 })
             })
             .collect()
@@ -340,7 +401,7 @@ impl Locomotion {
 
     /// The initial positions `qpos0` that resets perturb.
     pub fn init_qpos(&self) -> &[f64] {
-        &self.init_qpos
+        &self.sim.init_qpos
     }
 
     /// Seconds of simulated time per environment step.
@@ -354,7 +415,7 @@ impl Locomotion {
             return true;
         };
         let inside = |x: f64, (lo, hi): (f64, f64)| lo < x && x < hi;
-        let (qpos, qvel) = (self.data.qpos(), self.data.qvel());
+        let (qpos, qvel) = (self.sim.data.qpos(), self.sim.data.qvel());
         let state_ok = h
             .state_range
             .is_none_or(|r| qpos[2..].iter().chain(qvel).all(|&s| inside(s, r)));
@@ -376,46 +437,44 @@ impl Env for Locomotion {
         self.spec.max_episode_steps
     }
     fn elapsed_steps(&self) -> usize {
-        self.steps
+        self.sim.steps
     }
 
     fn reset(&mut self, seed: u64) -> Vec<f64> {
-        self.rng = Rng::new(seed);
-        self.data.reset();
+        self.sim.begin_reset(seed);
         let uniform = |rng: &mut Rng, c: f64| rng.uniform(-c, c);
-        let mut qpos = self.init_qpos.clone();
-        let mut qvel = vec![0.0; self.data.qvel().len()];
+        let mut qpos = self.sim.init_qpos.clone();
+        let mut qvel = vec![0.0; self.sim.data.qvel().len()];
         match self.spec.reset_noise {
             ResetNoise::Uniform(c) => {
                 qpos.iter_mut()
-                    .for_each(|q| *q += uniform(&mut self.rng, c));
+                    .for_each(|q| *q += uniform(&mut self.sim.rng, c));
                 qvel.iter_mut()
-                    .for_each(|v| *v += uniform(&mut self.rng, c));
+                    .for_each(|v| *v += uniform(&mut self.sim.rng, c));
             }
             ResetNoise::UniformQposNormalQvel(c) => {
                 qpos.iter_mut()
-                    .for_each(|q| *q += uniform(&mut self.rng, c));
-                qvel.iter_mut().for_each(|v| *v += c * self.rng.normal());
+                    .for_each(|q| *q += uniform(&mut self.sim.rng, c));
+                qvel.iter_mut()
+                    .for_each(|v| *v += c * self.sim.rng.normal());
             }
         }
-        self.steps = 0;
-        self.running = true;
-        write_state(&mut self.data, &qpos, &qvel);
+        self.sim.start(&qpos, &qvel);
         self.observation()
     }
 
     fn step(&mut self, action: &[f64]) -> Result<Step> {
         let task = self.spec.task;
         check_action(task, action, self.act_dim())?;
-        if !self.running {
+        if !self.sim.running {
             bail!("{task}: step without a running episode (call reset first)");
         }
-        let x_before = self.data.qpos()[0];
-        self.data.ctrl_mut().copy_from_slice(action);
+        let x_before = self.sim.data.qpos()[0];
+        self.sim.data.ctrl_mut().copy_from_slice(action);
         for _ in 0..self.spec.frame_skip {
-            self.data.step();
+            self.sim.data.step();
         }
-        let x_after = self.data.qpos()[0];
+        let x_after = self.sim.data.qpos()[0];
         let x_velocity = (x_after - x_before) / self.dt;
         let ctrl_cost = self.spec.ctrl_cost_weight * action.iter().fold(0.0, |s, a| s + a * a);
         let forward_reward = self.spec.forward_reward_weight * x_velocity;
@@ -429,9 +488,9 @@ impl Env for Locomotion {
             None => forward_reward - ctrl_cost,
         };
         let terminated = !healthy;
-        self.steps += 1;
-        let truncated = self.steps >= self.spec.max_episode_steps;
-        self.running = !(terminated || truncated);
+        self.sim.steps += 1;
+        let truncated = self.sim.steps >= self.spec.max_episode_steps;
+        self.sim.running = !(terminated || truncated);
         Ok(Step {
             obs: self.observation(),
             reward,
@@ -442,8 +501,8 @@ impl Env for Locomotion {
     }
 
     fn observation(&self) -> Vec<f64> {
-        let qpos = &self.data.qpos()[1..];
-        let qvel = self.data.qvel();
+        let qpos = &self.sim.data.qpos()[1..];
+        let qvel = self.sim.data.qvel();
         let mut obs = Vec::with_capacity(qpos.len() + qvel.len());
         obs.extend_from_slice(qpos);
         match self.spec.obs_qvel_clip {
@@ -454,25 +513,19 @@ impl Env for Locomotion {
     }
 
     fn qpos(&self) -> &[f64] {
-        self.data.qpos()
+        self.sim.data.qpos()
     }
     fn qvel(&self) -> &[f64] {
-        self.data.qvel()
+        self.sim.data.qvel()
     }
 
     fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>> {
-        put_checked_state(&mut self.data, self.spec.task, qpos, qvel)?;
+        self.sim.set_state(self.spec.task, qpos, qvel)?;
         Ok(self.observation())
     }
 
     fn snapshot(&self) -> EnvSnapshot {
-        EnvSnapshot {
-            physics: self.data.state(INTEGRATION_STATE).into_vec(),
-            steps: self.steps,
-            running: self.running,
-            rng: self.rng.clone(),
-            extra: Vec::new(),
-        }
+        self.sim.snapshot(Vec::new())
     }
 
     fn restore(&mut self, snap: &EnvSnapshot) -> Result<()> {
@@ -482,11 +535,7 @@ impl Env for Locomotion {
                 self.spec.task
             );
         }
-        restore_physics(&mut self.data, self.spec.task, &snap.physics)?;
-        self.steps = snap.steps;
-        self.running = snap.running;
-        self.rng = snap.rng.clone();
-        Ok(())
+        self.sim.restore(self.spec.task, snap)
     }
 }
 

@@ -6,8 +6,8 @@
 //! evaluation; fine-tuning runs in the maze; names are recognised; bad
 //! input fails with one line.
 
-use crate::support::small_config;
 use crate::support;
+use crate::support::small_config;
 
 use std::path::{Path, PathBuf};
 

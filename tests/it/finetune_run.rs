@@ -7,8 +7,8 @@
 //! the MuJoCo snapshot continues an episode exactly; bad options fail with
 //! one line.
 
-use crate::support::small_config;
 use crate::support;
+use crate::support::small_config;
 
 use std::path::{Path, PathBuf};
 use std::process::Output;

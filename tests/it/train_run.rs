@@ -4,8 +4,8 @@
 //! in the middle of writing a checkpoint leaves the previous one readable;
 //! the divergence guard; bad arguments fail with one clear line.
 
-use crate::support::small_config;
 use crate::support;
+use crate::support::small_config;
 
 use std::path::{Path, PathBuf};
 use std::process::Output;
