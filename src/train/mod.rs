@@ -16,13 +16,14 @@
 //!
 //! | file | content |
 //! |---|---|
-//! | `config.toml` | `[run]` (dataset, env, preset, steps, intervals, seed, reward shaping, `finetune_at` and `buffer_size`, antmaze's `[run.antmaze]` maze and flavour) and `[dac]` (every [`crate::dac::DacConfig`] field) |
+//! | `config.toml` | `[run]` (dataset, env, `env_version`, preset, steps, intervals, seed, reward shaping, `finetune_at` and `buffer_size`, Minari's `ref_scores`, `dataset_fingerprint`, antmaze's `[run.antmaze]` maze and flavour, with the map, time limit and reward when not the defaults) and `[dac]` (every [`crate::dac::DacConfig`] field); its last line is the checksum of the rest, verified on every read |
+//! | `.lock` | the lock of the one process writing the folder, with its pid ([`crate::runlock`]) |
 //! | `metrics.csv` | every `log_every` steps and at each evaluation: the step and every [`crate::dac::StepStats`] field averaged over the steps since the previous row |
-//! | `eval.csv` | step, mean, median, std, min and max return, normalised score (antmaze: 100 x the success rate, and a `success_rate` column) |
+//! | `eval.csv` | step, mean, median, std, min and max return, normalised score (antmaze: 100 x the success rate, and a `success_rate` column; the gym mazes without Minari references call that figure `success_percent`) |
 //! | `online.csv` | with `--finetune-at`: per finished online episode, the step, episode index, return, normalised score, length, terminated (docs/ALGORITHM.md section 9) |
 //! | `curve.png` | normalised score (evaluations; with `--finetune-at` also the online episodes and the switch) and critic loss against steps |
 //! | `summary.json` | `final_score`, `best_score`, `steps`, `wall_s`, `updates_per_s` (written at the end); with `--finetune-at` also `online`: environment steps, episodes, the last 10 episodes' mean return and score, online and offline iterations per second |
-//! | `checkpoints/` | the newest two checkpoints and `latest` |
+//! | `checkpoints/` | the newest two checkpoints (each with its checksums) and `latest`; a damaged newest one falls back to the other |
 //!
 //! `--config FILE.toml` overrides any [`crate::dac::DacConfig`] key of the
 //! preset (e.g. `hidden = 32` for a small test network); `obs_dim` and
