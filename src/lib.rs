@@ -16,7 +16,8 @@
 //!   its D4RL and gymnasium-robotics flavours (section 10), the scripted navigator.
 //! - [`train`]: `dac train` and `dac eval`: the protocol of section 7, checkpoints,
 //!   online fine-tuning (section 9).
-//! - [`sac`]: online SAC on the same engine, behind `dac collect`.
+//! - [`sac`]: online SAC on the same engine.
+//! - [`collect`]: `dac collect`: D4RL-style datasets from SAC runs and the antmaze navigator.
 //! - [`sweep`]: `dac sweep`: grids of runs, locally or on Slurm.
 //! - [`report`]: `dac report`: the results table of run folders.
 //! - [`plot`]: the PNG figures.
@@ -32,6 +33,7 @@ pub mod autograd;
 pub mod bandit;
 pub mod checksum;
 pub mod codec;
+pub mod collect;
 pub mod dac;
 pub mod data;
 pub mod env;

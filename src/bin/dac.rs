@@ -37,7 +37,7 @@ enum Cmd {
     Report(dac::report::ReportCli),
     /// Make D4RL-style datasets (medium, medium-replay, expert,
     /// medium-expert) with an online SAC into --out DIR.
-    Collect(dac::sac::collect::CollectArgs),
+    Collect(dac::collect::CollectArgs),
 }
 
 #[derive(Subcommand)]
@@ -232,7 +232,7 @@ fn main() -> ExitCode {
         }),
         Cmd::Sweep(a) => dac::sweep::run(&a),
         Cmd::Report(a) => dac::report::run(&a),
-        Cmd::Collect(a) => dac::sac::collect::run(&a),
+        Cmd::Collect(a) => dac::collect::run(&a),
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,6 +1,5 @@
-//! A scripted AntMaze navigator, and `dac collect --env antmaze-MAZE`,
-//! which records it as a small D4RL-layout antmaze file (docs/ALGORITHM.md
-//! section 10).
+//! A scripted AntMaze navigator (docs/ALGORITHM.md section 10), which
+//! `dac collect --env antmaze-MAZE` records ([`crate::collect::antmaze`]).
 //!
 //! The navigator walks D4RL's ant (the `d4rl-*` flavours) with a trot: the
 //! two diagonal leg pairs swing in antiphase,
@@ -20,26 +19,12 @@
 //! distance to the next waypoint: the centre of the next cell on a
 //! breadth-first shortest path through the free cells, or the target
 //! itself in its own cell.
-//!
-//! A collection (module [`collect_antmaze`]): episodes in the `d4rl-v0`
-//! maze whose goal is drawn from the seed; half start at D4RL's start (the
-//! environment's reset), half at a uniformly drawn free cell ("multistart");
-//! the navigator heads for the goal in half the episodes and otherwise for
-//! a random free cell (a new one each time it gets there). Actions get
-//! `N(0, 0.1^2)` noise and are clipped to [-1, 1]. Rewards are those of
-//! the goal (1 within 0.5 of it), a goal step is terminal, and an episode
-//! is cut at the maze's time limit (a timeout) or when the file is full.
 
 use std::collections::VecDeque;
-use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 
-use super::Env;
-use super::antmaze::{AntMaze, AntMazeSpec, Flavour, Maze};
-use crate::atomic::write_atomic_with;
-use crate::data::d4rl::{self, Columns, Extras, MetaValue, RawDataset};
-use crate::tensor::Rng;
+use super::antmaze::{AntMaze, AntMazeSpec, Maze};
 
 /// Hip amplitude A (rad).
 const HIP_AMPLITUDE: f64 = 0.5;
@@ -55,8 +40,6 @@ const LEG_PHASE: [f64; 4] = [0.0, std::f64::consts::PI, 0.0, std::f64::consts::P
 /// Hip signs of the trot along the body x and y axes.
 const HIP_SIGNS_X: [f64; 4] = [1.0, -1.0, -1.0, 1.0];
 const HIP_SIGNS_Y: [f64; 4] = [1.0, 1.0, -1.0, -1.0];
-/// Std of the action noise.
-const ACTION_NOISE: f64 = 0.1;
 
 /// The scripted navigator of one ant (module docs).
 #[derive(Clone, Debug)]
@@ -195,142 +178,4 @@ pub fn shortest_path(
         }
     }
     None
-}
-
-/// What a collection made.
-#[derive(Clone, Debug, PartialEq)]
-pub struct AntMazeCollection {
-    /// The file written.
-    pub file: PathBuf,
-    /// Rows.
-    pub rows: usize,
-    /// Episodes (the last may be cut by the row budget).
-    pub episodes: usize,
-    /// Episodes that reached the goal.
-    pub successes: usize,
-    /// The goal the rewards are relabelled to.
-    pub goal: [f64; 2],
-}
-
-/// The collected file's name for `maze`: a D4RL name (`play` for the
-/// multistart, single-goal data of the larger mazes), so `dac train`
-/// finds the preset and the `d4rl-v0` flavour from it.
-pub fn collection_name(maze: Maze) -> &'static str {
-    match maze {
-        Maze::Umaze => "antmaze-umaze-v0.hdf5",
-        Maze::Medium => "antmaze-medium-play-v0.hdf5",
-        Maze::Large => "antmaze-large-play-v0.hdf5",
-    }
-}
-
-/// `dac collect --env antmaze-MAZE`: `rows` steps of the navigator (module
-/// docs) written to `out/<collection_name>`, atomically.
-pub fn collect_antmaze(
-    maze: Maze,
-    rows: usize,
-    seed: u64,
-    out: &Path,
-) -> Result<AntMazeCollection> {
-    if rows == 0 {
-        bail!("--rows must be at least 1");
-    }
-    let spec = AntMazeSpec::new(maze, Flavour::D4rlV0);
-    let mut env = AntMaze::many(spec.clone(), seed, 1)?.remove(0);
-    let goal = env.goal();
-    let mut nav = Navigator::new(&env)?;
-    let mut rng = Rng::new(seed ^ 0xa17_3a2e);
-    let cells = maze.free_cells();
-    let mut raw = RawDataset {
-        obs_dim: 29,
-        act_dim: 8,
-        ..RawDataset::default()
-    };
-    let mut next_obs = Vec::new();
-    let (mut qpos_rows, mut qvel_rows) = (Vec::new(), Vec::new());
-    let (mut episodes, mut successes) = (0usize, 0usize);
-    while raw.len < rows {
-        let mut obs = env.reset(rng.next_u64());
-        if rng.uniform(0.0, 1.0) < 0.5 {
-            let c = spec.cell_centre(cells[rng.below(cells.len())]);
-            let mut q = env.qpos().to_vec();
-            q[0] = c[0] + rng.uniform(-1.0, 1.0);
-            q[1] = c[1] + rng.uniform(-1.0, 1.0);
-            let v = env.qvel().to_vec();
-            obs = env.set_state(&q, &v)?;
-        }
-        let to_goal = rng.uniform(0.0, 1.0) < 0.5;
-        let mut target = goal;
-        if !to_goal {
-            target = spec.cell_centre(cells[rng.below(cells.len())]);
-        }
-        episodes += 1;
-        loop {
-            if !to_goal {
-                let xy = env.xy();
-                if ((xy[0] - target[0]).powi(2) + (xy[1] - target[1]).powi(2)).sqrt() < 1.0 {
-                    target = spec.cell_centre(cells[rng.below(cells.len())]);
-                }
-            }
-            let mut a = nav.act(env.qpos(), env.qvel(), target);
-            for x in &mut a {
-                *x = (*x + ACTION_NOISE * rng.normal()).clamp(-1.0, 1.0);
-            }
-            qpos_rows.extend(env.qpos().iter().map(|&v| v as f32));
-            qvel_rows.extend(env.qvel().iter().map(|&v| v as f32));
-            let st = env.step(&a)?;
-            raw.observations.extend(obs.iter().map(|&v| v as f32));
-            raw.actions.extend(a.iter().map(|&v| v as f32));
-            raw.rewards.push(st.reward as f32);
-            next_obs.extend(st.obs.iter().map(|&v| v as f32));
-            raw.len += 1;
-            let full = raw.len >= rows;
-            raw.terminals.push(st.terminated);
-            raw.timeouts.push(!st.terminated && (st.truncated || full));
-            successes += st.terminated as usize;
-            let done = st.done();
-            obs = st.obs;
-            if done || full {
-                break;
-            }
-        }
-    }
-    raw.next_observations = Some(next_obs);
-    let extras = Extras {
-        qpos: Some(Columns {
-            cols: 15,
-            data: qpos_rows,
-        }),
-        qvel: Some(Columns {
-            cols: 14,
-            data: qvel_rows,
-        }),
-        metadata: vec![
-            (
-                "algorithm".into(),
-                MetaValue::Str("dac scripted navigator (trot gait, BFS waypoints)".into()),
-            ),
-            ("maze".into(), MetaValue::Str(maze.name().into())),
-            ("flavour".into(), MetaValue::Str(spec.flavour.name().into())),
-            (
-                "goal".into(),
-                MetaValue::F32s(vec![goal[0] as f32, goal[1] as f32]),
-            ),
-            ("seed".into(), MetaValue::I64(seed as i64)),
-        ],
-    };
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let file = out.join(collection_name(maze));
-    write_atomic_with(&file, |tmp| d4rl::write(tmp, &raw, &extras))?;
-    Ok(AntMazeCollection {
-        file,
-        rows: raw.len,
-        episodes,
-        successes,
-        goal,
-    })
-}
-
-/// Parses `antmaze-MAZE` of `dac collect --env`.
-pub fn parse_collect_maze(env: &str) -> Option<Maze> {
-    env.strip_prefix("antmaze-").and_then(Maze::parse)
 }

@@ -9,11 +9,11 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use dac::collect::{CollectArgs, Outcome, collect, eval_seeds, evaluate};
 use dac::data::{self, RawDataset};
 use dac::env::{Task, make_env, make_envs};
 use dac::nn::Linear;
 use dac::nn::{Activation, Mlp};
-use dac::sac::collect::{CollectArgs, Outcome, collect, eval_seeds, evaluate};
 use dac::sac::nets::GaussianPolicy;
 use dac::tensor::{Rng, Tensor};
 

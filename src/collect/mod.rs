@@ -53,6 +53,7 @@
 //! two rollouts run in parallel but each on its own data, so the output is
 //! the same for any `--threads`.
 
+pub mod antmaze;
 mod checkpoint;
 mod datasets;
 mod rollout;
@@ -72,14 +73,14 @@ use anyhow::{Context, Result, bail};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::agent::{Sac, SacConfig, SacStats};
-use super::nets::GaussianPolicy;
-use super::replay::{Replay, Transition};
 use crate::atomic::{write_atomic, write_atomic_with};
 use crate::data::summary::{DatasetSummary, summarize};
 use crate::data::{MetaValue, d4rl};
 use crate::env::{Task, make_env, make_envs};
 use crate::runtime::thread_pool;
+use crate::sac::agent::{Sac, SacConfig, SacStats};
+use crate::sac::nets::GaussianPolicy;
+use crate::sac::replay::{Replay, Transition};
 use crate::tensor::{Rng, Tensor};
 
 use checkpoint::*;
@@ -218,7 +219,7 @@ fn run_antmaze(args: &CollectArgs, maze: crate::env::Maze) -> Result<()> {
         .unwrap_or_else(|| PathBuf::from(format!("runs/collect-{}-s{seed}", args.env)));
     let rows = args.rows.unwrap_or(100_000);
     let t = Instant::now();
-    let c = crate::env::navigator::collect_antmaze(maze, rows, seed, &out)?;
+    let c = antmaze::collect_antmaze(maze, rows, seed, &out)?;
     println!(
         "wrote {} ({} rows, {} episodes, {} reached the goal ({:.3}, {:.3})) in {:.1} s",
         c.file.display(),
@@ -234,7 +235,7 @@ fn run_antmaze(args: &CollectArgs, maze: crate::env::Maze) -> Result<()> {
 
 /// `dac collect` from the command line, with a progress bar.
 pub fn run(args: &CollectArgs) -> Result<()> {
-    if let Some(maze) = crate::env::navigator::parse_collect_maze(&args.env) {
+    if let Some(maze) = antmaze::parse_collect_maze(&args.env) {
         return run_antmaze(args, maze);
     }
     match collect(args, true)? {
