@@ -1,6 +1,11 @@
 //! The run state and its checkpoint (through `crate::codec`).
 
-use super::*;
+use super::{
+    CollectSettings, GaussianPolicy, HashMap, Path, Replay, Rng, Sac, Snapshot, TensorReader,
+    TensorWriter, Visit, check_format, read_metadata, visit_adam, visit_indexed,
+};
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
 
 /// Everything of a run besides its tensors.
 #[derive(Clone, Debug, Serialize, Deserialize)]

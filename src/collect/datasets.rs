@@ -1,6 +1,12 @@
 //! The four D4RL files and `collect.json`.
 
-use super::*;
+use super::{
+    Chosen, CollectSettings, DatasetSummary, Instant, MetaValue, Path, REPORT_FILE, ROLLOUT_SALT,
+    RunState, Snapshot, Task, choose, d4rl, policy_metadata, rollout, summarize, write_atomic,
+    write_atomic_with,
+};
+use anyhow::{Context, Result};
+use serde::Serialize;
 
 /// One written file in `collect.json`.
 #[derive(Clone, Debug, Serialize)]

@@ -70,8 +70,6 @@ use crate::codec::{
 };
 use crate::progress;
 use anyhow::{Context, Result, bail};
-use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
 use crate::atomic::{write_atomic, write_atomic_with};
 use crate::data::summary::{DatasetSummary, summarize};
@@ -80,18 +78,21 @@ use crate::env::{Task, make_env, make_envs};
 use crate::runtime::thread_pool;
 use crate::sac::agent::{Sac, SacConfig, SacStats};
 use crate::sac::nets::GaussianPolicy;
-use crate::sac::replay::{Replay, Transition};
+use crate::sac::replay::Replay;
 use crate::tensor::{Rng, Tensor};
 
-use checkpoint::*;
+use checkpoint::{
+    ACT_SALT, BATCH_SALT, EVAL_SALT, LoopState, ROLLOUT_SALT, RunState, checkpoint_bytes,
+    episode_seed, load_checkpoint,
+};
 pub use checkpoint::{CHECKPOINT_FILE, REPORT_FILE};
-use datasets::*;
+use datasets::write_datasets;
 pub use datasets::{CollectReport, DatasetEntry};
-use rollout::*;
+use rollout::sample_action;
 pub use rollout::{policy_metadata, rollout};
 pub use settings::{CollectArgs, CollectSettings};
 pub use snapshots::{Chosen, Snapshot, choose, eval_seeds, evaluate};
-use training::*;
+use training::train;
 
 /// The output directory `args` name.
 pub fn out_dir(args: &CollectArgs) -> Result<PathBuf> {

@@ -1,6 +1,8 @@
 //! Rollouts of a snapshot policy into a replay buffer, and its D4RL metadata.
 
-use super::*;
+use super::{GaussianPolicy, MetaValue, Replay, Rng, Task, Tensor, episode_seed, make_env};
+use crate::sac::replay::Transition;
+use anyhow::Result;
 
 pub(super) fn row(obs: &[f64]) -> Tensor<f32> {
     Tensor::from_fn(1, obs.len(), |_, j| obs[j] as f32)

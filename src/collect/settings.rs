@@ -1,6 +1,8 @@
 //! `dac collect`'s arguments and the settings a run keeps.
 
-use super::*;
+use super::{PathBuf, SacConfig, Task, parse_sac_env};
+use anyhow::{Result, bail};
+use serde::{Deserialize, Serialize};
 
 /// Arguments of `dac collect`.
 #[derive(Clone, Debug, clap::Args)]

@@ -1,6 +1,9 @@
 //! Policy snapshots: their evaluation and the choice of medium and expert.
 
-use super::*;
+use super::{EVAL_SALT, GaussianPolicy, Rng, Task, Tensor, make_envs};
+use anyhow::Result;
+use rayon::iter::{IntoParallelIterator, ParallelIterator};
+use serde::{Deserialize, Serialize};
 
 /// One snapshot of the policy.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -1,6 +1,11 @@
 //! The training loop: SAC on the task, snapshots, checkpoints.
 
-use super::*;
+use super::{
+    CHECKPOINT_FILE, Instant, Path, RunState, SacStats, Snapshot, checkpoint_bytes, episode_seed,
+    eval_seeds, evaluate, make_env, progress, sample_action, write_atomic,
+};
+use crate::sac::replay::Transition;
+use anyhow::{Context, Result, bail};
 
 /// SAC training with snapshots and checkpoints; `Some(step)` when halted.
 pub(super) fn train(
