@@ -515,3 +515,55 @@ fn limits_and_messages_say_what_is_wrong() {
         assert!(e.contains("permission denied"), "{e}");
     }
 }
+
+/// One bad file does not stop the others: a garbled `latest` in a sweep
+/// cell (the cell resumes from its newest pair), a garbled summary.json in
+/// a report (listed, left out).
+#[test]
+fn one_bad_file_does_not_stop_a_sweep_or_a_report() {
+    let d = dir("run_folders", "one-bad");
+    let data = hopper_dataset(&d, "hopper-medium-v2.hdf5");
+    let small: String = std::fs::read_to_string(small_config(&d)).unwrap();
+    let plan = d.join("plan.toml");
+    std::fs::write(
+        &plan,
+        format!(
+            "out = \"{}\"\ndatasets = [\"{}\"]\nseeds = 2\nsteps = 200\neval_every = 100\n\
+             eval_episodes = 1\nenv = \"hopper\"\n[dac]\n{small}",
+            d.join("runs").display(),
+            data.display()
+        ),
+    )
+    .unwrap();
+    // Seed 0 stopped after its step-100 checkpoint, its `latest` garbled.
+    let cell0 = d.join("runs/hopper-medium-v2__seed=0");
+    let o = dac(
+        &["sweep", plan.to_str().unwrap(), "--local", "1"],
+        &[(checkpoint::FAULT_VAR, "200:tensors")],
+    );
+    assert!(!o.status.success());
+    std::fs::write(cell0.join("checkpoints/latest"), "garbage\n").unwrap();
+    let dry = ok(&dac(&["sweep", plan.to_str().unwrap(), "--dry-run"], &[]));
+    assert!(dry.contains("resume"), "{dry}");
+    ok(&dac(
+        &["sweep", plan.to_str().unwrap(), "--local", "1"],
+        &[],
+    ));
+    for s in 0..2 {
+        assert!(
+            d.join(format!("runs/hopper-medium-v2__seed={s}/summary.json"))
+                .exists()
+        );
+    }
+    // A garbled summary.json: that run is listed, the other is reported.
+    std::fs::write(cell0.join("summary.json"), "{not json").unwrap();
+    let text = ok(&dac(&["report", d.join("runs").to_str().unwrap()], &[]));
+    assert!(
+        text.contains("Unreadable runs") && text.contains("seed=0"),
+        "{text}"
+    );
+    assert!(
+        text.lines().any(|l| l.starts_with("| hopper-medium-v2")),
+        "{text}"
+    );
+}
