@@ -48,8 +48,7 @@ pub fn acquire(dir: &Path, what: &str) -> Result<RunLock> {
     match file.try_lock() {
         Ok(()) => {}
         Err(TryLockError::WouldBlock) => {
-            let mut holder = String::new();
-            let _ = file.read_to_string(&mut holder);
+            let holder = read_pid(&mut file);
             let holder = holder.trim();
             let who = if holder.is_empty() {
                 "another process (its pid is not written yet)".to_string()
@@ -90,8 +89,7 @@ pub fn holder(dir: &Path) -> Result<Option<String>> {
             Ok(None)
         }
         Err(TryLockError::WouldBlock) => {
-            let mut s = String::new();
-            let _ = file.read_to_string(&mut s);
+            let s = read_pid(&mut file);
             Ok(Some(if s.trim().is_empty() {
                 "unknown".into()
             } else {
@@ -100,4 +98,21 @@ pub fn holder(dir: &Path) -> Result<Option<String>> {
         }
         Err(TryLockError::Error(e)) => bail!("{}: cannot test the lock: {e}", path.display()),
     }
+}
+
+/// The holder's pid as written in the lock file. A holder writes it right
+/// after taking the lock, so an empty file is read again for up to about
+/// 0.2 s (two processes started in the same instant meet in that gap).
+fn read_pid(file: &mut File) -> String {
+    for _ in 0..20 {
+        let mut s = String::new();
+        if file.seek(SeekFrom::Start(0)).is_ok() && file.read_to_string(&mut s).is_ok() {
+            let t = s.trim();
+            if !t.is_empty() && t.bytes().all(|b| b.is_ascii_digit()) {
+                return t.to_string();
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    String::new()
 }

@@ -181,8 +181,10 @@ fn sweep_children_die_with_the_sweep() {
         "--threads".into(),
         "1".into(),
     ]);
-    wait_for("the holder", Duration::from_secs(60), || {
-        dac::runlock::holder(&cell).unwrap().is_some()
+    wait_for("the holder and its pid", Duration::from_secs(60), || {
+        dac::runlock::holder(&cell)
+            .unwrap()
+            .is_some_and(|p| p.parse::<u32>().is_ok())
     });
     let o = dac(&["sweep", plan.to_str().unwrap(), "--local", "1"], &[]);
     let e = String::from_utf8_lossy(&o.stderr).into_owned();
