@@ -10,12 +10,14 @@
 //! normalisation a file stands for (docs/ALGORITHM.md section 11), below
 //! `env`, `data` and `dac`:
 //!
-//! - [`maze`]: AntMaze as a description (layouts, maps, flavours, specs);
+//! - [`maze`]: AntMaze as a description (layouts, flavours, specs);
+//! - [`map`]: maze maps and their goal and start cells;
 //! - [`names`]: what a path says (D4RL names and basenames, Minari folders);
 //! - [`minari`]: Minari's metadata and the simulator it names;
 //! - [`identify`]: both combined into a [`DatasetIdentity`].
 
 pub mod identify;
+pub mod map;
 pub mod maze;
 pub mod minari;
 pub mod names;

@@ -115,25 +115,24 @@ pub struct Online {
     pub map: RewardMap,
     /// The rest of the state.
     pub state: OnlineState,
-    /// How the online episodes are scored (the task's default unless the
-    /// run sets its own).
-    pub scoring: Scoring,
+    /// How the online episodes are scored (the run's [`Scoring`]).
+    scoring: Scoring,
     run_seed: u64,
 }
 
 impl Online {
     /// Starts the phase: the buffer filled with the shaped offline `data`,
     /// the fresh fine-tuning environment `env` reset for episode 0 (`seed`
-    /// is the run seed).
+    /// is the run seed); episodes are scored by `scoring`.
     pub fn start(
         data: &Transitions,
         mut env: Box<dyn Env>,
         seed: u64,
         capacity: usize,
+        scoring: Scoring,
     ) -> Result<Online> {
         let buffer = RingBuffer::from_offline(data, capacity, seed ^ BUFFER_SALT)?;
         let map = data.shaping.map(&data.trajectory_returns)?;
-        let task = env.task();
         let obs = env.reset(finetune_reset_seed(seed, 0));
         let state = OnlineState {
             env: env.snapshot(),
@@ -153,14 +152,14 @@ impl Online {
             env,
             map,
             state,
-            scoring: Scoring::of_task(task),
+            scoring,
             run_seed: seed,
         })
     }
 
     /// Continues a phase from a checkpoint: the offline part of the buffer
     /// rebuilt from `data` and the seed, the online `rows` put back, the
-    /// environment restored.
+    /// environment restored; episodes scored by `scoring`.
     pub fn resume(
         data: &Transitions,
         env: Box<dyn Env>,
@@ -168,9 +167,10 @@ impl Online {
         capacity: usize,
         state: OnlineState,
         rows: &OnlineRows,
+        scoring: Scoring,
     ) -> Result<Online> {
         let task = env.task();
-        let mut o = Online::start(data, env, seed, capacity)?;
+        let mut o = Online::start(data, env, seed, capacity, scoring)?;
         o.buffer.restore_online(rows)?;
         o.env
             .restore(&state.env)

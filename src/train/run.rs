@@ -83,9 +83,13 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
                         lp.agent.step, run.buffer_size
                     ));
                     let env = make_run_envs(run, 1, run.seed.wrapping_add(100))?.remove(0);
-                    let mut o = Online::start(&data, env, run.seed, run.buffer_size)?;
-                    o.scoring = run.scoring();
-                    lp.online = Some(o);
+                    lp.online = Some(Online::start(
+                        &data,
+                        env,
+                        run.seed,
+                        run.buffer_size,
+                        run.scoring(),
+                    )?);
                 }
                 let o = lp.online.as_mut().expect("started above");
                 if let Some(ep) = o.env_step(&lp.agent, lp.agent.step + 1)? {
@@ -296,12 +300,9 @@ fn start_or_resume(
                     run.buffer_size,
                     st,
                     rows,
+                    run.scoring(),
                 )
-                .with_context(|| format!("{}: resuming the online phase", out.display()))
-                .map(|mut o| {
-                    o.scoring = run.scoring();
-                    o
-                })?,
+                .with_context(|| format!("{}: resuming the online phase", out.display()))?,
             ),
             _ => None,
         };

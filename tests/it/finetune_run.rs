@@ -218,7 +218,14 @@ fn after_the_switch_batches_are_drawn_from_offline_and_online_rows_alike() {
     };
     c.total_steps = 1000;
     let agent = Agent::new(c, 1).unwrap();
-    let mut o = Online::start(&v, make_env(Task::Hopper).unwrap(), 9, 100_000).unwrap();
+    let mut o = Online::start(
+        &v,
+        make_env(Task::Hopper).unwrap(),
+        9,
+        100_000,
+        dac::task::Scoring::of_task(Task::Hopper),
+    )
+    .unwrap();
     let offline = o.buffer.len;
     assert_eq!(offline, v.len, "all offline rows fit");
     for i in 0..400 {

@@ -168,8 +168,10 @@ fn the_eval_env_spec_decides_the_evaluation_cells_and_scores() {
     for (k, env) in envs.iter_mut().enumerate() {
         let obs = env.reset(k as u64);
         assert!((obs[0] - r[0]).abs() <= 1.0 && (obs[1] - r[1]).abs() <= 1.0);
+        // The goal is the antmaze snapshot's task state.
+        let goal = env.snapshot().extra;
+        assert!((goal[0] - g[0]).abs() <= 1.0 && (goal[1] - g[1]).abs() <= 1.0);
         assert_eq!(env.max_episode_steps(), 1000);
-        let _ = g;
     }
     // Scores are Minari's: 100 (R - 0) / 80 of the mean return.
     let csv = std::fs::read_to_string(out.join("eval.csv")).unwrap();
