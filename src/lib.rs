@@ -48,7 +48,3 @@ pub mod sweep;
 pub mod task;
 pub mod tensor;
 pub mod train;
-
-// The algorithm's main types at the crate root, so users write `dac::Agent`
-// rather than `dac::dac::Agent` (the module keeps the layout's `src/dac`).
-pub use dac::{Agent, Batch, DacConfig, StepStats};

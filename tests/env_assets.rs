@@ -1,7 +1,9 @@
 //! A missing model file is a clear error naming the file and the fix. (Its
 //! own test binary: it sets DAC_MUJOCO_ASSETS for the whole process.)
 
-use dac::env::{MUJOCO_ASSETS_VAR, Task, make_env, mujoco_assets_dir};
+use dac::env::{MUJOCO_ASSETS_VAR, make_env, mujoco_assets_dir};
+
+use dac::task::Task;
 
 #[test]
 fn missing_model_file_says_what_and_how() {

@@ -88,8 +88,10 @@ struct Args {
 
 /// `--env-steps`: steps/s per environment (see [`Args::env_steps`]).
 fn env_steps(args: &Args) -> Result<()> {
-    use dac::env::antmaze::{AntMaze, AntMazeSpec, Flavour, Maze};
-    use dac::env::{Env, Task, make_env};
+    use dac::env::antmaze::AntMaze;
+    use dac::task::{AntMazeSpec, Flavour, Maze};
+    use dac::env::{Env, make_env};
+    use dac::task::Task;
     let window = if args.quick {
         0.2
     } else {

@@ -18,7 +18,8 @@ use anyhow::{Context, Result, bail};
 use crate::atomic::write_atomic_with;
 use crate::data::d4rl::{self, Columns, Extras, MetaValue, RawDataset};
 use crate::env::Env;
-use crate::env::antmaze::{AntMaze, AntMazeSpec, Flavour, Maze};
+use crate::env::antmaze::AntMaze;
+use crate::task::{AntMazeSpec, Flavour, Maze};
 use crate::env::navigator::Navigator;
 use crate::tensor::Rng;
 

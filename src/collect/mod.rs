@@ -74,7 +74,8 @@ use anyhow::{Context, Result, bail};
 use crate::atomic::{write_atomic, write_atomic_with};
 use crate::data::summary::{DatasetSummary, summarize};
 use crate::data::{MetaValue, d4rl};
-use crate::env::{Task, make_env, make_envs};
+use crate::env::{make_env, make_envs};
+use crate::task::Task;
 use crate::runtime::thread_pool;
 use crate::sac::agent::{Sac, SacConfig, SacStats};
 use crate::sac::nets::GaussianPolicy;
@@ -197,7 +198,7 @@ pub fn collect(args: &CollectArgs, progress: bool) -> Result<Outcome> {
 /// `dac collect --env antmaze-MAZE`: the scripted navigator's file
 /// ([`crate::env::navigator`]); only `--rows` (default 100,000), `--seed`
 /// and `--out` apply.
-fn run_antmaze(args: &CollectArgs, maze: crate::env::Maze) -> Result<()> {
+fn run_antmaze(args: &CollectArgs, maze: crate::task::Maze) -> Result<()> {
     let sac_only = [
         ("--train-steps", args.train_steps.is_some()),
         ("--resume", args.resume),

@@ -48,7 +48,7 @@ use crate::nn::optim::{Adam, AdamState, Schedule, clip_by_global_norm, polyak_up
 use crate::runtime::FlushDenormals;
 use crate::tensor::{Float, Rng, Tensor};
 
-pub use crate::data::Batch;
+use crate::data::Batch;
 
 /// Training statistics of one step, like the official logs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -189,7 +189,7 @@ impl Default for DacConfig {
     }
 }
 
-pub use crate::task::names::{PRESETS, preset_key, preset_task};
+use crate::task::names::preset_key;
 
 impl DacConfig {
     /// The published settings of one dataset (section 7), by name such as

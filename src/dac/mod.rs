@@ -24,5 +24,5 @@ pub mod policy;
 pub mod sampler;
 pub mod schedule;
 
-pub use agent::{Agent, Batch, StepStats};
+pub use agent::{Agent, StepStats};
 pub use config::DacConfig;

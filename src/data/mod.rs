@@ -26,7 +26,6 @@ use std::path::Path;
 
 use anyhow::Result;
 
-pub use crate::task::guess_task;
 pub use batch::{Batch, Batcher, Sampling};
 pub use d4rl::{Columns, Extras, MetaValue, NextObsSource, RawDataset};
 pub use h5::TRUNCATED_HINT;

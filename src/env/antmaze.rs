@@ -47,12 +47,9 @@ use anyhow::{Result, bail};
 use mujoco_rs::prelude::MjModel;
 
 use super::mujoco::{SimState, asset_path, load_model_text};
-use super::{Env, EnvSnapshot, Step, Task, check_action};
-pub use crate::task::maze::{
-    AntMazeSpec, CELL, Cell, D4RL_GOAL_RADIUS, Flavour, GYM_GOAL_RADIUS, Maze, MazeMap, RewardType,
-    dist,
-};
-pub use crate::task::names::{AntMazeDataset, antmaze_preset, identify_antmaze as identify};
+use super::{Env, EnvSnapshot, Step, check_action};
+use crate::task::Task;
+use crate::task::maze::{AntMazeSpec, CELL, Flavour, GYM_GOAL_RADIUS, RewardType, dist};
 use crate::tensor::Rng;
 
 /// The MJCF text of the task: the flavour's ant model with a box per

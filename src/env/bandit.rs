@@ -11,10 +11,7 @@
 use anyhow::{Result, bail};
 
 use super::{Env, EnvSnapshot, Step, Task, check_action};
-pub use crate::bandit::data::{
-    REWARD_CENTRE as BANDIT_TARGET, REWARD_NOISE as BANDIT_NOISE_STD,
-    true_reward as bandit_true_reward,
-};
+use crate::bandit::data::{REWARD_NOISE, true_reward};
 use crate::tensor::Rng;
 
 /// The 2-D bandit environment.
@@ -74,7 +71,7 @@ impl Env for Bandit {
         self.running = false;
         self.steps += 1;
         let reward =
-            bandit_true_reward([action[0], action[1]]) + BANDIT_NOISE_STD * self.rng.normal();
+            true_reward([action[0], action[1]]) + REWARD_NOISE * self.rng.normal();
         Ok(Step {
             obs: vec![0.0],
             reward,

@@ -48,10 +48,10 @@ pub mod replay;
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
-pub use crate::task::{EnvVersion, SimSpec, Task};
+use crate::task::{EnvVersion, SimSpec, Task};
 use crate::tensor::Rng;
-pub use antmaze::{AntMaze, AntMazeSpec, Flavour, Maze};
-pub use bandit::{BANDIT_NOISE_STD, BANDIT_TARGET, Bandit, bandit_true_reward};
+pub use antmaze::AntMaze;
+pub use bandit::Bandit;
 pub use mujoco::{Locomotion, LocomotionSpec, MUJOCO_ASSETS_VAR, mujoco_assets_dir};
 
 /// The outcome of one environment step.

@@ -24,7 +24,8 @@ use std::collections::VecDeque;
 
 use anyhow::{Result, bail};
 
-use super::antmaze::{AntMaze, AntMazeSpec, Maze};
+use super::antmaze::AntMaze;
+use crate::task::{AntMazeSpec, Maze};
 
 /// Hip amplitude A (rad).
 const HIP_AMPLITUDE: f64 = 0.5;

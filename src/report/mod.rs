@@ -35,7 +35,7 @@ use crate::plot::{BarChart, bar_chart};
 use crate::sweep::{dataset_stem, value_text};
 use crate::train::Summary;
 use crate::train::checkpoint;
-use crate::train::run::read_config;
+use crate::train::settings::read_config;
 
 /// Options of `dac report`.
 #[derive(clap::Args, Clone, Debug)]
@@ -164,9 +164,9 @@ pub fn load_run(dir: &Path) -> Result<Run> {
     }
     let r = &cfg.run;
     settings.insert("preset".into(), r.preset.clone());
-    settings.insert("steps".into(), r.steps.to_string());
-    settings.insert("eval_every".into(), r.eval_every.to_string());
-    settings.insert("eval_episodes".into(), r.eval_episodes.to_string());
+    settings.insert("steps".into(), r.protocol.steps.to_string());
+    settings.insert("eval_every".into(), r.protocol.eval_every.to_string());
+    settings.insert("eval_episodes".into(), r.protocol.eval_episodes.to_string());
     settings.insert("reward_shaping".into(), r.reward_shaping.to_string());
     let sp = dir.join("summary.json");
     let summary = if sp.exists() {
@@ -195,8 +195,8 @@ pub fn load_run(dir: &Path) -> Result<Run> {
                 .to_string()
         }),
         dataset_path: r.dataset.clone(),
-        seed: r.seed,
-        steps: r.steps,
+        seed: r.protocol.seed,
+        steps: r.protocol.steps,
         settings,
         summary,
         checkpoint,

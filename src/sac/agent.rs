@@ -76,7 +76,7 @@ impl SacConfig {
     }
 }
 
-pub use crate::data::Batch;
+use crate::data::Batch;
 
 /// Statistics of one update.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -39,7 +39,7 @@ pub fn run(plan: &Plan, workers: usize) -> Result<()> {
     for c in &plan.cells {
         if let Err(e) = c.prepare(plan) {
             if c.dir.join("config.toml").exists()
-                && let Err(r) = crate::train::run::read_config(&c.dir)
+                && let Err(r) = crate::train::settings::read_config(&c.dir)
             {
                 unreadable.push(format!("{}: {r:#}", c.name));
                 continue;

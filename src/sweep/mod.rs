@@ -82,11 +82,11 @@ use anyhow::{Context, Result, bail};
 
 use crate::atomic::write_atomic;
 use crate::dac::DacConfig;
-use crate::dac::config::preset_key;
+use crate::task::names::preset_key;
 use crate::task::Task;
 use crate::train::checkpoint;
-use crate::train::online::DEFAULT_BUFFER_SIZE;
-use crate::train::run::{RunConfig, read_config};
+use crate::train::protocol::Protocol;
+use crate::train::settings::{RunConfig, read_config};
 pub use plan::{MAX_SEEDS, dataset_stem, value_text};
 use plan::{effective_base, with_overrides};
 
@@ -104,23 +104,6 @@ pub struct SweepCli {
     /// Print the commands without running them (with --slurm: write the script only).
     #[arg(long)]
     pub dry_run: bool,
-}
-
-/// The training protocol every cell shares (`dac train`'s flags).
-#[derive(Clone, Debug, PartialEq)]
-pub struct Protocol {
-    /// `--steps`.
-    pub steps: u64,
-    /// `--eval-every`.
-    pub eval_every: u64,
-    /// `--eval-episodes`.
-    pub eval_episodes: usize,
-    /// `--log-every`.
-    pub log_every: u64,
-    /// `--finetune-at` (online fine-tuning), if set.
-    pub finetune_at: Option<u64>,
-    /// `--buffer-size`, if set.
-    pub buffer_size: Option<u64>,
 }
 
 /// The `[slurm]` table of a plan.
@@ -168,7 +151,8 @@ pub struct Plan {
     pub name: String,
     /// The output root (absolute).
     pub out: PathBuf,
-    /// Shared protocol.
+    /// The protocol every cell shares (each cell's seed replaces its
+    /// `seed`, which is 0 here).
     pub protocol: Protocol,
     /// `dac train --threads` of every cell.
     pub threads: usize,
@@ -215,9 +199,16 @@ impl Cell {
         self.dir.join("train.log")
     }
 
+    /// The cell's protocol: the plan's with the cell's seed.
+    pub fn protocol(&self, plan: &Plan) -> Protocol {
+        Protocol {
+            seed: self.seed,
+            ..plan.protocol.clone()
+        }
+    }
+
     /// The `dac train` arguments of a new run of this cell.
     pub fn train_args(&self, plan: &Plan) -> Vec<OsString> {
-        let p = &plan.protocol;
         let mut a: Vec<OsString> = vec!["train".into(), "--dataset".into()];
         a.push(self.dataset.clone().into());
         a.extend(["--env".into(), self.env.name().into()]);
@@ -226,24 +217,10 @@ impl Cell {
         }
         a.push("--config".into());
         a.push(self.config_file().into());
-        for (flag, v) in [
-            ("--steps", p.steps.to_string()),
-            ("--eval-every", p.eval_every.to_string()),
-            ("--eval-episodes", p.eval_episodes.to_string()),
-            ("--log-every", p.log_every.to_string()),
-            ("--seed", self.seed.to_string()),
-            ("--threads", plan.threads.to_string()),
-        ] {
+        for (flag, v) in self.protocol(plan).flags() {
             a.extend([flag.into(), v.into()]);
         }
-        for (flag, v) in [
-            ("--finetune-at", p.finetune_at),
-            ("--buffer-size", p.buffer_size),
-        ] {
-            if let Some(v) = v {
-                a.extend([flag.into(), v.to_string().into()]);
-            }
-        }
+        a.extend(["--threads".into(), plan.threads.to_string().into()]);
         a.push("--out".into());
         a.push(self.dir.clone().into());
         a
@@ -309,7 +286,6 @@ impl Cell {
     fn check_started(&self, plan: &Plan) -> Result<()> {
         let saved: RunConfig = read_config(&self.dir)?;
         let r = &saved.run;
-        let p = &plan.protocol;
         let mut diffs = Vec::new();
         if dataset_stem(&r.dataset) != dataset_stem(&self.dataset) {
             diffs.push(format!(
@@ -318,35 +294,8 @@ impl Cell {
                 self.dataset.display()
             ));
         }
-        let pairs = [
-            ("steps", r.steps, p.steps),
-            ("eval_every", r.eval_every, p.eval_every),
-            (
-                "eval_episodes",
-                r.eval_episodes as u64,
-                p.eval_episodes as u64,
-            ),
-            ("log_every", r.log_every, p.log_every),
-            ("seed", r.seed, self.seed),
-        ];
-        for (k, have, want) in pairs {
-            if have != want {
-                diffs.push(format!("{k} {have} (plan: {want})"));
-            }
-        }
-        let show = |v: Option<u64>| v.map_or("off".to_string(), |v| v.to_string());
-        if r.finetune_at != p.finetune_at {
-            diffs.push(format!(
-                "finetune_at {} (plan: {})",
-                show(r.finetune_at),
-                show(p.finetune_at)
-            ));
-        }
-        if p.finetune_at.is_some() {
-            let want = p.buffer_size.unwrap_or(DEFAULT_BUFFER_SIZE as u64);
-            if r.buffer_size as u64 != want {
-                diffs.push(format!("buffer_size {} (plan: {want})", r.buffer_size));
-            }
+        for d in self.protocol(plan).differences(&r.protocol) {
+            diffs.push(format!("{} {} (plan: {})", d.key, d.started, d.wanted));
         }
         let mut want = self.expected_config(plan)?;
         want.obs_dim = saved.dac.obs_dim;

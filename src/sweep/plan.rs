@@ -9,13 +9,12 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use serde::Deserialize;
 
-use super::{Cell, Plan, Protocol, SlurmOptions};
+use super::{Cell, Plan, SlurmOptions};
 use crate::dac::DacConfig;
-use crate::dac::config::{PRESETS, preset_key};
+use crate::task::names::{PRESETS, preset_key};
 use crate::task::Task;
-use crate::train::run::{
-    DEFAULT_EVAL_EPISODES, DEFAULT_EVAL_EVERY, DEFAULT_LOG_EVERY, DEFAULT_STEPS, parse_env,
-};
+use crate::train::protocol::{ProtocolArgs, Spelling};
+use crate::train::settings::parse_env;
 
 /// `[dac]` keys a plan may not set: the dataset and `steps` decide them.
 const FIXED_DAC_KEYS: [&str; 3] = ["obs_dim", "act_dim", "total_steps"];
@@ -328,26 +327,17 @@ impl Plan {
             .map(|e| parse_env(&e).map_err(|err| anyhow::anyhow!("plan: `env`: {err}")))
             .transpose()?;
         let presets = get_strs(&keys.preset, "preset", "")?;
-        let protocol = Protocol {
-            steps: get_pos(&keys.steps, "steps")?.unwrap_or(DEFAULT_STEPS),
-            eval_every: get_pos(&keys.eval_every, "eval_every")?.unwrap_or(DEFAULT_EVAL_EVERY),
-            eval_episodes: get_pos(&keys.eval_episodes, "eval_episodes")?
-                .map_or(DEFAULT_EVAL_EPISODES, |v| v as usize),
-            log_every: get_pos(&keys.log_every, "log_every")?.unwrap_or(DEFAULT_LOG_EVERY),
+        let protocol = ProtocolArgs {
+            steps: get_pos(&keys.steps, "steps")?,
+            eval_every: get_pos(&keys.eval_every, "eval_every")?,
+            eval_episodes: get_pos(&keys.eval_episodes, "eval_episodes")?.map(|v| v as usize),
+            log_every: get_pos(&keys.log_every, "log_every")?,
+            seed: None,
             finetune_at: get_count(&keys.finetune_at, "finetune_at")?,
-            buffer_size: get_pos(&keys.buffer_size, "buffer_size")?,
-        };
-        if let Some(k) = protocol.finetune_at
-            && k >= protocol.steps
-        {
-            bail!(
-                "plan: `finetune_at` {k} must be below `steps` {}: online fine-tuning would never start",
-                protocol.steps
-            );
+            buffer_size: get_pos(&keys.buffer_size, "buffer_size")?.map(|v| v as usize),
         }
-        if protocol.buffer_size.is_some() && protocol.finetune_at.is_none() {
-            bail!("plan: `buffer_size` is the fine-tuning buffer's: it needs `finetune_at`");
-        }
+        .resolve(Spelling::Key)
+        .map_err(|e| anyhow::anyhow!("plan: {e}"))?;
         let threads = get_pos(&keys.threads, "threads")?;
         let cpus = get_pos(&keys.cpus_per_task, "cpus_per_task")?;
         let threads = threads.or(cpus).unwrap_or(1) as usize;

@@ -17,7 +17,7 @@
 
 use serde::{Deserialize, Serialize};
 
-pub use super::map::{Cell, CellIndex, MazeMap};
+use super::map::MazeMap;
 use crate::tensor::Rng;
 
 /// The three maze layouts.

@@ -26,7 +26,8 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{Map, Value};
 
-use super::maze::{AntMazeSpec, Cell, Flavour, Maze, MazeMap, RewardType};
+use super::map::{Cell, MazeMap};
+use super::maze::{AntMazeSpec, Flavour, Maze, RewardType};
 use super::{EnvVersion, Task};
 
 /// A Gymnasium `EnvSpec` as Minari stores it.

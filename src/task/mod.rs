@@ -25,7 +25,8 @@ pub mod names;
 use serde::{Deserialize, Serialize};
 
 pub use identify::{DatasetIdentity, identify};
-pub use maze::{AntMazeSpec, Flavour, Maze, MazeMap, RewardType};
+pub use map::MazeMap;
+pub use maze::{AntMazeSpec, Flavour, Maze, RewardType};
 pub use minari::{GymSpec, MinariMetadata, SimSpec};
 pub use names::{PRESETS, guess_task, preset_key, preset_task};
 

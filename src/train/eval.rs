@@ -27,7 +27,8 @@ use rayon::prelude::*;
 
 use crate::dac::Agent;
 use crate::dac::policy::Acting;
-use crate::env::{Env, Task};
+use crate::env::Env;
+use crate::task::Task;
 use crate::task::Scoring;
 use crate::tensor::{Float, Rng, Tensor};
 

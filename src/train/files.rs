@@ -14,7 +14,7 @@ use super::checkpoint::{EvalRow, LoopState};
 use super::online::{Online, OnlineEpisode};
 use super::settings::{FINAL_EVALS, RunConfig, RunSettings};
 use crate::dac::StepStats;
-use crate::env::Task;
+use crate::task::Task;
 use crate::plot::{CurvesFigure, Panel, Series, curves_figure};
 
 /// `summary.json`.
@@ -193,7 +193,7 @@ pub(crate) fn summary(
     online: Option<&Online>,
     steps: u64,
 ) -> Summary {
-    let online = cfg.run.finetune_at.map(|k| {
+    let online = cfg.run.protocol.finetune_at.map(|k| {
         let st = online.map(|o| &o.state);
         let eps = st.map_or(&[][..], |s| &s.episodes[..]);
         let tail = &eps[eps.len().saturating_sub(10)..];
@@ -246,7 +246,7 @@ pub(crate) fn write_curve(
             .collect(),
     );
     let mut score_series = vec![score];
-    if let Some(k) = cfg.run.finetune_at {
+    if let Some(k) = cfg.run.protocol.finetune_at {
         let eps: &[OnlineEpisode] = online.map_or(&[], |o| &o.state.episodes);
         let online_pts: Vec<(f64, f64)> = eps
             .iter()
@@ -285,7 +285,7 @@ pub(crate) fn write_curve(
                 .file_name()
                 .map_or("".into(), |s| s.to_string_lossy()),
             cfg.run.preset,
-            cfg.run.seed
+            cfg.run.protocol.seed
         ),
         panels: vec![
             Panel {

@@ -5,6 +5,8 @@
 //!   actions clipped to [-1, 1], returns and normalised D4RL scores.
 //! - [`checkpoint`]: the whole run state as safetensors (weights, optimiser
 //!   moments) plus JSON (the rest), written atomically every evaluation.
+//! - [`protocol`]: the run protocol (steps, cadences, seed, fine-tuning), its
+//!   defaults, validation, flags and comparison with a started run.
 //! - [`settings`]: the run's settings and their resolution (new runs, `--resume`).
 //! - [`files`]: the CSV logs, `summary.json` and `curve.png`.
 //! - [`run`]: the run folder's lock and state, the training loop.
@@ -37,8 +39,11 @@ pub mod checkpoint;
 pub mod eval;
 pub mod files;
 pub mod online;
+pub mod protocol;
 pub mod run;
 pub mod settings;
 
 pub use eval::{Episode, EvalStats, act_per_episode, eval_seeds, evaluate, run_episodes};
-pub use run::{EvalReport, RunConfig, RunSettings, Summary, TrainArgs, eval_run, train};
+pub use files::Summary;
+pub use run::{EvalReport, eval_run, train};
+pub use settings::{RunConfig, RunSettings, TrainArgs};

@@ -43,9 +43,6 @@ const ACT_SALT: u64 = 0xac7_0f1e;
 /// Mixed into the fine-tuning environment's seed per episode.
 const RESET_SALT: u64 = 0xf1e7_0e5e;
 
-/// The buffer capacity C of the authors' code.
-pub const DEFAULT_BUFFER_SIZE: usize = 1_000_000;
-
 /// The reset seed of online episode `episode` (0, 1, ...) of a run seeded
 /// `run_seed`: drawn from `run_seed + 100`, the authors' fine-tuning
 /// environment seed, so it never repeats an evaluation episode's start.

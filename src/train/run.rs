@@ -13,26 +13,33 @@ use serde::{Deserialize, Serialize};
 
 use super::checkpoint::{self, EvalRow, LoopState};
 use super::eval::{EvalStats, eval_seeds, evaluate_scored};
+use super::files::{
+    Csv, ONLINE_HEADER, Summary, eval_header, eval_line,
+    metrics_header, metrics_line, online_line, score_label, summary, write_curve,
+};
 use super::online::Online;
+use super::settings::{
+    RunConfig, RunSettings, TrainArgs, config_text, load_data, make_run_envs,
+    out_dir, read_config, resolve_new, resolve_resume,
+};
 use crate::atomic::write_atomic;
-use crate::dac::{Agent, Batch, StepStats};
+use crate::dac::{Agent, StepStats};
+use crate::data::Batch;
 use crate::data::{Batcher, Sampling, Transitions};
 use crate::env::Env;
 use crate::runtime::thread_pool;
 
-pub use super::files::*;
-pub use super::settings::*;
 
 /// Mixed into the run seed to seed the batch sampler.
 const BATCHER_SALT: u64 = 0xba7c_4e55;
 
 /// Evaluates `agent` the way the run does after `agent.step` steps.
 pub fn evaluate_run(agent: &Agent<f32>, run: &RunSettings, episodes: usize) -> Result<EvalStats> {
-    let mut envs = make_run_envs(run, episodes, run.seed)?;
+    let mut envs = make_run_envs(run, episodes, run.protocol.seed)?;
     evaluate_scored(
         agent,
         &mut envs,
-        &eval_seeds(run.seed, agent.step, episodes),
+        &eval_seeds(run.protocol.seed, agent.step, episodes),
         run.scoring(),
     )
 }
@@ -44,9 +51,9 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
     let run = &cfg.run;
     // The environments are made before training so a missing MuJoCo set-up
     // fails now, not at the first evaluation.
-    let mut envs = make_run_envs(run, run.eval_episodes, run.seed)?;
+    let mut envs = make_run_envs(run, run.protocol.eval_episodes, run.protocol.seed)?;
     let mut lp = start_or_resume(args, &out, &cfg, &data)?;
-    if lp.agent.step >= run.steps {
+    if lp.agent.step >= run.protocol.steps {
         println!(
             "{}: already trained for {} steps",
             out.display(),
@@ -56,7 +63,7 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
 
     let pool = thread_pool(args.threads)?;
     let pb = progress::bar(
-        run.steps,
+        run.protocol.steps,
         args.progress,
         "steps, {per_sec}, score {msg}, eta {eta}",
     );
@@ -73,21 +80,21 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
     let bsz = cfg.dac.batch_size;
     let mut batch = Batch::zeros(bsz, data.obs_dim, data.act_dim);
     let halted = pool.install(|| -> Result<bool> {
-        while lp.agent.step < run.steps {
+        while lp.agent.step < run.protocol.steps {
             let t0 = Instant::now();
-            let online_now = run.finetune_at.is_some_and(|k| lp.agent.step >= k);
+            let online_now = run.protocol.finetune_at.is_some_and(|k| lp.agent.step >= k);
             if online_now {
                 if lp.online.is_none() {
                     pb.println(format!(
                         "step {}: online fine-tuning starts (buffer of {} rows)",
-                        lp.agent.step, run.buffer_size
+                        lp.agent.step, run.protocol.buffer_size
                     ));
-                    let env = make_run_envs(run, 1, run.seed.wrapping_add(100))?.remove(0);
+                    let env = make_run_envs(run, 1, run.protocol.seed.wrapping_add(100))?.remove(0);
                     lp.online = Some(Online::start(
                         &data,
                         env,
-                        run.seed,
-                        run.buffer_size,
+                        run.protocol.seed,
+                        run.protocol.buffer_size,
                         run.scoring(),
                     )?);
                 }
@@ -114,8 +121,8 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
                 return Err(diverged(&out, step, &st));
             }
             lp.state.acc.add(&st);
-            let eval_now = step % run.eval_every == 0 || step == run.steps;
-            if step % run.log_every == 0 || eval_now {
+            let eval_now = step % run.protocol.eval_every == 0 || step == run.protocol.steps;
+            if step % run.protocol.log_every == 0 || eval_now {
                 let m = lp.state.acc.take_mean();
                 lp.metrics.append(&metrics_line(step, &m))?;
                 lp.state.critic_loss.push((step, m.critic_loss));
@@ -175,8 +182,8 @@ fn prepare(args: &TrainArgs) -> Result<(PathBuf, RunConfig, Transitions, RunLock
         // Every evaluation episode has its own simulator (MuJoCo data of
         // about a megabyte for the largest task).
         crate::runtime::check_fits(
-            &format!("{} evaluation environments", cfg.run.eval_episodes),
-            cfg.run.eval_episodes as f64 * 1.0e6,
+            &format!("{} evaluation environments", cfg.run.protocol.eval_episodes),
+            cfg.run.protocol.eval_episodes as f64 * 1.0e6,
         )?;
         let data = load_data(&cfg.run)?;
         Some((cfg, data))
@@ -284,7 +291,7 @@ fn start_or_resume(
         println!("resuming {} from step {}", out.display(), ck.agent.step);
         let metrics = Csv::resume(out.join("metrics.csv"), ck.state.metrics_len)?;
         let evalf = Csv::resume(out.join("eval.csv"), ck.state.eval_len)?;
-        let online_csv = match run.finetune_at {
+        let online_csv = match run.protocol.finetune_at {
             Some(_) if ck.state.online_len > 0 => {
                 Some(Csv::resume(out.join("online.csv"), ck.state.online_len)?)
             }
@@ -295,9 +302,9 @@ fn start_or_resume(
             (Some(st), Some(rows)) => Some(
                 Online::resume(
                     data,
-                    make_run_envs(run, 1, run.seed.wrapping_add(100))?.remove(0),
-                    run.seed,
-                    run.buffer_size,
+                    make_run_envs(run, 1, run.protocol.seed.wrapping_add(100))?.remove(0),
+                    run.protocol.seed,
+                    run.protocol.buffer_size,
                     st,
                     rows,
                     run.scoring(),
@@ -333,12 +340,13 @@ fn start_or_resume(
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     write_atomic(&out.join("config.toml"), config_text(cfg)?.as_bytes())?;
     Ok(Loop {
-        agent: Agent::new(cfg.dac.clone(), run.seed).map_err(|e| anyhow::anyhow!("{e}"))?,
-        batcher: Batcher::new(data.len, Sampling::Shuffled, run.seed ^ BATCHER_SALT)?,
+        agent: Agent::new(cfg.dac.clone(), run.protocol.seed).map_err(|e| anyhow::anyhow!("{e}"))?,
+        batcher: Batcher::new(data.len, Sampling::Shuffled, run.protocol.seed ^ BATCHER_SALT)?,
         state: LoopState::default(),
         metrics: Csv::create(out.join("metrics.csv"), &metrics_header())?,
         evalf: Csv::create(out.join("eval.csv"), eval_header(run))?,
         online_csv: run
+            .protocol
             .finetune_at
             .map(|_| Csv::create(out.join("online.csv"), ONLINE_HEADER))
             .transpose()?,
@@ -383,7 +391,7 @@ fn evaluate_and_checkpoint(
     let ev = evaluate_scored(
         &lp.agent,
         envs,
-        &eval_seeds(run.seed, step, run.eval_episodes),
+        &eval_seeds(run.protocol.seed, step, run.protocol.eval_episodes),
         run.scoring(),
     )?;
     let row = EvalRow {
@@ -463,7 +471,7 @@ pub fn eval_run(
 ) -> Result<EvalReport> {
     let cfg = read_config(run_dir)?;
     let ck = checkpoint::load_latest(run_dir)?;
-    let n = episodes.unwrap_or(cfg.run.eval_episodes);
+    let n = episodes.unwrap_or(cfg.run.protocol.eval_episodes);
     if n == 0 {
         bail!("--episodes must be at least 1");
     }

@@ -9,10 +9,11 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
-use super::online::DEFAULT_BUFFER_SIZE;
+use super::protocol::{Protocol, ProtocolArgs, Spelling};
 use crate::dac::DacConfig;
 use crate::data::{self, RewardShaping, Transitions, ViewOptions};
-use crate::env::{Env, Task, make_sim_envs};
+use crate::env::{Env, make_sim_envs};
+use crate::task::Task;
 use crate::task::{
     AntMazeSpec, DatasetIdentity, EnvVersion, Flavour, Maze, PRESETS, RefScores, Scoring, SimSpec,
     preset_key,
@@ -20,7 +21,6 @@ use crate::task::{
 
 /// The run settings of `config.toml`'s `[run]` table.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct RunSettings {
     /// The dataset file.
     pub dataset: PathBuf,
@@ -47,30 +47,36 @@ pub struct RunSettings {
     pub dataset_fingerprint: Option<String>,
     /// The preset used, or `default` for the spec's defaults.
     pub preset: String,
-    /// Training steps.
-    pub steps: u64,
-    /// Evaluate (and checkpoint) every this many steps.
-    pub eval_every: u64,
-    /// Episodes per evaluation.
-    pub eval_episodes: usize,
-    /// Write a `metrics.csv` row every this many steps.
-    pub log_every: u64,
-    /// The run seed.
-    pub seed: u64,
+    /// Steps, evaluation and logging cadence, seed, fine-tuning (the
+    /// `[run]` keys `steps` ... `buffer_size`).
+    #[serde(flatten)]
+    pub protocol: Protocol,
     /// Reward shaping of the dataset view.
     pub reward_shaping: RewardShaping,
-    /// Online fine-tuning from this update on (`--finetune-at`); none =
-    /// offline only (docs/ALGORITHM.md section 9).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub finetune_at: Option<u64>,
-    /// Capacity of the fine-tuning buffer (`--buffer-size`).
-    #[serde(default = "default_buffer_size")]
-    pub buffer_size: usize,
 }
 
-pub(crate) fn default_buffer_size() -> usize {
-    DEFAULT_BUFFER_SIZE
-}
+/// The keys of `config.toml`'s `[run]` table. [`RunSettings`] flattens its
+/// [`Protocol`], which serde's `deny_unknown_fields` does not support, so
+/// [`read_config`] checks the keys against this list (a unit test keeps it
+/// equal to the fields).
+pub const RUN_KEYS: [&str; 16] = [
+    "dataset",
+    "env",
+    "antmaze",
+    "env_version",
+    "max_episode_steps",
+    "ref_scores",
+    "dataset_fingerprint",
+    "preset",
+    "steps",
+    "eval_every",
+    "eval_episodes",
+    "log_every",
+    "seed",
+    "finetune_at",
+    "buffer_size",
+    "reward_shaping",
+];
 
 impl RunSettings {
     /// The environment the run evaluates (and fine-tunes) in.
@@ -113,63 +119,63 @@ pub struct RunConfig {
     pub dac: DacConfig,
 }
 
-/// Options of `dac train` as typed; `None` means "not given".
-#[derive(Clone, Debug, Default)]
+/// Options of `dac train` as typed; `None` means "not given". The binary
+/// derives its flags from this type.
+#[derive(clap::Args, Clone, Debug, Default)]
 pub struct TrainArgs {
-    /// `--dataset`.
+    /// The dataset (a D4RL-layout HDF5 file, e.g. hopper-medium-replay-v2.hdf5).
+    #[arg(long)]
     pub dataset: Option<PathBuf>,
-    /// `--env`.
+    /// The task: hopper, walker2d, halfcheetah or antmaze [default: from the
+    /// dataset's Minari metadata, else its file name].
+    #[arg(long)]
     pub env: Option<String>,
-    /// `--preset`.
-    pub preset: Option<String>,
-    /// `--config`: a TOML file of [`DacConfig`] keys overriding the preset.
-    pub config: Option<PathBuf>,
-    /// `--steps` (default 2,000,000).
-    pub steps: Option<u64>,
-    /// `--eval-every` (default 10,000).
-    pub eval_every: Option<u64>,
-    /// `--eval-episodes` (default 10).
-    pub eval_episodes: Option<usize>,
-    /// `--log-every` (default 1,000).
-    pub log_every: Option<u64>,
-    /// `--seed` (default 0).
-    pub seed: Option<u64>,
-    /// `--threads` (default all cores).
-    pub threads: Option<usize>,
-    /// `--out` (default `runs/<dataset name>-s<seed>`).
-    pub out: Option<PathBuf>,
-    /// `--resume`.
-    pub resume: bool,
-    /// `--finetune-at` (default: offline only).
-    pub finetune_at: Option<u64>,
-    /// `--buffer-size` (default 1,000,000).
-    pub buffer_size: Option<usize>,
-    /// `--maze` (antmaze; default from the file name).
-    pub maze: Option<String>,
-    /// `--antmaze-flavour` (antmaze; default from the file name, else d4rl-v0).
-    pub antmaze_flavour: Option<String>,
-    /// `--env-version` (locomotion: v4 or v5; default from the metadata or
-    /// the folder, else v4).
-    pub env_version: Option<String>,
-    /// `--reward-shaping` (default: the task's rule, docs/ALGORITHM.md
-    /// section 6).
+    /// Reward shaping of the dataset view: iql_locomotion (the task's rule,
+    /// the default), antmaze_minus_one, antmaze_scaled, antmaze_minus_quarter,
+    /// antmaze_x100 or none.
+    #[arg(long)]
     pub reward_shaping: Option<RewardShaping>,
-    /// `--allow-other-dataset`: resume on data whose fingerprint differs.
+    /// With --resume: go on although the dataset is not the one the run
+    /// trained on (its fingerprint differs).
+    #[arg(long)]
     pub allow_other_dataset: bool,
-    /// Stop (as if killed) once this many steps are done; for tests.
+    /// Gymnasium's version of a locomotion task: v4 or v5 [default: from the
+    /// metadata, else v5 for Minari `mujoco/` folders, else v4].
+    #[arg(long)]
+    pub env_version: Option<String>,
+    /// The maze of an antmaze run: umaze, medium or large [default: from the file name].
+    #[arg(long)]
+    pub maze: Option<String>,
+    /// The AntMaze version evaluated in: d4rl-v0, d4rl-v2, gym-v4,
+    /// gym-v4-reset-target, gym-v4-episodic, gym-v4-diverse-gr [default: from the file name, else d4rl-v0].
+    #[arg(long)]
+    pub antmaze_flavour: Option<String>,
+    /// A preset of docs/ALGORITHM.md section 7 (default: inferred from the file name).
+    #[arg(long)]
+    pub preset: Option<String>,
+    /// A TOML file of DacConfig keys overriding the preset (e.g. `hidden = 32`).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Steps, evaluation cadence, seed and fine-tuning.
+    #[command(flatten)]
+    pub protocol: ProtocolArgs,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Output directory [default: runs/<dataset>-s<seed>].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Continue the run in --out from its newest checkpoint.
+    #[arg(long)]
+    pub resume: bool,
+    /// Stop once this many steps are done, as if killed (for tests).
+    #[arg(long, hide = true)]
     pub halt_at: Option<u64>,
-    /// Show the progress bar (on a terminal).
+    /// Show the progress bar (on a terminal; the binary sets it).
+    #[arg(skip)]
     pub progress: bool,
 }
 
-/// The spec's protocol: 2M steps.
-pub const DEFAULT_STEPS: u64 = 2_000_000;
-/// Evaluate every 10k steps.
-pub const DEFAULT_EVAL_EVERY: u64 = 10_000;
-/// 10 episodes per evaluation.
-pub const DEFAULT_EVAL_EPISODES: usize = 10;
-/// A metrics row every 1k steps.
-pub const DEFAULT_LOG_EVERY: u64 = 1_000;
 /// The final score averages this many last evaluations.
 pub const FINAL_EVALS: usize = 5;
 
@@ -396,32 +402,10 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
     if let Some(c) = &args.config {
         dac = apply_overrides(&dac, c)?;
     }
-    let steps = args.steps.unwrap_or(DEFAULT_STEPS);
-    let eval_every = args.eval_every.unwrap_or(DEFAULT_EVAL_EVERY);
-    let eval_episodes = args.eval_episodes.unwrap_or(DEFAULT_EVAL_EPISODES);
-    let log_every = args.log_every.unwrap_or(DEFAULT_LOG_EVERY);
-    if steps == 0 || eval_every == 0 || eval_episodes == 0 || log_every == 0 {
-        bail!("--steps, --eval-every, --eval-episodes and --log-every must be at least 1");
-    }
-    dac.total_steps = steps;
+    let protocol = args.protocol.resolve(Spelling::Flag)?;
+    protocol.check_batch(dac.batch_size, Spelling::Flag)?;
+    dac.total_steps = protocol.steps;
     dac.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
-    let buffer_size = args.buffer_size.unwrap_or(DEFAULT_BUFFER_SIZE);
-    if args.buffer_size.is_some() && args.finetune_at.is_none() {
-        bail!("--buffer-size is the fine-tuning buffer's: it needs --finetune-at");
-    }
-    if let Some(k) = args.finetune_at {
-        if k >= steps {
-            bail!(
-                "--finetune-at {k}: online fine-tuning would never start, the run has --steps {steps}"
-            );
-        }
-        if buffer_size < dac.batch_size {
-            bail!(
-                "--buffer-size {buffer_size} is smaller than a batch ({} rows)",
-                dac.batch_size
-            );
-        }
-    }
     Ok(RunConfig {
         run: RunSettings {
             dataset,
@@ -432,16 +416,10 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
             ref_scores: id.ref_scores,
             dataset_fingerprint: None,
             preset,
-            steps,
-            eval_every,
-            eval_episodes,
-            log_every,
-            seed: args.seed.unwrap_or(0),
+            protocol,
             reward_shaping: args
                 .reward_shaping
                 .unwrap_or(RewardShaping::default_for(env)),
-            finetune_at: args.finetune_at,
-            buffer_size,
         },
         dac,
     })
@@ -462,7 +440,7 @@ pub fn out_dir(args: &TrainArgs) -> Result<PathBuf> {
             d.file_stem()
                 .map_or("run".into(), |s| s.to_string_lossy().into_owned())
         });
-    Ok(PathBuf::from("runs").join(format!("{stem}-s{}", args.seed.unwrap_or(0))))
+    Ok(PathBuf::from("runs").join(format!("{stem}-s{}", args.protocol.seed.unwrap_or(0))))
 }
 
 /// The last line of a `config.toml` `dac` writes: a TOML comment with the
@@ -503,7 +481,20 @@ pub fn read_config(run: &Path) -> Result<RunConfig> {
             );
         }
     }
-    toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {}", p.display(), e.message()))
+    let table: toml::Table =
+        toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {}", p.display(), e.message()))?;
+    if let Some(toml::Value::Table(run)) = table.get("run")
+        && let Some(k) = run.keys().find(|k| !RUN_KEYS.contains(&k.as_str()))
+    {
+        bail!(
+            "{}: unknown key `{k}` in [run]; the keys are {}",
+            p.display(),
+            RUN_KEYS.join(", ")
+        );
+    }
+    toml::Value::Table(table)
+        .try_into()
+        .map_err(|e: toml::de::Error| anyhow::anyhow!("{}: {}", p.display(), e.message()))
 }
 
 /// With `--resume`: the saved settings, checked against any option given.
@@ -544,28 +535,8 @@ pub(crate) fn resolve_resume(args: &TrainArgs, out: &Path) -> Result<RunConfig> 
     {
         return Err(differs("--env-version"));
     }
-    let checks = [
-        ("--steps", args.steps.map(|v| v != r.steps)),
-        ("--eval-every", args.eval_every.map(|v| v != r.eval_every)),
-        (
-            "--eval-episodes",
-            args.eval_episodes.map(|v| v != r.eval_episodes),
-        ),
-        ("--log-every", args.log_every.map(|v| v != r.log_every)),
-        ("--seed", args.seed.map(|v| v != r.seed)),
-        (
-            "--finetune-at",
-            args.finetune_at.map(|v| Some(v) != r.finetune_at),
-        ),
-        (
-            "--buffer-size",
-            args.buffer_size.map(|v| v != r.buffer_size),
-        ),
-    ];
-    for (name, d) in checks {
-        if d == Some(true) {
-            return Err(differs(name));
-        }
+    if let Some(d) = args.protocol.over(&r.protocol).differences(&r.protocol).first() {
+        return Err(differs(&Spelling::Flag.name(d.key)));
     }
     if args.reward_shaping.is_some_and(|s| s != r.reward_shaping) {
         return Err(differs("--reward-shaping"));
@@ -585,4 +556,39 @@ pub fn load_data(run: &RunSettings) -> Result<Transitions> {
         clip_actions: true,
     };
     data::load_transitions(&run.dataset, &opts, Some(run.env))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_keys_are_the_fields() {
+        let run = RunSettings {
+            dataset: "d.hdf5".into(),
+            env: Task::Antmaze,
+            antmaze: Some(AntMazeSpec::new(Maze::Umaze, Flavour::D4rlV0)),
+            env_version: Some(EnvVersion::V5),
+            max_episode_steps: Some(500),
+            ref_scores: Some(RefScores {
+                min: 0.0,
+                max: 1.0,
+            }),
+            dataset_fingerprint: Some("f".into()),
+            preset: "default".into(),
+            protocol: Protocol {
+                finetune_at: Some(3),
+                ..Protocol::default()
+            },
+            reward_shaping: RewardShaping::None,
+        };
+        let t = toml::Table::try_from(&run).unwrap();
+        let mut have: Vec<&str> = t.keys().map(String::as_str).collect();
+        let mut want = RUN_KEYS.to_vec();
+        have.sort_unstable();
+        want.sort_unstable();
+        assert_eq!(have, want);
+        let back: RunSettings = toml::Value::Table(t).try_into().unwrap();
+        assert_eq!(back, run);
+    }
 }

@@ -13,7 +13,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use dac::env::Env;
-use dac::env::antmaze::{AntMaze, AntMazeSpec, Flavour, Maze};
+use dac::env::antmaze::AntMaze;
+use dac::task::{AntMazeSpec, Flavour, Maze};
 use dac::tensor::Rng;
 use serde_json::{Value, json};
 

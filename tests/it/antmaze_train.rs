@@ -12,7 +12,8 @@ use crate::support::small_config;
 use std::path::{Path, PathBuf};
 
 use dac::data::{self, d4rl};
-use dac::env::antmaze::{AntMazeSpec, Flavour, Maze, identify};
+use dac::task::names::identify_antmaze;
+use dac::task::{AntMazeSpec, Flavour, Maze};
 use dac::env::navigator::shortest_path;
 use dac::train::checkpoint;
 use support::{dac, fails, ok};
@@ -92,7 +93,7 @@ fn the_collected_file_is_a_real_episode_stream_that_reaches_the_goal() {
             shaping: data::RewardShaping::IqlLocomotion,
             clip_actions: true,
         },
-        Some(dac::env::Task::Antmaze),
+        Some(dac::task::Task::Antmaze),
     )
     .unwrap();
     assert_eq!(view.num_trajectories() as f64, eps);
@@ -311,15 +312,15 @@ fn antmaze_dataset_names_say_the_preset_maze_and_flavour() {
             gym,
         ),
     ] {
-        let a = identify(Path::new(path)).unwrap_or_else(|| panic!("{path}"));
+        let a = identify_antmaze(Path::new(path)).unwrap_or_else(|| panic!("{path}"));
         assert_eq!(
             (a.preset, a.maze, a.flavour),
             (preset, maze, flavour),
             "{path}"
         );
         assert_eq!(
-            dac::dac::config::preset_task(preset),
-            Some(dac::env::Task::Antmaze)
+            dac::task::names::preset_task(preset),
+            Some(dac::task::Task::Antmaze)
         );
     }
     for path in [
@@ -327,7 +328,7 @@ fn antmaze_dataset_names_say_the_preset_maze_and_flavour() {
         "antmaze-huge-v0.hdf5",
         "D4RL/antmaze/umaze-play-v1",
     ] {
-        assert!(identify(Path::new(path)).is_none(), "{path}");
+        assert!(identify_antmaze(Path::new(path)).is_none(), "{path}");
     }
 }
 
@@ -353,7 +354,7 @@ fn the_navigator_plans_through_free_cells() {
 fn bad_antmaze_input_fails_with_one_line() {
     let d = dir("bad");
     let file = collected(&d);
-    let hopper = support::task_dataset(&d, dac::env::Task::Hopper, "hopper-medium-v2.hdf5", 300);
+    let hopper = support::task_dataset(&d, dac::task::Task::Hopper, "hopper-medium-v2.hdf5", 300);
     // A file whose name says nothing, holding 11-d hopper observations.
     let unnamed = d.join("maze-run.hdf5");
     std::fs::copy(&hopper, &unnamed).unwrap();

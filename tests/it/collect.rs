@@ -11,7 +11,8 @@ use std::process::{Command, Output};
 
 use dac::collect::{CollectArgs, Outcome, collect, eval_seeds, evaluate};
 use dac::data::{self, RawDataset};
-use dac::env::{Task, make_env, make_envs};
+use dac::env::{make_env, make_envs};
+use dac::task::Task;
 use dac::nn::Linear;
 use dac::nn::{Activation, Mlp};
 use dac::sac::nets::GaussianPolicy;

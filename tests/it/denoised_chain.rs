@@ -12,7 +12,8 @@ use dac::dac::fused::Workspaces;
 use dac::dac::nets::{Actor, Critic};
 use dac::dac::sampler::{ChainNoise, SamplerOpts, sample_with};
 use dac::dac::schedule::{NoiseSchedule, ScheduleKind};
-use dac::dac::{Agent, Batch};
+use dac::dac::Agent;
+use dac::data::Batch;
 use dac::nn::ParamSet;
 use dac::tensor::{Float, Rng, Tensor};
 

@@ -1,14 +1,16 @@
 //! The 2-D bandit of docs/ALGORITHM.md section 8: reward, noise, one-step episodes.
 
-use dac::env::{BANDIT_TARGET, Task, bandit_true_reward, make_env};
+use dac::bandit::data::{REWARD_CENTRE, true_reward};
+use dac::env::make_env;
+use dac::task::Task;
 
 #[test]
 fn true_reward_is_minus_the_distance_to_the_target() {
-    assert_eq!(bandit_true_reward(BANDIT_TARGET), 0.0);
-    assert_eq!(bandit_true_reward([0.4, 0.6]), -1.0);
+    assert_eq!(true_reward(REWARD_CENTRE), 0.0);
+    assert_eq!(true_reward([0.4, 0.6]), -1.0);
     // (-0.6, 0.6) to (0.4, -0.4): distance sqrt(2).
-    assert!((bandit_true_reward([-0.6, 0.6]) + 2f64.sqrt()).abs() < 1e-15);
-    assert!((bandit_true_reward([0.7, 0.0]) + 0.5).abs() < 1e-15);
+    assert!((true_reward([-0.6, 0.6]) + 2f64.sqrt()).abs() < 1e-15);
+    assert!((true_reward([0.7, 0.0]) + 0.5).abs() < 1e-15);
 }
 
 #[test]
@@ -23,7 +25,7 @@ fn every_step_is_terminal_with_noise_of_std_half() {
         let s = env.step(&a).unwrap();
         assert_eq!(s.obs, vec![0.0]);
         assert!(s.terminated && !s.truncated);
-        noise.push(s.reward - bandit_true_reward(a));
+        noise.push(s.reward - true_reward(a));
         // The episode is over after one step.
         assert!(env.step(&a).is_err());
     }

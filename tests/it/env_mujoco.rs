@@ -2,7 +2,9 @@
 //! the 1000-step time limit, determinism and error handling. (Agreement
 //! with Gymnasium is tests/env_parity.rs.)
 
-use dac::env::{Env, Locomotion, Task, make_envs};
+use dac::env::{Env, Locomotion, make_envs};
+
+use dac::task::Task;
 
 const TASKS: [Task; 3] = [Task::Hopper, Task::Walker2d, Task::Halfcheetah];
 

@@ -11,7 +11,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use dac::env::{Env, EnvVersion, SimSpec, Task, make_sim_envs};
+use dac::env::{Env, make_sim_envs};
+
+use dac::task::{EnvVersion, SimSpec, Task};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 

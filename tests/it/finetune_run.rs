@@ -15,7 +15,8 @@ use std::process::Output;
 
 use dac::dac::{Agent, DacConfig};
 use dac::data::{Batch, RewardShaping, Transitions, ViewOptions, load_transitions, online_mask};
-use dac::env::{Task, make_env};
+use dac::env::make_env;
+use dac::task::Task;
 use dac::tensor::Rng;
 use dac::train::checkpoint;
 use dac::train::online::{Online, finetune_reset_seed};

@@ -16,7 +16,8 @@ use dac::dac::nets::{Actor, Critic};
 use dac::dac::policy::FrozenPolicy;
 use dac::dac::sampler::{SAMPLE_BLOCK_ROWS, SamplerOpts, sample};
 use dac::dac::schedule::{NoiseSchedule, ScheduleKind};
-use dac::dac::{Agent, Batch, StepStats};
+use dac::dac::{Agent, StepStats};
+use dac::data::Batch;
 use dac::nn::ParamSet;
 use dac::tensor::{Float, Rng, Tensor};
 

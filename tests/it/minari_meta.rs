@@ -12,7 +12,8 @@ use std::process::Command;
 use std::sync::OnceLock;
 
 use dac::data::{self, Columns, Extras, RawDataset};
-use dac::env::{EnvVersion, SimSpec, Task, make_sim_envs};
+use dac::env::make_sim_envs;
+use dac::task::{EnvVersion, SimSpec, Task};
 use dac::task::{Flavour, Maze};
 use serde_json::Value;
 
@@ -121,7 +122,7 @@ fn an_antmaze_folder_of_any_name_is_what_its_metadata_says() {
     // --env antmaze is optional, and --maze umaze agrees.
     let out = dir("minari_meta", "anyname-run").join("run");
     ok(&train(&d, &out, &["--maze", "umaze"]));
-    let cfg = dac::train::run::read_config(&out).unwrap();
+    let cfg = dac::train::settings::read_config(&out).unwrap();
     let spec = cfg.run.antmaze.as_ref().unwrap();
     assert_eq!((spec.maze, spec.flavour.name()), (Maze::Umaze, "gym-v4"));
     assert_eq!(spec.max_episode_steps, 700);
@@ -153,7 +154,7 @@ fn the_eval_env_spec_decides_the_evaluation_cells_and_scores() {
 
     let out = dir("minari_meta", "eval-cells").join("run");
     ok(&train(&d, &out, &[]));
-    let cfg = dac::train::run::read_config(&out).unwrap();
+    let cfg = dac::train::settings::read_config(&out).unwrap();
     assert_eq!(cfg.run.preset, "antmaze-medium-play");
     let spec = cfg.run.antmaze.clone().unwrap();
     assert_eq!(spec.gym_goal_cells(), vec![(6, 6)]);
@@ -163,7 +164,7 @@ fn the_eval_env_spec_decides_the_evaluation_cells_and_scores() {
     // The evaluation environment starts every episode in cell (1, 1) with
     // the goal in cell (6, 6), as gymnasium-robotics does for this spec
     // (tests/it/antmaze_parity.rs pins the resets against it).
-    let mut envs = dac::train::run::make_run_envs(&cfg.run, 2, cfg.run.seed).unwrap();
+    let mut envs = dac::train::settings::make_run_envs(&cfg.run, 2, cfg.run.protocol.seed).unwrap();
     let (g, r) = (spec.cell_centre((6, 6)), spec.cell_centre((1, 1)));
     for (k, env) in envs.iter_mut().enumerate() {
         let obs = env.reset(k as u64);
@@ -216,7 +217,7 @@ fn a_map_of_its_own_with_its_flags_and_time_limit() {
     assert_eq!(a["max_episode_steps"], 120);
     let out = dir("minari_meta", "own-map-run").join("run");
     ok(&train(&d, &out, &[]));
-    let cfg = dac::train::run::read_config(&out).unwrap();
+    let cfg = dac::train::settings::read_config(&out).unwrap();
     let spec = cfg.run.antmaze.clone().unwrap();
     assert!(spec.custom_map());
     assert_eq!(spec.max_episode_steps, 120);
@@ -233,7 +234,7 @@ fn a_map_of_its_own_with_its_flags_and_time_limit() {
         text.contains("#R.#C.#") && text.contains("max_episode_steps = 120"),
         "{text}"
     );
-    let envs = dac::train::run::make_run_envs(&cfg.run, 1, 0).unwrap();
+    let envs = dac::train::settings::make_run_envs(&cfg.run, 1, 0).unwrap();
     assert_eq!(envs[0].max_episode_steps(), 120);
 }
 
@@ -260,7 +261,7 @@ fn minari_locomotion_is_gymnasium_v5() {
         );
         let out = dir("minari_meta", &format!("v5-run-{task}")).join("run");
         ok(&train(&d, &out, &[]));
-        let cfg = dac::train::run::read_config(&out).unwrap();
+        let cfg = dac::train::settings::read_config(&out).unwrap();
         assert_eq!(cfg.run.env, task);
         assert_eq!(cfg.run.env_version, Some(EnvVersion::V5));
         assert_eq!(
@@ -573,7 +574,7 @@ fn sweep_plans_take_the_task_from_the_metadata() {
         "{out}"
     );
     let run = |name: &str| {
-        dac::train::run::read_config(&d.join("runs").join(format!("{name}__seed=0"))).unwrap()
+        dac::train::settings::read_config(&d.join("runs").join(format!("{name}__seed=0"))).unwrap()
     };
     let a = run("medium-play-v1");
     assert_eq!(

@@ -9,10 +9,11 @@ use std::path::{Path, PathBuf};
 use dac::dac::DacConfig;
 use dac::dac::config::QTarget;
 use dac::data::RewardShaping;
-use dac::env::Task;
+use dac::task::Task;
 use dac::report::Stats;
 use dac::train::Summary;
-use dac::train::run::{RunConfig, RunSettings};
+use dac::train::protocol::Protocol;
+use dac::train::settings::{RunConfig, RunSettings};
 use support::*;
 
 struct Fake<'a> {
@@ -41,14 +42,16 @@ fn fake(dir: &Path, f: &Fake) -> PathBuf {
             ref_scores: None,
             dataset_fingerprint: None,
             preset: preset.into(),
-            steps: 1000,
-            eval_every: 100,
-            eval_episodes: 10,
-            log_every: 100,
-            seed: f.seed,
+            protocol: Protocol {
+                steps: 1000,
+                eval_every: 100,
+                eval_episodes: 10,
+                log_every: 100,
+                seed: f.seed,
+                finetune_at: None,
+                buffer_size: 1_000_000,
+            },
             reward_shaping: RewardShaping::IqlLocomotion,
-            finetune_at: None,
-            buffer_size: 1_000_000,
         },
         dac,
     };

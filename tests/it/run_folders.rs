@@ -73,8 +73,8 @@ fn two_writers_never_share_a_folder() {
         "{e}"
     );
     // The folder is the winner's alone.
-    let c = dac::train::run::read_config(&out).unwrap();
-    assert_eq!(c.run.seed.to_string(), won);
+    let c = dac::train::settings::read_config(&out).unwrap();
+    assert_eq!(c.run.protocol.seed.to_string(), won);
     let eval = read(&out.join("eval.csv"));
     let steps: Vec<u64> = eval
         .lines()
@@ -380,7 +380,7 @@ fn reports_keep_two_datasets_of_one_name_apart() {
         let data = if task_seed == 0 {
             hopper_dataset(&folder, "hopper.hdf5")
         } else {
-            task_dataset(&folder, dac::env::Task::Hopper, "hopper.hdf5", 1200)
+            task_dataset(&folder, dac::task::Task::Hopper, "hopper.hdf5", 1200)
         };
         let out = d.join("runs").join(sub);
         ok(&dac_cmd(&train_args(

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use dac::sweep::{Plan, Status, slurm};
-use dac::train::run::{RunConfig, read_config};
+use dac::train::settings::{RunConfig, read_config};
 use support::*;
 
 fn write_plan(d: &Path, body: &str) -> PathBuf {
@@ -80,7 +80,7 @@ hidden = 32
         (cfg.rho, cfg.q_target, cfg.hidden, cfg.total_steps),
         (1.5, dac::dac::config::QTarget::Min, 32, 300)
     );
-    assert_eq!(c.env, dac::env::Task::Hopper);
+    assert_eq!(c.env, dac::task::Task::Hopper);
     let args: Vec<String> = c
         .train_args(&plan)
         .iter()
@@ -389,10 +389,10 @@ fn local_sweep_skips_finished_resumes_checkpointed_and_restarts_the_rest() {
         let cfg: RunConfig = read_config(&c.dir).unwrap();
         let rho = if c.name.contains("rho=0") { 0.0 } else { 1.5 };
         assert_eq!(
-            (cfg.dac.rho, cfg.dac.hidden, cfg.run.seed),
+            (cfg.dac.rho, cfg.dac.hidden, cfg.run.protocol.seed),
             (rho, 16, c.seed)
         );
-        assert_eq!((cfg.run.steps, cfg.run.eval_episodes), (200, 2));
+        assert_eq!((cfg.run.protocol.steps, cfg.run.protocol.eval_episodes), (200, 2));
         assert_eq!(summary(&c.dir).steps, 200);
         let log = read(&c.log_file());
         assert!(
@@ -607,7 +607,7 @@ fn plans_set_online_fine_tuning_for_every_cell() {
     )
     .unwrap();
     assert_eq!(plan.protocol.finetune_at, Some(100));
-    assert_eq!(plan.protocol.buffer_size, Some(5000));
+    assert_eq!(plan.protocol.buffer_size, 5000);
     for c in &plan.cells {
         let args: Vec<String> = c
             .train_args(&plan)
@@ -678,12 +678,12 @@ fn the_shipped_antmaze_plan_is_the_papers_protocol() {
         "antmaze-large-diverse",
     ];
     for (k, c) in plan.cells.iter().enumerate() {
-        assert_eq!(c.env, dac::env::Task::Antmaze);
+        assert_eq!(c.env, dac::task::Task::Antmaze);
         assert_eq!(c.seed, (k % 8) as u64);
         let p = presets[k / 8];
-        let a = dac::env::antmaze::identify(&c.dataset).unwrap();
+        let a = dac::task::names::identify_antmaze(&c.dataset).unwrap();
         assert_eq!(a.preset, p, "{}", c.name);
-        assert_eq!(a.flavour, dac::env::Flavour::D4rlV0);
+        assert_eq!(a.flavour, dac::task::Flavour::D4rlV0);
         let cfg = c.expected_config(&plan).unwrap();
         assert_eq!(
             cfg,

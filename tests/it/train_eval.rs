@@ -5,7 +5,8 @@
 
 use dac::dac::policy::Acting;
 use dac::dac::{Agent, DacConfig};
-use dac::env::{Task, make_envs};
+use dac::env::make_envs;
+use dac::task::Task;
 use dac::tensor::{Rng, Tensor};
 use dac::train::checkpoint::{tensors_from_bytes, tensors_to_bytes};
 use dac::train::eval::{Episode, EvalStats, act_per_episode, policy_rng};
@@ -29,7 +30,7 @@ fn agent(n_a: usize, act_temperature: f64, seed: u64) -> Agent<f32> {
     let mut a = Agent::<f32>::new(cfg, seed).unwrap();
     let mut rng = Rng::new(seed + 1);
     for _ in 0..5 {
-        let b = dac::dac::Batch {
+        let b = dac::data::Batch {
             s: Tensor::randn(16, 11, &mut rng),
             a: Tensor::rand_uniform(16, 3, -1.0, 1.0, &mut rng),
             r: Tensor::randn(16, 1, &mut rng),

@@ -7,7 +7,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use dac::data::{self, Extras, RawDataset};
-use dac::env::{Task, make_env};
+use dac::env::make_env;
+use dac::task::Task;
 use dac::tensor::Rng;
 
 /// A fresh directory `CARGO_TARGET_TMPDIR/<group>/<name>`.

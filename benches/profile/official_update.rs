@@ -1,7 +1,8 @@
 //! Times `Agent::update` at the official settings (obs 17, act 6, B 256,
 //! H 10, N_q 10, T 5, 256 x 3) on random data: a profiling aid.
 //! `official_update [N] [reference]`: N updates, on the reference paths if asked.
-use dac::dac::{Agent, Batch, DacConfig};
+use dac::dac::{Agent, DacConfig};
+use dac::data::Batch;
 use dac::tensor::{Rng, Tensor};
 use std::time::Instant;
 
