@@ -7,9 +7,9 @@
 use serde::{Deserialize, Serialize};
 
 use super::data::{BanditData, DistinctRows, true_reward};
+use crate::dac::Agent;
 use crate::dac::bc::DiffusionBc;
 use crate::dac::config::{DacConfig, Guidance};
-use crate::dac::Agent;
 use crate::data::Batch;
 use crate::plot::Grid;
 use crate::tensor::{Rng, Tensor};

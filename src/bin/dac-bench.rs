@@ -89,9 +89,9 @@ struct Args {
 /// `--env-steps`: steps/s per environment (see [`Args::env_steps`]).
 fn env_steps(args: &Args) -> Result<()> {
     use dac::env::antmaze::AntMaze;
-    use dac::task::{AntMazeSpec, Flavour, Maze};
     use dac::env::{Env, make_env};
     use dac::task::Task;
+    use dac::task::{AntMazeSpec, Flavour, Maze};
     let window = if args.quick {
         0.2
     } else {

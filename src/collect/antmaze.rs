@@ -19,8 +19,8 @@ use crate::atomic::write_atomic_with;
 use crate::data::d4rl::{self, Columns, Extras, MetaValue, RawDataset};
 use crate::env::Env;
 use crate::env::antmaze::AntMaze;
-use crate::task::{AntMazeSpec, Flavour, Maze};
 use crate::env::navigator::Navigator;
+use crate::task::{AntMazeSpec, Flavour, Maze};
 use crate::tensor::Rng;
 
 /// Std of the action noise.

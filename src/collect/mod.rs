@@ -75,11 +75,11 @@ use crate::atomic::{write_atomic, write_atomic_with};
 use crate::data::summary::{DatasetSummary, summarize};
 use crate::data::{MetaValue, d4rl};
 use crate::env::{make_env, make_envs};
-use crate::task::Task;
 use crate::runtime::thread_pool;
 use crate::sac::agent::{Sac, SacConfig, SacStats};
 use crate::sac::nets::GaussianPolicy;
 use crate::sac::replay::Replay;
+use crate::task::Task;
 use crate::tensor::{Rng, Tensor};
 
 use checkpoint::{

@@ -70,8 +70,7 @@ impl Env for Bandit {
         }
         self.running = false;
         self.steps += 1;
-        let reward =
-            true_reward([action[0], action[1]]) + REWARD_NOISE * self.rng.normal();
+        let reward = true_reward([action[0], action[1]]) + REWARD_NOISE * self.rng.normal();
         Ok(Step {
             obs: vec![0.0],
             reward,

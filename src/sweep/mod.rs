@@ -82,8 +82,8 @@ use anyhow::{Context, Result, bail};
 
 use crate::atomic::write_atomic;
 use crate::dac::DacConfig;
-use crate::task::names::preset_key;
 use crate::task::Task;
+use crate::task::names::preset_key;
 use crate::train::checkpoint;
 use crate::train::protocol::Protocol;
 use crate::train::settings::{RunConfig, read_config};

@@ -11,9 +11,9 @@ use serde::Deserialize;
 
 use super::{Cell, Plan, SlurmOptions};
 use crate::dac::DacConfig;
-use crate::task::names::{PRESETS, preset_key};
 use crate::task::Task;
-use crate::train::protocol::{ProtocolArgs, Spelling};
+use crate::task::names::{PRESETS, preset_key};
+use crate::train::protocol::{Protocol, ProtocolArgs, Spelling};
 use crate::train::settings::parse_env;
 
 /// `[dac]` keys a plan may not set: the dataset and `steps` decide them.
@@ -275,19 +275,14 @@ impl Plan {
         Plan::parse(&text, &name).with_context(|| format!("{}", path.display()))
     }
 
-    /// Parses and expands plan text; `name` is the plan's name.
+    /// Parses and expands plan text; `name` is the plan's name. The steps:
+    /// the TOML and its keys, the output root and datasets, the seeds, the
+    /// protocol ([`ProtocolArgs::resolve`], as `dac train` checks it), the
+    /// workers, `[slurm]`, the `[dac]` axes, the preset axis, then the
+    /// grid of cells and the check that no two share a folder.
     pub fn parse(text: &str, name: &str) -> Result<Plan> {
-        let top: toml::Table = toml::from_str(text).map_err(|e| {
-            let line = e
-                .span()
-                .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
-            match line {
-                Some(l) => anyhow::anyhow!("plan: not valid TOML (line {l}): {}", e.message()),
-                None => anyhow::anyhow!("plan: not valid TOML: {}", e.message()),
-            }
-        })?;
         let known = dac_keys();
-        let keys: PlanKeys = toml::Value::Table(top)
+        let keys: PlanKeys = toml::Value::Table(parse_toml(text)?)
             .try_into()
             .map_err(|e| unknown_key(e, "", &known))?;
         let out =
@@ -296,209 +291,31 @@ impl Plan {
         let data_dir = get_str(&keys.data_dir, "data_dir", "")?.map(PathBuf::from);
         let entries = get_strs(&keys.datasets, "datasets", "")?
             .context("plan: `datasets` (a list of files, D4RL names or globs) is required")?;
-        let seeds: Vec<u64> = match &keys.seeds {
-            None => bail!("plan: `seeds` is required (a count like 8, or a list like [0, 1, 2])"),
-            Some(toml::Value::Integer(n)) if *n > MAX_SEEDS as i64 => bail!(
-                "plan: `seeds = {n}` is more than {MAX_SEEDS} seeds; a plan's cells each train a \
-                 whole run"
-            ),
-            Some(toml::Value::Integer(n)) if *n >= 1 => (0..*n as u64).collect(),
-            Some(v @ toml::Value::Array(a)) if !a.is_empty() => {
-                let s: Option<Vec<u64>> = a
-                    .iter()
-                    .map(|x| x.as_integer().filter(|&i| i >= 0).map(|i| i as u64))
-                    .collect();
-                let s = s.with_context(|| {
-                    format!("plan: `seeds` must be a list of non-negative integers, got {v}")
-                })?;
-                let mut u = s.clone();
-                u.sort_unstable();
-                u.dedup();
-                if u.len() != s.len() {
-                    bail!("plan: `seeds` lists a seed twice: {v}");
-                }
-                s
-            }
-            Some(v) => bail!(
-                "plan: `seeds` must be a positive count or a non-empty list of seeds, got {v}"
-            ),
-        };
+        let seeds = parse_seeds(&keys.seeds)?;
         let env = get_str(&keys.env, "env", "")?
             .map(|e| parse_env(&e).map_err(|err| anyhow::anyhow!("plan: `env`: {err}")))
             .transpose()?;
-        let presets = get_strs(&keys.preset, "preset", "")?;
-        let protocol = ProtocolArgs {
-            steps: get_pos(&keys.steps, "steps")?,
-            eval_every: get_pos(&keys.eval_every, "eval_every")?,
-            eval_episodes: get_pos(&keys.eval_episodes, "eval_episodes")?.map(|v| v as usize),
-            log_every: get_pos(&keys.log_every, "log_every")?,
-            seed: None,
-            finetune_at: get_count(&keys.finetune_at, "finetune_at")?,
-            buffer_size: get_pos(&keys.buffer_size, "buffer_size")?.map(|v| v as usize),
-        }
-        .resolve(Spelling::Key)
-        .map_err(|e| anyhow::anyhow!("plan: {e}"))?;
+        let protocol = parse_protocol(&keys)?;
         let threads = get_pos(&keys.threads, "threads")?;
         let cpus = get_pos(&keys.cpus_per_task, "cpus_per_task")?;
         let threads = threads.or(cpus).unwrap_or(1) as usize;
         let cpus_per_task = cpus.map_or(threads, |c| c as usize);
-
-        let slurm = match &keys.slurm {
-            None => SlurmOptions::default(),
-            Some(v @ toml::Value::Table(_)) => {
-                let t: SlurmKeys = v
-                    .clone()
-                    .try_into()
-                    .map_err(|e| unknown_key(e, "[slurm]", &known))?;
-                SlurmOptions {
-                    partition: get_str(&t.partition, "partition", "[slurm] ")?,
-                    time: get_str(&t.time, "time", "[slurm] ")?,
-                    mem: get_str(&t.mem, "mem", "[slurm] ")?,
-                    extra: get_strs(&t.extra, "extra", "[slurm] ")?.unwrap_or_default(),
-                    job_name: get_str(&t.job_name, "job_name", "[slurm] ")?,
-                    dac: get_str(&t.dac, "dac", "[slurm] ")?
-                        .map(|p| absolute(Path::new(&p)))
-                        .transpose()?,
-                }
-            }
-            Some(v) => bail!("plan: `slurm` must be a table ([slurm]), got {v}"),
-        };
-        if let Some(bad) = slurm.extra.iter().find(|x| !x.starts_with('-')) {
-            bail!(
-                "plan: [slurm] `extra` entries are sbatch options like \"--qos=long\", got {bad:?}"
-            );
-        }
-
-        // [dac]: each key a value or a list of values (a grid axis).
-        let mut axes: Vec<(String, Vec<toml::Value>)> = Vec::new();
-        match &keys.dac {
-            None => {}
-            Some(toml::Value::Table(t)) => {
-                for (k, v) in t {
-                    if FIXED_DAC_KEYS.contains(&k.as_str()) {
-                        bail!(
-                            "plan: [dac] `{k}` cannot be set: obs_dim and act_dim come from the \
-                             dataset, total_steps from `steps`"
-                        );
-                    }
-                    if !known.contains_key(k) {
-                        let keys: Vec<&str> = known
-                            .keys()
-                            .map(String::as_str)
-                            .filter(|k| !FIXED_DAC_KEYS.contains(k))
-                            .collect();
-                        bail!(
-                            "plan: unknown [dac] setting `{k}`; DacConfig has {}",
-                            keys.join(", ")
-                        );
-                    }
-                    let vals = match v {
-                        toml::Value::Array(a) if a.is_empty() => {
-                            bail!("plan: [dac] `{k}` is an empty list")
-                        }
-                        toml::Value::Array(a) => a.clone(),
-                        other => vec![other.clone()],
-                    };
-                    for x in &vals {
-                        if matches!(x, toml::Value::Array(_) | toml::Value::Table(_)) {
-                            bail!(
-                                "plan: [dac] `{k}`: a list entry must be a single value, got {x}"
-                            );
-                        }
-                        let one = BTreeMap::from([(k.clone(), x.clone())]);
-                        with_overrides(&DacConfig::default(), &one, &format!("[dac] {k} = {x}"))?;
-                    }
-                    axes.push((k.clone(), vals));
-                }
-            }
-            Some(v) => bail!("plan: `dac` must be a table ([dac]), got {v}"),
-        }
-
+        let slurm = parse_slurm(&keys.slurm, &known)?;
+        let axes = parse_axes(&keys.dac, &known)?;
+        let presets = parse_presets(&get_strs(&keys.preset, "preset", "")?)?;
         let (files, missing) = resolve_datasets(&entries, data_dir.as_deref())?;
-        let preset_axis: Vec<Option<String>> = match &presets {
-            None => vec![None],
-            Some(ps) => ps
-                .iter()
-                .map(|p| {
-                    preset_key(p).map(|k| Some(k.to_string())).with_context(|| {
-                        format!(
-                            "plan: unknown preset `{p}` (choose one of {})",
-                            PRESETS.join(", ")
-                        )
-                    })
-                })
-                .collect::<Result<_>>()?,
+        let grid = Grid {
+            out: &out,
+            env,
+            presets: &presets,
+            axes: &axes,
+            seeds: &seeds,
         };
-
-        // The grid, seeds fastest.
-        let mut combos: Vec<Vec<(String, toml::Value)>> = vec![Vec::new()];
-        for (k, vals) in &axes {
-            combos = combos
-                .iter()
-                .flat_map(|c| {
-                    vals.iter().map(move |v| {
-                        let mut c = c.clone();
-                        c.push((k.clone(), v.clone()));
-                        c
-                    })
-                })
-                .collect();
-        }
         let mut cells = Vec::new();
         for file in &files {
-            let stem = dataset_stem(file);
-            let task = resolve_task(file, env)?;
-            for preset in &preset_axis {
-                if let Some(p) = preset
-                    && !p.starts_with(&format!("{}-", task.name()))
-                {
-                    bail!(
-                        "plan: preset `{p}` is for another task than dataset {} ({task})",
-                        file.display()
-                    );
-                }
-                for combo in &combos {
-                    let settings: BTreeMap<String, toml::Value> = combo.iter().cloned().collect();
-                    let mut label = stem.clone();
-                    if let (Some(p), true) = (preset, preset_axis.len() > 1) {
-                        label.push_str(&format!("__preset={p}"));
-                    }
-                    for ((k, vals), (_, v)) in axes.iter().zip(combo) {
-                        if vals.len() > 1 {
-                            label.push_str(&format!("__{k}={}", path_safe(&value_text(v))));
-                        }
-                    }
-                    let base = effective_base(file, preset.as_deref());
-                    let cfg = with_overrides(&base, &settings, &label)?;
-                    cfg.validate()
-                        .map_err(|e| anyhow::anyhow!("plan: cell {label}: {e}"))?;
-                    for &seed in &seeds {
-                        let name = format!("{label}__seed={seed}");
-                        cells.push(Cell {
-                            index: cells.len(),
-                            dir: out.join(&name),
-                            name,
-                            dataset: file.clone(),
-                            env: task,
-                            preset: preset.clone(),
-                            settings: settings.clone(),
-                            seed,
-                        });
-                    }
-                }
-            }
+            grid.cells_of(file, &mut cells)?;
         }
-        let mut names = std::collections::HashMap::new();
-        for c in &cells {
-            if let Some(prev) = names.insert(c.name.clone(), c.dataset.clone()) {
-                bail!(
-                    "plan: two cells share the run folder {} (datasets {} and {}): rename one file",
-                    c.name,
-                    prev.display(),
-                    c.dataset.display()
-                );
-            }
-        }
+        check_unique_names(&cells)?;
         if cells.is_empty() && missing.is_empty() {
             bail!("plan: the grid is empty");
         }
@@ -513,6 +330,256 @@ impl Plan {
             missing,
         })
     }
+}
+
+/// The plan text as a TOML table; a syntax error names its line.
+fn parse_toml(text: &str) -> Result<toml::Table> {
+    toml::from_str(text).map_err(|e| {
+        let line = e
+            .span()
+            .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+        match line {
+            Some(l) => anyhow::anyhow!("plan: not valid TOML (line {l}): {}", e.message()),
+            None => anyhow::anyhow!("plan: not valid TOML: {}", e.message()),
+        }
+    })
+}
+
+/// `seeds`: a count `n` (0..n) or a list of distinct seeds.
+fn parse_seeds(v: &Option<toml::Value>) -> Result<Vec<u64>> {
+    Ok(match v {
+        None => bail!("plan: `seeds` is required (a count like 8, or a list like [0, 1, 2])"),
+        Some(toml::Value::Integer(n)) if *n > MAX_SEEDS as i64 => bail!(
+            "plan: `seeds = {n}` is more than {MAX_SEEDS} seeds; a plan's cells each train a \
+             whole run"
+        ),
+        Some(toml::Value::Integer(n)) if *n >= 1 => (0..*n as u64).collect(),
+        Some(v @ toml::Value::Array(a)) if !a.is_empty() => {
+            let s: Option<Vec<u64>> = a
+                .iter()
+                .map(|x| x.as_integer().filter(|&i| i >= 0).map(|i| i as u64))
+                .collect();
+            let s = s.with_context(|| {
+                format!("plan: `seeds` must be a list of non-negative integers, got {v}")
+            })?;
+            let mut u = s.clone();
+            u.sort_unstable();
+            u.dedup();
+            if u.len() != s.len() {
+                bail!("plan: `seeds` lists a seed twice: {v}");
+            }
+            s
+        }
+        Some(v) => {
+            bail!("plan: `seeds` must be a positive count or a non-empty list of seeds, got {v}")
+        }
+    })
+}
+
+/// The protocol keys, typed here and resolved (defaults, checks) by
+/// [`ProtocolArgs::resolve`]; the seed is each cell's.
+fn parse_protocol(keys: &PlanKeys) -> Result<Protocol> {
+    ProtocolArgs {
+        steps: get_pos(&keys.steps, "steps")?,
+        eval_every: get_pos(&keys.eval_every, "eval_every")?,
+        eval_episodes: get_pos(&keys.eval_episodes, "eval_episodes")?.map(|v| v as usize),
+        log_every: get_pos(&keys.log_every, "log_every")?,
+        seed: None,
+        finetune_at: get_count(&keys.finetune_at, "finetune_at")?,
+        buffer_size: get_pos(&keys.buffer_size, "buffer_size")?.map(|v| v as usize),
+    }
+    .resolve(Spelling::Key)
+    .map_err(|e| anyhow::anyhow!("plan: {e}"))
+}
+
+/// The `[slurm]` table.
+fn parse_slurm(v: &Option<toml::Value>, known: &toml::Table) -> Result<SlurmOptions> {
+    let slurm = match v {
+        None => SlurmOptions::default(),
+        Some(v @ toml::Value::Table(_)) => {
+            let t: SlurmKeys = v
+                .clone()
+                .try_into()
+                .map_err(|e| unknown_key(e, "[slurm]", known))?;
+            SlurmOptions {
+                partition: get_str(&t.partition, "partition", "[slurm] ")?,
+                time: get_str(&t.time, "time", "[slurm] ")?,
+                mem: get_str(&t.mem, "mem", "[slurm] ")?,
+                extra: get_strs(&t.extra, "extra", "[slurm] ")?.unwrap_or_default(),
+                job_name: get_str(&t.job_name, "job_name", "[slurm] ")?,
+                dac: get_str(&t.dac, "dac", "[slurm] ")?
+                    .map(|p| absolute(Path::new(&p)))
+                    .transpose()?,
+            }
+        }
+        Some(v) => bail!("plan: `slurm` must be a table ([slurm]), got {v}"),
+    };
+    if let Some(bad) = slurm.extra.iter().find(|x| !x.starts_with('-')) {
+        bail!("plan: [slurm] `extra` entries are sbatch options like \"--qos=long\", got {bad:?}");
+    }
+    Ok(slurm)
+}
+
+/// `[dac]`: each key a value or a list of values (a grid axis), every
+/// value checked on the default settings so the error names the key.
+fn parse_axes(
+    v: &Option<toml::Value>,
+    known: &toml::Table,
+) -> Result<Vec<(String, Vec<toml::Value>)>> {
+    let mut axes: Vec<(String, Vec<toml::Value>)> = Vec::new();
+    match v {
+        None => {}
+        Some(toml::Value::Table(t)) => {
+            for (k, v) in t {
+                if FIXED_DAC_KEYS.contains(&k.as_str()) {
+                    bail!(
+                        "plan: [dac] `{k}` cannot be set: obs_dim and act_dim come from the \
+                         dataset, total_steps from `steps`"
+                    );
+                }
+                if !known.contains_key(k) {
+                    let keys: Vec<&str> = known
+                        .keys()
+                        .map(String::as_str)
+                        .filter(|k| !FIXED_DAC_KEYS.contains(k))
+                        .collect();
+                    bail!(
+                        "plan: unknown [dac] setting `{k}`; DacConfig has {}",
+                        keys.join(", ")
+                    );
+                }
+                let vals = match v {
+                    toml::Value::Array(a) if a.is_empty() => {
+                        bail!("plan: [dac] `{k}` is an empty list")
+                    }
+                    toml::Value::Array(a) => a.clone(),
+                    other => vec![other.clone()],
+                };
+                for x in &vals {
+                    if matches!(x, toml::Value::Array(_) | toml::Value::Table(_)) {
+                        bail!("plan: [dac] `{k}`: a list entry must be a single value, got {x}");
+                    }
+                    let one = BTreeMap::from([(k.clone(), x.clone())]);
+                    with_overrides(&DacConfig::default(), &one, &format!("[dac] {k} = {x}"))?;
+                }
+                axes.push((k.clone(), vals));
+            }
+        }
+        Some(v) => bail!("plan: `dac` must be a table ([dac]), got {v}"),
+    }
+    Ok(axes)
+}
+
+/// The preset axis: `[None]` (each dataset's own) or the listed presets.
+fn parse_presets(presets: &Option<Vec<String>>) -> Result<Vec<Option<String>>> {
+    Ok(match presets {
+        None => vec![None],
+        Some(ps) => ps
+            .iter()
+            .map(|p| {
+                preset_key(p).map(|k| Some(k.to_string())).with_context(|| {
+                    format!(
+                        "plan: unknown preset `{p}` (choose one of {})",
+                        PRESETS.join(", ")
+                    )
+                })
+            })
+            .collect::<Result<_>>()?,
+    })
+}
+
+/// What every dataset's cells are made of.
+struct Grid<'a> {
+    out: &'a Path,
+    env: Option<Task>,
+    presets: &'a [Option<String>],
+    axes: &'a [(String, Vec<toml::Value>)],
+    seeds: &'a [u64],
+}
+
+impl Grid<'_> {
+    /// The product of the `[dac]` axes, the last varying fastest.
+    fn combos(&self) -> Vec<Vec<(String, toml::Value)>> {
+        let mut combos: Vec<Vec<(String, toml::Value)>> = vec![Vec::new()];
+        for (k, vals) in self.axes {
+            combos = combos
+                .iter()
+                .flat_map(|c| {
+                    vals.iter().map(move |v| {
+                        let mut c = c.clone();
+                        c.push((k.clone(), v.clone()));
+                        c
+                    })
+                })
+                .collect();
+        }
+        combos
+    }
+
+    /// Appends the cells of dataset `file` (presets x axes x seeds, seeds
+    /// fastest), each cell's settings validated.
+    fn cells_of(&self, file: &Path, cells: &mut Vec<Cell>) -> Result<()> {
+        let combos = self.combos();
+        let stem = dataset_stem(file);
+        let task = resolve_task(file, self.env)?;
+        for preset in self.presets {
+            if let Some(p) = preset
+                && !p.starts_with(&format!("{}-", task.name()))
+            {
+                bail!(
+                    "plan: preset `{p}` is for another task than dataset {} ({task})",
+                    file.display()
+                );
+            }
+            for combo in &combos {
+                let settings: BTreeMap<String, toml::Value> = combo.iter().cloned().collect();
+                let mut label = stem.clone();
+                if let (Some(p), true) = (preset, self.presets.len() > 1) {
+                    label.push_str(&format!("__preset={p}"));
+                }
+                for ((k, vals), (_, v)) in self.axes.iter().zip(combo) {
+                    if vals.len() > 1 {
+                        label.push_str(&format!("__{k}={}", path_safe(&value_text(v))));
+                    }
+                }
+                let base = effective_base(file, preset.as_deref());
+                let cfg = with_overrides(&base, &settings, &label)?;
+                cfg.validate()
+                    .map_err(|e| anyhow::anyhow!("plan: cell {label}: {e}"))?;
+                for &seed in self.seeds {
+                    let name = format!("{label}__seed={seed}");
+                    cells.push(Cell {
+                        index: cells.len(),
+                        dir: self.out.join(&name),
+                        name,
+                        dataset: file.to_path_buf(),
+                        env: task,
+                        preset: preset.clone(),
+                        settings: settings.clone(),
+                        seed,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Two cells may not share a run folder (two files of one name in
+/// different folders would).
+fn check_unique_names(cells: &[Cell]) -> Result<()> {
+    let mut names = std::collections::HashMap::new();
+    for c in cells {
+        if let Some(prev) = names.insert(c.name.clone(), c.dataset.clone()) {
+            bail!(
+                "plan: two cells share the run folder {} (datasets {} and {}): rename one file",
+                c.name,
+                prev.display(),
+                c.dataset.display()
+            );
+        }
+    }
+    Ok(())
 }
 
 /// What a dataset file is ([`crate::task::identify`]): its Minari metadata

@@ -28,8 +28,8 @@ use rayon::prelude::*;
 use crate::dac::Agent;
 use crate::dac::policy::Acting;
 use crate::env::Env;
-use crate::task::Task;
 use crate::task::Scoring;
+use crate::task::Task;
 use crate::tensor::{Float, Rng, Tensor};
 
 /// Mixed into an episode's seed to seed its policy generator (so the

@@ -14,8 +14,8 @@ use super::checkpoint::{EvalRow, LoopState};
 use super::online::{Online, OnlineEpisode};
 use super::settings::{FINAL_EVALS, RunConfig, RunSettings};
 use crate::dac::StepStats;
-use crate::task::Task;
 use crate::plot::{CurvesFigure, Panel, Series, curves_figure};
+use crate::task::Task;
 
 /// `summary.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -298,7 +298,10 @@ mod tests {
             "--finetune-at 100 must be below --steps 100: online fine-tuning would never start"
         );
         let e = bad.resolve(Spelling::Key).unwrap_err().to_string();
-        assert!(e.starts_with("`finetune_at` 100 must be below `steps` 100"), "{e}");
+        assert!(
+            e.starts_with("`finetune_at` 100 must be below `steps` 100"),
+            "{e}"
+        );
         let lone = ProtocolArgs {
             buffer_size: Some(10),
             ..Default::default()
@@ -343,8 +346,14 @@ mod tests {
         let d = asked.differences(&started);
         let keys: Vec<_> = d.iter().map(|d| d.key).collect();
         assert_eq!(keys, ["steps", "finetune_at"]);
-        assert_eq!((d[0].started.as_str(), d[0].wanted.as_str()), ("200", "300"));
-        assert_eq!((d[1].started.as_str(), d[1].wanted.as_str()), ("off", "100"));
+        assert_eq!(
+            (d[0].started.as_str(), d[0].wanted.as_str()),
+            ("200", "300")
+        );
+        assert_eq!(
+            (d[1].started.as_str(), d[1].wanted.as_str()),
+            ("off", "100")
+        );
     }
 
     #[test]
@@ -359,7 +368,11 @@ mod tests {
             buffer_size: 4096,
         };
         let f = p.flags();
-        let get = |k: &str| f.iter().find(|(n, _)| n == k).map(|(_, v)| v.parse::<u64>().unwrap());
+        let get = |k: &str| {
+            f.iter()
+                .find(|(n, _)| n == k)
+                .map(|(_, v)| v.parse::<u64>().unwrap())
+        };
         let back = ProtocolArgs {
             steps: get("--steps"),
             eval_every: get("--eval-every"),
@@ -373,6 +386,9 @@ mod tests {
         .unwrap();
         assert_eq!(back, p);
         let off = Protocol::default().flags();
-        assert!(!off.iter().any(|(k, _)| k == "--buffer-size" || k == "--finetune-at"));
+        assert!(
+            !off.iter()
+                .any(|(k, _)| k == "--buffer-size" || k == "--finetune-at")
+        );
     }
 }

@@ -14,13 +14,13 @@ use serde::{Deserialize, Serialize};
 use super::checkpoint::{self, EvalRow, LoopState};
 use super::eval::{EvalStats, eval_seeds, evaluate_scored};
 use super::files::{
-    Csv, ONLINE_HEADER, Summary, eval_header, eval_line,
-    metrics_header, metrics_line, online_line, score_label, summary, write_curve,
+    Csv, ONLINE_HEADER, Summary, eval_header, eval_line, metrics_header, metrics_line, online_line,
+    score_label, summary, write_curve,
 };
 use super::online::Online;
 use super::settings::{
-    RunConfig, RunSettings, TrainArgs, config_text, load_data, make_run_envs,
-    out_dir, read_config, resolve_new, resolve_resume,
+    RunConfig, RunSettings, TrainArgs, config_text, load_data, make_run_envs, out_dir, read_config,
+    resolve_new, resolve_resume,
 };
 use crate::atomic::write_atomic;
 use crate::dac::{Agent, StepStats};
@@ -28,7 +28,6 @@ use crate::data::Batch;
 use crate::data::{Batcher, Sampling, Transitions};
 use crate::env::Env;
 use crate::runtime::thread_pool;
-
 
 /// Mixed into the run seed to seed the batch sampler.
 const BATCHER_SALT: u64 = 0xba7c_4e55;
@@ -340,8 +339,13 @@ fn start_or_resume(
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     write_atomic(&out.join("config.toml"), config_text(cfg)?.as_bytes())?;
     Ok(Loop {
-        agent: Agent::new(cfg.dac.clone(), run.protocol.seed).map_err(|e| anyhow::anyhow!("{e}"))?,
-        batcher: Batcher::new(data.len, Sampling::Shuffled, run.protocol.seed ^ BATCHER_SALT)?,
+        agent: Agent::new(cfg.dac.clone(), run.protocol.seed)
+            .map_err(|e| anyhow::anyhow!("{e}"))?,
+        batcher: Batcher::new(
+            data.len,
+            Sampling::Shuffled,
+            run.protocol.seed ^ BATCHER_SALT,
+        )?,
         state: LoopState::default(),
         metrics: Csv::create(out.join("metrics.csv"), &metrics_header())?,
         evalf: Csv::create(out.join("eval.csv"), eval_header(run))?,

@@ -535,7 +535,12 @@ pub(crate) fn resolve_resume(args: &TrainArgs, out: &Path) -> Result<RunConfig> 
     {
         return Err(differs("--env-version"));
     }
-    if let Some(d) = args.protocol.over(&r.protocol).differences(&r.protocol).first() {
+    if let Some(d) = args
+        .protocol
+        .over(&r.protocol)
+        .differences(&r.protocol)
+        .first()
+    {
         return Err(differs(&Spelling::Flag.name(d.key)));
     }
     if args.reward_shaping.is_some_and(|s| s != r.reward_shaping) {
@@ -570,10 +575,7 @@ mod tests {
             antmaze: Some(AntMazeSpec::new(Maze::Umaze, Flavour::D4rlV0)),
             env_version: Some(EnvVersion::V5),
             max_episode_steps: Some(500),
-            ref_scores: Some(RefScores {
-                min: 0.0,
-                max: 1.0,
-            }),
+            ref_scores: Some(RefScores { min: 0.0, max: 1.0 }),
             dataset_fingerprint: Some("f".into()),
             preset: "default".into(),
             protocol: Protocol {

@@ -12,9 +12,9 @@ use crate::support::small_config;
 use std::path::{Path, PathBuf};
 
 use dac::data::{self, d4rl};
+use dac::env::navigator::shortest_path;
 use dac::task::names::identify_antmaze;
 use dac::task::{AntMazeSpec, Flavour, Maze};
-use dac::env::navigator::shortest_path;
 use dac::train::checkpoint;
 use support::{dac, fails, ok};
 

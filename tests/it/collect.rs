@@ -12,10 +12,10 @@ use std::process::{Command, Output};
 use dac::collect::{CollectArgs, Outcome, collect, eval_seeds, evaluate};
 use dac::data::{self, RawDataset};
 use dac::env::{make_env, make_envs};
-use dac::task::Task;
 use dac::nn::Linear;
 use dac::nn::{Activation, Mlp};
 use dac::sac::nets::GaussianPolicy;
+use dac::task::Task;
 use dac::tensor::{Rng, Tensor};
 
 fn tmp(name: &str) -> PathBuf {

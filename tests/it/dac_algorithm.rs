@@ -4,16 +4,16 @@
 //! determinism and bit-exact resume.
 
 use dac::autograd::Tape;
+use dac::dac::Agent;
 use dac::dac::agent::{
     ActorInputs, choose_candidate, dual_ascent, reduce_ensemble, reduce_samples,
 };
 use dac::dac::config::{DacConfig, EtaUpdate, Guidance, QTarget, SampleReduce, SamplerKind};
-use dac::task::names::PRESETS;
 use dac::dac::sampler::{SamplerOpts, StepCoefs, noise_free_step, sample, sample_tape, x0_hat};
 use dac::dac::schedule::{NoiseSchedule, ScheduleKind};
-use dac::dac::Agent;
 use dac::data::Batch;
 use dac::nn::ParamSet;
+use dac::task::names::PRESETS;
 use dac::tensor::{Rng, Tensor};
 
 fn tiny_cfg(guidance: Guidance) -> DacConfig {

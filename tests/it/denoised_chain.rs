@@ -5,6 +5,7 @@
 //! f64 and 1e-5 in f32. Also: the agent's denoised guidance clips x0_hat
 //! in its differentiated chain even when `clip_sample` is off.
 
+use dac::dac::Agent;
 use dac::dac::config::{DacConfig, Guidance, SamplerKind};
 use dac::dac::denoised::chain_value_and_grad_tape as denoised_part_tape;
 use dac::dac::denoised::{CriticGrad, chain_value_and_grad};
@@ -12,7 +13,6 @@ use dac::dac::fused::Workspaces;
 use dac::dac::nets::{Actor, Critic};
 use dac::dac::sampler::{ChainNoise, SamplerOpts, sample_with};
 use dac::dac::schedule::{NoiseSchedule, ScheduleKind};
-use dac::dac::Agent;
 use dac::data::Batch;
 use dac::nn::ParamSet;
 use dac::tensor::{Float, Rng, Tensor};

@@ -392,7 +392,10 @@ fn local_sweep_skips_finished_resumes_checkpointed_and_restarts_the_rest() {
             (cfg.dac.rho, cfg.dac.hidden, cfg.run.protocol.seed),
             (rho, 16, c.seed)
         );
-        assert_eq!((cfg.run.protocol.steps, cfg.run.protocol.eval_episodes), (200, 2));
+        assert_eq!(
+            (cfg.run.protocol.steps, cfg.run.protocol.eval_episodes),
+            (200, 2)
+        );
         assert_eq!(summary(&c.dir).steps, 200);
         let log = read(&c.log_file());
         assert!(

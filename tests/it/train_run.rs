@@ -12,8 +12,8 @@ use std::process::Output;
 
 use dac::task::Task;
 use dac::train::checkpoint;
-use dac::train::settings::RunConfig;
 use dac::train::files::Summary;
+use dac::train::settings::RunConfig;
 use support::{dac, ok, text};
 
 fn dir(name: &str) -> PathBuf {
@@ -93,7 +93,11 @@ fn train_writes_every_file_and_eval_repeats_the_logged_evaluation() {
         toml::from_str(&std::fs::read_to_string(out.join("config.toml")).unwrap()).unwrap();
     assert_eq!(rc.run.preset, "hopper-medium-replay");
     assert_eq!(
-        (rc.run.protocol.steps, rc.run.protocol.eval_every, rc.run.protocol.eval_episodes),
+        (
+            rc.run.protocol.steps,
+            rc.run.protocol.eval_every,
+            rc.run.protocol.eval_episodes
+        ),
         (200, 100, 3)
     );
     assert_eq!(
