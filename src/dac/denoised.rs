@@ -90,40 +90,33 @@ pub enum CriticGrad {
     Tape,
 }
 
-/// The value `scale * sum_rows mean_h Q_h(s, a0)` with a0 the chain of
-/// `actor` from `noise`, and its gradient with respect to the actor's
-/// parameters in [`ParamSet::params`] order (module docs). The actor must
-/// have no LayerNorm and equal hidden widths (every actor does).
-#[allow(clippy::too_many_arguments)] // the chain's inputs, each named as in the docs
-pub fn chain_value_and_grad<T: Float>(
-    actor: &Actor<T>,
-    critic: &Critic<T>,
-    critic_grad: CriticGrad,
-    sched: &NoiseSchedule,
-    s: &Tensor<T>,
-    opts: SamplerOpts,
-    noise: &ChainNoise<T>,
-    scale: f64,
-    ws: &super::fused::Workspaces<T>,
-) -> (f64, Vec<Tensor<T>>) {
-    let net = &actor.net;
-    let nl = net.layers.len(); // n + 1 linear layers: n hidden
-    let nh = nl - 1;
-    assert!(
-        net.norms.is_none() && net.activation == crate::nn::Activation::Mish && nh >= 1,
-        "the tape-free chain needs an actor without LayerNorm"
-    );
-    let (b, obs) = s.shape();
-    let d = actor.act_dim();
-    let width = net.layers[0].fan_out();
-    let steps = sched.steps;
-    let w0 = &net.layers[0].w;
-    let w0_s = w0.as_mat().subrows(0, obs);
-    let w0_x = w0.as_mat().subrows(obs, d);
-    let w0_e = w0.as_mat().subrows(obs + d, TIME_DIM);
+/// The sizes of one chain: batch B, state and action sizes, the actor's
+/// hidden width and number of hidden layers n, the steps T, and the
+/// number of kept blocks per step (x_t, the clip mask, H_0..H_{n-1},
+/// D_0..D_{n-1}).
+#[derive(Clone, Copy)]
+struct Sizes {
+    b: usize,
+    obs: usize,
+    d: usize,
+    width: usize,
+    nh: usize,
+    steps: usize,
+    per: usize,
+}
 
-    // The time embedding of every step t = T..1 (row k is t = T - k), keeping
-    // its hidden activation and Mish' for the reverse pass.
+/// The time embedding of every step t = T..1 (row k is t = T - k): the
+/// Fourier features, the hidden activation and its Mish' (kept for the
+/// reverse pass) and the embedding.
+struct TimeRows<T: Float> {
+    feats: Tensor<T>,
+    th: Tensor<T>,
+    td: Tensor<T>,
+    emb: Tensor<T>,
+}
+
+/// The time embedding's MLP (16 -> 32 -> Mish -> 32) on the T step times.
+fn time_rows<T: Float>(actor: &Actor<T>, steps: usize) -> TimeRows<T> {
     let times: Vec<f64> = (0..steps).map(|k| (steps - k) as f64).collect();
     let feats = fourier_features::<T>(&times);
     let tl = &actor.time.mlp.layers;
@@ -152,20 +145,41 @@ pub fn chain_value_and_grad<T: Float>(
         Par::Seq,
     );
     emb.add_bias(&tl[1].b);
-    // c[k] = emb(t) W_0^e + b_0.
-    let mut c = Tensor::zeros(steps, width);
-    product(c.as_mat_mut(), Accum::Replace, emb.as_mat(), w0_e, Par::Seq);
-    c.add_bias(&net.layers[0].b);
-    // P = s W_0^s.
-    let mut p = Tensor::zeros(b, width);
-    product(p.as_mat_mut(), Accum::Replace, s.as_mat(), w0_s, Par::Seq);
+    TimeRows { feats, th, td, emb }
+}
 
-    // Forward, keeping per step k its x_t, H_l, D_l = mish'(z_l) and clip
-    // mask, each a contiguous block. The buffers come from the workspace
-    // pool; every entry is written before it is read.
-    let per = 2 + 2 * nh; // x_t, mask, H_0..H_{n-1}, D_0..D_{n-1}
-    let mut scratch = ws.take();
-    let bufs = scratch.extra(per * steps);
+/// The chain step's coefficients `(a, b, k0, kt)` as `T`.
+fn step_coefficients_t<T: Float>(sched: &NoiseSchedule, t: usize, kind: SamplerKind) -> [T; 4] {
+    let (ca, cb, k0, kt, _) = step_coefficients(sched, t, kind);
+    [ca, cb, k0, kt].map(T::from_f64)
+}
+
+/// The forward pass of the module docs: runs the T steps from
+/// `noise.start`, writing step k's x_t, clip mask, H_l and D_l into
+/// `bufs[k * per..(k + 1) * per]`, and returns a0. `p` = s W_0^s and
+/// `c[k]` = emb(t) W_0^e + b_0.
+#[allow(clippy::too_many_arguments)] // the forward's inputs, each named as in the docs
+fn forward_record<T: Float>(
+    actor: &Actor<T>,
+    sz: Sizes,
+    sched: &NoiseSchedule,
+    opts: SamplerOpts,
+    noise: &ChainNoise<T>,
+    p: &Tensor<T>,
+    c: &Tensor<T>,
+    bufs: &mut [Tensor<T>],
+) -> Tensor<T> {
+    let net = &actor.net;
+    let Sizes {
+        b,
+        obs,
+        d,
+        width,
+        nh,
+        steps,
+        per,
+    } = sz;
+    let w0_x = net.layers[0].w.as_mat().subrows(obs, d);
     for k in 0..steps {
         bufs[k * per].resize(b, d);
         bufs[k * per + 1].resize(b, d);
@@ -216,13 +230,8 @@ pub fn chain_value_and_grad<T: Float>(
         );
         e.add_bias(&last.b);
         // The chain step, elementwise in the tape's order of operations.
-        let (ca, cb, k0, kt, sigma) = step_coefficients(sched, t, opts.kind);
-        let (ca, cb, k0, kt) = (
-            T::from_f64(ca),
-            T::from_f64(cb),
-            T::from_f64(k0),
-            T::from_f64(kt),
-        );
+        let [ca, cb, k0, kt] = step_coefficients_t::<T>(sched, t, opts.kind);
+        let sigma = step_coefficients(sched, t, opts.kind).4;
         let zs = T::from_f64(sigma * opts.temperature);
         let noise_t = (opts.kind == SamplerKind::Ddpm && t > 1).then(|| &noise.z[steps - t]);
         let mask = mk.data_mut();
@@ -254,24 +263,40 @@ pub fn chain_value_and_grad<T: Float>(
             *xv = next;
         }
     }
+    x
+}
 
-    // gamma = dL/da0 from the critic.
-    let (qgrad, qs) = match critic_grad {
-        CriticGrad::Fused => super::fused::mean_q_input_grad(critic, s, &x, ws),
-        CriticGrad::Tape => critic.mean_q_input_grad(s, &x),
-    };
-    let h = qs.len() as f64;
-    let value = scale
-        * qs.iter()
-            .map(|q| q.data().iter().map(|v| v.to_f64()).sum::<f64>())
-            .sum::<f64>()
-        / h;
-    let mut gamma = qgrad;
-    gamma.scale_inplace(T::from_f64(scale));
+/// What the reverse pass sums over the steps: the actor network's weight
+/// and bias gradients (the first layer's x_t rows only), C[k] =
+/// colsum(Delta_0 of step k) and sum_k Delta_0.
+struct ReverseSums<T: Float> {
+    gw: Vec<Tensor<T>>,
+    gb: Vec<Vec<T>>,
+    c_grad: Tensor<T>,
+    delta0_sum: Tensor<T>,
+}
 
-    // Reverse pass; the weight gradients accumulate step by step, Delta_l
-    // overwrites D_l.
-    let in_dim = net.layers[0].fan_in();
+/// The reverse pass of the module docs over the recorded steps, from
+/// gamma = dL/da0; Delta_l overwrites D_l in `bufs`.
+fn reverse<T: Float>(
+    actor: &Actor<T>,
+    sz: Sizes,
+    sched: &NoiseSchedule,
+    kind: SamplerKind,
+    mut gamma: Tensor<T>,
+    bufs: &mut [Tensor<T>],
+) -> ReverseSums<T> {
+    let net = &actor.net;
+    let Sizes {
+        b,
+        obs,
+        d,
+        width,
+        nh,
+        steps,
+        per,
+    } = sz;
+    let w0_x = net.layers[0].w.as_mat().subrows(obs, d);
     let mut gw: Vec<Tensor<T>> = net
         .layers
         .iter()
@@ -293,13 +318,7 @@ pub fn chain_value_and_grad<T: Float>(
     };
     for k in (0..steps).rev() {
         let t = steps - k;
-        let (ca, cb, k0, kt, _) = step_coefficients(sched, t, opts.kind);
-        let (ca, cb, k0, kt) = (
-            T::from_f64(ca),
-            T::from_f64(cb),
-            T::from_f64(k0),
-            T::from_f64(kt),
-        );
+        let [ca, cb, k0, kt] = step_coefficients_t::<T>(sched, t, kind);
         let blk = &mut bufs[k * per..(k + 1) * per];
         let (xk, rest) = blk.split_first_mut().expect("buffers");
         let (mk, rest) = rest.split_first_mut().expect("buffers");
@@ -371,32 +390,24 @@ pub fn chain_value_and_grad<T: Float>(
         }
         T::k_add_assign(delta0_sum.data_mut(), delta0.data());
     }
-    ws.give(scratch);
-
-    // The first layer's state and time-embedding rows.
-    product(
-        gw[0].as_mat_mut().subrows_mut(0, obs),
-        Accum::Replace,
-        s.as_mat().transpose(),
-        delta0_sum.as_mat(),
-        Par::Seq,
-    );
-    product(
-        gw[0].as_mat_mut().subrows_mut(obs + d, TIME_DIM),
-        Accum::Replace,
-        emb.as_mat().transpose(),
-        c_grad.as_mat(),
-        Par::Seq,
-    );
-    debug_assert_eq!(gw[0].rows(), in_dim);
-    let mut net_grads: Vec<Tensor<T>> = Vec::with_capacity(2 * nl);
-    for (w, bias) in gw.into_iter().zip(gb) {
-        let n = bias.len();
-        net_grads.push(w);
-        net_grads.push(Tensor::from_col_major(1, n, bias));
+    ReverseSums {
+        gw,
+        gb,
+        c_grad,
+        delta0_sum,
     }
+}
 
-    // The time embedding's MLP: g_emb = C (W_0^e)^T over its T rows.
+/// The time embedding MLP's gradients `[dW_0, db_0, dW_1, db_1]` from
+/// g_emb = C (W_0^e)^T over its T rows.
+fn time_grads<T: Float>(
+    actor: &Actor<T>,
+    rows: &TimeRows<T>,
+    c_grad: &Tensor<T>,
+    w0_e: faer::MatRef<'_, T>,
+) -> Vec<Tensor<T>> {
+    let tl = &actor.time.mlp.layers;
+    let steps = c_grad.rows();
     let mut g_emb = Tensor::zeros(steps, TIME_DIM);
     product(
         g_emb.as_mat_mut(),
@@ -409,7 +420,7 @@ pub fn chain_value_and_grad<T: Float>(
     product(
         gw_t1.as_mat_mut(),
         Accum::Replace,
-        th.as_mat().transpose(),
+        rows.th.as_mat().transpose(),
         g_emb.as_mat(),
         Par::Seq,
     );
@@ -423,19 +434,125 @@ pub fn chain_value_and_grad<T: Float>(
         Par::Seq,
     );
     let du_data = du.data().to_vec();
-    T::k_mul(du.data_mut(), &du_data, td.data());
+    T::k_mul(du.data_mut(), &du_data, rows.td.data());
     let mut gw_t0 = Tensor::zeros(tl[0].fan_in(), tl[0].fan_out());
     product(
         gw_t0.as_mat_mut(),
         Accum::Replace,
-        feats.as_mat().transpose(),
+        rows.feats.as_mat().transpose(),
         du.as_mat(),
         Par::Seq,
     );
     let gb_t0 = Tensor::from_col_major(1, tl[0].fan_out(), col_sums(&du, 0, steps));
+    vec![gw_t0, gb_t0, gw_t1, gb_t1]
+}
 
-    let mut grads = vec![gw_t0, gb_t0, gw_t1, gb_t1];
-    grads.extend(net_grads);
+/// The value `scale * sum_rows mean_h Q_h(s, a0)` with a0 the chain of
+/// `actor` from `noise`, and its gradient with respect to the actor's
+/// parameters in [`ParamSet::params`] order (module docs): the time rows,
+/// the recording forward, the critic's gamma, the reverse pass, then the
+/// first layer's state and time rows and the time MLP. The actor must
+/// have no LayerNorm and equal hidden widths (every actor does).
+#[allow(clippy::too_many_arguments)] // the chain's inputs, each named as in the docs
+pub fn chain_value_and_grad<T: Float>(
+    actor: &Actor<T>,
+    critic: &Critic<T>,
+    critic_grad: CriticGrad,
+    sched: &NoiseSchedule,
+    s: &Tensor<T>,
+    opts: SamplerOpts,
+    noise: &ChainNoise<T>,
+    scale: f64,
+    ws: &super::fused::Workspaces<T>,
+) -> (f64, Vec<Tensor<T>>) {
+    let net = &actor.net;
+    let nl = net.layers.len(); // n + 1 linear layers: n hidden
+    let nh = nl - 1;
+    assert!(
+        net.norms.is_none() && net.activation == crate::nn::Activation::Mish && nh >= 1,
+        "the tape-free chain needs an actor without LayerNorm"
+    );
+    let (b, obs) = s.shape();
+    let d = actor.act_dim();
+    let width = net.layers[0].fan_out();
+    let steps = sched.steps;
+    let sz = Sizes {
+        b,
+        obs,
+        d,
+        width,
+        nh,
+        steps,
+        per: 2 + 2 * nh,
+    };
+    let w0 = &net.layers[0].w;
+    let w0_s = w0.as_mat().subrows(0, obs);
+    let w0_e = w0.as_mat().subrows(obs + d, TIME_DIM);
+
+    let rows = time_rows(actor, steps);
+    // c[k] = emb(t) W_0^e + b_0.
+    let mut c = Tensor::zeros(steps, width);
+    product(
+        c.as_mat_mut(),
+        Accum::Replace,
+        rows.emb.as_mat(),
+        w0_e,
+        Par::Seq,
+    );
+    c.add_bias(&net.layers[0].b);
+    // P = s W_0^s.
+    let mut p = Tensor::zeros(b, width);
+    product(p.as_mat_mut(), Accum::Replace, s.as_mat(), w0_s, Par::Seq);
+
+    // The kept blocks come from the workspace pool; every entry is written
+    // before it is read.
+    let mut scratch = ws.take();
+    let bufs = scratch.extra(sz.per * steps);
+    let a0 = forward_record(actor, sz, sched, opts, noise, &p, &c, bufs);
+
+    // gamma = dL/da0 from the critic.
+    let (qgrad, qs) = match critic_grad {
+        CriticGrad::Fused => super::fused::mean_q_input_grad(critic, s, &a0, ws),
+        CriticGrad::Tape => critic.mean_q_input_grad(s, &a0),
+    };
+    let h = qs.len() as f64;
+    let value = scale
+        * qs.iter()
+            .map(|q| q.data().iter().map(|v| v.to_f64()).sum::<f64>())
+            .sum::<f64>()
+        / h;
+    let mut gamma = qgrad;
+    gamma.scale_inplace(T::from_f64(scale));
+    let ReverseSums {
+        mut gw,
+        gb,
+        c_grad,
+        delta0_sum,
+    } = reverse(actor, sz, sched, opts.kind, gamma, bufs);
+    ws.give(scratch);
+
+    // The first layer's state and time-embedding rows.
+    product(
+        gw[0].as_mat_mut().subrows_mut(0, obs),
+        Accum::Replace,
+        s.as_mat().transpose(),
+        delta0_sum.as_mat(),
+        Par::Seq,
+    );
+    product(
+        gw[0].as_mat_mut().subrows_mut(obs + d, TIME_DIM),
+        Accum::Replace,
+        rows.emb.as_mat().transpose(),
+        c_grad.as_mat(),
+        Par::Seq,
+    );
+    debug_assert_eq!(gw[0].rows(), net.layers[0].fan_in());
+    let mut grads = time_grads(actor, &rows, &c_grad, w0_e);
+    for (w, bias) in gw.into_iter().zip(gb) {
+        let n = bias.len();
+        grads.push(w);
+        grads.push(Tensor::from_col_major(1, n, bias));
+    }
     debug_assert_eq!(
         grads.iter().map(|g| g.shape()).collect::<Vec<_>>(),
         actor.shapes()
