@@ -395,7 +395,9 @@ fn view_bytes(t: &Transitions) -> usize {
         + std::mem::size_of::<usize>() * t.rows.len()
 }
 
-fn run(args: Args) -> Result<()> {
+/// The observation and action sizes asked for: `--preset`'s, then
+/// `--obs` / `--act`.
+fn sizes(args: &Args) -> Result<(usize, usize)> {
     let (mut o, mut d) = (17, 6);
     if let Some(p) = &args.preset {
         (o, d) = match p.as_str() {
@@ -410,51 +412,26 @@ fn run(args: Args) -> Result<()> {
     if o == 0 || d == 0 {
         bail!("--obs and --act must be at least 1");
     }
-    if !(args.seconds.is_finite() && args.seconds > 0.0) {
-        bail!("--seconds must be a positive number");
-    }
-    if args.env_steps {
-        return env_steps(&args);
-    }
-    let pool = dac::runtime::thread_pool(args.threads)?;
-    if args.sweep {
-        return sweep(&args, o, d, &pool);
-    }
-    let threads = pool.current_num_threads();
-    let seconds = if args.quick {
-        args.seconds.min(3.0)
-    } else {
-        args.seconds
-    };
-    let n = args
-        .dataset_rows
-        .unwrap_or(if args.quick { 100_000 } else { 1_000_000 });
-    if n < 256 {
-        bail!("--dataset-rows must be at least the batch size (256)");
-    }
-    let cfg = DacConfig {
-        obs_dim: o,
-        act_dim: d,
-        ..DacConfig::default()
-    };
-    let flops = flops_per_update(&cfg);
-    let mut rng = Rng::new(0);
-    let data = synthetic(n, o, d, &mut rng);
-    let mut batcher = Batcher::new(n, Sampling::Shuffled, 2)?;
-    let mut batch = data::Batch::zeros(0, o, d);
-    let mut agent = Agent::<f32>::new(cfg.clone(), 1).context("the official settings")?;
-    if args.reference_paths {
-        agent.engine.paths = Paths::Reference;
-    }
-    let bsz = cfg.batch_size;
+    Ok((o, d))
+}
 
-    // Updates, timed over windows.
-    let window = if args.quick { 2 } else { 5 };
+/// Updates per second over windows of `window` updates until `seconds`
+/// have passed (at least one timed window after the untimed warm-up one).
+fn time_updates(
+    agent: &mut Agent<f32>,
+    data: &Transitions,
+    pool: &rayon::ThreadPool,
+    window: usize,
+    seconds: f64,
+) -> Result<Vec<f64>> {
+    let (o, d) = (data.obs_dim, data.act_dim);
+    let bsz = agent.cfg.batch_size;
+    let mut batcher = Batcher::new(data.len, Sampling::Shuffled, 2)?;
+    let mut batch = data::Batch::zeros(0, o, d);
     let mut rates = Vec::new();
     pool.install(|| {
         let start = Instant::now();
         let mut first = true;
-        // At least one timed window after the warm-up, however slow.
         while first || rates.is_empty() || start.elapsed().as_secs_f64() < seconds {
             let t = Instant::now();
             for _ in 0..window {
@@ -470,34 +447,32 @@ fn run(args: Args) -> Result<()> {
         }
     });
     rates.sort_by(f64::total_cmp);
-    let med = quantile(&rates, 0.5);
-    let gemm = gemm_gflops(
-        &pool,
-        bsz * cfg.n_q,
-        cfg.hidden,
-        if args.quick { 1.0 } else { 3.0 },
-    );
+    Ok(rates)
+}
 
-    // Acting.
-    // As an evaluation does: one frozen policy, then many calls.
-    let acting = if args.reference_paths {
-        Acting::agent_only(&agent)
-    } else {
-        Acting::of(&agent)
-    };
-    let one = Tensor::<f32>::randn(1, o, &mut rng);
+/// Acting as an evaluation does (one frozen policy, then many calls): the
+/// sorted latencies of `calls` one-state calls in ms, and states/s of
+/// `reps` 256-state calls.
+fn time_acting(
+    acting: &Acting<'_, f32>,
+    o: usize,
+    pool: &rayon::ThreadPool,
+    calls: usize,
+    reps: usize,
+    rng: &mut Rng,
+) -> (Vec<f64>, f64) {
+    let one = Tensor::<f32>::randn(1, o, rng);
     let mut act_rng = Rng::new(5);
     let mut lat = Vec::new();
     pool.install(|| {
-        for _ in 0..if args.quick { 30 } else { 200 } {
+        for _ in 0..calls {
             let t = Instant::now();
             std::hint::black_box(acting.act(&one, &mut act_rng));
             lat.push(t.elapsed().as_secs_f64() * 1e3);
         }
     });
     lat.sort_by(f64::total_cmp);
-    let many = Tensor::<f32>::randn(256, o, &mut rng);
-    let reps = if args.quick { 3 } else { 10 };
+    let many = Tensor::<f32>::randn(256, o, rng);
     let states_per_s = pool.install(|| {
         // One untimed call fills the workspaces, as the first window of
         // updates does.
@@ -508,79 +483,198 @@ fn run(args: Args) -> Result<()> {
         }
         256.0 * reps as f64 / t.elapsed().as_secs_f64()
     });
-    let rss = peak_rss_mib();
-    let (model, feats) = cpu_model();
+    (lat, states_per_s)
+}
 
-    let gflops = med * flops / 1e9;
-    println!(
-        "dac-bench: obs {o}, act {d}, B {bsz}, H {}, N_q {}, N_a {}, T {}, {}x{} Mish, {threads} threads",
-        cfg.ensemble, cfg.n_q, cfg.n_a, cfg.diffusion_steps, cfg.hidden, cfg.layers
-    );
-    println!("cpu: {model} [{}]", feats.join(" "));
-    println!(
-        "paths: {}, Mish kernels: {}",
-        if args.reference_paths {
-            "reference"
-        } else {
-            "fused"
-        },
-        dac::tensor::mish_kernels()
-    );
-    println!(
-        "dataset: {n} synthetic transitions, {:.1} MiB",
-        view_bytes(&data) as f64 / 1048576.0
-    );
-    println!("{:<34} {:>12} {:>10} {:>10}", "", "median", "min", "max");
-    println!(
-        "{:<34} {:>12.2} {:>10.2} {:>10.2}",
-        "updates/s",
-        med,
-        rates[0],
-        rates[rates.len() - 1]
-    );
-    println!(
-        "{:<34} {:>12.2}",
-        "GFLOP per update (products)",
-        flops / 1e9
-    );
-    println!("{:<34} {:>12.1}", "GFLOP/s achieved", gflops);
-    println!(
-        "{:<34} {:>12.1}",
-        "GFLOP/s of f32 products (same threads)", gemm
-    );
-    println!(
-        "{:<34} {:>12.3}",
-        "fraction of product throughput",
-        gflops / gemm
-    );
-    println!(
-        "{:<34} {:>12.3} {:>10} {:>10}",
-        "act one state, ms (median p10 p90)",
-        quantile(&lat, 0.5),
-        format!("{:.3}", quantile(&lat, 0.1)),
-        format!("{:.3}", quantile(&lat, 0.9))
-    );
-    println!(
-        "{:<34} {:>12.0}",
-        "act 256 states at once, states/s", states_per_s
-    );
-    println!("{:<34} {:>12.1}", "peak RSS, MiB", rss);
-    if let Some(path) = &args.json {
-        let v = json!({
-            "obs": o, "act": d, "threads": threads, "cpu": model, "cpu_features": feats,
-            "dataset_rows": n, "dataset_mib": view_bytes(&data) as f64 / 1048576.0,
-            "updates_per_s": {"median": med, "min": rates[0], "max": rates[rates.len() - 1]},
-            "flops_per_update": flops,
-            "gflops": gflops,
-            "gemm_gflops": gemm,
-            "fraction_of_gemm": gflops / gemm,
-            "paths": if args.reference_paths { "reference" } else { "fused" },
+/// What one timing run measured.
+struct Measured {
+    cfg: DacConfig,
+    threads: usize,
+    rows: usize,
+    data_mib: f64,
+    reference: bool,
+    /// Sorted updates/s of the timed windows.
+    rates: Vec<f64>,
+    flops: f64,
+    gemm: f64,
+    /// Sorted one-state acting latencies, ms.
+    lat: Vec<f64>,
+    states_per_s: f64,
+    rss: f64,
+    model: String,
+    feats: Vec<String>,
+}
+
+impl Measured {
+    fn median(&self) -> f64 {
+        quantile(&self.rates, 0.5)
+    }
+
+    fn gflops(&self) -> f64 {
+        self.median() * self.flops / 1e9
+    }
+
+    fn paths(&self) -> &'static str {
+        if self.reference { "reference" } else { "fused" }
+    }
+
+    fn print(&self) {
+        let c = &self.cfg;
+        let (min, max) = (self.rates[0], self.rates[self.rates.len() - 1]);
+        println!(
+            "dac-bench: obs {}, act {}, B {}, H {}, N_q {}, N_a {}, T {}, {}x{} Mish, {} threads",
+            c.obs_dim,
+            c.act_dim,
+            c.batch_size,
+            c.ensemble,
+            c.n_q,
+            c.n_a,
+            c.diffusion_steps,
+            c.hidden,
+            c.layers,
+            self.threads
+        );
+        println!("cpu: {} [{}]", self.model, self.feats.join(" "));
+        println!(
+            "paths: {}, Mish kernels: {}",
+            self.paths(),
+            dac::tensor::mish_kernels()
+        );
+        println!(
+            "dataset: {} synthetic transitions, {:.1} MiB",
+            self.rows, self.data_mib
+        );
+        println!("{:<34} {:>12} {:>10} {:>10}", "", "median", "min", "max");
+        println!(
+            "{:<34} {:>12.2} {:>10.2} {:>10.2}",
+            "updates/s",
+            self.median(),
+            min,
+            max
+        );
+        println!(
+            "{:<34} {:>12.2}",
+            "GFLOP per update (products)",
+            self.flops / 1e9
+        );
+        println!("{:<34} {:>12.1}", "GFLOP/s achieved", self.gflops());
+        println!(
+            "{:<34} {:>12.1}",
+            "GFLOP/s of f32 products (same threads)", self.gemm
+        );
+        println!(
+            "{:<34} {:>12.3}",
+            "fraction of product throughput",
+            self.gflops() / self.gemm
+        );
+        println!(
+            "{:<34} {:>12.3} {:>10} {:>10}",
+            "act one state, ms (median p10 p90)",
+            quantile(&self.lat, 0.5),
+            format!("{:.3}", quantile(&self.lat, 0.1)),
+            format!("{:.3}", quantile(&self.lat, 0.9))
+        );
+        println!(
+            "{:<34} {:>12.0}",
+            "act 256 states at once, states/s", self.states_per_s
+        );
+        println!("{:<34} {:>12.1}", "peak RSS, MiB", self.rss);
+    }
+
+    fn json(&self) -> serde_json::Value {
+        let (min, max) = (self.rates[0], self.rates[self.rates.len() - 1]);
+        json!({
+            "obs": self.cfg.obs_dim, "act": self.cfg.act_dim, "threads": self.threads,
+            "cpu": self.model, "cpu_features": self.feats,
+            "dataset_rows": self.rows, "dataset_mib": self.data_mib,
+            "updates_per_s": {"median": self.median(), "min": min, "max": max},
+            "flops_per_update": self.flops,
+            "gflops": self.gflops(),
+            "gemm_gflops": self.gemm,
+            "fraction_of_gemm": self.gflops() / self.gemm,
+            "paths": self.paths(),
             "mish_kernels": dac::tensor::mish_kernels(),
-            "act_ms": {"median": quantile(&lat, 0.5), "p10": quantile(&lat, 0.1), "p90": quantile(&lat, 0.9)},
-            "act_batch_states_per_s": states_per_s,
-            "peak_rss_mib": rss,
-        });
-        dac::atomic::write_atomic(path, serde_json::to_string_pretty(&v)?.as_bytes())?;
+            "act_ms": {"median": quantile(&self.lat, 0.5), "p10": quantile(&self.lat, 0.1), "p90": quantile(&self.lat, 0.9)},
+            "act_batch_states_per_s": self.states_per_s,
+            "peak_rss_mib": self.rss,
+        })
+    }
+}
+
+/// The default timing: updates/s at the official settings on synthetic
+/// data, the machine's f32 product speed, acting latency and throughput.
+fn measure(args: &Args, o: usize, d: usize, pool: &rayon::ThreadPool) -> Result<Measured> {
+    let seconds = if args.quick {
+        args.seconds.min(3.0)
+    } else {
+        args.seconds
+    };
+    let rows = args
+        .dataset_rows
+        .unwrap_or(if args.quick { 100_000 } else { 1_000_000 });
+    if rows < 256 {
+        bail!("--dataset-rows must be at least the batch size (256)");
+    }
+    let cfg = DacConfig {
+        obs_dim: o,
+        act_dim: d,
+        ..DacConfig::default()
+    };
+    let mut rng = Rng::new(0);
+    let data = synthetic(rows, o, d, &mut rng);
+    let mut agent = Agent::<f32>::new(cfg.clone(), 1).context("the official settings")?;
+    if args.reference_paths {
+        agent.engine.paths = Paths::Reference;
+    }
+    let window = if args.quick { 2 } else { 5 };
+    let rates = time_updates(&mut agent, &data, pool, window, seconds)?;
+    let gemm = gemm_gflops(
+        pool,
+        cfg.batch_size * cfg.n_q,
+        cfg.hidden,
+        if args.quick { 1.0 } else { 3.0 },
+    );
+    let acting = if args.reference_paths {
+        Acting::agent_only(&agent)
+    } else {
+        Acting::of(&agent)
+    };
+    let (calls, reps) = if args.quick { (30, 3) } else { (200, 10) };
+    let (lat, states_per_s) = time_acting(&acting, o, pool, calls, reps, &mut rng);
+    let (model, feats) = cpu_model();
+    Ok(Measured {
+        flops: flops_per_update(&cfg),
+        cfg,
+        threads: pool.current_num_threads(),
+        rows,
+        data_mib: view_bytes(&data) as f64 / 1048576.0,
+        reference: args.reference_paths,
+        rates,
+        gemm,
+        lat,
+        states_per_s,
+        rss: peak_rss_mib(),
+        model,
+        feats,
+    })
+}
+
+fn run(args: Args) -> Result<()> {
+    let (o, d) = sizes(&args)?;
+    if !(args.seconds.is_finite() && args.seconds > 0.0) {
+        bail!("--seconds must be a positive number");
+    }
+    if args.env_steps {
+        return env_steps(&args);
+    }
+    let pool = dac::runtime::thread_pool(args.threads)?;
+    if args.sweep {
+        return sweep(&args, o, d, &pool);
+    }
+    let m = measure(&args, o, d, &pool)?;
+    m.print();
+    if let Some(path) = &args.json {
+        dac::atomic::write_atomic(path, serde_json::to_string_pretty(&m.json())?.as_bytes())?;
         println!("wrote {}", path.display());
     }
     Ok(())
