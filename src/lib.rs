@@ -2,49 +2,87 @@
 //! written for CPUs. `docs/ALGORITHM.md` states what it computes; modules
 //! cite its sections.
 //!
-//! The crate follows the data, each module depending only on those above it:
+//! The modules stand on floors, listed from the lowest up. The rule the
+//! crate keeps (pinned by `tests/it/house.rs`): a module imports only
+//! modules on lower floors, never one on its own floor or above; and every
+//! public item has one path (a module may list its own files' main items,
+//! nothing is re-exported from another module or under another name).
 //!
-//! - [`tensor`]: dense column-major matrices on faer, SIMD element kernels, the RNG.
-//! - [`autograd`]: the reverse-mode tape and its ops.
-//! - [`nn`]: layers, MLPs, tape-free backprop, Adam and friends.
-//! - [`dac`]: the algorithm (sections 1-5): schedule, networks, sampler, the update, acting.
-//! - [`bandit`]: the paper's 2-D bandit (section 8), `dac`'s main job.
-//! - [`task`]: the tasks `dac` knows, their sizes and score references, and what a
-//!   dataset is (Minari metadata, D4RL names, maze maps; section 11).
-//! - [`data`]: D4RL and Minari files, the Q-learning view, batches (section 6).
-//! - [`env`]: environments: the bandit, the MuJoCo locomotion tasks, AntMaze in
-//!   its D4RL and gymnasium-robotics flavours (section 10), the scripted navigator.
-//! - [`train`]: `dac train` and `dac eval`: the protocol of section 7, checkpoints,
-//!   online fine-tuning (section 9).
-//! - [`sac`]: online SAC on the same engine.
-//! - [`collect`]: `dac collect`: D4RL-style datasets from SAC runs and the antmaze navigator.
-//! - [`sweep`]: `dac sweep`: grids of runs, locally or on Slurm.
-//! - [`report`]: `dac report`: the results table of run folders.
-//! - [`plot`]: the PNG figures.
-//! - [`progress`]: the commands' progress bars.
-//! - [`codec`]: the one checkpoint codec (named tensors in safetensors, the rest JSON).
+//! Floor 0 (imports nothing of the crate):
 //! - [`atomic`]: atomic file writes (checkpoints, reports, datasets).
 //! - [`checksum`]: the content hash of run files and dataset fingerprints.
+//! - [`progress`]: the commands' progress bars.
 //! - [`runlock`]: one writer per run folder.
 //! - [`runtime`]: the thread pool, freed-memory and subnormal settings.
+//! - [`tensor`]: dense column-major matrices on faer, SIMD element kernels, the RNG.
+//!
+//! Floor 1:
+//! - [`autograd`]: the reverse-mode tape and its ops.
+//! - [`plot`]: the PNG figures.
+//! - [`task`]: the tasks `dac` knows, their sizes and score references, and what a
+//!   dataset is (Minari metadata, D4RL names, maze maps; section 11).
+//!
+//! Floor 2:
+//! - [`data`]: D4RL and Minari files, the Q-learning view, batches (section 6).
+//! - [`nn`]: layers, MLPs, tape-free backprop, Adam and friends.
+//!
+//! Floor 3:
+//! - [`codec`]: the one checkpoint codec (named tensors in safetensors, the rest JSON).
+//! - [`dac`]: the algorithm (sections 1-5): schedule, networks, sampler, the update, acting.
+//!
+//! Floor 4:
+//! - [`bandit`]: the paper's 2-D bandit (section 8), `dac`'s main job.
+//! - [`sac`]: online SAC on the same engine.
+//!
+//! Floor 5:
+//! - [`env`]: environments: the bandit, the MuJoCo locomotion tasks, AntMaze in
+//!   its D4RL and gymnasium-robotics flavours (section 10), the scripted navigator.
+//!
+//! Floor 6:
+//! - [`train`]: `dac train` and `dac eval`: the protocol of section 7, checkpoints,
+//!   online fine-tuning (section 9).
+//!
+//! Floor 7:
+//! - [`collect`]: `dac collect`: D4RL-style datasets from SAC runs and the antmaze navigator.
+//! - [`sweep`]: `dac sweep`: grids of runs, locally or on Slurm.
+//!
+//! Floor 8:
+//! - [`report`]: `dac report`: the results table of run folders.
 
+// Floor 0.
 pub mod atomic;
-pub mod autograd;
-pub mod bandit;
 pub mod checksum;
-pub mod codec;
-pub mod collect;
-pub mod dac;
-pub mod data;
-pub mod env;
-pub mod nn;
-pub mod plot;
 pub mod progress;
-pub mod report;
 pub mod runlock;
 pub mod runtime;
-pub mod sac;
-pub mod sweep;
-pub mod task;
 pub mod tensor;
+
+// Floor 1.
+pub mod autograd;
+pub mod plot;
+pub mod task;
+
+// Floor 2.
+pub mod data;
+pub mod nn;
+
+// Floor 3.
+pub mod codec;
+pub mod dac;
+
+// Floor 4.
+pub mod bandit;
+pub mod sac;
+
+// Floor 5.
+pub mod env;
+
+// Floor 6.
 pub mod train;
+
+// Floor 7.
+pub mod collect;
+pub mod sweep;
+
+// Floor 8.
+pub mod report;

@@ -6,7 +6,10 @@
 //! op. `tape.rs` holds the arena, the leaves and the reverse loop; `ops.rs`
 //! holds every op: the [`Op`] enum, the forward constructors (`Tape::add`,
 //! `Tape::matmul`, ...) and, after them, the one `backward_op` match with
-//! each op's rule, in the same order as the table below.
+//! each op's rule, in the same order as the table below. The two files
+//! import each other (the arena stores `Op`s, the ops push onto the arena):
+//! the crate's one import cycle, kept because the arena and the op table are
+//! one data structure split for reading.
 //!
 //! Leaves say whether they need a gradient. A node needs one iff one of its
 //! inputs does, so nodes on no path to a needed gradient are never visited

@@ -5,7 +5,6 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::maze::Maze;
 
 /// A cell's (row, column).
 pub type CellIndex = (usize, usize);
@@ -117,7 +116,12 @@ impl MazeMap {
         self.cells[i][j]
     }
 
-    /// Whether (i, j) is a wall.
+    /// Sets cell (i, j) (a map stays valid only with its walls kept).
+    pub(crate) fn set_cell(&mut self, i: usize, j: usize, cell: Cell) {
+        self.cells[i][j] = cell;
+    }
+
+    /// Whether cell (i, j) is a wall.
     pub fn is_wall(&self, i: usize, j: usize) -> bool {
         self.cells[i][j] == Cell::Wall
     }
@@ -202,30 +206,6 @@ impl TryFrom<Vec<String>> for MazeMap {
     type Error = String;
     fn try_from(rows: Vec<String>) -> Result<MazeMap, String> {
         MazeMap::parse(&rows)
-    }
-}
-
-impl Maze {
-    /// D4RL's map of the layout (`R` its start, `G` its evaluation goal).
-    pub fn d4rl_map(self) -> MazeMap {
-        MazeMap::parse(self.rows()).expect("the built-in maps are valid")
-    }
-
-    /// gymnasium-robotics' map of the layout: unmarked, or with the
-    /// `Diverse_GR` map's combined cells.
-    pub fn gym_map(self, diverse_gr: bool) -> MazeMap {
-        let mut m = self.d4rl_map().unmarked();
-        if diverse_gr && let Some(cells) = self.diverse_gr_cells() {
-            for &(i, j) in cells {
-                m.cells[i][j] = Cell::Combined;
-            }
-        }
-        m
-    }
-
-    /// The built-in layout with the walls of `map`, if any.
-    pub fn with_walls(map: &MazeMap) -> Option<Maze> {
-        Maze::ALL.into_iter().find(|m| m.d4rl_map().same_walls(map))
     }
 }
 

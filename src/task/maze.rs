@@ -17,7 +17,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::map::MazeMap;
+use super::map::{Cell, MazeMap};
 use crate::tensor::Rng;
 
 /// The three maze layouts.
@@ -514,6 +514,30 @@ impl AntMazeSpec {
 /// Euclidean distance in the plane.
 pub fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+impl Maze {
+    /// D4RL's map of the layout (`R` its start, `G` its evaluation goal).
+    pub fn d4rl_map(self) -> MazeMap {
+        MazeMap::parse(self.rows()).expect("the built-in maps are valid")
+    }
+
+    /// gymnasium-robotics' map of the layout: unmarked, or with the
+    /// `Diverse_GR` map's combined cells.
+    pub fn gym_map(self, diverse_gr: bool) -> MazeMap {
+        let mut m = self.d4rl_map().unmarked();
+        if diverse_gr && let Some(cells) = self.diverse_gr_cells() {
+            for &(i, j) in cells {
+                m.set_cell(i, j, Cell::Combined);
+            }
+        }
+        m
+    }
+
+    /// The built-in layout with the walls of `map`, if any.
+    pub fn with_walls(map: &MazeMap) -> Option<Maze> {
+        Maze::ALL.into_iter().find(|m| m.d4rl_map().same_walls(map))
+    }
 }
 
 #[cfg(test)]

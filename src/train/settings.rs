@@ -318,67 +318,85 @@ pub(crate) fn resolve_task(
     }
 }
 
-/// Resolves the settings of a new run from the typed options.
-pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
-    let dataset = args.dataset.clone().context("--dataset FILE is required")?;
-    let id = data::identify(&dataset)?;
-    let env = resolve_task(&dataset, &id, args.env.as_deref())?;
-    let antmaze = if env == Task::Antmaze {
-        let spec = resolve_antmaze(
-            &dataset,
-            &id,
-            args.maze.as_deref(),
-            args.antmaze_flavour.as_deref(),
-        )?;
-        if let Some(p) = args.preset.as_deref().and_then(preset_key)
-            && p.starts_with("antmaze-")
-            && !p.starts_with(&format!("antmaze-{}", spec.maze))
-        {
-            bail!("--preset {p} is for another maze than {}", spec.maze);
-        }
-        Some(spec)
-    } else {
+/// The maze and flavour of a new antmaze run ([`resolve_antmaze`]), with
+/// `--preset` checked against the maze; for the other tasks, none (and
+/// `--maze` / `--antmaze-flavour` refused).
+fn resolve_antmaze_run(
+    dataset: &Path,
+    id: &DatasetIdentity,
+    env: Task,
+    args: &TrainArgs,
+) -> Result<Option<AntMazeSpec>> {
+    if env != Task::Antmaze {
         if args.maze.is_some() || args.antmaze_flavour.is_some() {
             bail!("--maze and --antmaze-flavour are for --env antmaze");
         }
-        None
-    };
-    let (env_version, max_episode_steps) = if antmaze.is_none() {
-        let named = id.version();
-        let given = args
-            .env_version
-            .as_deref()
-            .map(|v| {
-                EnvVersion::parse(v)
-                    .with_context(|| format!("unknown --env-version '{v}' (choose v4 or v5)"))
-            })
-            .transpose()?;
-        if let (Some(g), Some(n), true) = (given, named, id.from_metadata)
-            && g != n
-        {
-            bail!(
-                "--env-version {g} contradicts the metadata ({}): its environment {} is {n}",
-                id.source,
-                id.eval_env_id
-                    .as_ref()
-                    .or(id.env_id.as_ref())
-                    .map_or("", |s| s.as_str())
-            );
-        }
-        let limit = match &id.eval {
-            Some(SimSpec::Locomotion {
-                max_episode_steps, ..
-            }) if *max_episode_steps != 1000 => Some(*max_episode_steps),
-            _ => None,
-        };
-        (Some(given.or(named).unwrap_or_default()), limit)
-    } else {
-        if args.env_version.is_some() {
+        return Ok(None);
+    }
+    let spec = resolve_antmaze(
+        dataset,
+        id,
+        args.maze.as_deref(),
+        args.antmaze_flavour.as_deref(),
+    )?;
+    if let Some(p) = args.preset.as_deref().and_then(preset_key)
+        && p.starts_with("antmaze-")
+        && !p.starts_with(&format!("antmaze-{}", spec.maze))
+    {
+        bail!("--preset {p} is for another maze than {}", spec.maze);
+    }
+    Ok(Some(spec))
+}
+
+/// Gymnasium's version and a time limit other than 1000 steps of a
+/// locomotion run: `--env-version` (checked against the metadata), else the
+/// metadata's or the folder's, else v4. None for antmaze.
+fn resolve_version(
+    id: &DatasetIdentity,
+    antmaze: bool,
+    env_version: Option<&str>,
+) -> Result<(Option<EnvVersion>, Option<usize>)> {
+    if antmaze {
+        if env_version.is_some() {
             bail!("--env-version is for the locomotion tasks (hopper, walker2d, halfcheetah)");
         }
-        (None, None)
+        return Ok((None, None));
+    }
+    let named = id.version();
+    let given = env_version
+        .map(|v| {
+            EnvVersion::parse(v)
+                .with_context(|| format!("unknown --env-version '{v}' (choose v4 or v5)"))
+        })
+        .transpose()?;
+    if let (Some(g), Some(n), true) = (given, named, id.from_metadata)
+        && g != n
+    {
+        bail!(
+            "--env-version {g} contradicts the metadata ({}): its environment {} is {n}",
+            id.source,
+            id.eval_env_id
+                .as_ref()
+                .or(id.env_id.as_ref())
+                .map_or("", |s| s.as_str())
+        );
+    }
+    let limit = match &id.eval {
+        Some(SimSpec::Locomotion {
+            max_episode_steps, ..
+        }) if *max_episode_steps != 1000 => Some(*max_episode_steps),
+        _ => None,
     };
-    let from_file = id.preset;
+    Ok((Some(given.or(named).unwrap_or_default()), limit))
+}
+
+/// The preset of a new run (`--preset`, checked against the task, else the
+/// dataset's, else `default`) and its settings with `--config` applied.
+fn resolve_learner(
+    args: &TrainArgs,
+    env: Task,
+    from_data: Option<&str>,
+) -> Result<(String, DacConfig)> {
     let preset = match &args.preset {
         Some(p) => {
             let k = preset_key(p).with_context(|| {
@@ -392,7 +410,7 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
             }
             k.to_string()
         }
-        None => from_file.map_or_else(|| "default".to_string(), |k| k.to_string()),
+        None => from_data.map_or_else(|| "default".to_string(), |k| k.to_string()),
     };
     let mut dac = if preset == "default" {
         DacConfig::default()
@@ -402,6 +420,20 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
     if let Some(c) = &args.config {
         dac = apply_overrides(&dac, c)?;
     }
+    Ok((preset, dac))
+}
+
+/// Resolves the settings of a new run from the typed options: what the
+/// dataset is (section 11), the task, the maze or the version, the preset
+/// and its settings, the protocol.
+pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
+    let dataset = args.dataset.clone().context("--dataset FILE is required")?;
+    let id = data::identify(&dataset)?;
+    let env = resolve_task(&dataset, &id, args.env.as_deref())?;
+    let antmaze = resolve_antmaze_run(&dataset, &id, env, args)?;
+    let (env_version, max_episode_steps) =
+        resolve_version(&id, antmaze.is_some(), args.env_version.as_deref())?;
+    let (preset, mut dac) = resolve_learner(args, env, id.preset)?;
     let protocol = args.protocol.resolve(Spelling::Flag)?;
     protocol.check_batch(dac.batch_size, Spelling::Flag)?;
     dac.total_steps = protocol.steps;

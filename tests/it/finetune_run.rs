@@ -29,38 +29,14 @@ fn dir(name: &str) -> PathBuf {
 const K: u64 = 120;
 const STEPS: u64 = 300;
 
-/// `dac train --finetune-at 120` for 300 steps (evaluations every 100).
+/// `dac train --finetune-at 120 --buffer-size 5000` for 300 steps
+/// (evaluations every 100, seed 4; [`support::train_args`] otherwise),
+/// `extra` replacing or adding flags.
 fn train(data: &Path, cfg: &Path, out: &Path, extra: &[&str], envs: &[(&str, &str)]) -> Output {
-    let (k, steps) = (K.to_string(), STEPS.to_string());
-    let mut args = vec![
-        "train",
-        "--dataset",
-        data.to_str().unwrap(),
-        "--env",
-        "hopper",
-        "--config",
-        cfg.to_str().unwrap(),
-        "--steps",
-        &steps,
-        "--eval-every",
-        "100",
-        "--eval-episodes",
-        "2",
-        "--log-every",
-        "50",
-        "--seed",
-        "4",
-        "--threads",
-        "1",
-        "--finetune-at",
-        &k,
-        "--buffer-size",
-        "5000",
-        "--out",
-        out.to_str().unwrap(),
-    ];
-    args.extend_from_slice(extra);
-    dac(&args, envs)
+    let k = K.to_string();
+    let mut flags = vec!["--seed", "4", "--finetune-at", &k, "--buffer-size", "5000"];
+    flags.extend_from_slice(extra);
+    support::train_output(&support::train_args(data, cfg, out, STEPS, &flags), envs)
 }
 
 fn view(data: &Path) -> Transitions {

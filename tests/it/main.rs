@@ -27,6 +27,7 @@ mod finetune_buffer;
 mod finetune_run;
 mod fused_paths;
 mod gradcheck;
+mod house;
 mod minari_meta;
 mod plot_figures;
 mod report;

@@ -13,6 +13,7 @@ use dac::train::checkpoint;
 
 use crate::support::{
     dac, dac_cmd, dir, fails, hopper_dataset, ok, small_config, task_dataset, train_args,
+    write_plan,
 };
 
 fn spawn(args: &[String]) -> Child {
@@ -124,17 +125,13 @@ fn sweep_children_die_with_the_sweep() {
     let d = dir("run_folders", "sweep-kill");
     let data = hopper_dataset(&d, "hopper-medium-v2.hdf5");
     let small: String = std::fs::read_to_string(small_config(&d)).unwrap();
-    let plan = d.join("plan.toml");
-    std::fs::write(
-        &plan,
-        format!(
-            "out = \"{}\"\ndatasets = [\"{}\"]\nseeds = 1\nsteps = 100000\neval_every = 50\n\
-             eval_episodes = 1\nenv = \"hopper\"\n[dac]\n{small}",
-            d.join("runs").display(),
-            data.display()
-        ),
-    )
-    .unwrap();
+    let plan = write_plan(
+        &d,
+        &d.join("runs"),
+        &data,
+        "seeds = 1\nsteps = 100000\neval_every = 50\neval_episodes = 1\nenv = \"hopper\"\n",
+        Some(&small),
+    );
     let cell = d.join("runs/hopper-medium-v2__seed=0");
     for signal in [libc::SIGTERM, libc::SIGKILL] {
         let mut sweep = spawn(&[
@@ -462,16 +459,7 @@ fn limits_and_messages_say_what_is_wrong() {
     ok(&o);
     assert!(err.contains("warning: --threads 64 is more than"), "{err}");
     // A plan of absurdly many seeds.
-    let plan = d.join("plan.toml");
-    std::fs::write(
-        &plan,
-        format!(
-            "out = \"{}\"\ndatasets = [\"{}\"]\nseeds = 100000000\n",
-            d.join("s").display(),
-            data.display()
-        ),
-    )
-    .unwrap();
+    let plan = write_plan(&d, &d.join("s"), &data, "seeds = 100000000\n", None);
     let e = fails(&dac(&["sweep", plan.to_str().unwrap(), "--dry-run"], &[]));
     assert!(e.contains("more than 10000 seeds"), "{e}");
 
@@ -526,17 +514,13 @@ fn one_bad_file_does_not_stop_a_sweep_or_a_report() {
     let d = dir("run_folders", "one-bad");
     let data = hopper_dataset(&d, "hopper-medium-v2.hdf5");
     let small: String = std::fs::read_to_string(small_config(&d)).unwrap();
-    let plan = d.join("plan.toml");
-    std::fs::write(
-        &plan,
-        format!(
-            "out = \"{}\"\ndatasets = [\"{}\"]\nseeds = 2\nsteps = 200\neval_every = 100\n\
-             eval_episodes = 1\nenv = \"hopper\"\n[dac]\n{small}",
-            d.join("runs").display(),
-            data.display()
-        ),
-    )
-    .unwrap();
+    let plan = write_plan(
+        &d,
+        &d.join("runs"),
+        &data,
+        "seeds = 2\nsteps = 200\neval_every = 100\neval_episodes = 1\nenv = \"hopper\"\n",
+        Some(&small),
+    );
     // Seed 0 stopped after its step-100 checkpoint, its `latest` garbled.
     let cell0 = d.join("runs/hopper-medium-v2__seed=0");
     let o = dac(

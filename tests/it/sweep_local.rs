@@ -13,7 +13,7 @@ use dac::sweep::{Plan, Status, slurm};
 use dac::train::settings::{RunConfig, read_config};
 use support::*;
 
-fn write_plan(d: &Path, body: &str) -> PathBuf {
+fn write_plan_text(d: &Path, body: &str) -> PathBuf {
     let p = d.join("plan.toml");
     std::fs::write(&p, body).unwrap();
     p
@@ -277,18 +277,18 @@ fn bad_plans_fail_with_one_line_naming_the_problem() {
         (format!("{base}[dac\n"), "not valid TOML (line 4)"),
     ];
     for (plan, want) in &cases {
-        let p = write_plan(&d, plan);
+        let p = write_plan_text(&d, plan);
         let e = fails(&dac(&["sweep", p.to_str().unwrap(), "--dry-run"], &[]));
         assert!(e.contains(want), "plan:\n{plan}\nwanted {want:?} in: {e}");
     }
     // A file without a D4RL name needs `env`.
     let other = d.join("mine.hdf5");
     std::fs::write(&other, b"x").unwrap();
-    let p = write_plan(&d, &base.replace("hopper-medium-v2.hdf5", "mine.hdf5"));
+    let p = write_plan_text(&d, &base.replace("hopper-medium-v2.hdf5", "mine.hdf5"));
     let e = fails(&dac(&["sweep", p.to_str().unwrap(), "--dry-run"], &[]));
     assert!(e.contains("set `env`"), "{e}");
     // Executor choices.
-    let p = write_plan(&d, &base);
+    let p = write_plan_text(&d, &base);
     let e = fails(&dac(&["sweep", p.to_str().unwrap()], &[]));
     assert!(e.contains("choose an executor"), "{e}");
     let e = fails(&dac(&["sweep", p.to_str().unwrap(), "--local", "0"], &[]));
@@ -299,7 +299,7 @@ fn bad_plans_fail_with_one_line_naming_the_problem() {
     ));
     assert!(e.contains("reading the plan"), "{e}");
     // A glob matching nothing: a warning in a dry run, an error otherwise.
-    let p = write_plan(&d, &base.replace("hopper-medium-v2.hdf5", "walker*.hdf5"));
+    let p = write_plan_text(&d, &base.replace("hopper-medium-v2.hdf5", "walker*.hdf5"));
     let o = dac(&["sweep", p.to_str().unwrap(), "--dry-run"], &[]);
     assert!(
         text(&o.stderr).contains("matches no file"),
@@ -326,7 +326,7 @@ fn tiny_plan(d: &Path, data: &[&Path], seeds: &str, extra: &str) -> PathBuf {
         .iter()
         .map(|p| format!("\"{}\"", p.display()))
         .collect();
-    write_plan(
+    write_plan_text(
         d,
         &format!(
             "out = \"{}\"\ndatasets = [{}]\nseeds = {seeds}\nsteps = 200\neval_every = 100\n\

@@ -30,7 +30,9 @@ fn task_dataset(d: &Path, task: Task, file: &str) -> PathBuf {
     support::task_dataset(d, task, file, 1500)
 }
 
-/// `dac train` on `data` into `out` with the small settings.
+/// `dac train` on `data` into `out` with the small settings
+/// ([`support::train_args`] with 3 evaluation episodes, a metrics row every
+/// 40 steps), `extra` replacing or adding flags.
 fn train(
     data: &Path,
     cfg: &Path,
@@ -39,32 +41,9 @@ fn train(
     extra: &[&str],
     envs: &[(&str, &str)],
 ) -> Output {
-    let steps = steps.to_string();
-    let mut args = vec![
-        "train",
-        "--dataset",
-        data.to_str().unwrap(),
-        "--env",
-        "hopper",
-        "--config",
-        cfg.to_str().unwrap(),
-        "--steps",
-        &steps,
-        "--eval-every",
-        "100",
-        "--eval-episodes",
-        "3",
-        "--log-every",
-        "40",
-        "--seed",
-        "3",
-        "--threads",
-        "1",
-        "--out",
-        out.to_str().unwrap(),
-    ];
-    args.extend_from_slice(extra);
-    dac(&args, envs)
+    let mut flags = vec!["--eval-episodes", "3", "--log-every", "40"];
+    flags.extend_from_slice(extra);
+    support::train_output(&support::train_args(data, cfg, out, steps, &flags), envs)
 }
 
 fn csv(path: &Path) -> (String, Vec<Vec<f64>>) {

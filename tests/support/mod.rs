@@ -206,3 +206,34 @@ pub fn dac_cmd(args: &[String]) -> Command {
     c.args(args);
     c
 }
+
+/// `dac train ARGS` with extra environment variables.
+pub fn train_output(args: &[String], envs: &[(&str, &str)]) -> Output {
+    let mut c = dac_cmd(args);
+    for (k, v) in envs {
+        c.env(k, v);
+    }
+    c.output().unwrap()
+}
+
+/// Writes `d/plan.toml`: output root `out`, the one dataset `data`, then
+/// `keys` (TOML lines) and, when given, `[dac]` with `dac_keys`.
+pub fn write_plan(
+    d: &Path,
+    out: &Path,
+    data: &Path,
+    keys: &str,
+    dac_keys: Option<&str>,
+) -> PathBuf {
+    let plan = d.join("plan.toml");
+    let mut text = format!(
+        "out = \"{}\"\ndatasets = [\"{}\"]\n{keys}",
+        out.display(),
+        data.display()
+    );
+    if let Some(k) = dac_keys {
+        text.push_str(&format!("[dac]\n{k}"));
+    }
+    std::fs::write(&plan, text).unwrap();
+    plan
+}
