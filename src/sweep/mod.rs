@@ -56,6 +56,11 @@
 //! dac = "/shared/bin/dac"            # the binary jobs run (default: this one)
 //! ```
 //!
+//! The protocol keys (`steps` ... `buffer_size`) are the fields of
+//! [`crate::train::protocol::Protocol`], resolved and checked by the same
+//! [`crate::train::protocol::ProtocolArgs::resolve`] as `dac train`'s flags;
+//! a started cell is compared with the plan by [`Protocol::differences`].
+//!
 //! Relative paths (`out`, `data_dir`, datasets) are taken from the current
 //! directory. A dataset entry is a file, or a D4RL name looked up as
 //! `<data_dir>/<name>.hdf5`, or a glob with `*` and `?` in its file name
