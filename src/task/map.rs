@@ -5,7 +5,6 @@
 
 use serde::{Deserialize, Serialize};
 
-
 /// A cell's (row, column).
 pub type CellIndex = (usize, usize);
 
