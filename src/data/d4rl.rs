@@ -123,6 +123,13 @@ pub struct Extras {
     pub metadata: Vec<(String, MetaValue)>,
 }
 
+/// A file whose `metadata/` holds this key (written by
+/// [`RawDataset`]s that came from arrays with their own next states, as
+/// the Python API's `Dataset.from_arrays` makes) keeps its
+/// `next_observations` as the next states ([`NextObsSource::Stored`]);
+/// D4RL's files do not have it and take the following row.
+pub const STORED_NEXT_KEY: &str = "next_observations_stored";
+
 /// Reads a D4RL-layout file.
 pub fn load(path: &Path) -> Result<RawDataset> {
     let file = h5::open(path)?;
@@ -172,8 +179,14 @@ pub fn load(path: &Path) -> Result<RawDataset> {
         rewards,
         terminals,
         timeouts,
+        next_obs_source: if next_observations.is_some()
+            && h5::has(&file, &format!("metadata/{STORED_NEXT_KEY}"))
+        {
+            NextObsSource::Stored
+        } else {
+            NextObsSource::FollowingRow
+        },
         next_observations,
-        next_obs_source: NextObsSource::FollowingRow,
     };
     check_finite(&raw, &p.to_string())?;
     Ok(raw)

@@ -43,16 +43,51 @@ pub fn evaluate_run(agent: &Agent<f32>, run: &RunSettings, episodes: usize) -> R
     )
 }
 
+/// How a call of [`train_until`] ended.
+#[derive(Clone, Debug)]
+pub enum Trained {
+    /// At [`TrainArgs::pause_at`], its checkpoint written: continue with
+    /// `resume`.
+    Paused {
+        /// Steps done.
+        step: u64,
+    },
+    /// Stopped before a step because [`TrainArgs::cancel`] was set; the
+    /// newest checkpoint is the run's state to resume from.
+    Cancelled {
+        /// Steps done.
+        step: u64,
+    },
+    /// The run is done; its summary.
+    Finished(Summary),
+}
+
 /// `dac train`: trains (or with `--resume` continues) a run and returns its
 /// summary. See the module docs of [`crate::train`] for the files.
 pub fn train(args: &TrainArgs) -> Result<Summary> {
+    match train_until(args)? {
+        Trained::Finished(s) => Ok(s),
+        Trained::Paused { step } => bail!("paused at step {step} (pause_at)"),
+        Trained::Cancelled { step } => bail!("cancelled at step {step}"),
+    }
+}
+
+/// [`train`], stopping early at [`TrainArgs::pause_at`] (after that
+/// step's evaluation and checkpoint), so a caller can train in chunks with
+/// `resume` in between; the files end as an uninterrupted run's.
+pub fn train_until(args: &TrainArgs) -> Result<Trained> {
+    if let Some(p) = args.pause_at
+        && args.halt_at.is_some()
+    {
+        bail!("pause_at {p} and --halt-at cannot be combined");
+    }
     let (out, cfg, data, _lock) = prepare(args)?;
     let run = &cfg.run;
     // The environments are made before training so a missing MuJoCo set-up
     // fails now, not at the first evaluation.
     let mut envs = make_run_envs(run, run.protocol.eval_episodes, run.protocol.seed)?;
     let mut lp = start_or_resume(args, &out, &cfg, &data)?;
-    if lp.agent.step >= run.protocol.steps {
+    if lp.agent.step >= run.protocol.steps && !args.quiet {
         println!(
             "{}: already trained for {} steps",
             out.display(),
@@ -78,8 +113,26 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
     let wall0 = lp.state.wall_s;
     let bsz = cfg.dac.batch_size;
     let mut batch = Batch::zeros(bsz, data.obs_dim, data.act_dim);
-    let halted = pool.install(|| -> Result<bool> {
+    if let Some(p) = args.pause_at
+        && p % run.protocol.eval_every != 0
+        && p != run.protocol.steps
+    {
+        bail!(
+            "pause_at {p} is not an evaluation step (every {})",
+            run.protocol.eval_every
+        );
+    }
+    let stop = pool.install(|| -> Result<Option<Trained>> {
         while lp.agent.step < run.protocol.steps {
+            if args
+                .cancel
+                .as_ref()
+                .is_some_and(|c| c.load(std::sync::atomic::Ordering::SeqCst))
+            {
+                return Ok(Some(Trained::Cancelled {
+                    step: lp.agent.step,
+                }));
+            }
             let t0 = Instant::now();
             let online_now = run.protocol.finetune_at.is_some_and(|k| lp.agent.step >= k);
             if online_now {
@@ -134,17 +187,20 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
             }
             pb.set_position(step);
             if args.halt_at == Some(step) {
-                return Ok(true);
+                bail!("halted at step {step} (--halt-at)");
+            }
+            if args.pause_at == Some(step) && step < run.protocol.steps {
+                return Ok(Some(Trained::Paused { step }));
             }
         }
-        Ok(false)
-    })?;
+        Ok(None)
+    });
     pb.finish_and_clear();
-    if halted {
-        bail!("halted at step {} (--halt-at)", lp.agent.step);
+    if let Some(paused) = stop? {
+        return Ok(paused);
     }
     lp.state.wall_s = wall0 + start.elapsed().as_secs_f64();
-    finish(&out, &cfg, &lp)
+    finish(&out, &cfg, &lp, args.quiet).map(Trained::Finished)
 }
 
 /// The run folder, its settings (new or from `config.toml` on `--resume`)
@@ -287,7 +343,9 @@ fn start_or_resume(
                 data.len
             );
         }
-        println!("resuming {} from step {}", out.display(), ck.agent.step);
+        if !args.quiet {
+            println!("resuming {} from step {}", out.display(), ck.agent.step);
+        }
         let metrics = Csv::resume(out.join("metrics.csv"), ck.state.metrics_len)?;
         let evalf = Csv::resume(out.join("eval.csv"), ck.state.eval_len)?;
         let online_csv = match run.protocol.finetune_at {
@@ -322,20 +380,22 @@ fn start_or_resume(
             online,
         });
     }
-    println!(
-        "dataset {} ({} transitions), env {}, preset {}{}",
-        run.dataset.display(),
-        data.len,
-        run.env,
-        run.preset,
-        if args.preset.is_some() {
-            " (given)"
-        } else if run.preset == "default" {
-            " (no preset matches the file name: the spec's defaults)"
-        } else {
-            " (from the file name)"
-        }
-    );
+    if !args.quiet {
+        println!(
+            "dataset {} ({} transitions), env {}, preset {}{}",
+            run.dataset.display(),
+            data.len,
+            run.env,
+            run.preset,
+            if args.preset.is_some() {
+                " (given)"
+            } else if run.preset == "default" {
+                " (no preset matches the file name: the spec's defaults)"
+            } else {
+                " (from the file name)"
+            }
+        );
+    }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     write_atomic(&out.join("config.toml"), config_text(cfg)?.as_bytes())?;
     Ok(Loop {
@@ -424,12 +484,15 @@ fn evaluate_and_checkpoint(
 }
 
 /// `summary.json` and the closing lines.
-fn finish(out: &Path, cfg: &RunConfig, lp: &Loop) -> Result<Summary> {
+fn finish(out: &Path, cfg: &RunConfig, lp: &Loop, quiet: bool) -> Result<Summary> {
     let s = summary(cfg, &lp.state, lp.online.as_ref(), lp.agent.step);
     write_atomic(
         &out.join("summary.json"),
         serde_json::to_string_pretty(&s)?.as_bytes(),
     )?;
+    if quiet {
+        return Ok(s);
+    }
     println!(
         "trained {} steps in {:.1} s ({:.1} steps/s): final score {:.2}, best {:.2}",
         s.steps, s.wall_s, s.updates_per_s, s.final_score, s.best_score

@@ -174,6 +174,21 @@ pub struct TrainArgs {
     /// Show the progress bar (on a terminal; the binary sets it).
     #[arg(skip)]
     pub progress: bool,
+    /// [`DacConfig`] keys applied after `--config` (the Python keywords).
+    #[arg(skip)]
+    pub overrides: Option<toml::Table>,
+    /// Pause (return [`super::run::Trained::Paused`]) once this many steps
+    /// are done and checkpointed: a caller that trains in chunks (the
+    /// Python API) continues with `resume`. Must be an evaluation step.
+    #[arg(skip)]
+    pub pause_at: Option<u64>,
+    /// Print nothing (the Python API reads the files instead).
+    #[arg(skip)]
+    pub quiet: bool,
+    /// Set from another thread to stop the run before its next step
+    /// ([`super::run::Trained::Cancelled`]; the Python API's Ctrl-C).
+    #[arg(skip)]
+    pub cancel: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 /// The final score averages this many last evaluations.
@@ -420,6 +435,11 @@ fn resolve_learner(
     if let Some(c) = &args.config {
         dac = apply_overrides(&dac, c)?;
     }
+    if let Some(over) = &args.overrides {
+        dac = dac
+            .with_overrides(over)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
     Ok((preset, dac))
 }
 
@@ -578,7 +598,7 @@ pub(crate) fn resolve_resume(args: &TrainArgs, out: &Path) -> Result<RunConfig> 
     if args.reward_shaping.is_some_and(|s| s != r.reward_shaping) {
         return Err(differs("--reward-shaping"));
     }
-    if args.preset.is_some() || args.config.is_some() {
+    if args.preset.is_some() || args.config.is_some() || args.overrides.is_some() {
         bail!(
             "--resume takes the settings from the run's config.toml: leave out --preset and --config"
         );

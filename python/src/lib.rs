@@ -1,0 +1,748 @@
+//! `dac._dac`: the Rust core of `dac` as a Python extension (pyo3). The
+//! Python package `dac` (python/dac/__init__.py) wraps it; everything
+//! numerical and every file is the Rust crate's: a `fit` is `dac train`
+//! run in chunks ([`dac::train::run::train_until`]), its folder the CLI's
+//! run folder, acting the CLI's acting rule (docs/ALGORITHM.md section 5).
+//!
+//! Errors: the CLI's one-line message (`{e:#}`) as `FileNotFoundError`
+//! (a missing file), `ValueError` (shapes, dtypes, NaN, settings) or
+//! `dac.DacError` (the rest). Rust work runs with the GIL released; a
+//! `fit` trains on its own thread while the calling thread waits, checks
+//! Python's signals every 50 ms, and on Ctrl-C stops the run at its next
+//! step (every checkpoint on disk is whole: they are written atomically)
+//! and raises `KeyboardInterrupt`.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Duration;
+
+use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::create_exception;
+use pyo3::exceptions::{PyException, PyFileNotFoundError, PyKeyboardInterrupt, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use dac::dac::DacConfig;
+use dac::dac::policy::Acting;
+use dac::data::d4rl::{self, Extras, MetaValue, NextObsSource, RawDataset, STORED_NEXT_KEY};
+use dac::task::names::{PRESETS, preset_key};
+use dac::tensor::{Rng, Tensor};
+use dac::train::checkpoint;
+use dac::train::protocol::ProtocolArgs;
+use dac::train::run::{Trained, train_until};
+use dac::train::settings::{RunConfig, TrainArgs, config_text, read_config};
+
+create_exception!(
+    _dac,
+    DacError,
+    PyException,
+    "An error of dac's Rust core (the CLI's message)."
+);
+
+/// The CLI's one-line message of an error.
+fn line(e: &anyhow::Error) -> String {
+    format!("{e:#}")
+}
+
+fn dac_err(e: anyhow::Error) -> PyErr {
+    DacError::new_err(line(&e))
+}
+
+fn value_err(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// A fresh folder under the system's temporary directory.
+fn temp_folder(kind: &str) -> PyResult<PathBuf> {
+    static N: AtomicU64 = AtomicU64::new(0);
+    let d = std::env::temp_dir().join(format!(
+        "dac-{kind}-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    ));
+    std::fs::create_dir_all(&d)
+        .map_err(|e| DacError::new_err(format!("creating {}: {e}", d.display())))?;
+    Ok(d)
+}
+
+/// A dataset: a D4RL or Minari file on disk (arrays are written to one).
+#[pyclass(module = "dac._dac", frozen)]
+struct Dataset {
+    path: PathBuf,
+    env: Option<String>,
+    rows: usize,
+    obs_dim: usize,
+    act_dim: usize,
+}
+
+#[pymethods]
+impl Dataset {
+    /// Reads a D4RL HDF5 file or a Minari dataset folder, as `dac train` does.
+    #[staticmethod]
+    #[pyo3(signature = (path, env=None))]
+    fn from_file(py: Python<'_>, path: PathBuf, env: Option<String>) -> PyResult<Dataset> {
+        if !path.exists() {
+            return Err(PyFileNotFoundError::new_err(format!(
+                "{}: no such file or directory",
+                path.display()
+            )));
+        }
+        let raw = py.detach(|| dac::data::load(&path)).map_err(dac_err)?;
+        Ok(Dataset {
+            rows: raw.len,
+            obs_dim: raw.obs_dim,
+            act_dim: raw.act_dim,
+            path,
+            env,
+        })
+    }
+
+    /// Arrays of one dataset (float32 rows; the Python layer converts
+    /// float64), written to a D4RL-layout file in `folder`.
+    #[staticmethod]
+    #[pyo3(signature = (observations, actions, rewards, next_observations, terminals, timeouts, env, name, folder))]
+    #[allow(clippy::too_many_arguments)]
+    fn from_arrays(
+        py: Python<'_>,
+        observations: PyReadonlyArray2<'_, f32>,
+        actions: PyReadonlyArray2<'_, f32>,
+        rewards: PyReadonlyArray1<'_, f32>,
+        next_observations: PyReadonlyArray2<'_, f32>,
+        terminals: PyReadonlyArray1<'_, bool>,
+        timeouts: PyReadonlyArray1<'_, bool>,
+        env: Option<String>,
+        name: String,
+        folder: Option<PathBuf>,
+    ) -> PyResult<Dataset> {
+        let (n, obs_dim) = observations.as_array().dim();
+        let (na, act_dim) = actions.as_array().dim();
+        let (nn, no) = next_observations.as_array().dim();
+        if n == 0 {
+            return Err(value_err("observations: the dataset is empty (0 rows)"));
+        }
+        if obs_dim == 0 || act_dim == 0 {
+            return Err(value_err(
+                "observations and actions need at least one column",
+            ));
+        }
+        for (what, got) in [
+            ("actions", na),
+            ("rewards", rewards.as_array().len()),
+            ("next_observations", nn),
+            ("terminals", terminals.as_array().len()),
+            ("timeouts", timeouts.as_array().len()),
+        ] {
+            if got != n {
+                return Err(value_err(format!(
+                    "{what}: {got} rows, but observations have {n}"
+                )));
+            }
+        }
+        if no != obs_dim {
+            return Err(value_err(format!(
+                "next_observations: {no} columns, but observations have {obs_dim}"
+            )));
+        }
+        let rows =
+            |a: &PyReadonlyArray2<'_, f32>| -> Vec<f32> { a.as_array().iter().copied().collect() };
+        let raw = RawDataset {
+            obs_dim,
+            act_dim,
+            len: n,
+            observations: rows(&observations),
+            actions: rows(&actions),
+            rewards: rewards.as_array().iter().copied().collect(),
+            terminals: terminals.as_array().iter().copied().collect(),
+            timeouts: timeouts.as_array().iter().copied().collect(),
+            next_observations: Some(rows(&next_observations)),
+            next_obs_source: NextObsSource::Stored,
+        };
+        for (what, v) in [
+            ("observations", &raw.observations),
+            ("actions", &raw.actions),
+            ("rewards", &raw.rewards),
+            (
+                "next_observations",
+                raw.next_observations.as_ref().expect("set"),
+            ),
+        ] {
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(value_err(format!(
+                    "{what}: a value that is not finite ({}) at flat index {i}",
+                    v[i]
+                )));
+            }
+        }
+        let dir = match folder {
+            Some(d) => d,
+            None => temp_folder("arrays")?,
+        };
+        let path = dir.join(format!("{name}.hdf5"));
+        let extras = Extras {
+            metadata: vec![(STORED_NEXT_KEY.to_string(), MetaValue::I64(1))],
+            ..Extras::default()
+        };
+        py.detach(|| d4rl::write(&path, &raw, &extras))
+            .map_err(dac_err)?;
+        Ok(Dataset {
+            path,
+            env,
+            rows: n,
+            obs_dim,
+            act_dim,
+        })
+    }
+
+    /// What `dac dataset info --json` prints, as a JSON string.
+    fn info_json(&self, py: Python<'_>) -> PyResult<String> {
+        let args = dac::data::cli::InfoArgs {
+            path: self.path.clone(),
+            env: self.env.as_deref().and_then(dac::task::Task::parse),
+            reward_shaping: None,
+            json: true,
+        };
+        py.detach(|| dac::data::cli::info(&args)).map_err(dac_err)
+    }
+
+    /// The file read.
+    #[getter]
+    fn path(&self) -> PathBuf {
+        self.path.clone()
+    }
+
+    /// The task given (`env=`), if any.
+    #[getter]
+    fn env(&self) -> Option<String> {
+        self.env.clone()
+    }
+
+    /// Observation size.
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// Action size.
+    #[getter]
+    fn act_dim(&self) -> usize {
+        self.act_dim
+    }
+
+    fn __len__(&self) -> usize {
+        self.rows
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Dataset({}, rows={}, obs_dim={}, act_dim={})",
+            self.path.display(),
+            self.rows,
+            self.obs_dim,
+            self.act_dim
+        )
+    }
+}
+
+/// A trained model: a run folder's settings and newest checkpoint.
+struct Model {
+    dir: PathBuf,
+    cfg: RunConfig,
+    ck: checkpoint::Checkpoint,
+}
+
+/// The learner: settings before `fit`, a run folder and its newest
+/// checkpoint after.
+#[pyclass(module = "dac._dac")]
+struct Learner {
+    preset: Option<String>,
+    seed: u64,
+    threads: Option<usize>,
+    overrides: toml::Table,
+    model: Option<Model>,
+    rng: Rng,
+}
+
+/// Python keyword values as the TOML values `DacConfig` keys take.
+fn toml_value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
+    if let Ok(b) = v.extract::<bool>() {
+        return Ok(toml::Value::Boolean(b));
+    }
+    if let Ok(i) = v.extract::<i64>() {
+        return Ok(toml::Value::Integer(i));
+    }
+    if let Ok(f) = v.extract::<f64>() {
+        return Ok(toml::Value::Float(f));
+    }
+    if let Ok(s) = v.extract::<String>() {
+        return Ok(toml::Value::String(s));
+    }
+    Err(value_err(format!(
+        "setting `{key}`: a bool, int, float or str, got {}",
+        v.get_type().name()?
+    )))
+}
+
+fn tensor(a: &PyReadonlyArray2<'_, f32>, what: &str, cols: usize) -> PyResult<Tensor<f32>> {
+    let (n, c) = a.as_array().dim();
+    if c != cols {
+        return Err(value_err(format!(
+            "{what}: {c} columns, the model's are {cols}"
+        )));
+    }
+    let v: Vec<f32> = a.as_array().iter().copied().collect();
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(value_err(format!(
+            "{what}: a value that is not finite ({}) at flat index {i}",
+            v[i]
+        )));
+    }
+    Ok(Tensor::from_row_major(n, c, &v))
+}
+
+impl Learner {
+    fn model(&self) -> PyResult<&Model> {
+        self.model.as_ref().ok_or_else(|| {
+            DacError::new_err("the model is not trained: call fit() or DAC.load(dir) first")
+        })
+    }
+}
+
+/// Runs `f` on its own thread while this one waits with the GIL released,
+/// checking Python's signals; on one (Ctrl-C) sets `cancel`, waits for the
+/// run to stop and returns the signal's exception.
+fn run_interruptible<T: Send + 'static>(
+    py: Python<'_>,
+    cancel: Arc<AtomicBool>,
+    f: impl FnOnce() -> anyhow::Result<T> + Send + 'static,
+) -> PyResult<anyhow::Result<T>> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let handle = std::thread::spawn(move || {
+        let _ = tx.send(f());
+    });
+    let mut rx = rx;
+    loop {
+        let (back, got) = py.detach(move || {
+            let got = rx.recv_timeout(Duration::from_millis(50));
+            (rx, got)
+        });
+        rx = back;
+        match got {
+            Ok(r) => {
+                let _ = handle.join();
+                return Ok(r);
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                let _ = handle.join();
+                return Err(DacError::new_err(
+                    "the training thread stopped without a result",
+                ));
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                if let Err(e) = py.check_signals() {
+                    cancel.store(true, Ordering::SeqCst);
+                    let _ = py.detach(move || rx.recv());
+                    let _ = handle.join();
+                    return Err(e);
+                }
+            }
+        }
+    }
+}
+
+#[pymethods]
+impl Learner {
+    #[new]
+    #[pyo3(signature = (preset=None, seed=0, threads=None, settings=None))]
+    fn new(
+        preset: Option<String>,
+        seed: u64,
+        threads: Option<usize>,
+        settings: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Learner> {
+        let preset = preset
+            .map(|p| {
+                preset_key(&p).map(str::to_string).ok_or_else(|| {
+                    value_err(format!(
+                        "unknown preset '{p}' (choose one of {})",
+                        PRESETS.join(", ")
+                    ))
+                })
+            })
+            .transpose()?;
+        if threads == Some(0) {
+            return Err(value_err("threads must be at least 1"));
+        }
+        let mut overrides = toml::Table::new();
+        if let Some(s) = settings {
+            for (k, v) in s.iter() {
+                let k: String = k.extract()?;
+                if ["obs_dim", "act_dim", "total_steps"].contains(&k.as_str()) {
+                    return Err(value_err(format!(
+                        "setting `{k}` cannot be set: obs_dim and act_dim come from the dataset, \
+                         total_steps from n_steps"
+                    )));
+                }
+                let val = toml_value(&k, &v)?;
+                overrides.insert(k, val);
+            }
+        }
+        let base = match &preset {
+            Some(p) => {
+                DacConfig::preset(p).ok_or_else(|| value_err(format!("unknown preset {p}")))?
+            }
+            None => DacConfig::default(),
+        };
+        base.with_overrides(&overrides)
+            .map_err(value_err)?
+            .validate()
+            .map_err(value_err)?;
+        Ok(Learner {
+            preset,
+            seed,
+            threads,
+            overrides,
+            model: None,
+            rng: Rng::new(seed ^ 0x9e37_79b9),
+        })
+    }
+
+    /// `dac train` on `dataset` into `out`, in chunks that end at every
+    /// evaluation (where `callback(step)` runs); the folder is the CLI's.
+    #[pyo3(signature = (dataset, n_steps, out, eval_every, eval_episodes, log_every, callback=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn fit(
+        &mut self,
+        py: Python<'_>,
+        dataset: &Dataset,
+        n_steps: u64,
+        out: PathBuf,
+        eval_every: u64,
+        eval_episodes: usize,
+        log_every: u64,
+        callback: Option<Py<PyAny>>,
+    ) -> PyResult<()> {
+        let protocol = ProtocolArgs {
+            steps: Some(n_steps),
+            eval_every: Some(eval_every),
+            eval_episodes: Some(eval_episodes),
+            log_every: Some(log_every),
+            seed: Some(self.seed),
+            ..ProtocolArgs::default()
+        };
+        protocol
+            .resolve(dac::train::protocol::Spelling::Key)
+            .map_err(|e| value_err(line(&e)))?;
+        let cancel = Arc::new(AtomicBool::new(false));
+        let mut args = TrainArgs {
+            dataset: Some(dataset.path.clone()),
+            env: dataset.env.clone(),
+            preset: self.preset.clone(),
+            protocol,
+            threads: self.threads,
+            out: Some(out.clone()),
+            overrides: (!self.overrides.is_empty()).then(|| self.overrides.clone()),
+            quiet: true,
+            cancel: Some(cancel.clone()),
+            ..TrainArgs::default()
+        };
+        let mut done = 0u64;
+        loop {
+            let next = (done / eval_every + 1) * eval_every;
+            args.pause_at = Some(next.min(n_steps));
+            let a = args.clone();
+            let r = run_interruptible(py, cancel.clone(), move || train_until(&a))?;
+            let r = r.map_err(|e| {
+                let msg = line(&e);
+                if msg.contains("must be")
+                    || msg.contains("unknown")
+                    || msg.contains("is smaller than")
+                {
+                    value_err(msg)
+                } else {
+                    DacError::new_err(msg)
+                }
+            })?;
+            match r {
+                Trained::Paused { step } => {
+                    done = step;
+                    if let Some(cb) = &callback {
+                        cb.call1(py, (step,))?;
+                    }
+                    // The chunks after the first continue the folder.
+                    args = TrainArgs {
+                        dataset: Some(dataset.path.clone()),
+                        threads: self.threads,
+                        out: Some(out.clone()),
+                        resume: true,
+                        quiet: true,
+                        cancel: Some(cancel.clone()),
+                        ..TrainArgs::default()
+                    };
+                }
+                Trained::Cancelled { step } => {
+                    return Err(PyKeyboardInterrupt::new_err(format!(
+                        "fit stopped at step {step}"
+                    )));
+                }
+                Trained::Finished(_) => {
+                    if let Some(cb) = &callback {
+                        cb.call1(py, (n_steps,))?;
+                    }
+                    break;
+                }
+            }
+        }
+        self.model = Some(load_model(py, &out)?);
+        Ok(())
+    }
+
+    /// Reads a run folder (any `dac train` run): its settings and newest
+    /// checkpoint.
+    #[staticmethod]
+    fn load(py: Python<'_>, dir: PathBuf) -> PyResult<Learner> {
+        let m = load_model(py, &dir)?;
+        let seed = m.cfg.run.protocol.seed;
+        Ok(Learner {
+            preset: Some(m.cfg.run.preset.clone()).filter(|p| p != "default"),
+            seed,
+            threads: None,
+            overrides: toml::Table::new(),
+            model: Some(m),
+            rng: Rng::new(seed ^ 0x9e37_79b9),
+        })
+    }
+
+    /// Writes the run folder `dir`: config.toml and the newest checkpoint
+    /// (checkpoints/step-N.safetensors and .json, latest).
+    fn save(&self, py: Python<'_>, dir: PathBuf) -> PyResult<()> {
+        let m = self.model()?;
+        py.detach(|| -> anyhow::Result<()> {
+            if dir.join("config.toml").exists() && dir != m.dir {
+                anyhow::bail!(
+                    "{} already holds a run: choose another folder",
+                    dir.display()
+                );
+            }
+            std::fs::create_dir_all(&dir)?;
+            dac::atomic::write_atomic(&dir.join("config.toml"), config_text(&m.cfg)?.as_bytes())?;
+            checkpoint::save(
+                &dir,
+                &m.ck.agent,
+                &m.ck.batcher,
+                &m.ck.state,
+                m.ck.online_rows.as_ref(),
+            )
+        })
+        .map_err(dac_err)
+    }
+
+    /// Actions for a batch of states: the acting rule (N_a candidates, the
+    /// argmax of the target ensemble's mean Q), clipped to [-1, 1].
+    fn predict<'py>(
+        &mut self,
+        py: Python<'py>,
+        obs: PyReadonlyArray2<'py, f32>,
+    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let m = self.model.as_ref().ok_or_else(|| {
+            DacError::new_err("the model is not trained: call fit() or DAC.load(dir) first")
+        })?;
+        let s = tensor(&obs, "observations", m.cfg.dac.obs_dim)?;
+        let rng = &mut self.rng;
+        let a = py.detach(|| Acting::of(&m.ck.agent).act(&s, rng));
+        Ok(rows_array(py, &a, true))
+    }
+
+    /// `n` raw diffusion samples of the online actor per state: (B, n, act).
+    fn sample<'py>(
+        &mut self,
+        py: Python<'py>,
+        obs: PyReadonlyArray2<'py, f32>,
+        n: usize,
+    ) -> PyResult<Bound<'py, PyArray3<f32>>> {
+        if n == 0 {
+            return Err(value_err("n must be at least 1"));
+        }
+        let m = self.model.as_ref().ok_or_else(|| {
+            DacError::new_err("the model is not trained: call fit() or DAC.load(dir) first")
+        })?;
+        let s = tensor(&obs, "observations", m.cfg.dac.obs_dim)?;
+        let (b, d) = (s.rows(), m.cfg.dac.act_dim);
+        let rng = &mut self.rng;
+        let out = py.detach(|| {
+            let agent = &m.ck.agent;
+            // Row i * n + k is sample k of state i.
+            let mut rep = Tensor::zeros(b * n, s.cols());
+            for i in 0..b {
+                for k in 0..n {
+                    for j in 0..s.cols() {
+                        rep.set(i * n + k, j, s.get(i, j));
+                    }
+                }
+            }
+            dac::dac::sampler::sample(
+                &agent.actor,
+                &agent.schedule(),
+                &rep,
+                agent.sampler_opts(),
+                rng,
+                None,
+            )
+        });
+        let flat = out.to_row_major();
+        let arr = numpy::ndarray::Array3::from_shape_vec((b, n, d), flat)
+            .map_err(|e| DacError::new_err(e.to_string()))?;
+        Ok(PyArray3::from_owned_array(py, arr))
+    }
+
+    /// The target ensemble's values of (state, action) rows: (mean, std,
+    /// LCB = mean - rho * std), each (B,).
+    #[allow(clippy::type_complexity)]
+    fn predict_value<'py>(
+        &self,
+        py: Python<'py>,
+        obs: PyReadonlyArray2<'py, f32>,
+        actions: PyReadonlyArray2<'py, f32>,
+    ) -> PyResult<(
+        Bound<'py, PyArray1<f64>>,
+        Bound<'py, PyArray1<f64>>,
+        Bound<'py, PyArray1<f64>>,
+    )> {
+        let m = self.model()?;
+        let s = tensor(&obs, "observations", m.cfg.dac.obs_dim)?;
+        let a = tensor(&actions, "actions", m.cfg.dac.act_dim)?;
+        if s.rows() != a.rows() {
+            return Err(value_err(format!(
+                "actions: {} rows, observations {}",
+                a.rows(),
+                s.rows()
+            )));
+        }
+        let rho = m.cfg.dac.rho;
+        let (mean, std) = py.detach(|| {
+            let qs = m.ck.agent.critic_tar.q_values(&s, &a);
+            let h = qs.len() as f64;
+            let mut mean = vec![0.0; s.rows()];
+            let mut std = vec![0.0; s.rows()];
+            for i in 0..s.rows() {
+                let mu = qs.iter().map(|q| q.get(i, 0) as f64).sum::<f64>() / h;
+                let var = qs
+                    .iter()
+                    .map(|q| (q.get(i, 0) as f64 - mu).powi(2))
+                    .sum::<f64>()
+                    / h;
+                mean[i] = mu;
+                std[i] = var.sqrt();
+            }
+            (mean, std)
+        });
+        let lcb: Vec<f64> = mean.iter().zip(&std).map(|(m, s)| m - rho * s).collect();
+        Ok((
+            PyArray1::from_vec(py, mean),
+            PyArray1::from_vec(py, std),
+            PyArray1::from_vec(py, lcb),
+        ))
+    }
+
+    /// `dac eval` on the model's own task: `n_episodes` episodes (default:
+    /// the run's) seeded as the run's evaluation at this step; a dict of
+    /// the report.
+    #[pyo3(signature = (n_episodes=None))]
+    fn evaluate_native(&self, py: Python<'_>, n_episodes: Option<usize>) -> PyResult<String> {
+        let m = self.model()?;
+        if n_episodes == Some(0) {
+            return Err(value_err("n_episodes must be at least 1"));
+        }
+        let threads = self.threads;
+        let dir = m.dir.clone();
+        let r = py
+            .detach(|| dac::train::eval_run(&dir, n_episodes, threads))
+            .map_err(dac_err)?;
+        serde_json::to_string(&r).map_err(|e| DacError::new_err(e.to_string()))
+    }
+
+    /// Steps of the newest checkpoint (0 before `fit`).
+    #[getter]
+    fn step(&self) -> u64 {
+        self.model.as_ref().map_or(0, |m| m.ck.agent.step)
+    }
+
+    /// The run folder of the model, once there is one.
+    #[getter]
+    fn run_dir(&self) -> Option<PathBuf> {
+        self.model.as_ref().map(|m| m.dir.clone())
+    }
+
+    /// The learner's settings (`config.toml`'s `[dac]`) as a JSON string.
+    fn config_json(&self) -> PyResult<String> {
+        let cfg = match &self.model {
+            Some(m) => m.cfg.dac.clone(),
+            None => {
+                let base = match &self.preset {
+                    Some(p) => DacConfig::preset(p).expect("checked"),
+                    None => DacConfig::default(),
+                };
+                base.with_overrides(&self.overrides).map_err(value_err)?
+            }
+        };
+        serde_json::to_string(&cfg).map_err(|e| DacError::new_err(e.to_string()))
+    }
+}
+
+/// A (rows x cols) tensor as a numpy array, optionally clipped to [-1, 1].
+fn rows_array<'py>(py: Python<'py>, t: &Tensor<f32>, clip: bool) -> Bound<'py, PyArray2<f32>> {
+    let mut v = t.to_row_major();
+    if clip {
+        for x in &mut v {
+            *x = x.clamp(-1.0, 1.0);
+        }
+    }
+    let arr = numpy::ndarray::Array2::from_shape_vec((t.rows(), t.cols()), v).expect("shape");
+    PyArray2::from_owned_array(py, arr)
+}
+
+fn load_model(py: Python<'_>, dir: &Path) -> PyResult<Model> {
+    if !dir.exists() {
+        return Err(PyFileNotFoundError::new_err(format!(
+            "{}: no such directory",
+            dir.display()
+        )));
+    }
+    let dir = dir.to_path_buf();
+    py.detach(|| -> anyhow::Result<Model> {
+        let cfg = read_config(&dir)?;
+        let ck = checkpoint::load_latest(&dir)?;
+        Ok(Model { dir, cfg, ck })
+    })
+    .map_err(dac_err)
+}
+
+/// The eval.csv / metrics.csv rows of a run folder as a list of dicts.
+#[pyfunction]
+fn read_csv(py: Python<'_>, path: PathBuf) -> PyResult<Py<PyList>> {
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| DacError::new_err(format!("reading {}: {e}", path.display())))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let out = PyList::empty(py);
+    for l in lines {
+        let d = PyDict::new(py);
+        for (k, v) in header.iter().zip(l.split(',')) {
+            match v.parse::<f64>() {
+                Ok(x) => d.set_item(k, x)?,
+                Err(_) => d.set_item(k, v)?,
+            }
+        }
+        out.append(d)?;
+    }
+    Ok(out.unbind())
+}
+
+#[pymodule]
+fn _dac(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("DacError", m.py().get_type::<DacError>())?;
+    m.add_class::<Dataset>()?;
+    m.add_class::<Learner>()?;
+    m.add_function(wrap_pyfunction!(read_csv, m)?)?;
+    Ok(())
+}
