@@ -466,6 +466,9 @@ impl Learner {
             match r {
                 Trained::Paused { step } => {
                     done = step;
+                    // A chunk can end before the waiting loop looked at the
+                    // signals: look now (the checkpoint of `step` is whole).
+                    py.check_signals()?;
                     if let Some(cb) = &callback {
                         cb.call1(py, (step,))?;
                     }
@@ -525,6 +528,16 @@ impl Learner {
                 );
             }
             std::fs::create_dir_all(&dir)?;
+            if dir != m.dir {
+                // The logs as they stand with the newest checkpoint, so
+                // `dac train --resume` continues them.
+                for f in ["metrics.csv", "eval.csv", "online.csv", "curve.png"] {
+                    let src = m.dir.join(f);
+                    if src.exists() {
+                        std::fs::copy(&src, dir.join(f))?;
+                    }
+                }
+            }
             dac::atomic::write_atomic(&dir.join("config.toml"), config_text(&m.cfg)?.as_bytes())?;
             checkpoint::save(
                 &dir,

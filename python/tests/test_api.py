@@ -1,0 +1,197 @@
+"""The Python face against the CLI: same files, same numbers; the run
+folders both ways; bad input; the GIL and Ctrl-C."""
+
+import _thread
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import dac
+from conftest import SMALL, rollouts, run_dac
+
+PROTOCOL = dict(n_steps=300, eval_every=100, eval_episodes=2, log_every=50)
+
+
+def cli_train(data, cfg, out, *extra):
+    return run_dac(
+        "train", "--dataset", data, "--config", cfg, "--steps", 300, "--eval-every", 100,
+        "--eval-episodes", 2, "--log-every", 50, "--seed", 3, "--threads", 1, "--out", out, *extra,
+    )
+
+
+def same_run_files(a: Path, b: Path):
+    """Every checkpoint's tensors, latest, metrics.csv and eval.csv equal."""
+    ta = sorted(p.name for p in (a / "checkpoints").glob("*.safetensors"))
+    tb = sorted(p.name for p in (b / "checkpoints").glob("*.safetensors"))
+    assert ta == tb and ta, (ta, tb)
+    for n in ta:
+        assert (a / "checkpoints" / n).read_bytes() == (b / "checkpoints" / n).read_bytes(), n
+    for f in ["checkpoints/latest", "metrics.csv", "eval.csv"]:
+        assert (a / f).read_bytes() == (b / f).read_bytes(), f
+
+
+@pytest.fixture(scope="module")
+def cli_run(tmp_path_factory, hopper_file, small_toml):
+    out = tmp_path_factory.mktemp("cli") / "run"
+    cli_train(hopper_file, small_toml, out)
+    return out
+
+
+def test_fit_writes_the_cli_run_folder_byte_for_byte(tmp_path, hopper_file, cli_run):
+    model = dac.DAC(seed=3, threads=1, **SMALL)
+    steps = []
+    hist = model.fit(dac.Dataset.from_file(hopper_file), log_dir=tmp_path / "py", callback=steps.append, **PROTOCOL)
+    assert steps == [100, 200, 300]
+    same_run_files(tmp_path / "py", cli_run)
+    assert [r["step"] for r in hist["eval"]] == [100, 200, 300]
+    assert [r["step"] for r in hist["metrics"]] == [50, 100, 150, 200, 250, 300]
+    assert model.step == 300 and model.config["hidden"] == 16
+
+
+def test_a_cli_run_loads_acts_and_evaluates(cli_run, hopper_file):
+    m = dac.DAC.load(cli_run)
+    assert m.step == 300
+    obs = rollouts(20, seed=5)["observations"]
+    a = m.predict(obs)
+    assert a.shape == (20, 3) and a.dtype == np.float32
+    assert np.all(np.abs(a) <= 1.0)
+    # The acting rule is seeded: a second load acts the same.
+    assert np.array_equal(dac.DAC.load(cli_run).predict(obs), a)
+    assert m.predict(obs[0]).shape == (1, 3)
+    s = m.sample(obs[:4], n=5)
+    assert s.shape == (4, 5, 3)
+    v = m.predict_value(obs[:6], a[:6])
+    assert all(v[k].shape == (6,) for k in ("mean", "std", "lcb"))
+    assert np.all(v["std"] >= 0) and np.all(v["lcb"] <= v["mean"] + 1e-12)
+    rho = m.config["rho"]
+    assert np.allclose(v["lcb"], v["mean"] - rho * v["std"])
+    # `evaluate` is `dac eval`.
+    r = m.evaluate(2)
+    cli = run_dac("eval", "--run", cli_run, "--episodes", 2, "--json").stdout
+    import json
+
+    assert r["eval"] == json.loads(cli)["eval"]
+
+
+def test_a_python_folder_resumes_in_the_cli_and_ends_as_the_uninterrupted_run(tmp_path, hopper_file, small_toml, cli_run):
+    class Stop(Exception):
+        pass
+
+    def stop_at_200(step):
+        if step == 200:
+            raise Stop
+
+    py = tmp_path / "py"
+    with pytest.raises(Stop):
+        dac.DAC(seed=3, threads=1, **SMALL).fit(
+            dac.Dataset.from_file(hopper_file), log_dir=py, callback=stop_at_200, **PROTOCOL
+        )
+    # save() of the loaded folder writes a second folder the CLI continues.
+    saved = tmp_path / "saved"
+    dac.DAC.load(py).save(saved)
+    for d in (py, saved):
+        run_dac("train", "--resume", "--out", d, "--threads", 1)
+        same_run_files(d, cli_run)
+
+
+def test_arrays_make_a_dataset_dac_reads(tmp_path):
+    cols = rollouts(400, seed=1)
+    # The stream's last row is not cut: it ends nothing, and still has a
+    # next state of its own.
+    cols["timeouts"][-1] = False
+    ds = dac.Dataset.from_arrays(**cols, env="hopper", folder=tmp_path)
+    assert len(ds) == 400 and (ds.obs_dim, ds.act_dim) == (11, 3)
+    info = ds.info()
+    episodes = int(np.sum(cols["terminals"] | cols["timeouts"]))
+    assert info["rows"] == 400 and info["episodes"] == episodes
+    # Each row's next state is its own next_observations row (a D4RL file
+    # would take the following row and lose the last one); timeout rows
+    # are left out of the view, as docs/ALGORITHM.md section 6 says.
+    assert info["transitions"] == 400 - int(cols["timeouts"].sum())
+    # float64 in is the same data.
+    ds64 = dac.Dataset.from_arrays(
+        **{k: (v.astype(np.float64) if v.dtype == np.float32 else v) for k, v in cols.items()},
+        env="hopper", name="again", folder=tmp_path,
+    )
+    assert ds64.info()["rows"] == 400
+    m = dac.DAC(seed=0, threads=1, **SMALL)
+    h = m.fit(ds, n_steps=40, eval_every=20, eval_episodes=1, log_every=20, log_dir=tmp_path / "run")
+    assert [r["step"] for r in h["eval"]] == [20, 40]
+
+
+def test_bad_input_raises_the_right_exception_with_the_cli_message(tmp_path, cli_run, hopper_file):
+    cols = rollouts(50, seed=2)
+    with pytest.raises(ValueError, match="actions: 49 rows, but observations have 50"):
+        dac.Dataset.from_arrays(**{**cols, "actions": cols["actions"][:-1]})
+    bad = cols["rewards"].copy()
+    bad[7] = np.nan
+    with pytest.raises(ValueError, match="rewards: a value that is not finite"):
+        dac.Dataset.from_arrays(**{**cols, "rewards": bad})
+    with pytest.raises(ValueError, match="float32 or float64"):
+        dac.Dataset.from_arrays(**{**cols, "observations": cols["observations"].astype(np.int32)})
+    with pytest.raises(ValueError, match="hiddn"):
+        dac.DAC(hiddn=3)
+    with pytest.raises(ValueError, match="unknown preset"):
+        dac.DAC(preset="hopper-nothing")
+    with pytest.raises(ValueError, match="obs_dim"):
+        dac.DAC(obs_dim=4)
+    with pytest.raises(FileNotFoundError, match="nope.hdf5"):
+        dac.Dataset.from_file(tmp_path / "nope.hdf5")
+    with pytest.raises(FileNotFoundError):
+        dac.DAC.load(tmp_path / "no-run")
+    m = dac.DAC.load(cli_run)
+    with pytest.raises(ValueError, match="observations: 4 columns, the model's are 11"):
+        m.predict(np.zeros((2, 4), np.float32))
+    with pytest.raises(dac.DacError, match="not trained"):
+        dac.DAC().predict(np.zeros((1, 11), np.float32))
+    # A damaged checkpoint: the CLI's message.
+    broken = tmp_path / "broken"
+    m.save(broken)
+    for p in (broken / "checkpoints").glob("*.json"):
+        p.write_text("{not json")
+    with pytest.raises(dac.DacError, match="not a readable dac checkpoint"):
+        dac.DAC.load(broken)
+
+
+def test_the_gil_is_released_while_fit_trains(tmp_path, hopper_file):
+    ticks = []
+    stop = threading.Event()
+
+    def tick():
+        while not stop.is_set():
+            ticks.append(time.perf_counter())
+            time.sleep(0.001)
+
+    t = threading.Thread(target=tick)
+    t.start()
+    start = time.perf_counter()
+    dac.DAC(seed=0, threads=1, hidden=64, n_q=4, batch_size=64).fit(
+        dac.Dataset.from_file(hopper_file), n_steps=300, eval_every=300, eval_episodes=1, log_dir=tmp_path / "r"
+    )
+    elapsed = time.perf_counter() - start
+    stop.set()
+    t.join()
+    during = [x for x in ticks if start <= x <= start + elapsed]
+    assert elapsed > 0.5, elapsed
+    # A held GIL would starve the ticker for the whole fit.
+    gaps = np.diff(during)
+    assert len(during) > 0.3 * elapsed / 0.001 * 0.5 and gaps.max() < 0.25, (len(during), elapsed, gaps.max())
+
+
+def test_ctrl_c_stops_fit_within_a_second_and_the_newest_checkpoint_loads(tmp_path, hopper_file):
+    out = tmp_path / "run"
+    timer = threading.Timer(1.5, _thread.interrupt_main)
+    timer.start()
+    t0 = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        dac.DAC(seed=0, threads=1, **SMALL).fit(
+            dac.Dataset.from_file(hopper_file), n_steps=10_000_000, eval_every=500, eval_episodes=1,
+            log_every=50, log_dir=out,
+        )
+    late = time.perf_counter() - t0 - 1.5
+    assert late < 1.0, late
+    m = dac.DAC.load(out)
+    assert m.step > 0 and m.step % 500 == 0
