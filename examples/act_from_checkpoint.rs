@@ -6,7 +6,7 @@
 //! ```text
 //! cargo run --release --example act_from_checkpoint -- RUN_DIR [N]
 //! ```
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
@@ -14,7 +14,7 @@ use dac::tensor::{Rng, Tensor};
 use dac::train::checkpoint;
 use dac::train::settings::{load_data, read_config};
 
-fn act(run: &PathBuf, n: usize) -> Result<()> {
+fn act(run: &Path, n: usize) -> Result<()> {
     let cfg = read_config(run)?;
     let ck = checkpoint::load_latest(run)?;
     let data = load_data(&cfg.run)?;

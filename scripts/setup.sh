@@ -86,5 +86,11 @@ if [ $want_tests -eq 1 ]; then
     "$venv/bin/pip" install -q -r "$req"
     echo "$sum" > "$stamp"
   fi
+  # The Python API: the extension (python/, pyo3) built into the venv as an
+  # editable install; maturin rebuilds only what changed.
+  echo "setup: building the Python extension into .venv (maturin develop --release)"
+  (cd "$root/python" && VIRTUAL_ENV="$venv" PATH="$venv/bin:$PATH" \
+    maturin develop --release -q 2>&1 | grep -v "Failed to set rpath" || true)
+  "$venv/bin/python" -c "import dac" || { echo "setup: the dac Python package does not import" >&2; exit 1; }
 fi
 echo "setup: ok"

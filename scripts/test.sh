@@ -9,3 +9,5 @@ bash scripts/setup.sh --tests
 # the suite still runs; that test then fails under CI=true and skips otherwise.
 bash scripts/slurm-up.sh || echo "test.sh: scripts/slurm-up.sh failed (see above)" >&2
 cargo test --release --all-targets
+# The Python API's tests (python/tests), against the binary just built.
+.venv/bin/python -m pytest -q python/tests

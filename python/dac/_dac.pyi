@@ -1,0 +1,76 @@
+"""Type stubs of the Rust extension `dac._dac` (python/src/lib.rs); the
+public API is `dac.DAC` and `dac.Dataset` in dac/__init__.py."""
+
+from os import PathLike
+from typing import Any, Callable, Optional
+
+import numpy as np
+import numpy.typing as npt
+
+class DacError(Exception):
+    """An error of dac's Rust core, with the CLI's one-line message."""
+
+class Dataset:
+    """A dataset file on disk (arrays are written to one)."""
+
+    @staticmethod
+    def from_file(path: PathLike[str], env: Optional[str]) -> Dataset: ...
+    @staticmethod
+    def from_arrays(
+        observations: npt.NDArray[np.float32],
+        actions: npt.NDArray[np.float32],
+        rewards: npt.NDArray[np.float32],
+        next_observations: npt.NDArray[np.float32],
+        terminals: npt.NDArray[np.bool_],
+        timeouts: npt.NDArray[np.bool_],
+        env: Optional[str],
+        name: str,
+        folder: Optional[PathLike[str]],
+    ) -> Dataset: ...
+    def info_json(self) -> str: ...
+    @property
+    def path(self) -> str: ...
+    @property
+    def env(self) -> Optional[str]: ...
+    @property
+    def obs_dim(self) -> int: ...
+    @property
+    def act_dim(self) -> int: ...
+    def __len__(self) -> int: ...
+
+class Learner:
+    """The learner behind `dac.DAC`."""
+
+    def __init__(
+        self,
+        preset: Optional[str] = None,
+        seed: int = 0,
+        threads: Optional[int] = None,
+        settings: Optional[dict[str, Any]] = None,
+    ) -> None: ...
+    def fit(
+        self,
+        dataset: Dataset,
+        n_steps: int,
+        out: PathLike[str],
+        eval_every: int,
+        eval_episodes: int,
+        log_every: int,
+        callback: Optional[Callable[[int], Any]] = None,
+    ) -> None: ...
+    @staticmethod
+    def load(dir: PathLike[str]) -> Learner: ...
+    def save(self, dir: PathLike[str]) -> None: ...
+    def predict(self, obs: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]: ...
+    def sample(self, obs: npt.NDArray[np.float32], n: int) -> npt.NDArray[np.float32]: ...
+    def predict_value(
+        self, obs: npt.NDArray[np.float32], actions: npt.NDArray[np.float32]
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
+    def evaluate_native(self, n_episodes: Optional[int] = None) -> str: ...
+    @property
+    def step(self) -> int: ...
+    @property
+    def run_dir(self) -> Optional[str]: ...
+    def config_json(self) -> str: ...
+
+def read_csv(path: PathLike[str]) -> list[dict[str, float | str]]: ...
