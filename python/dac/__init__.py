@@ -27,7 +27,9 @@ import numpy as np
 from . import _dac
 from ._dac import DacError
 
-__all__ = ["DAC", "Dataset", "DacError"]
+__all__ = ["DAC", "Dataset", "DacError", "eval_seeds"]
+
+eval_seeds = _dac.eval_seeds
 
 
 def _float_rows(name: str, a: Any, ndim: int) -> np.ndarray:
@@ -48,6 +50,72 @@ def _flags(name: str, a: Any, n: int) -> np.ndarray:
     if arr.dtype.kind == "f" and not np.all(np.isin(arr, (0.0, 1.0))):
         raise ValueError(f"{name}: flags must be 0 or 1")
     return np.ascontiguousarray(arr.astype(bool))
+
+
+def _flatten_obs(o: Any) -> np.ndarray:
+    """A Gymnasium observation as flat float64: arrays raveled, Dict
+    observations concatenated in sorted-key order (as Minari flattens)."""
+    if isinstance(o, dict):
+        return np.concatenate([_flatten_obs(o[k]) for k in sorted(o)])
+    return np.asarray(o, dtype=np.float64).ravel()
+
+
+class _EnvAdapter:
+    """A Gymnasium environment as dac's Rust core steps it: flat float64
+    observations, `reset(seed)`, `step(action) -> (obs, reward, terminated,
+    truncated, success)` with `success` from `info["success"]` or
+    `info["is_success"]`. Actions arrive in [-1, 1]; environments whose
+    action space has other bounds should be wrapped in
+    `gymnasium.wrappers.RescaleAction(env, -1, 1)`."""
+
+    def __init__(self, env: Any) -> None:
+        self.env = env
+        space = env.action_space
+        shape = getattr(space, "shape", None)
+        if not shape or len(shape) != 1:
+            raise ValueError(f"the environment's action space must be a 1-d Box, got {space}")
+        self.act_dim = int(shape[0])
+        self._shape = shape
+        first, _ = env.reset(seed=0)
+        self.obs_dim = int(_flatten_obs(first).size)
+        spec = getattr(env, "spec", None)
+        limit = getattr(spec, "max_episode_steps", None) if spec is not None else None
+        self.max_episode_steps = int(limit) if limit else 2**62
+
+    def reset(self, seed: int) -> list:
+        obs, _ = self.env.reset(seed=int(seed))
+        return _flatten_obs(obs).tolist()
+
+    def step(self, action: list) -> tuple:
+        a = np.asarray(action, dtype=self.env.action_space.dtype or np.float32).reshape(self._shape)
+        obs, r, term, trunc, info = self.env.step(a)
+        success = bool(info.get("success", info.get("is_success", False))) if isinstance(info, dict) else False
+        return _flatten_obs(obs).tolist(), float(r), bool(term), bool(trunc), success
+
+
+def _env_factory(env: Any) -> Callable[[int], list]:
+    """`make(n) -> [adapter, ...]` from a Gymnasium env (copied with
+    `gymnasium.make(env.spec)`), a callable returning one new env, or a
+    list of envs."""
+    if isinstance(env, (list, tuple)):
+        envs = list(env)
+
+        def from_list(n: int) -> list:
+            if len(envs) < n:
+                raise ValueError(f"{len(envs)} environments given for {n} episodes")
+            return [_EnvAdapter(e) for e in envs[:n]]
+
+        return from_list
+    if callable(env) and not hasattr(env, "step"):
+        return lambda n: [_EnvAdapter(env()) for _ in range(n)]
+    spec = getattr(env, "spec", None)
+    if spec is None:
+        raise ValueError("an environment without a spec cannot be copied: pass a factory (lambda: make_env())")
+    import gymnasium as gym
+
+    # Fresh copies every time: the fine-tuning environment and the
+    # evaluation ones must not share a simulator.
+    return lambda n: [_EnvAdapter(gym.make(spec)) for _ in range(n)]
 
 
 class Dataset:
@@ -96,6 +164,46 @@ class Dataset:
             obs, act, rew, nxt, term, tout, env, name, None if folder is None else Path(folder)
         )
         return Dataset(inner)
+
+    @staticmethod
+    def from_minari(dataset: Any, folder: "Optional[str | os.PathLike[str]]" = None) -> "Dataset":
+        """A dataset from `minari.load_dataset(...)`. One stored as HDF5 is
+        read from its folder exactly as `Dataset.from_file` reads it (with
+        its metadata: task, environment, references); others (Minari's arrow
+        storage) are read episode by episode (Dict observations flattened
+        in sorted-key order) into `from_arrays`, the task from its
+        environment's id."""
+        storage = getattr(dataset, "storage", None)
+        data_path = getattr(storage, "data_path", None)
+        if data_path is not None and (Path(data_path) / "main_data.hdf5").exists():
+            return Dataset.from_file(Path(data_path).parent)
+        cols = {k: [] for k in ["observations", "actions", "rewards", "next_observations", "terminals", "timeouts"]}
+        for ep in dataset.iterate_episodes():
+            obs = ep.observations
+            if isinstance(obs, dict):
+                flat = np.stack([_flatten_obs({k: v[i] for k, v in obs.items()}) for i in range(len(ep.rewards) + 1)])
+            else:
+                flat = np.asarray(obs, np.float64).reshape(len(ep.rewards) + 1, -1)
+            cols["observations"].append(flat[:-1])
+            cols["next_observations"].append(flat[1:])
+            cols["actions"].append(np.asarray(ep.actions, np.float64).reshape(len(ep.rewards), -1))
+            cols["rewards"].append(np.asarray(ep.rewards, np.float64))
+            cols["terminals"].append(np.asarray(ep.terminations, bool))
+            cols["timeouts"].append(np.asarray(ep.truncations, bool))
+        if not cols["rewards"]:
+            raise ValueError("the Minari dataset has no episodes")
+        arrays = {k: np.concatenate(v) for k, v in cols.items()}
+        env_id = ""
+        try:
+            env_id = dataset.spec.env_spec.id
+        except AttributeError:
+            pass
+        task = None
+        for name, t in [("hopper", "hopper"), ("walker2d", "walker2d"), ("halfcheetah", "halfcheetah"), ("antmaze", "antmaze")]:
+            if name in env_id.lower().replace("_", ""):
+                task = t
+        ds_id = getattr(dataset.spec, "dataset_id", "minari").replace("/", "-")
+        return Dataset.from_arrays(**arrays, env=task or "custom", name=ds_id, folder=folder)
 
     def info(self) -> dict:
         """What `dac dataset info --json` prints, as a dict."""
@@ -158,15 +266,47 @@ class DAC:
         log_every: int = 1000,
         log_dir: "Optional[str | os.PathLike[str]]" = None,
         callback: Optional[Callable[[int], Any]] = None,
+        eval_env: Any = None,
+        finetune_at: Optional[int] = None,
+        buffer_size: Optional[int] = None,
     ) -> dict:
         """`dac train` on `dataset` for `n_steps` updates, evaluating (and
-        checkpointing) every `eval_every` steps (default: n_steps // 10) in
-        the dataset's environment, into `log_dir` (default: a new folder
-        under the system's temporary directory): the CLI's run folder, byte
-        for byte. `callback(step)` runs after each evaluation. Returns the
-        history: {"metrics": metrics.csv rows, "eval": eval.csv rows}.
-        Ctrl-C stops the run at its next step and raises KeyboardInterrupt;
-        every checkpoint on disk is whole."""
+        checkpointing) every `eval_every` steps (default: n_steps // 10)
+        into `log_dir` (default: a new folder under the system's temporary
+        directory): the CLI's run folder, byte for byte. Evaluations run in
+        dac's simulator of the dataset's task, or in `eval_env` (a
+        Gymnasium env, copied per episode with `gymnasium.make(env.spec)`,
+        a factory returning a new env, or a list of envs) when given, which
+        a dataset of another task (`env="custom"`) needs. `finetune_at=K`
+        fine-tunes online from update K on (docs/ALGORITHM.md section 9,
+        `dac train --finetune-at`) in that environment, with a buffer of
+        `buffer_size` rows. `callback(step)` runs after each evaluation.
+        Returns the history: {"metrics": metrics.csv rows, "eval": eval.csv
+        rows, "online": online.csv rows}. Ctrl-C stops the run at its next
+        step and raises KeyboardInterrupt; every checkpoint on disk is
+        whole."""
+        for step in self.fitter(
+            dataset, n_steps, eval_every, eval_episodes, log_every, log_dir, eval_env, finetune_at, buffer_size
+        ):
+            if callback is not None:
+                callback(step)
+        return self.history()
+
+    def fitter(
+        self,
+        dataset: Dataset,
+        n_steps: int,
+        eval_every: Optional[int] = None,
+        eval_episodes: int = 10,
+        log_every: int = 1000,
+        log_dir: "Optional[str | os.PathLike[str]]" = None,
+        eval_env: Any = None,
+        finetune_at: Optional[int] = None,
+        buffer_size: Optional[int] = None,
+    ):
+        """`fit` as a generator: yields the step after every evaluation (the
+        model then holds that step's checkpoint: predict, evaluate or stop
+        there; a stopped run continues with `dac train --resume`)."""
         if not isinstance(dataset, Dataset):
             raise ValueError("dataset: a dac.Dataset expected (Dataset.from_file / from_arrays)")
         if eval_every is None:
@@ -175,21 +315,50 @@ class DAC:
             import tempfile
 
             log_dir = tempfile.mkdtemp(prefix="dac-fit-")
-        out = Path(log_dir)
-        self._inner.fit(
-            dataset._inner, int(n_steps), out, int(eval_every), int(eval_episodes), int(log_every), callback
+        if finetune_at is not None and isinstance(eval_env, (list, tuple)):
+            raise ValueError(
+                "eval_env: fine-tuning needs an environment of its own besides the evaluation's: "
+                "pass a factory or an env with a spec, not a list"
+            )
+        envs = None if eval_env is None else _env_factory(eval_env)
+        self._inner.fit_begin(
+            dataset._inner, int(n_steps), Path(log_dir), int(eval_every), int(eval_episodes), int(log_every),
+            finetune_at, buffer_size, envs,
         )
-        return self.history()
+        finished = False
+        while not finished:
+            step, finished = self._inner.fit_next()
+            yield step
+
+    def fit_online(
+        self,
+        env: Any,
+        n_steps: int,
+        dataset: Dataset,
+        buffer_size: Optional[int] = None,
+        eval_every: Optional[int] = None,
+        eval_episodes: int = 10,
+        log_dir: "Optional[str | os.PathLike[str]]" = None,
+        callback: Optional[Callable[[int], Any]] = None,
+    ) -> dict:
+        """Online from the first update (`dac train --finetune-at 0`): one
+        step of `env` before each of `n_steps` updates, batches from a ring
+        buffer that starts with `dataset` (docs/ALGORITHM.md section 9);
+        evaluations in copies of `env`. Returns the history as `fit`."""
+        return self.fit(
+            dataset, n_steps, eval_every, eval_episodes, 1000, log_dir, callback,
+            eval_env=env, finetune_at=0, buffer_size=buffer_size,
+        )
 
     def history(self) -> dict:
         """The run folder's metrics.csv and eval.csv rows, as lists of dicts."""
         d = self.run_dir
         if d is None:
-            return {"metrics": [], "eval": []}
-        return {
-            "metrics": _dac.read_csv(d / "metrics.csv"),
-            "eval": _dac.read_csv(d / "eval.csv"),
-        }
+            return {"metrics": [], "eval": [], "online": []}
+        out = {"metrics": _dac.read_csv(d / "metrics.csv"), "eval": _dac.read_csv(d / "eval.csv"), "online": []}
+        if (d / "online.csv").exists():
+            out["online"] = _dac.read_csv(d / "online.csv")
+        return out
 
     def save(self, path: "str | os.PathLike[str]") -> None:
         """Writes a run folder (config.toml, checkpoints/step-N.safetensors
@@ -215,11 +384,34 @@ class DAC:
         )
         return {"mean": mean, "std": std, "lcb": lcb}
 
-    def evaluate(self, n_episodes: Optional[int] = None) -> dict:
-        """`dac eval`: episodes in the run's own environment (dac's native
-        simulator), seeded as the run's evaluation at this step; the
-        report as a dict (mean/std return, normalised score)."""
-        return json.loads(self._inner.evaluate_native(n_episodes))
+    def evaluate(self, env: Any = None, n_episodes: Optional[int] = None, seed: Optional[int] = None) -> dict:
+        """Evaluation episodes, as the run evaluates: in lockstep, one
+        batched policy call per step, episode i reset with the seed
+        `dac.eval_seeds(seed, step, n)[i]` and acting with its own
+        generator (`episode_policy`). Without `env`, in dac's simulator of
+        the run's task (`dac eval`: `seed` is the run's); with `env` (a
+        Gymnasium env, a factory, or a list of envs), in copies of it.
+        Returns mean/std/min/max return, the episodes and, for tasks with
+        D4RL or Minari references, the normalised score."""
+        if env is None:
+            if seed is not None:
+                raise ValueError("seed: dac's own evaluation uses the run's seed (pass env= to choose one)")
+            return json.loads(self._inner.evaluate_native(n_episodes))["eval"]
+        n = 10 if n_episodes is None else int(n_episodes)
+        if n < 1:
+            raise ValueError("n_episodes must be at least 1")
+        seeds = _dac.eval_seeds(self._run_seed() if seed is None else int(seed), self.step, n)
+        adapters = _env_factory(env)(n)
+        return json.loads(self._inner.evaluate_envs(adapters, seeds))
+
+    def episode_policy(self, seed: int) -> "_dac.EpisodePolicy":
+        """The acting rule with the generator of the evaluation episode
+        seeded `seed`: `.act(obs)` per step (clipped to [-1, 1]) acts as
+        `evaluate` acts in that episode."""
+        return self._inner.episode_policy(int(seed))
+
+    def _run_seed(self) -> int:
+        return self._inner.run_seed
 
     @property
     def step(self) -> int:

@@ -26,12 +26,14 @@ use pyo3::types::{PyDict, PyList};
 use dac::dac::DacConfig;
 use dac::dac::policy::Acting;
 use dac::data::d4rl::{self, Extras, MetaValue, NextObsSource, RawDataset, STORED_NEXT_KEY};
+use dac::env::{Env, EnvSnapshot, Step};
+use dac::task::Task;
 use dac::task::names::{PRESETS, preset_key};
 use dac::tensor::{Rng, Tensor};
 use dac::train::checkpoint;
 use dac::train::protocol::ProtocolArgs;
 use dac::train::run::{Trained, train_until};
-use dac::train::settings::{RunConfig, TrainArgs, config_text, read_config};
+use dac::train::settings::{EnvMaker, EvalHook, RunConfig, TrainArgs, config_text, read_config};
 
 create_exception!(
     _dac,
@@ -64,6 +66,189 @@ fn temp_folder(kind: &str) -> PyResult<PathBuf> {
     std::fs::create_dir_all(&d)
         .map_err(|e| DacError::new_err(format!("creating {}: {e}", d.display())))?;
     Ok(d)
+}
+
+/// A Python environment as a [`dac::env::Env`]: `adapter` is the package's
+/// `dac._EnvAdapter` around a Gymnasium environment (flat float64
+/// observations, `reset(seed)`, `step(action) -> (obs, reward, terminated,
+/// truncated, success)`). Every call takes the GIL; a Python error ends
+/// the run with its message.
+struct PyEnv {
+    adapter: Py<PyAny>,
+    task: Task,
+    obs_dim: usize,
+    act_dim: usize,
+    max_steps: usize,
+    steps: usize,
+    running: bool,
+    obs: Vec<f64>,
+    /// An error of `reset` (which cannot fail in the trait), reported by
+    /// the next `step`.
+    failed: Option<String>,
+}
+
+impl std::fmt::Debug for PyEnv {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "PyEnv({}, obs {}, act {})",
+            self.task, self.obs_dim, self.act_dim
+        )
+    }
+}
+
+fn py_line(py: Python<'_>, e: PyErr) -> String {
+    let tb = e.value(py).to_string();
+    format!(
+        "{}: {tb}",
+        e.get_type(py)
+            .name()
+            .map(|n| n.to_string())
+            .unwrap_or_default()
+    )
+}
+
+impl PyEnv {
+    fn new(py: Python<'_>, adapter: Py<PyAny>, task: Task) -> PyResult<PyEnv> {
+        let a = adapter.bind(py);
+        Ok(PyEnv {
+            obs_dim: a.getattr("obs_dim")?.extract()?,
+            act_dim: a.getattr("act_dim")?.extract()?,
+            max_steps: a.getattr("max_episode_steps")?.extract()?,
+            adapter,
+            task,
+            steps: 0,
+            running: false,
+            obs: Vec::new(),
+            failed: None,
+        })
+    }
+}
+
+impl Env for PyEnv {
+    fn task(&self) -> Task {
+        self.task
+    }
+    fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    fn act_dim(&self) -> usize {
+        self.act_dim
+    }
+    fn max_episode_steps(&self) -> usize {
+        self.max_steps
+    }
+    fn elapsed_steps(&self) -> usize {
+        self.steps
+    }
+    fn reset(&mut self, seed: u64) -> Vec<f64> {
+        let got = Python::attach(|py| -> Result<Vec<f64>, String> {
+            let o = self
+                .adapter
+                .call_method1(py, "reset", (seed,))
+                .map_err(|e| py_line(py, e))?;
+            o.extract::<Vec<f64>>(py).map_err(|e| py_line(py, e))
+        });
+        self.steps = 0;
+        match got {
+            Ok(o) => {
+                self.running = true;
+                self.failed = None;
+                self.obs = o;
+            }
+            Err(e) => {
+                self.running = false;
+                self.failed = Some(format!("the environment's reset failed: {e}"));
+                self.obs = vec![0.0; self.obs_dim];
+            }
+        }
+        self.obs.clone()
+    }
+    fn step(&mut self, action: &[f64]) -> anyhow::Result<Step> {
+        if let Some(e) = &self.failed {
+            anyhow::bail!("{e}");
+        }
+        if !self.running {
+            anyhow::bail!("step() without a running episode: reset first");
+        }
+        let (obs, reward, terminated, truncated, success) = Python::attach(|py| {
+            let r = self
+                .adapter
+                .call_method1(py, "step", (action.to_vec(),))
+                .map_err(|e| py_line(py, e))?;
+            r.extract::<(Vec<f64>, f64, bool, bool, bool)>(py)
+                .map_err(|e| py_line(py, e))
+        })
+        .map_err(|e| anyhow::anyhow!("the environment's step failed: {e}"))?;
+        if obs.len() != self.obs_dim {
+            anyhow::bail!(
+                "the environment returned {} observation values, the data has {}",
+                obs.len(),
+                self.obs_dim
+            );
+        }
+        self.steps += 1;
+        let truncated = truncated || self.steps >= self.max_steps;
+        self.running = !(terminated || truncated);
+        self.obs = obs.clone();
+        Ok(Step {
+            obs,
+            reward,
+            terminated,
+            truncated,
+            success,
+        })
+    }
+    fn observation(&self) -> Vec<f64> {
+        self.obs.clone()
+    }
+    fn qpos(&self) -> &[f64] {
+        &[]
+    }
+    fn qvel(&self) -> &[f64] {
+        &[]
+    }
+    fn set_state(&mut self, _qpos: &[f64], _qvel: &[f64]) -> anyhow::Result<Vec<f64>> {
+        anyhow::bail!("a Python environment has no simulator state dac can set")
+    }
+    fn snapshot(&self) -> EnvSnapshot {
+        EnvSnapshot {
+            physics: Vec::new(),
+            steps: self.steps,
+            running: self.running,
+            rng: Rng::new(0),
+            extra: Vec::new(),
+        }
+    }
+    fn restore(&mut self, _snap: &EnvSnapshot) -> anyhow::Result<()> {
+        anyhow::bail!(
+            "a Python environment cannot be put back into a saved state: resuming a fine-tuning \
+             run mid-episode needs dac's own simulator"
+        )
+    }
+}
+
+/// [`EnvMaker`] over a Python callable `make(n) -> [adapter, ...]`.
+fn env_maker(make: Py<PyAny>, task: Task) -> EnvMaker {
+    let make = Arc::new(make);
+    EnvMaker(Arc::new(move |n: usize, _goal_seed: u64| {
+        Python::attach(|py| -> anyhow::Result<Vec<Box<dyn Env>>> {
+            let list = make
+                .call1(py, (n,))
+                .map_err(|e| anyhow::anyhow!("making the environments: {}", py_line(py, e)))?;
+            let items: Vec<Py<PyAny>> = list
+                .extract(py)
+                .map_err(|e| anyhow::anyhow!("making the environments: {}", py_line(py, e)))?;
+            items
+                .into_iter()
+                .map(|a| {
+                    PyEnv::new(py, a, task)
+                        .map(|e| Box::new(e) as Box<dyn Env>)
+                        .map_err(|e| anyhow::anyhow!("an environment: {}", py_line(py, e)))
+                })
+                .collect()
+        })
+    }))
 }
 
 /// A dataset: a D4RL or Minari file on disk (arrays are written to one).
@@ -244,6 +429,38 @@ impl Dataset {
     }
 }
 
+/// What the training thread of a `fit` tells the caller.
+enum Msg {
+    /// An evaluation and its checkpoint are done; the run waits for `go`.
+    Eval(u64),
+    /// The run ended.
+    Done(anyhow::Result<Trained>),
+}
+
+/// A `fit` under way: the run's options until it starts, then its thread,
+/// which pauses after every evaluation until the caller asks for more.
+struct Fitting {
+    out: PathBuf,
+    cancel: Arc<AtomicBool>,
+    tx: std::sync::mpsc::Sender<Msg>,
+    rx: std::sync::Mutex<std::sync::mpsc::Receiver<Msg>>,
+    go: Option<std::sync::mpsc::SyncSender<()>>,
+    handle: Option<std::thread::JoinHandle<()>>,
+    args: Option<TrainArgs>,
+}
+
+impl Drop for Fitting {
+    /// An abandoned fit (a generator dropped half-way) stops at its next
+    /// step; its thread ends.
+    fn drop(&mut self) {
+        self.cancel.store(true, Ordering::SeqCst);
+        self.go = None; // a run waiting after an evaluation gets an error and stops
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
 /// A trained model: a run folder's settings and newest checkpoint.
 struct Model {
     dir: PathBuf,
@@ -260,6 +477,7 @@ struct Learner {
     threads: Option<usize>,
     overrides: toml::Table,
     model: Option<Model>,
+    fitting: Option<Fitting>,
     rng: Rng,
 }
 
@@ -305,48 +523,6 @@ impl Learner {
         self.model.as_ref().ok_or_else(|| {
             DacError::new_err("the model is not trained: call fit() or DAC.load(dir) first")
         })
-    }
-}
-
-/// Runs `f` on its own thread while this one waits with the GIL released,
-/// checking Python's signals; on one (Ctrl-C) sets `cancel`, waits for the
-/// run to stop and returns the signal's exception.
-fn run_interruptible<T: Send + 'static>(
-    py: Python<'_>,
-    cancel: Arc<AtomicBool>,
-    f: impl FnOnce() -> anyhow::Result<T> + Send + 'static,
-) -> PyResult<anyhow::Result<T>> {
-    let (tx, rx) = std::sync::mpsc::channel();
-    let handle = std::thread::spawn(move || {
-        let _ = tx.send(f());
-    });
-    let mut rx = rx;
-    loop {
-        let (back, got) = py.detach(move || {
-            let got = rx.recv_timeout(Duration::from_millis(50));
-            (rx, got)
-        });
-        rx = back;
-        match got {
-            Ok(r) => {
-                let _ = handle.join();
-                return Ok(r);
-            }
-            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
-                let _ = handle.join();
-                return Err(DacError::new_err(
-                    "the training thread stopped without a result",
-                ));
-            }
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
-                if let Err(e) = py.check_signals() {
-                    cancel.store(true, Ordering::SeqCst);
-                    let _ = py.detach(move || rx.recv());
-                    let _ = handle.join();
-                    return Err(e);
-                }
-            }
-        }
     }
 }
 
@@ -403,24 +579,28 @@ impl Learner {
             threads,
             overrides,
             model: None,
+            fitting: None,
             rng: Rng::new(seed ^ 0x9e37_79b9),
         })
     }
 
-    /// `dac train` on `dataset` into `out`, in chunks that end at every
-    /// evaluation (where `callback(step)` runs); the folder is the CLI's.
-    #[pyo3(signature = (dataset, n_steps, out, eval_every, eval_episodes, log_every, callback=None))]
+    /// Sets up `dac train` on `dataset` into `out` (nothing runs yet; each
+    /// [`Learner::fit_next`] trains to the next evaluation). `envs`, a
+    /// callable `make(n) -> [adapter, ...]`, replaces dac's simulators for
+    /// the evaluations and the fine-tuning.
+    #[pyo3(signature = (dataset, n_steps, out, eval_every, eval_episodes, log_every, finetune_at=None, buffer_size=None, envs=None))]
     #[allow(clippy::too_many_arguments)]
-    fn fit(
+    fn fit_begin(
         &mut self,
-        py: Python<'_>,
         dataset: &Dataset,
         n_steps: u64,
         out: PathBuf,
         eval_every: u64,
         eval_episodes: usize,
         log_every: u64,
-        callback: Option<Py<PyAny>>,
+        finetune_at: Option<u64>,
+        buffer_size: Option<usize>,
+        envs: Option<Py<PyAny>>,
     ) -> PyResult<()> {
         let protocol = ProtocolArgs {
             steps: Some(n_steps),
@@ -428,13 +608,37 @@ impl Learner {
             eval_episodes: Some(eval_episodes),
             log_every: Some(log_every),
             seed: Some(self.seed),
-            ..ProtocolArgs::default()
+            finetune_at,
+            buffer_size,
         };
         protocol
             .resolve(dac::train::protocol::Spelling::Key)
             .map_err(|e| value_err(line(&e)))?;
+        let task = dataset
+            .env
+            .as_deref()
+            .and_then(Task::parse)
+            .unwrap_or(Task::Custom);
+        self.fitting = None; // an earlier one, abandoned, stops here
         let cancel = Arc::new(AtomicBool::new(false));
-        let mut args = TrainArgs {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let (go_tx, go_rx) = std::sync::mpsc::sync_channel::<()>(0);
+        let go_rx = std::sync::Mutex::new(go_rx);
+        let to_main = tx.clone();
+        let hook = EvalHook(Arc::new(move |step: u64| {
+            if step >= n_steps {
+                return Ok(());
+            }
+            to_main
+                .send(Msg::Eval(step))
+                .map_err(|_| anyhow::anyhow!("the fit was abandoned"))?;
+            go_rx
+                .lock()
+                .map_err(|_| anyhow::anyhow!("the fit was abandoned"))?
+                .recv()
+                .map_err(|_| anyhow::anyhow!("the fit was abandoned"))
+        }));
+        let args = TrainArgs {
             dataset: Some(dataset.path.clone()),
             env: dataset.env.clone(),
             preset: self.preset.clone(),
@@ -443,61 +647,146 @@ impl Learner {
             out: Some(out.clone()),
             overrides: (!self.overrides.is_empty()).then(|| self.overrides.clone()),
             quiet: true,
+            envs: envs.map(|m| env_maker(m, task)),
+            on_eval: Some(hook),
             cancel: Some(cancel.clone()),
             ..TrainArgs::default()
         };
-        let mut done = 0u64;
+        self.fitting = Some(Fitting {
+            out,
+            cancel,
+            tx,
+            rx: std::sync::Mutex::new(rx),
+            go: Some(go_tx),
+            handle: None,
+            args: Some(args),
+        });
+        Ok(())
+    }
+
+    /// Trains the set-up run to its next evaluation (or its end): returns
+    /// (steps done, finished); the model is then that step's checkpoint.
+    /// Ctrl-C stops the run at its next step and raises KeyboardInterrupt;
+    /// the checkpoints on disk are whole.
+    fn fit_next(&mut self, py: Python<'_>) -> PyResult<(u64, bool)> {
+        let f = self
+            .fitting
+            .as_mut()
+            .ok_or_else(|| DacError::new_err("no fit is set up, or it has ended"))?;
+        if let Some(args) = f.args.take() {
+            let tx = f.tx.clone();
+            f.handle = Some(std::thread::spawn(move || {
+                let _ = tx.send(Msg::Done(train_until(&args)));
+            }));
+        } else if let Some(go) = &f.go {
+            let _ = go.send(());
+        }
         loop {
-            let next = (done / eval_every + 1) * eval_every;
-            args.pause_at = Some(next.min(n_steps));
-            let a = args.clone();
-            let r = run_interruptible(py, cancel.clone(), move || train_until(&a))?;
-            let r = r.map_err(|e| {
-                let msg = line(&e);
-                if msg.contains("must be")
-                    || msg.contains("unknown")
-                    || msg.contains("is smaller than")
-                {
-                    value_err(msg)
-                } else {
-                    DacError::new_err(msg)
-                }
-            })?;
-            match r {
-                Trained::Paused { step } => {
-                    done = step;
-                    // A chunk can end before the waiting loop looked at the
-                    // signals: look now (the checkpoint of `step` is whole).
-                    py.check_signals()?;
-                    if let Some(cb) = &callback {
-                        cb.call1(py, (step,))?;
+            let rx = std::mem::replace(
+                f.rx.get_mut().expect("one user"),
+                std::sync::mpsc::channel().1,
+            );
+            let (back, got) = py.detach(move || {
+                let got = rx.recv_timeout(Duration::from_millis(50));
+                (rx, got)
+            });
+            *f.rx.get_mut().expect("one user") = back;
+            match got {
+                Ok(Msg::Eval(step)) if f.cancel.load(Ordering::SeqCst) => {
+                    // Interrupted: let the run go on to its next step, which stops it.
+                    let _ = step;
+                    if let Some(go) = &f.go {
+                        let _ = go.send(());
                     }
-                    // The chunks after the first continue the folder.
-                    args = TrainArgs {
-                        dataset: Some(dataset.path.clone()),
-                        threads: self.threads,
-                        out: Some(out.clone()),
-                        resume: true,
-                        quiet: true,
-                        cancel: Some(cancel.clone()),
-                        ..TrainArgs::default()
+                }
+                Ok(Msg::Eval(step)) => {
+                    let out = f.out.clone();
+                    self.model = Some(load_model(py, &out)?);
+                    py.check_signals().inspect_err(|_| {
+                        if let Some(f) = &self.fitting {
+                            f.cancel.store(true, Ordering::SeqCst);
+                        }
+                    })?;
+                    return Ok((step, false));
+                }
+                Ok(Msg::Done(r)) => {
+                    if let Some(h) = f.handle.take() {
+                        let _ = h.join();
+                    }
+                    let out = f.out.clone();
+                    let cancelled = f.cancel.load(Ordering::SeqCst);
+                    self.fitting = None;
+                    let r = r.map_err(|e| {
+                        let msg = line(&e);
+                        if msg.contains("must be")
+                            || msg.contains("unknown")
+                            || msg.contains("is smaller than")
+                        {
+                            value_err(msg)
+                        } else {
+                            DacError::new_err(msg)
+                        }
+                    });
+                    if out.join("checkpoints").exists() {
+                        self.model = load_model(py, &out).ok().or(self.model.take());
+                    }
+                    return match r? {
+                        Trained::Finished(s) => Ok((s.steps, true)),
+                        Trained::Cancelled { step } if cancelled => {
+                            // The signal's own exception (KeyboardInterrupt).
+                            py.check_signals()?;
+                            Err(PyKeyboardInterrupt::new_err(format!(
+                                "fit stopped at step {step}"
+                            )))
+                        }
+                        Trained::Cancelled { step } => Err(PyKeyboardInterrupt::new_err(format!(
+                            "fit stopped at step {step}"
+                        ))),
                     };
                 }
-                Trained::Cancelled { step } => {
-                    return Err(PyKeyboardInterrupt::new_err(format!(
-                        "fit stopped at step {step}"
-                    )));
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                    self.fitting = None;
+                    return Err(DacError::new_err(
+                        "the training thread stopped without a result",
+                    ));
                 }
-                Trained::Finished(_) => {
-                    if let Some(cb) = &callback {
-                        cb.call1(py, (n_steps,))?;
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                    if let Err(e) = py.check_signals() {
+                        // Stop at the next step; wait for the run to end.
+                        f.cancel.store(true, Ordering::SeqCst);
+                        let rx = std::mem::replace(
+                            f.rx.get_mut().expect("one user"),
+                            std::sync::mpsc::channel().1,
+                        );
+                        let go = f.go.take();
+                        let handle = f.handle.take();
+                        py.detach(move || {
+                            for m in rx.iter() {
+                                match m {
+                                    Msg::Eval(_) => {
+                                        if let Some(g) = &go {
+                                            let _ = g.send(());
+                                        }
+                                    }
+                                    Msg::Done(_) => break,
+                                }
+                            }
+                            if let Some(h) = handle {
+                                let _ = h.join();
+                            }
+                        });
+                        let out = f.out.clone();
+                        self.fitting = None;
+                        if out.join("checkpoints").exists()
+                            && let Ok(m) = load_model(py, &out)
+                        {
+                            self.model = Some(m);
+                        }
+                        return Err(e);
                     }
-                    break;
                 }
             }
         }
-        self.model = Some(load_model(py, &out)?);
-        Ok(())
     }
 
     /// Reads a run folder (any `dac train` run): its settings and newest
@@ -512,6 +801,7 @@ impl Learner {
             threads: None,
             overrides: toml::Table::new(),
             model: Some(m),
+            fitting: None,
             rng: Rng::new(seed ^ 0x9e37_79b9),
         })
     }
@@ -674,6 +964,64 @@ impl Learner {
         serde_json::to_string(&r).map_err(|e| DacError::new_err(e.to_string()))
     }
 
+    /// Episodes in the caller's environments (one adapter per episode),
+    /// episode i reset with `seeds[i]` and acting with its own generator,
+    /// as the run's evaluation (lockstep, one batched policy call per
+    /// step); scored as the run scores. The stats as JSON.
+    fn evaluate_envs(
+        &self,
+        py: Python<'_>,
+        adapters: Vec<Py<PyAny>>,
+        seeds: Vec<u64>,
+    ) -> PyResult<String> {
+        let m = self.model()?;
+        if seeds.is_empty() || adapters.len() < seeds.len() {
+            return Err(value_err(format!(
+                "{} environments for {} episodes",
+                adapters.len(),
+                seeds.len()
+            )));
+        }
+        let task = m.cfg.run.env;
+        let mut envs: Vec<Box<dyn Env>> = adapters
+            .into_iter()
+            .map(|a| PyEnv::new(py, a, task).map(|e| Box::new(e) as Box<dyn Env>))
+            .collect::<PyResult<_>>()?;
+        if envs[0].obs_dim() != m.cfg.dac.obs_dim || envs[0].act_dim() != m.cfg.dac.act_dim {
+            return Err(value_err(format!(
+                "the environment has observations of {} and actions of {} values, the model {} and {}",
+                envs[0].obs_dim(),
+                envs[0].act_dim(),
+                m.cfg.dac.obs_dim,
+                m.cfg.dac.act_dim
+            )));
+        }
+        let scoring = m.cfg.run.scoring();
+        let stats = py
+            .detach(|| dac::train::eval::evaluate_scored(&m.ck.agent, &mut envs, &seeds, scoring))
+            .map_err(dac_err)?;
+        serde_json::to_string(&stats).map_err(|e| DacError::new_err(e.to_string()))
+    }
+
+    /// The acting rule with the generator of the evaluation episode seeded
+    /// `seed` ([`dac::train::eval::policy_rng`]): a hand-written episode
+    /// loop calling `act` on each state acts as `evaluate` does.
+    fn episode_policy(slf: Py<Learner>, py: Python<'_>, seed: u64) -> PyResult<EpisodePolicy> {
+        slf.borrow(py).model()?;
+        Ok(EpisodePolicy {
+            learner: slf,
+            rng: dac::train::eval::policy_rng(seed),
+        })
+    }
+
+    /// The run's seed (the model's folder's, else the one given).
+    #[getter]
+    fn run_seed(&self) -> u64 {
+        self.model
+            .as_ref()
+            .map_or(self.seed, |m| m.cfg.run.protocol.seed)
+    }
+
     /// Steps of the newest checkpoint (0 before `fit`).
     #[getter]
     fn step(&self) -> u64 {
@@ -700,6 +1048,43 @@ impl Learner {
         };
         serde_json::to_string(&cfg).map_err(|e| DacError::new_err(e.to_string()))
     }
+}
+
+/// One evaluation episode's policy (see `Learner.episode_policy`).
+#[pyclass(module = "dac._dac")]
+struct EpisodePolicy {
+    learner: Py<Learner>,
+    rng: Rng,
+}
+
+#[pymethods]
+impl EpisodePolicy {
+    /// The action for one state (obs_dim,), clipped to [-1, 1] as the
+    /// evaluation clips it.
+    fn act(&mut self, py: Python<'_>, obs: Vec<f64>) -> PyResult<Vec<f64>> {
+        let l = self.learner.borrow(py);
+        let m = l.model()?;
+        if obs.len() != m.cfg.dac.obs_dim {
+            return Err(value_err(format!(
+                "observation: {} values, the model's are {}",
+                obs.len(),
+                m.cfg.dac.obs_dim
+            )));
+        }
+        let s = Tensor::from_fn(1, obs.len(), |_, j| obs[j] as f32);
+        let rng = &mut self.rng;
+        let a = py.detach(|| Acting::of(&m.ck.agent).act(&s, rng));
+        Ok((0..a.cols())
+            .map(|j| (a.get(0, j) as f64).clamp(-1.0, 1.0))
+            .collect())
+    }
+}
+
+/// The episode seeds of a run seeded `seed`'s evaluation after `step`
+/// steps (`dac eval` repeats them).
+#[pyfunction]
+fn eval_seeds(seed: u64, step: u64, n: usize) -> Vec<u64> {
+    dac::train::eval::eval_seeds(seed, step, n)
 }
 
 /// A (rows x cols) tensor as a numpy array, optionally clipped to [-1, 1].
@@ -757,5 +1142,7 @@ fn _dac(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Dataset>()?;
     m.add_class::<Learner>()?;
     m.add_function(wrap_pyfunction!(read_csv, m)?)?;
+    m.add_function(wrap_pyfunction!(eval_seeds, m)?)?;
+    m.add_class::<EpisodePolicy>()?;
     Ok(())
 }

@@ -69,11 +69,11 @@ def test_a_cli_run_loads_acts_and_evaluates(cli_run, hopper_file):
     rho = m.config["rho"]
     assert np.allclose(v["lcb"], v["mean"] - rho * v["std"])
     # `evaluate` is `dac eval`.
-    r = m.evaluate(2)
+    r = m.evaluate(n_episodes=2)
     cli = run_dac("eval", "--run", cli_run, "--episodes", 2, "--json").stdout
     import json
 
-    assert r["eval"] == json.loads(cli)["eval"]
+    assert r == json.loads(cli)["eval"]
 
 
 def test_a_python_folder_resumes_in_the_cli_and_ends_as_the_uninterrupted_run(tmp_path, hopper_file, small_toml, cli_run):

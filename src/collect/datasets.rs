@@ -155,6 +155,7 @@ pub(super) fn gym_name(task: Task) -> &'static str {
         Task::Halfcheetah => "HalfCheetah",
         Task::Antmaze => "AntMaze",
         Task::Bandit => "Bandit",
+        Task::Custom => "Custom",
     }
 }
 

@@ -88,12 +88,12 @@ impl RewardShaping {
         }
     }
 
-    /// The rule DAC uses for a task: `none` on the bandit, otherwise
-    /// `iql_locomotion` (on antmaze too: the authors' published runs passed
-    /// no other rule).
+    /// The rule DAC uses for a task: `none` on the bandit and on tasks
+    /// `dac` does not know, otherwise `iql_locomotion` (on antmaze too: the
+    /// authors' published runs passed no other rule).
     pub fn default_for(task: Task) -> RewardShaping {
         match task {
-            Task::Bandit => RewardShaping::None,
+            Task::Bandit | Task::Custom => RewardShaping::None,
             Task::Hopper | Task::Walker2d | Task::Halfcheetah | Task::Antmaze => {
                 RewardShaping::IqlLocomotion
             }
@@ -380,6 +380,9 @@ fn l2_distance(a: &[f32], b: &[f32]) -> f32 {
 
 /// Checks that the view's sizes are those of `task`.
 pub fn check_task(t: &Transitions, task: Task) -> Result<()> {
+    if task == crate::task::Task::Custom {
+        return Ok(());
+    }
     if t.obs_dim != task.obs_dim() || t.act_dim != task.act_dim() {
         bail!(
             "the dataset has observations of size {} and actions of size {}, but {task} needs {} and {}",

@@ -179,6 +179,10 @@ pub fn make_envs(task: Task, n: usize) -> Result<Vec<Box<dyn Env>>> {
             "an antmaze environment needs its maze and flavour: use AntMaze::many (dac train \
              takes them from the file name, --maze and --antmaze-flavour)"
         ),
+        Task::Custom => bail!(
+            "a custom task has no simulator in dac: evaluate it in your own environment (the \
+             Python API's eval_env)"
+        ),
     }
 }
 

@@ -170,7 +170,7 @@ impl LocomotionSpec {
                 obs_qvel_clip: None,
                 ..base
             }),
-            Task::Antmaze | Task::Bandit => None,
+            Task::Antmaze | Task::Bandit | Task::Custom => None,
         }
     }
 }

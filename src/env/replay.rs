@@ -236,6 +236,7 @@ pub fn replay(args: &ReplayArgs) -> Result<Replay> {
             vec![spec]
         }
         Task::Bandit => bail!("the bandit has no simulator states to replay"),
+        Task::Custom => bail!("a custom task has no simulator in dac to replay in"),
     };
     let rows = sample_rows(&raw, args.rows, args.seed);
     if rows.is_empty() {

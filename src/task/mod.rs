@@ -44,6 +44,10 @@ pub enum Task {
     Antmaze,
     /// The paper's 2-D bandit (docs/ALGORITHM.md section 8): constant state 0.
     Bandit,
+    /// A task `dac` does not simulate (the Python API's own Gymnasium
+    /// environments): sizes from the data, returns unnormalised, evaluated
+    /// only in environments the caller gives.
+    Custom,
 }
 
 impl Task {
@@ -65,6 +69,7 @@ impl Task {
             "halfcheetah" | "half_cheetah" | "cheetah" => Some(Task::Halfcheetah),
             "antmaze" => Some(Task::Antmaze),
             "bandit" => Some(Task::Bandit),
+            "custom" => Some(Task::Custom),
             _ => None,
         }
     }
@@ -77,26 +82,29 @@ impl Task {
             Task::Halfcheetah => "halfcheetah",
             Task::Antmaze => "antmaze",
             Task::Bandit => "bandit",
+            Task::Custom => "custom",
         }
     }
 
-    /// Observation dimension.
+    /// Observation dimension (0 for [`Task::Custom`]: the data's).
     pub fn obs_dim(self) -> usize {
         match self {
             Task::Hopper => 11,
             Task::Walker2d | Task::Halfcheetah => 17,
             Task::Antmaze => 29,
             Task::Bandit => 1,
+            Task::Custom => 0,
         }
     }
 
-    /// Action dimension.
+    /// Action dimension (0 for [`Task::Custom`]: the data's).
     pub fn act_dim(self) -> usize {
         match self {
             Task::Hopper => 3,
             Task::Walker2d | Task::Halfcheetah => 6,
             Task::Antmaze => 8,
             Task::Bandit => 2,
+            Task::Custom => 0,
         }
     }
 
@@ -107,7 +115,7 @@ impl Task {
             Task::Halfcheetah => Some((-280.178953, 12135.0)),
             Task::Walker2d => Some((1.629008, 4592.3)),
             Task::Antmaze => Some((0.0, 1.0)),
-            Task::Bandit => None,
+            Task::Bandit | Task::Custom => None,
         }
     }
 

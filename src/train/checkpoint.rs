@@ -70,11 +70,18 @@ pub struct EvalRow {
     pub min: f64,
     /// Largest return.
     pub max: f64,
-    /// Normalised score of the mean return (antmaze: 100 x success rate).
+    /// Normalised score of the mean return (antmaze: 100 x success rate);
+    /// NaN for tasks without references (written as JSON `null`).
+    #[serde(deserialize_with = "nan_if_null")]
     pub score: f64,
     /// Fraction of episodes that reached the goal (antmaze only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub success_rate: Option<f64>,
+}
+
+/// A float that JSON wrote as `null` (serde_json's NaN) reads back as NaN.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// Running sums of the statistics since the last `metrics.csv` row.

@@ -20,7 +20,7 @@ use super::files::{
 use super::online::Online;
 use super::settings::{
     RunConfig, RunSettings, TrainArgs, config_text, load_data, make_run_envs, out_dir, read_config,
-    resolve_new, resolve_resume,
+    resolve_new, resolve_resume, run_envs,
 };
 use crate::atomic::write_atomic;
 use crate::dac::{Agent, StepStats};
@@ -46,12 +46,6 @@ pub fn evaluate_run(agent: &Agent<f32>, run: &RunSettings, episodes: usize) -> R
 /// How a call of [`train_until`] ended.
 #[derive(Clone, Debug)]
 pub enum Trained {
-    /// At [`TrainArgs::pause_at`], its checkpoint written: continue with
-    /// `resume`.
-    Paused {
-        /// Steps done.
-        step: u64,
-    },
     /// Stopped before a step because [`TrainArgs::cancel`] was set; the
     /// newest checkpoint is the run's state to resume from.
     Cancelled {
@@ -67,25 +61,18 @@ pub enum Trained {
 pub fn train(args: &TrainArgs) -> Result<Summary> {
     match train_until(args)? {
         Trained::Finished(s) => Ok(s),
-        Trained::Paused { step } => bail!("paused at step {step} (pause_at)"),
         Trained::Cancelled { step } => bail!("cancelled at step {step}"),
     }
 }
 
-/// [`train`], stopping early at [`TrainArgs::pause_at`] (after that
-/// step's evaluation and checkpoint), so a caller can train in chunks with
-/// `resume` in between; the files end as an uninterrupted run's.
+/// [`train`], stopping early (before a step) when [`TrainArgs::cancel`]
+/// is set.
 pub fn train_until(args: &TrainArgs) -> Result<Trained> {
-    if let Some(p) = args.pause_at
-        && args.halt_at.is_some()
-    {
-        bail!("pause_at {p} and --halt-at cannot be combined");
-    }
     let (out, cfg, data, _lock) = prepare(args)?;
     let run = &cfg.run;
     // The environments are made before training so a missing MuJoCo set-up
     // fails now, not at the first evaluation.
-    let mut envs = make_run_envs(run, run.protocol.eval_episodes, run.protocol.seed)?;
+    let mut envs = run_envs(args, run, run.protocol.eval_episodes, run.protocol.seed)?;
     let mut lp = start_or_resume(args, &out, &cfg, &data)?;
     if lp.agent.step >= run.protocol.steps && !args.quiet {
         println!(
@@ -113,15 +100,6 @@ pub fn train_until(args: &TrainArgs) -> Result<Trained> {
     let wall0 = lp.state.wall_s;
     let bsz = cfg.dac.batch_size;
     let mut batch = Batch::zeros(bsz, data.obs_dim, data.act_dim);
-    if let Some(p) = args.pause_at
-        && p % run.protocol.eval_every != 0
-        && p != run.protocol.steps
-    {
-        bail!(
-            "pause_at {p} is not an evaluation step (every {})",
-            run.protocol.eval_every
-        );
-    }
     let stop = pool.install(|| -> Result<Option<Trained>> {
         while lp.agent.step < run.protocol.steps {
             if args
@@ -141,7 +119,8 @@ pub fn train_until(args: &TrainArgs) -> Result<Trained> {
                         "step {}: online fine-tuning starts (buffer of {} rows)",
                         lp.agent.step, run.protocol.buffer_size
                     ));
-                    let env = make_run_envs(run, 1, run.protocol.seed.wrapping_add(100))?.remove(0);
+                    let env =
+                        run_envs(args, run, 1, run.protocol.seed.wrapping_add(100))?.remove(0);
                     lp.online = Some(Online::start(
                         &data,
                         env,
@@ -184,13 +163,13 @@ pub fn train_until(args: &TrainArgs) -> Result<Trained> {
                     wall0 + start.elapsed().as_secs_f64()
                 })?;
                 pb.set_message(format!("{score:.1}"));
+                if let Some(hook) = &args.on_eval {
+                    (hook.0)(step)?;
+                }
             }
             pb.set_position(step);
             if args.halt_at == Some(step) {
                 bail!("halted at step {step} (--halt-at)");
-            }
-            if args.pause_at == Some(step) && step < run.protocol.steps {
-                return Ok(Some(Trained::Paused { step }));
             }
         }
         Ok(None)
@@ -359,7 +338,7 @@ fn start_or_resume(
             (Some(st), Some(rows)) => Some(
                 Online::resume(
                     data,
-                    make_run_envs(run, 1, run.protocol.seed.wrapping_add(100))?.remove(0),
+                    run_envs(args, run, 1, run.protocol.seed.wrapping_add(100))?.remove(0),
                     run.protocol.seed,
                     run.protocol.buffer_size,
                     st,

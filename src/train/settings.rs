@@ -93,6 +93,10 @@ impl RunSettings {
                     max_episode_steps: self.max_episode_steps.unwrap_or(1000),
                 })
             }
+            (Task::Custom, _) => bail!(
+                "the run's task is custom: dac has no simulator for it (evaluate it from Python \
+                 with its own environment)"
+            ),
             (t, _) => bail!("{t} is not a task dac train runs"),
         }
     }
@@ -177,11 +181,11 @@ pub struct TrainArgs {
     /// [`DacConfig`] keys applied after `--config` (the Python keywords).
     #[arg(skip)]
     pub overrides: Option<toml::Table>,
-    /// Pause (return [`super::run::Trained::Paused`]) once this many steps
-    /// are done and checkpointed: a caller that trains in chunks (the
-    /// Python API) continues with `resume`. Must be an evaluation step.
+    /// Called after every evaluation, once its checkpoint is on disk, with
+    /// the step (the Python API's callbacks and generator); an error stops
+    /// the run with it.
     #[arg(skip)]
-    pub pause_at: Option<u64>,
+    pub on_eval: Option<EvalHook>,
     /// Print nothing (the Python API reads the files instead).
     #[arg(skip)]
     pub quiet: bool,
@@ -189,6 +193,54 @@ pub struct TrainArgs {
     /// ([`super::run::Trained::Cancelled`]; the Python API's Ctrl-C).
     #[arg(skip)]
     pub cancel: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    /// The run's environments in place of dac's simulators (the Python
+    /// API's Gymnasium environments); needed for `--env custom`.
+    #[arg(skip)]
+    pub envs: Option<EnvMaker>,
+}
+
+/// See [`TrainArgs::on_eval`].
+#[derive(Clone)]
+pub struct EvalHook(pub std::sync::Arc<dyn Fn(u64) -> Result<()> + Send + Sync>);
+
+impl std::fmt::Debug for EvalHook {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("EvalHook(..)")
+    }
+}
+
+/// Makes `n` environments for a run (its evaluation's `eval_episodes`, or
+/// the one of fine-tuning) given the goal seed, in place of
+/// [`make_run_envs`].
+#[derive(Clone)]
+pub struct EnvMaker(
+    pub std::sync::Arc<dyn Fn(usize, u64) -> Result<Vec<Box<dyn Env>>> + Send + Sync>,
+);
+
+impl std::fmt::Debug for EnvMaker {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("EnvMaker(..)")
+    }
+}
+
+/// `n` environments of a run: the caller's ([`TrainArgs::envs`]) when it
+/// gave some, else dac's simulators ([`make_run_envs`]).
+pub fn run_envs(
+    args: &TrainArgs,
+    run: &RunSettings,
+    n: usize,
+    goal_seed: u64,
+) -> Result<Vec<Box<dyn Env>>> {
+    match &args.envs {
+        Some(m) => {
+            let envs = (m.0)(n, goal_seed)?;
+            if envs.len() < n {
+                bail!("the environments given are {} for {n} episodes", envs.len());
+            }
+            Ok(envs)
+        }
+        None => make_run_envs(run, n, goal_seed),
+    }
 }
 
 /// The final score averages this many last evaluations.
@@ -449,7 +501,14 @@ fn resolve_learner(
 pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
     let dataset = args.dataset.clone().context("--dataset FILE is required")?;
     let id = data::identify(&dataset)?;
-    let env = resolve_task(&dataset, &id, args.env.as_deref())?;
+    let env = if args.env.as_deref() == Some("custom") {
+        if args.envs.is_none() {
+            bail!("--env custom needs environments of its own (the Python API's eval_env)");
+        }
+        Task::Custom
+    } else {
+        resolve_task(&dataset, &id, args.env.as_deref())?
+    };
     let antmaze = resolve_antmaze_run(&dataset, &id, env, args)?;
     let (env_version, max_episode_steps) =
         resolve_version(&id, antmaze.is_some(), args.env_version.as_deref())?;
@@ -563,7 +622,11 @@ pub(crate) fn resolve_resume(args: &TrainArgs, out: &Path) -> Result<RunConfig> 
         return Err(differs("--dataset"));
     }
     if let Some(e) = &args.env
-        && parse_env(e)? != r.env
+        && (if e == "custom" {
+            Task::Custom
+        } else {
+            parse_env(e)?
+        }) != r.env
     {
         return Err(differs("--env"));
     }
