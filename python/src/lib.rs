@@ -360,7 +360,11 @@ impl Dataset {
             }
         }
         let dir = match folder {
-            Some(d) => d,
+            Some(d) => {
+                std::fs::create_dir_all(&d)
+                    .map_err(|e| DacError::new_err(format!("creating {}: {e}", d.display())))?;
+                d
+            }
             None => temp_folder("arrays")?,
         };
         let path = dir.join(format!("{name}.hdf5"));

@@ -114,3 +114,55 @@ def test_bad_environments_are_one_line_errors(pendulum_run):
         model.evaluate(lambda: gym.make("Hopper-v4"), n_episodes=1)
     with pytest.raises(ValueError, match="1-d Box"):
         model.evaluate(lambda: gym.make("CartPole-v1"), n_episodes=1)
+
+
+def _record(root, dataset_id, data_format, episodes=6, seed=0):
+    """A Hopper-v5 dataset of random actions by Minari's own DataCollector."""
+    import os
+
+    os.environ["MINARI_DATASETS_PATH"] = str(root)
+    import minari
+    from minari import DataCollector
+
+    env = DataCollector(gym.make("Hopper-v5"), data_format=data_format)
+    env.action_space.seed(seed)
+    for e in range(episodes):
+        env.reset(seed=seed + e)
+        while True:
+            _, _, term, trunc, _ = env.step(env.action_space.sample())
+            if term or trunc:
+                break
+    env.create_dataset(dataset_id=dataset_id, algorithm_name="random", author="dac tests",
+                       author_email="none", code_permalink="python/tests/test_envs.py")
+    return minari.load_dataset(dataset_id)
+
+
+def test_minari_datasets_read_as_the_file_reader_reads_them(tmp_path):
+    h5 = _record(tmp_path, "mujoco/hopper/random-v0", "hdf5")
+    arrow = _record(tmp_path, "mujoco/hopper/arrow-v0", "arrow")
+    from_minari = dac.Dataset.from_minari(h5)
+    folder = tmp_path / "mujoco" / "hopper" / "random-v0"
+    from_file = dac.Dataset.from_file(folder / "data" / "main_data.hdf5")
+    a, b = from_minari.info(), from_file.info()
+    assert a == b and a["rows"] > 0
+    # Minari's arrow storage, which the HDF5 reader cannot read: read
+    # episode by episode into the same view.
+    from_arrow = dac.Dataset.from_minari(arrow, folder=tmp_path / "arrays")
+    c = from_arrow.info()
+    for k in ["rows", "transitions", "episodes", "obs_dim", "act_dim", "terminals", "timeouts"]:
+        assert c[k] == a[k], (k, c[k], a[k])
+    for k in ["min", "mean", "max"]:
+        assert c["return"][k] == pytest.approx(a["return"][k], rel=1e-6)
+    # The same arrays through from_arrays give the same dataset again.
+    cols = {k: [] for k in ["observations", "actions", "rewards", "next_observations", "terminals", "timeouts"]}
+    for ep in h5.iterate_episodes():
+        cols["observations"].append(ep.observations[:-1])
+        cols["next_observations"].append(ep.observations[1:])
+        cols["actions"].append(ep.actions)
+        cols["rewards"].append(ep.rewards)
+        cols["terminals"].append(ep.terminations)
+        cols["timeouts"].append(ep.truncations)
+    d = dac.Dataset.from_arrays(**{k: np.concatenate(v) for k, v in cols.items()}, env="hopper",
+                                folder=tmp_path / "arrays2").info()
+    for k in ["rows", "transitions", "episodes", "terminals", "timeouts"]:
+        assert d[k] == a[k], k
