@@ -24,7 +24,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use dac::dac::DacConfig;
-use dac::dac::policy::Acting;
+use dac::dac::policy::{FrozenPolicy, act_with};
 use dac::data::d4rl::{self, Extras, MetaValue, NextObsSource, RawDataset, STORED_NEXT_KEY};
 use dac::env::{Env, EnvSnapshot, Step};
 use dac::task::Task;
@@ -465,11 +465,20 @@ impl Drop for Fitting {
     }
 }
 
-/// A trained model: a run folder's settings and newest checkpoint.
+/// A trained model: a run folder's settings and newest checkpoint, with
+/// the frozen copy of its networks acting uses (made once per load).
 struct Model {
     dir: PathBuf,
     cfg: RunConfig,
     ck: checkpoint::Checkpoint,
+    policy: Option<FrozenPolicy<f32>>,
+}
+
+impl Model {
+    /// The acting rule on `s` ([`act_with`], as an evaluation acts).
+    fn act(&self, s: &Tensor<f32>, rng: &mut Rng) -> Tensor<f32> {
+        act_with(&self.ck.agent, self.policy.as_ref(), s, rng)
+    }
 }
 
 /// The learner: settings before `fit`, a run folder and its newest
@@ -856,7 +865,7 @@ impl Learner {
         })?;
         let s = tensor(&obs, "observations", m.cfg.dac.obs_dim)?;
         let rng = &mut self.rng;
-        let a = py.detach(|| Acting::of(&m.ck.agent).act(&s, rng));
+        let a = py.detach(|| m.act(&s, rng));
         Ok(rows_array(py, &a, true))
     }
 
@@ -1077,7 +1086,7 @@ impl EpisodePolicy {
         }
         let s = Tensor::from_fn(1, obs.len(), |_, j| obs[j] as f32);
         let rng = &mut self.rng;
-        let a = py.detach(|| Acting::of(&m.ck.agent).act(&s, rng));
+        let a = py.detach(|| m.act(&s, rng));
         Ok((0..a.cols())
             .map(|j| (a.get(0, j) as f64).clamp(-1.0, 1.0))
             .collect())
@@ -1114,7 +1123,13 @@ fn load_model(py: Python<'_>, dir: &Path) -> PyResult<Model> {
     py.detach(|| -> anyhow::Result<Model> {
         let cfg = read_config(&dir)?;
         let ck = checkpoint::load_latest(&dir)?;
-        Ok(Model { dir, cfg, ck })
+        let policy = FrozenPolicy::new(&ck.agent);
+        Ok(Model {
+            dir,
+            cfg,
+            ck,
+            policy,
+        })
     })
     .map_err(dac_err)
 }

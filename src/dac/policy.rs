@@ -248,6 +248,21 @@ impl<T: Float> FrozenPolicy<T> {
 /// blocks across threads, are faster.
 pub const POLICY_MAX_ROWS: usize = 640;
 
+/// The one dispatch of acting: `policy` (the agent's frozen copy, made
+/// once by a caller that keeps it, as [`Acting`] does) for up to
+/// [`POLICY_MAX_ROWS`] candidate rows, else [`Agent::act`].
+pub fn act_with<T: Float>(
+    agent: &Agent<T>,
+    policy: Option<&FrozenPolicy<T>>,
+    states: &Tensor<T>,
+    rng: &mut Rng,
+) -> Tensor<T> {
+    match policy {
+        Some(p) if states.rows() * p.n_a <= POLICY_MAX_ROWS => p.act(states, rng),
+        _ => agent.act(states, rng),
+    }
+}
+
 /// What acting calls: the frozen [`FrozenPolicy`] for a few states when the
 /// settings allow one, else [`Agent::act`]. Make one per evaluation.
 #[derive(Clone, Debug)]
@@ -275,10 +290,7 @@ impl<'a, T: Float> Acting<'a, T> {
 
     /// Actions for `states` (n x obs), as [`Agent::act`].
     pub fn act(&self, states: &Tensor<T>, rng: &mut Rng) -> Tensor<T> {
-        match &self.policy {
-            Some(p) if states.rows() * p.n_a <= POLICY_MAX_ROWS => p.act(states, rng),
-            _ => self.agent.act(states, rng),
-        }
+        act_with(self.agent, self.policy.as_deref(), states, rng)
     }
 
     /// Action size d.
