@@ -492,6 +492,15 @@ struct Learner {
     model: Option<Model>,
     fitting: Option<Fitting>,
     rng: Rng,
+    /// The worker threads acting runs on (`threads`, as a run's pool).
+    pool: Arc<rayon::ThreadPool>,
+}
+
+/// The acting threads: `threads` workers (default: all cores).
+fn pool(threads: Option<usize>) -> PyResult<Arc<rayon::ThreadPool>> {
+    dac::runtime::thread_pool(threads)
+        .map(Arc::new)
+        .map_err(|e| value_err(line(&e)))
 }
 
 /// Python keyword values as the TOML values `DacConfig` keys take.
@@ -594,6 +603,7 @@ impl Learner {
             model: None,
             fitting: None,
             rng: Rng::new(seed ^ 0x9e37_79b9),
+            pool: pool(threads)?,
         })
     }
 
@@ -816,6 +826,7 @@ impl Learner {
             model: Some(m),
             fitting: None,
             rng: Rng::new(seed ^ 0x9e37_79b9),
+            pool: pool(None)?,
         })
     }
 
@@ -865,7 +876,8 @@ impl Learner {
         })?;
         let s = tensor(&obs, "observations", m.cfg.dac.obs_dim)?;
         let rng = &mut self.rng;
-        let a = py.detach(|| m.act(&s, rng));
+        let pool = &self.pool;
+        let a = py.detach(|| pool.install(|| m.act(&s, rng)));
         Ok(rows_array(py, &a, true))
     }
 
@@ -885,25 +897,28 @@ impl Learner {
         let s = tensor(&obs, "observations", m.cfg.dac.obs_dim)?;
         let (b, d) = (s.rows(), m.cfg.dac.act_dim);
         let rng = &mut self.rng;
+        let pool = &self.pool;
         let out = py.detach(|| {
-            let agent = &m.ck.agent;
-            // Row i * n + k is sample k of state i.
-            let mut rep = Tensor::zeros(b * n, s.cols());
-            for i in 0..b {
-                for k in 0..n {
-                    for j in 0..s.cols() {
-                        rep.set(i * n + k, j, s.get(i, j));
+            pool.install(|| {
+                let agent = &m.ck.agent;
+                // Row i * n + k is sample k of state i.
+                let mut rep = Tensor::zeros(b * n, s.cols());
+                for i in 0..b {
+                    for k in 0..n {
+                        for j in 0..s.cols() {
+                            rep.set(i * n + k, j, s.get(i, j));
+                        }
                     }
                 }
-            }
-            dac::dac::sampler::sample(
-                &agent.actor,
-                &agent.schedule(),
-                &rep,
-                agent.sampler_opts(),
-                rng,
-                None,
-            )
+                dac::dac::sampler::sample(
+                    &agent.actor,
+                    &agent.schedule(),
+                    &rep,
+                    agent.sampler_opts(),
+                    rng,
+                    None,
+                )
+            })
         });
         let flat = out.to_row_major();
         let arr = numpy::ndarray::Array3::from_shape_vec((b, n, d), flat)
@@ -1011,7 +1026,11 @@ impl Learner {
         }
         let scoring = m.cfg.run.scoring();
         let stats = py
-            .detach(|| dac::train::eval::evaluate_scored(&m.ck.agent, &mut envs, &seeds, scoring))
+            .detach(|| {
+                self.pool.install(|| {
+                    dac::train::eval::evaluate_scored(&m.ck.agent, &mut envs, &seeds, scoring)
+                })
+            })
             .map_err(dac_err)?;
         serde_json::to_string(&stats).map_err(|e| DacError::new_err(e.to_string()))
     }
@@ -1086,7 +1105,8 @@ impl EpisodePolicy {
         }
         let s = Tensor::from_fn(1, obs.len(), |_, j| obs[j] as f32);
         let rng = &mut self.rng;
-        let a = py.detach(|| m.act(&s, rng));
+        let pool = &l.pool;
+        let a = py.detach(|| pool.install(|| m.act(&s, rng)));
         Ok((0..a.cols())
             .map(|j| (a.get(0, j) as f64).clamp(-1.0, 1.0))
             .collect())
