@@ -213,9 +213,10 @@ impl std::fmt::Debug for EvalHook {
 /// the one of fine-tuning) given the goal seed, in place of
 /// [`make_run_envs`].
 #[derive(Clone)]
-pub struct EnvMaker(
-    pub std::sync::Arc<dyn Fn(usize, u64) -> Result<Vec<Box<dyn Env>>> + Send + Sync>,
-);
+pub struct EnvMaker(pub std::sync::Arc<MakeEnvs>);
+
+/// `(n, goal_seed) -> n environments`.
+pub type MakeEnvs = dyn Fn(usize, u64) -> Result<Vec<Box<dyn Env>>> + Send + Sync;
 
 impl std::fmt::Debug for EnvMaker {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
