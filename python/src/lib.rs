@@ -496,9 +496,21 @@ struct Learner {
     pool: Arc<rayon::ThreadPool>,
 }
 
-/// The acting threads: `threads` workers (default: all cores).
+/// The acting threads: `threads` workers (default: all cores), the calling
+/// (Python) thread one of them when it is in no pool yet, so that acting
+/// from it runs without handing the work to another thread; else a pool of
+/// its own.
 fn pool(threads: Option<usize>) -> PyResult<Arc<rayon::ThreadPool>> {
-    dac::runtime::thread_pool(threads)
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let n = threads.unwrap_or(cores).max(1);
+    if let Ok(p) = rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .use_current_thread()
+        .build()
+    {
+        return Ok(Arc::new(p));
+    }
+    dac::runtime::thread_pool(Some(n))
         .map(Arc::new)
         .map_err(|e| value_err(line(&e)))
 }
@@ -1113,6 +1125,30 @@ impl EpisodePolicy {
     }
 }
 
+/// Where dac's own simulator of a locomotion task (`hopper`, `walker2d`,
+/// `halfcheetah`; Gymnasium `v4` or `v5`) starts the episode reset with
+/// `seed`: (qpos, qvel). dac draws reset noise from its own generator, so
+/// a Gymnasium env put in this state runs the episode dac runs.
+#[pyfunction]
+fn reset_state(task: &str, version: &str, seed: u64) -> PyResult<(Vec<f64>, Vec<f64>)> {
+    let task = match Task::parse(task) {
+        Some(t @ (Task::Hopper | Task::Walker2d | Task::Halfcheetah)) => t,
+        _ => return Err(value_err(format!("{task}: hopper, walker2d or halfcheetah expected"))),
+    };
+    let version = dac::task::EnvVersion::parse(version)
+        .ok_or_else(|| value_err(format!("unknown version '{version}' (v4 or v5)")))?;
+    let spec = dac::task::SimSpec::Locomotion {
+        task,
+        version,
+        max_episode_steps: 1000,
+    };
+    let mut env = dac::env::make_sim_envs(&spec, 1, 0)
+        .map_err(dac_err)?
+        .remove(0);
+    env.reset(seed);
+    Ok((env.qpos().to_vec(), env.qvel().to_vec()))
+}
+
 /// The episode seeds of a run seeded `seed`'s evaluation after `step`
 /// steps (`dac eval` repeats them).
 #[pyfunction]
@@ -1177,11 +1213,15 @@ fn read_csv(py: Python<'_>, path: PathBuf) -> PyResult<Py<PyList>> {
 
 #[pymodule]
 fn _dac(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // As the `dac` binaries do: freed tensor buffers stay in the process
+    // (no page faults and zeroing on every update's activations).
+    dac::runtime::keep_freed_memory();
     m.add("DacError", m.py().get_type::<DacError>())?;
     m.add_class::<Dataset>()?;
     m.add_class::<Learner>()?;
     m.add_function(wrap_pyfunction!(read_csv, m)?)?;
     m.add_function(wrap_pyfunction!(eval_seeds, m)?)?;
+    m.add_function(wrap_pyfunction!(reset_state, m)?)?;
     m.add_class::<EpisodePolicy>()?;
     Ok(())
 }
