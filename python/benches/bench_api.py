@@ -39,16 +39,24 @@ def main():
             f.create_dataset(k, data=v)
     dac_bin = ROOT / "target" / "release" / "dac"
     res = {"cli": [], "python": []}
-    for r in range(a.rounds):
+    def cli(r):
         out = work / f"cli-{r}"
         subprocess.run([str(dac_bin), "train", "--dataset", str(data), "--steps", str(a.steps), "--eval-every",
                         str(a.steps), "--eval-episodes", "1", "--threads", "2", "--out", str(out)],
                        check=True, capture_output=True)
         res["cli"].append(json.loads((out / "summary.json").read_text())["updates_per_s"])
+
+    def python(r):
         out = work / f"py-{r}"
         dac.DAC(threads=2).fit(dac.Dataset.from_file(data), a.steps, eval_every=a.steps, eval_episodes=1,
                               log_dir=out)
         res["python"].append(json.loads((out / "summary.json").read_text())["updates_per_s"])
+
+    # ABBA order (CLI first in even rounds, Python first in odd ones), so a
+    # machine that drifts within a round favours neither.
+    for r in range(a.rounds):
+        for run in ((cli, python) if r % 2 == 0 else (python, cli)):
+            run(r)
         print(json.dumps({"round": r + 1, "cli_updates_per_s": res["cli"][-1],
                           "python_updates_per_s": res["python"][-1]}))
     m = dac.DAC.load(work / "py-0")
