@@ -73,6 +73,26 @@ if [ $have_mujoco -eq 0 ]; then
   rm -rf "$tmp"
 fi
 
+# --- gymnasium-robotics 1.4.2's Adroit hand and Franka kitchen models -------
+# Pen (adroit_hand: adroit_pen.xml with its includes, meshes and textures)
+# and kitchen (kitchen_franka) for issue 23's environments; both load
+# unchanged in MuJoCo 3.17 (tests/it/env_mujoco.rs).
+robo_assets="$mj_assets/gymnasium_robotics"
+if [ ! -f "$robo_assets/adroit_hand/adroit_pen.xml" ] \
+  || [ ! -f "$robo_assets/kitchen_franka/kitchen_assets/kitchen_env_model.xml" ]; then
+  echo "setup: taking the adroit_hand and kitchen_franka models out of gymnasium-robotics==1.4.2"
+  mkdir -p "$deps/wheels" "$robo_assets"
+  python3 -m pip download -q --no-deps --only-binary=:all: -d "$deps/wheels" gymnasium-robotics==1.4.2
+  robo_whl=$(ls "$deps"/wheels/gymnasium_robotics-1.4.2-*.whl | head -n 1)
+  tmp=$(mktemp -d)
+  unzip -q -o "$robo_whl" 'gymnasium_robotics/envs/assets/adroit_hand/*' \
+    'gymnasium_robotics/envs/assets/kitchen_franka/*' -d "$tmp"
+  rm -rf "$robo_assets/adroit_hand" "$robo_assets/kitchen_franka"
+  cp -r "$tmp/gymnasium_robotics/envs/assets/adroit_hand" "$robo_assets/"
+  cp -r "$tmp/gymnasium_robotics/envs/assets/kitchen_franka" "$robo_assets/"
+  rm -rf "$tmp"
+fi
+
 # --- Python venv for parity tests --------------------------------------------
 if [ $want_tests -eq 1 ]; then
   venv="$root/.venv"

@@ -1133,7 +1133,11 @@ impl EpisodePolicy {
 fn reset_state(task: &str, version: &str, seed: u64) -> PyResult<(Vec<f64>, Vec<f64>)> {
     let task = match Task::parse(task) {
         Some(t @ (Task::Hopper | Task::Walker2d | Task::Halfcheetah)) => t,
-        _ => return Err(value_err(format!("{task}: hopper, walker2d or halfcheetah expected"))),
+        _ => {
+            return Err(value_err(format!(
+                "{task}: hopper, walker2d or halfcheetah expected"
+            )));
+        }
     };
     let version = dac::task::EnvVersion::parse(version)
         .ok_or_else(|| value_err(format!("unknown version '{version}' (v4 or v5)")))?;

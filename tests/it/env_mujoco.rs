@@ -190,3 +190,37 @@ fn bad_input_is_an_error() {
     assert!(err.contains("qvel of 8"), "{err}");
     assert!(env.set_state(&[f64::NAN; 9], &[0.0; 9]).is_err());
 }
+
+/// gymnasium-robotics 1.4.2's Adroit pen and Franka kitchen models, which
+/// `scripts/setup.sh` takes out of its wheel (issue 23), compile in MuJoCo
+/// 3.17 as ADROIT-KITCHEN's facts say: pen nq = nv = 30, nu = 24, one
+/// mocap body, dt 0.002; kitchen nq 30, nv 29, nu 9, 5 equality
+/// constraints, dt 0.002.
+#[test]
+fn the_adroit_pen_and_franka_kitchen_models_compile() {
+    let root = dac::env::mujoco_assets_dir().join("gymnasium_robotics");
+    for (file, nq, nv, nu, nmocap, neq) in [
+        ("adroit_hand/adroit_pen.xml", 30, 30, 24, 1, None),
+        (
+            "kitchen_franka/kitchen_assets/kitchen_env_model.xml",
+            30,
+            29,
+            9,
+            0,
+            Some(5),
+        ),
+    ] {
+        let path = root.join(file);
+        let m = mujoco_rs::prelude::MjModel::from_xml(&path)
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let f = m.ffi();
+        assert_eq!((f.nq, f.nv, f.nu), (nq, nv, nu), "{file}: nq, nv, nu");
+        if file.starts_with("adroit") {
+            assert_eq!(f.nmocap, nmocap, "{file}: mocap bodies");
+        }
+        if let Some(neq) = neq {
+            assert_eq!(f.neq, neq, "{file}: equality constraints");
+        }
+        assert!((f.opt.timestep - 0.002).abs() < 1e-12, "{file}: timestep");
+    }
+}
