@@ -22,7 +22,8 @@ for t in range(5000):
         rows[k].append(v)
     obs = nxt if not (term or trunc) else env.reset(seed=t)[0]
 
-data = dac.Dataset.from_arrays(**{k: np.array(v) for k, v in rows.items()}, env="hopper")
+data = dac.Dataset.from_arrays(**{k: np.array(v) for k, v in rows.items()}, env="hopper",
+                               folder="runs/python-quickstart-data")
 print(data, data.info()["episodes"], "episodes")
 model = dac.DAC(seed=0, hidden=64, n_q=4, batch_size=64)
 history = model.fit(data, n_steps=1000, eval_every=500, eval_episodes=5, log_dir="runs/python-quickstart")

@@ -890,7 +890,7 @@ impl Learner {
         let rng = &mut self.rng;
         let pool = &self.pool;
         let a = py.detach(|| pool.install(|| m.act(&s, rng)));
-        Ok(rows_array(py, &a, true))
+        Ok(clipped_actions(py, &a))
     }
 
     /// `n` raw diffusion samples of the online actor per state: (B, n, act).
@@ -1160,13 +1160,12 @@ fn eval_seeds(seed: u64, step: u64, n: usize) -> Vec<u64> {
     dac::train::eval::eval_seeds(seed, step, n)
 }
 
-/// A (rows x cols) tensor as a numpy array, optionally clipped to [-1, 1].
-fn rows_array<'py>(py: Python<'py>, t: &Tensor<f32>, clip: bool) -> Bound<'py, PyArray2<f32>> {
+/// Actions (rows x act) as a numpy array, clipped to [-1, 1] as the
+/// evaluation clips them.
+fn clipped_actions<'py>(py: Python<'py>, t: &Tensor<f32>) -> Bound<'py, PyArray2<f32>> {
     let mut v = t.to_row_major();
-    if clip {
-        for x in &mut v {
-            *x = x.clamp(-1.0, 1.0);
-        }
+    for x in &mut v {
+        *x = x.clamp(-1.0, 1.0);
     }
     let arr = numpy::ndarray::Array2::from_shape_vec((t.rows(), t.cols()), v).expect("shape");
     PyArray2::from_owned_array(py, arr)

@@ -27,18 +27,20 @@ def run_dac(*args, check=True):
     return r
 
 
-def rollouts(n_rows: int, seed: int = 0):
-    """`n_rows` steps of a uniform random policy in Hopper-v4: observations,
-    actions, rewards, next observations, terminals, timeouts."""
+def rollouts(n_rows: int, seed: int = 0, env=None, cut_last: bool = True):
+    """`n_rows` steps of a uniform random policy in [-1, 1] in `env`
+    (default Hopper-v4): observations, actions, rewards, next observations,
+    terminals, timeouts; with `cut_last`, the last row is a timeout."""
     import gymnasium as gym
 
-    env = gym.make("Hopper-v4")
+    env = env if env is not None else gym.make("Hopper-v4")
+    act_dim = env.action_space.shape[0]
     rng = np.random.default_rng(seed)
     obs, _ = env.reset(seed=seed)
     cols = {k: [] for k in ["observations", "actions", "rewards", "next_observations", "terminals", "timeouts"]}
     ep = 0
     while len(cols["rewards"]) < n_rows:
-        a = rng.uniform(-1, 1, 3).astype(np.float32)
+        a = rng.uniform(-1, 1, act_dim).astype(np.float32)
         nxt, r, term, trunc, _ = env.step(a)
         for k, v in zip(cols, [obs, a, r, nxt, term, trunc]):
             cols[k].append(v)
@@ -46,8 +48,9 @@ def rollouts(n_rows: int, seed: int = 0):
         if term or trunc:
             ep += 1
             obs, _ = env.reset(seed=seed + ep)
-    # The last row ends the stream as a timeout (D4RL files cut there too).
-    cols["timeouts"][-1] = True
+    if cut_last:
+        # The last row ends the stream as a timeout (D4RL files cut there too).
+        cols["timeouts"][-1] = True
     return {
         "observations": np.array(cols["observations"], np.float32),
         "actions": np.array(cols["actions"], np.float32),

@@ -8,7 +8,7 @@ import pytest
 from gymnasium.wrappers import RescaleAction
 
 import dac
-from conftest import SMALL
+from conftest import SMALL, rollouts
 
 
 def pendulum():
@@ -16,21 +16,7 @@ def pendulum():
 
 
 def pendulum_data(n=2000, seed=0):
-    env = pendulum()
-    rng = np.random.default_rng(seed)
-    cols = {k: [] for k in ["observations", "actions", "rewards", "next_observations", "terminals", "timeouts"]}
-    obs, _ = env.reset(seed=seed)
-    ep = 0
-    while len(cols["rewards"]) < n:
-        a = rng.uniform(-1, 1, 1).astype(np.float32)
-        nxt, r, term, trunc, _ = env.step(a)
-        for k, v in zip(cols, [obs, a, r, nxt, term, trunc]):
-            cols[k].append(v)
-        obs = nxt
-        if term or trunc:
-            ep += 1
-            obs, _ = env.reset(seed=seed + ep)
-    return {k: np.array(v) for k, v in cols.items()}
+    return rollouts(n, seed, env=pendulum(), cut_last=False)
 
 
 @pytest.fixture(scope="module")

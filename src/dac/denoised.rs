@@ -230,8 +230,8 @@ fn forward_record<T: Float>(
         );
         e.add_bias(&last.b);
         // The chain step, elementwise in the tape's order of operations.
-        let [ca, cb, k0, kt] = step_coefficients_t::<T>(sched, t, opts.kind);
-        let sigma = step_coefficients(sched, t, opts.kind).4;
+        let (ca, cb, k0, kt, sigma) = step_coefficients(sched, t, opts.kind);
+        let [ca, cb, k0, kt] = [ca, cb, k0, kt].map(T::from_f64);
         let zs = T::from_f64(sigma * opts.temperature);
         let noise_t = (opts.kind == SamplerKind::Ddpm && t > 1).then(|| &noise.z[steps - t]);
         let mask = mk.data_mut();

@@ -255,6 +255,16 @@ pub fn parse_env(name: &str) -> Result<Task> {
     }
 }
 
+/// The task a run's `env` names: [`parse_env`]'s, or `custom` (a task dac
+/// does not simulate, run only with [`TrainArgs::envs`]).
+fn given_task(name: &str) -> Result<Task> {
+    if name == "custom" {
+        Ok(Task::Custom)
+    } else {
+        parse_env(name)
+    }
+}
+
 /// The maze and flavour of an antmaze run. With metadata, the metadata's
 /// evaluation environment, and `--maze` / `--antmaze-flavour` must agree
 /// with it. Otherwise `--maze` and `--antmaze-flavour` if given (the maze
@@ -502,13 +512,12 @@ fn resolve_learner(
 pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
     let dataset = args.dataset.clone().context("--dataset FILE is required")?;
     let id = data::identify(&dataset)?;
-    let env = if args.env.as_deref() == Some("custom") {
-        if args.envs.is_none() {
-            bail!("--env custom needs environments of its own (the Python API's eval_env)");
+    let env = match args.env.as_deref().map(given_task).transpose()? {
+        Some(Task::Custom) if args.envs.is_none() => {
+            bail!("--env custom needs environments of its own (the Python API's eval_env)")
         }
-        Task::Custom
-    } else {
-        resolve_task(&dataset, &id, args.env.as_deref())?
+        Some(Task::Custom) => Task::Custom,
+        _ => resolve_task(&dataset, &id, args.env.as_deref())?,
     };
     let antmaze = resolve_antmaze_run(&dataset, &id, env, args)?;
     let (env_version, max_episode_steps) =
@@ -623,11 +632,7 @@ pub(crate) fn resolve_resume(args: &TrainArgs, out: &Path) -> Result<RunConfig> 
         return Err(differs("--dataset"));
     }
     if let Some(e) = &args.env
-        && (if e == "custom" {
-            Task::Custom
-        } else {
-            parse_env(e)?
-        }) != r.env
+        && given_task(e)? != r.env
     {
         return Err(differs("--env"));
     }
