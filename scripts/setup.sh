@@ -92,6 +92,18 @@ if [ ! -f "$robo_assets/adroit_hand/adroit_pen.xml" ] \
   cp -r "$tmp/gymnasium_robotics/envs/assets/kitchen_franka" "$robo_assets/"
   rm -rf "$tmp"
 fi
+# D4RL's kitchen flavour: the same model with the robot's pedestal visual
+# only (D4RL's own model gives it class panda_viz, contype 0), written next
+# to the original so that its includes resolve.
+kitchen_dir="$robo_assets/kitchen_franka/kitchen_assets"
+pedestal="<geom type='cylinder' size='.120 .90' pos='-.04 0 -0.90'/>"
+if [ ! -f "$kitchen_dir/kitchen_env_model_d4rl.xml" ]; then
+  grep -qF "$pedestal" "$kitchen_dir/kitchen_env_model.xml" \
+    || { echo "setup: the kitchen model's pedestal line is not where expected" >&2; exit 1; }
+  sed "s|$pedestal|<geom type='cylinder' size='.120 .90' pos='-.04 0 -0.90' contype='0' conaffinity='0'/>|" \
+    "$kitchen_dir/kitchen_env_model.xml" > "$kitchen_dir/kitchen_env_model_d4rl.xml.tmp"
+  mv "$kitchen_dir/kitchen_env_model_d4rl.xml.tmp" "$kitchen_dir/kitchen_env_model_d4rl.xml"
+fi
 
 # --- Python venv for parity tests --------------------------------------------
 if [ $want_tests -eq 1 ]; then

@@ -155,6 +155,8 @@ pub(super) fn gym_name(task: Task) -> &'static str {
         Task::Halfcheetah => "HalfCheetah",
         Task::Antmaze => "AntMaze",
         Task::Bandit => "Bandit",
+        Task::Pen => "AdroitHandPen",
+        Task::Kitchen => "FrankaKitchen",
         Task::Custom => "Custom",
     }
 }

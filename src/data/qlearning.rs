@@ -88,13 +88,16 @@ impl RewardShaping {
         }
     }
 
-    /// The rule DAC uses for a task: `none` on the bandit and on tasks
-    /// `dac` does not know, otherwise `iql_locomotion` (on antmaze too: the
-    /// authors' published runs passed no other rule).
+    /// The rule DAC uses for a task: `none` on the bandit, on tasks `dac`
+    /// does not know and on the kitchen (its rewards are task counts, and
+    /// kitchen-complete's demonstrations all have return 4, which
+    /// `iql_locomotion` cannot scale; docs/ALGORITHM.md section 12),
+    /// otherwise `iql_locomotion` (on antmaze too: the authors' published
+    /// runs passed no other rule; on the pen our choice).
     pub fn default_for(task: Task) -> RewardShaping {
         match task {
-            Task::Bandit | Task::Custom => RewardShaping::None,
-            Task::Hopper | Task::Walker2d | Task::Halfcheetah | Task::Antmaze => {
+            Task::Bandit | Task::Custom | Task::Kitchen => RewardShaping::None,
+            Task::Hopper | Task::Walker2d | Task::Halfcheetah | Task::Antmaze | Task::Pen => {
                 RewardShaping::IqlLocomotion
             }
         }

@@ -250,6 +250,14 @@ fn identity_info(id: &DatasetIdentity, env: Option<Task>, norm: Option<String>) 
             ..
         }) => (Some(version.name().to_string()), Some(*max_episode_steps)),
         Some(SimSpec::AntMaze(a)) => (None, Some(a.max_episode_steps)),
+        Some(SimSpec::Pen(p)) => (
+            Some(p.flavour.name().to_string()),
+            Some(p.max_episode_steps),
+        ),
+        Some(SimSpec::Kitchen(k)) => (
+            Some(k.flavour.name().to_string()),
+            Some(k.max_episode_steps),
+        ),
         None => (None, None),
     };
     let from = if id.from_metadata {

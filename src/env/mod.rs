@@ -4,7 +4,9 @@
 //! and v5 semantics (Minari's `mujoco/*` data),
 //! and AntMaze in D4RL's and gymnasium-robotics' versions ([`antmaze`],
 //! section 10; made with [`AntMaze::many`], as they need a maze and a goal
-//! seed) with its scripted navigator ([`navigator`]).
+//! seed) with its scripted navigator ([`navigator`]), and the appendix's
+//! Adroit pen ([`pen`]) and Franka Kitchen ([`kitchen`]) in D4RL's and
+//! gymnasium-robotics' rules (section 12).
 //!
 //! Every environment implements [`Env`]: `reset(seed)` starts an episode and
 //! returns the first observation; `step(action)` advances it and returns a
@@ -41,18 +43,23 @@
 
 pub mod antmaze;
 pub mod bandit;
+pub mod kitchen;
 pub mod mujoco;
 pub mod navigator;
+pub mod pen;
 pub mod replay;
 
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
+use crate::task::manipulation::{KITCHEN_COMPLETE_TASKS, KitchenSpec, ManipFlavour, PenSpec};
 use crate::task::{EnvVersion, SimSpec, Task};
 use crate::tensor::Rng;
 pub use antmaze::AntMaze;
 pub use bandit::Bandit;
+pub use kitchen::Kitchen;
 pub use mujoco::{Locomotion, LocomotionSpec, MUJOCO_ASSETS_VAR, mujoco_assets_dir};
+pub use pen::Pen;
 
 /// The outcome of one environment step.
 #[derive(Clone, Debug, PartialEq)]
@@ -165,7 +172,9 @@ pub fn make_env(task: Task) -> Result<Box<dyn Env>> {
 }
 
 /// `n` independent environments for `task`, for lockstep evaluation. MuJoCo
-/// tasks share one loaded model (read-only) and own their simulation data.
+/// tasks share one loaded model (read-only) and own their simulation data
+/// (the pen, whose target is in the model, owns a copy). Pen and kitchen
+/// get D4RL's rules (the kitchen with the complete/partial tasks).
 pub fn make_envs(task: Task, n: usize) -> Result<Vec<Box<dyn Env>>> {
     match task {
         Task::Bandit => Ok((0..n)
@@ -178,6 +187,15 @@ pub fn make_envs(task: Task, n: usize) -> Result<Vec<Box<dyn Env>>> {
         Task::Antmaze => bail!(
             "an antmaze environment needs its maze and flavour: use AntMaze::many (dac train \
              takes them from the file name, --maze and --antmaze-flavour)"
+        ),
+        Task::Pen => make_sim_envs(&SimSpec::Pen(PenSpec::new(ManipFlavour::D4rl)), n, 0),
+        Task::Kitchen => make_sim_envs(
+            &SimSpec::Kitchen(KitchenSpec::new(
+                ManipFlavour::D4rl,
+                &KITCHEN_COMPLETE_TASKS,
+            )),
+            n,
+            0,
         ),
         Task::Custom => bail!(
             "a custom task has no simulator in dac: evaluate it in your own environment (the \
@@ -205,6 +223,14 @@ pub fn make_sim_envs(sim: &SimSpec, n: usize, goal_seed: u64) -> Result<Vec<Box<
                 .collect())
         }
         SimSpec::AntMaze(spec) => Ok(AntMaze::many(spec.clone(), goal_seed, n)?
+            .into_iter()
+            .map(|e| Box::new(e) as Box<dyn Env>)
+            .collect()),
+        SimSpec::Pen(spec) => Ok(Pen::many(*spec, n)?
+            .into_iter()
+            .map(|e| Box::new(e) as Box<dyn Env>)
+            .collect()),
+        SimSpec::Kitchen(spec) => Ok(Kitchen::many(spec.clone(), n)?
             .into_iter()
             .map(|e| Box::new(e) as Box<dyn Env>)
             .collect()),

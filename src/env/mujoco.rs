@@ -49,6 +49,7 @@ use mujoco_rs::logging::set_log_handler;
 use mujoco_rs::mujoco_c::{mj_version, mjVERSION_HEADER};
 use mujoco_rs::prelude::{MjData, MjModel};
 use mujoco_rs::wrappers::mj_logging::{MjLogMessage, MjtLogLevel};
+use mujoco_rs::wrappers::mj_model::traits::ModelType;
 
 use super::{Env, EnvSnapshot, Step, Task, check_action};
 use crate::task::EnvVersion;
@@ -170,7 +171,7 @@ impl LocomotionSpec {
                 obs_qvel_clip: None,
                 ..base
             }),
-            Task::Antmaze | Task::Bandit | Task::Custom => None,
+            Task::Antmaze | Task::Bandit | Task::Pen | Task::Kitchen | Task::Custom => None,
         }
     }
 }
@@ -250,10 +251,10 @@ pub(crate) fn asset_path(xml: &str) -> Result<PathBuf> {
     Ok(path)
 }
 
-/// Loads the model of `spec` from the assets folder.
-fn load_model(spec: &LocomotionSpec) -> Result<MjModel> {
+/// Loads the model file `xml` from the assets folder.
+pub(crate) fn load_model_file(xml: &str) -> Result<MjModel> {
     prepare_mujoco()?;
-    let path = asset_path(spec.xml)?;
+    let path = asset_path(xml)?;
     MjModel::from_xml(&path)
         .map_err(|e| anyhow::anyhow!("{}: cannot load the model: {e}", path.display()))
 }
@@ -267,13 +268,15 @@ pub(crate) fn load_model_text(text: &str, what: &str) -> Result<MjModel> {
 }
 
 /// The bookkeeping every MuJoCo environment of `dac` shares: the
-/// simulation data on a shared model, `qpos0`, the reset generator, the
-/// step count and whether an episode runs; with the checked `set_state`
-/// and the snapshot / restore of [`EnvSnapshot`], written once here.
+/// simulation data on a shared model (or, for the pen, whose target lives
+/// in the model, an own copy `M = Box<MjModel>`), `qpos0`, the reset
+/// generator, the step count and whether an episode runs; with the checked
+/// `set_state` and the snapshot / restore of [`EnvSnapshot`], written once
+/// here.
 #[derive(Debug)]
-pub(crate) struct SimState {
-    /// MuJoCo's data on the shared model.
-    pub data: MjData<Arc<MjModel>>,
+pub(crate) struct SimState<M: ModelType = Arc<MjModel>> {
+    /// MuJoCo's data on the model.
+    pub data: MjData<M>,
     /// `qpos0` of the model: the state every reset perturbs.
     pub init_qpos: Vec<f64>,
     /// The environment's own generator (reset noise, goals).
@@ -284,9 +287,9 @@ pub(crate) struct SimState {
     pub running: bool,
 }
 
-impl SimState {
+impl<M: ModelType + std::fmt::Debug> SimState<M> {
     /// Fresh data on `model`; `what` names the environment in errors.
-    pub fn new(model: Arc<MjModel>, what: &str) -> Result<SimState> {
+    pub fn new(model: M, what: &str) -> Result<SimState<M>> {
         let data = MjData::try_new(model)
             .map_err(|e| anyhow::anyhow!("{what}: cannot allocate MuJoCo data: {e}"))?;
         let init_qpos = data.qpos().to_vec();
@@ -367,7 +370,7 @@ impl Locomotion {
         if spec.max_episode_steps == 0 {
             bail!("{task}: the time limit must be at least 1 step");
         }
-        let model = Arc::new(load_model(&spec)?);
+        let model = Arc::new(load_model_file(spec.xml)?);
         let (nq, nv, nu) = {
             let m = model.ffi();
             (m.nq as usize, m.nv as usize, m.nu as usize)
@@ -542,8 +545,8 @@ impl Env for Locomotion {
 /// Writes `(qpos, qvel)` into `data` after checking their sizes and
 /// values, and recomputes the derived quantities (`mj_forward`), as
 /// Gymnasium's `set_state` does. Shared by the MuJoCo environments.
-pub(crate) fn put_checked_state(
-    data: &mut MjData<Arc<MjModel>>,
+pub(crate) fn put_checked_state<M: ModelType>(
+    data: &mut MjData<M>,
     task: Task,
     qpos: &[f64],
     qvel: &[f64],
@@ -564,7 +567,7 @@ pub(crate) fn put_checked_state(
 }
 
 /// Writes `(qpos, qvel)` (of the model's sizes) and runs `mj_forward`.
-pub(crate) fn write_state(data: &mut MjData<Arc<MjModel>>, qpos: &[f64], qvel: &[f64]) {
+pub(crate) fn write_state<M: ModelType>(data: &mut MjData<M>, qpos: &[f64], qvel: &[f64]) {
     data.qpos_mut().copy_from_slice(qpos);
     data.qvel_mut().copy_from_slice(qvel);
     data.forward();
@@ -572,8 +575,8 @@ pub(crate) fn write_state(data: &mut MjData<Arc<MjModel>>, qpos: &[f64], qvel: &
 
 /// Puts a snapshot's integration state ([`INTEGRATION_STATE`]) back into
 /// `data`, checked against the model. Shared by the MuJoCo environments.
-pub(crate) fn restore_physics(
-    data: &mut MjData<Arc<MjModel>>,
+pub(crate) fn restore_physics<M: ModelType>(
+    data: &mut MjData<M>,
     task: Task,
     physics: &[f64],
 ) -> Result<()> {

@@ -235,6 +235,10 @@ pub fn replay(args: &ReplayArgs) -> Result<Replay> {
                 .with_context(|| format!("{p}: the file name does not say which maze it is"))?;
             vec![spec]
         }
+        Task::Pen | Task::Kitchen => bail!(
+            "dataset replay covers the locomotion and antmaze tasks; {task} (its target \
+             orientation or observation noise is not in the states) is not replayed"
+        ),
         Task::Bandit => bail!("the bandit has no simulator states to replay"),
         Task::Custom => bail!("a custom task has no simulator in dac to replay in"),
     };

@@ -20,12 +20,15 @@
 //! ids simulated are Hopper, Walker2d and HalfCheetah in v4 and v5, and
 //! gymnasium-robotics' `AntMaze_{UMaze,Medium,Large}[_Diverse_G|_Diverse_GR][Dense]-v4`
 //! with any `maze_map`, `continuing_task`, `reset_target`, `reward_type`
-//! and time limit.
+//! and time limit, `AdroitHandPen-v1` (dense reward) and
+//! `FrankaKitchen-v1` with any `tasks_to_complete`,
+//! `remove_task_when_completed` and `terminate_on_tasks_completed`.
 
 use std::path::{Path, PathBuf};
 
 use serde_json::{Map, Value};
 
+use super::manipulation::{KitchenSpec, KitchenTask, ManipFlavour, PenSpec};
 use super::map::{Cell, MazeMap};
 use super::maze::{AntMazeSpec, Flavour, Maze, RewardType};
 use super::{EnvVersion, Task};
@@ -72,6 +75,10 @@ pub enum SimSpec {
     },
     /// AntMaze.
     AntMaze(AntMazeSpec),
+    /// Adroit pen.
+    Pen(PenSpec),
+    /// Franka Kitchen.
+    Kitchen(KitchenSpec),
 }
 
 impl SimSpec {
@@ -80,6 +87,16 @@ impl SimSpec {
         match self {
             SimSpec::Locomotion { task, .. } => *task,
             SimSpec::AntMaze(_) => Task::Antmaze,
+            SimSpec::Pen(_) => Task::Pen,
+            SimSpec::Kitchen(_) => Task::Kitchen,
+        }
+    }
+
+    /// The observation size of the environment.
+    pub fn obs_dim(&self) -> usize {
+        match self {
+            SimSpec::Kitchen(k) => k.obs_dim(),
+            s => s.task().obs_dim(),
         }
     }
 
@@ -92,13 +109,16 @@ impl SimSpec {
                 max_episode_steps,
             } => format!("{task} {version}, {max_episode_steps} steps"),
             SimSpec::AntMaze(a) => a.describe(),
+            SimSpec::Pen(p) => p.describe(),
+            SimSpec::Kitchen(k) => k.describe(),
         }
     }
 }
 
 /// The environment ids `dac` simulates, for messages.
 pub const SIMULATED_IDS: &str = "Hopper-v4, Hopper-v5, Walker2d-v4, Walker2d-v5, HalfCheetah-v4, \
-     HalfCheetah-v5, AntMaze_{UMaze,Medium,Large}[_Diverse_G|_Diverse_GR][Dense]-v4";
+     HalfCheetah-v5, AntMaze_{UMaze,Medium,Large}[_Diverse_G|_Diverse_GR][Dense]-v4, \
+     AdroitHandPen-v1, FrankaKitchen-v1";
 
 impl GymSpec {
     /// Reads an `EnvSpec` value: a JSON string (what Minari writes) or an
@@ -167,6 +187,11 @@ impl GymSpec {
                 version,
                 max_episode_steps: self.max_episode_steps.unwrap_or(1000),
             });
+        }
+        match (name, version) {
+            ("AdroitHandPen", "1") => return self.pen(what),
+            ("FrankaKitchen", "1") => return self.kitchen(what),
+            _ => {}
         }
         let Some(rest) = name.strip_prefix("AntMaze_") else {
             return Err(unsimulated());
@@ -269,6 +294,85 @@ impl GymSpec {
                 .map_err(|e| format!("{what}: {e}"))?;
         }
         Ok(SimSpec::AntMaze(spec))
+    }
+
+    /// `AdroitHandPen-v1`: the dense reward (the default) and any time
+    /// limit.
+    fn pen(&self, what: &str) -> Result<SimSpec, String> {
+        for (k, v) in &self.kwargs {
+            match (k.as_str(), v.as_str()) {
+                ("render_mode" | "width" | "height" | "camera_id" | "camera_name", _) => {}
+                ("reward_type", Some(r)) if r.eq_ignore_ascii_case("dense") => {}
+                _ => {
+                    return Err(format!(
+                        "{what}: the keyword {k}={v} of {} is not simulated by dac (it \
+                         simulates the dense reward)",
+                        self.id
+                    ));
+                }
+            }
+        }
+        let mut spec = PenSpec::new(ManipFlavour::GymV1);
+        if let Some(t) = self.max_episode_steps {
+            spec.max_episode_steps = t;
+        }
+        Ok(SimSpec::Pen(spec))
+    }
+
+    /// `FrankaKitchen-v1`: `tasks_to_complete` (default all seven),
+    /// `remove_task_when_completed`, `terminate_on_tasks_completed`, the
+    /// default noise ratios, any time limit (default 280).
+    fn kitchen(&self, what: &str) -> Result<SimSpec, String> {
+        let mut spec = KitchenSpec::new(ManipFlavour::GymV1, &KitchenTask::ALL);
+        for (k, v) in &self.kwargs {
+            match k.as_str() {
+                "render_mode" | "width" | "height" | "camera_id" | "camera_name" => {}
+                "tasks_to_complete" => {
+                    let names = v.as_array().ok_or_else(|| {
+                        format!("{what}: tasks_to_complete is {v}, expected a list of task names")
+                    })?;
+                    let mut tasks = Vec::new();
+                    for n in names {
+                        let t = n.as_str().and_then(KitchenTask::parse).ok_or_else(|| {
+                            format!(
+                                "{what}: tasks_to_complete names {n}, not a kitchen task (one of {})",
+                                KitchenTask::ALL.map(|t| t.name()).join(", ")
+                            )
+                        })?;
+                        if !tasks.contains(&t) {
+                            tasks.push(t);
+                        }
+                    }
+                    if tasks.is_empty() {
+                        return Err(format!("{what}: tasks_to_complete is empty"));
+                    }
+                    spec.tasks = tasks;
+                }
+                "remove_task_when_completed" => spec.remove_completed = bool_kwarg(k, v, what)?,
+                "terminate_on_tasks_completed" => {
+                    spec.terminate_on_completion = bool_kwarg(k, v, what)?
+                }
+                "object_noise_ratio" | "robot_noise_ratio"
+                    if v.as_f64()
+                        == Some(if k == "object_noise_ratio" {
+                            0.0005
+                        } else {
+                            0.01
+                        }) => {}
+                _ => {
+                    return Err(format!(
+                        "{what}: the keyword {k}={v} of {} is not simulated by dac (it simulates \
+                         tasks_to_complete, remove_task_when_completed, \
+                         terminate_on_tasks_completed and the default noise)",
+                        self.id
+                    ));
+                }
+            }
+        }
+        if let Some(t) = self.max_episode_steps {
+            spec.max_episode_steps = t;
+        }
+        Ok(SimSpec::Kitchen(spec))
     }
 
     /// Locomotion kwargs: `render_mode`, and the defaults `dac` simulates

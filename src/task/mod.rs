@@ -14,9 +14,11 @@
 //! - [`map`]: maze maps and their goal and start cells;
 //! - [`names`]: what a path says (D4RL names and basenames, Minari folders);
 //! - [`minari`]: Minari's metadata and the simulator it names;
+//! - [`manipulation`]: Adroit pen and Franka Kitchen as descriptions;
 //! - [`identify`]: both combined into a [`DatasetIdentity`].
 
 pub mod identify;
+pub mod manipulation;
 pub mod map;
 pub mod maze;
 pub mod minari;
@@ -44,6 +46,10 @@ pub enum Task {
     Antmaze,
     /// The paper's 2-D bandit (docs/ALGORITHM.md section 8): constant state 0.
     Bandit,
+    /// Adroit pen (D4RL pen-*-v1, gymnasium-robotics AdroitHandPen-v1).
+    Pen,
+    /// Franka Kitchen (D4RL kitchen-*-v0, gymnasium-robotics FrankaKitchen-v1).
+    Kitchen,
     /// A task `dac` does not simulate (the Python API's own Gymnasium
     /// environments): sizes from the data, returns unnormalised, evaluated
     /// only in environments the caller gives.
@@ -52,16 +58,19 @@ pub enum Task {
 
 impl Task {
     /// Every task, in a fixed order.
-    pub const ALL: [Task; 5] = [
+    pub const ALL: [Task; 7] = [
         Task::Hopper,
         Task::Walker2d,
         Task::Halfcheetah,
         Task::Antmaze,
         Task::Bandit,
+        Task::Pen,
+        Task::Kitchen,
     ];
 
     /// Parses the names users type (`hopper`, `walker2d`, `halfcheetah`,
-    /// `antmaze`, `bandit`, case-insensitive; `half_cheetah` too).
+    /// `antmaze`, `bandit`, `pen`, `kitchen`, case-insensitive;
+    /// `half_cheetah` too).
     pub fn parse(name: &str) -> Option<Task> {
         match name.to_ascii_lowercase().as_str() {
             "hopper" => Some(Task::Hopper),
@@ -69,6 +78,8 @@ impl Task {
             "halfcheetah" | "half_cheetah" | "cheetah" => Some(Task::Halfcheetah),
             "antmaze" => Some(Task::Antmaze),
             "bandit" => Some(Task::Bandit),
+            "pen" => Some(Task::Pen),
+            "kitchen" => Some(Task::Kitchen),
             "custom" => Some(Task::Custom),
             _ => None,
         }
@@ -82,18 +93,34 @@ impl Task {
             Task::Halfcheetah => "halfcheetah",
             Task::Antmaze => "antmaze",
             Task::Bandit => "bandit",
+            Task::Pen => "pen",
+            Task::Kitchen => "kitchen",
             Task::Custom => "custom",
         }
     }
 
-    /// Observation dimension (0 for [`Task::Custom`]: the data's).
+    /// Observation dimension (0 for [`Task::Custom`]: the data's); for
+    /// the kitchen D4RL's 60 (gymnasium-robotics' flattened observation
+    /// has 81 or 83 entries: [`Task::obs_dims`]).
     pub fn obs_dim(self) -> usize {
         match self {
             Task::Hopper => 11,
             Task::Walker2d | Task::Halfcheetah => 17,
             Task::Antmaze => 29,
             Task::Bandit => 1,
+            Task::Pen => 45,
+            Task::Kitchen => 60,
             Task::Custom => 0,
+        }
+    }
+
+    /// Every observation size a dataset of the task may have: the kitchen's
+    /// D4RL 60 and Minari's flattened 81 (complete, partial) and 83
+    /// (mixed); one size for the others.
+    pub fn obs_dims(self) -> Vec<usize> {
+        match self {
+            Task::Kitchen => vec![60, 81, 83],
+            t => vec![t.obs_dim()],
         }
     }
 
@@ -104,6 +131,8 @@ impl Task {
             Task::Walker2d | Task::Halfcheetah => 6,
             Task::Antmaze => 8,
             Task::Bandit => 2,
+            Task::Pen => 24,
+            Task::Kitchen => 9,
             Task::Custom => 0,
         }
     }
@@ -115,6 +144,8 @@ impl Task {
             Task::Halfcheetah => Some((-280.178953, 12135.0)),
             Task::Walker2d => Some((1.629008, 4592.3)),
             Task::Antmaze => Some((0.0, 1.0)),
+            Task::Pen => Some((96.262799, 3076.8331017826877)),
+            Task::Kitchen => Some((0.0, 4.0)),
             Task::Bandit | Task::Custom => None,
         }
     }
@@ -235,6 +266,8 @@ mod tests {
             Task::Walker2d,
             Task::Halfcheetah,
             Task::Antmaze,
+            Task::Pen,
+            Task::Kitchen,
         ] {
             let (lo, hi) = t.ref_returns().unwrap();
             assert!((t.normalized_score(lo).unwrap()).abs() < 1e-12);
