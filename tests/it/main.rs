@@ -29,6 +29,7 @@ mod fused_paths;
 mod gradcheck;
 mod house;
 mod minari_meta;
+mod pen_kitchen_parity;
 mod plot_figures;
 mod report;
 mod run_folders;
