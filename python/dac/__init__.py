@@ -53,9 +53,14 @@ def _flags(name: str, a: Any, n: int) -> np.ndarray:
 
 
 def _flatten_obs(o: Any) -> np.ndarray:
-    """A Gymnasium observation as flat float64: arrays raveled, Dict
-    observations concatenated in sorted-key order (as Minari flattens)."""
+    """A Gymnasium observation as flat float64, as the Rust reader flattens
+    a Minari file's: arrays raveled; a Dict whose `achieved_goal` is one
+    array (AntMaze) as [achieved_goal, observation], D4RL's layout; any
+    other Dict concatenated in sorted-key order (as Minari flattens)."""
     if isinstance(o, dict):
+        goal = o.get("achieved_goal")
+        if goal is not None and not isinstance(goal, dict) and "observation" in o:
+            return np.concatenate([_flatten_obs(goal), _flatten_obs(o["observation"])])
         return np.concatenate([_flatten_obs(o[k]) for k in sorted(o)])
     return np.asarray(o, dtype=np.float64).ravel()
 

@@ -226,6 +226,22 @@ impl DacConfig {
                     c.critic_lr = 1e-3;
                 }
             }
+            // The appendix's tasks (section 12): T = 50 on kitchen-complete
+            // is the authors'; every other value is ours, mapped from
+            // Diffusion-QL's settings (its Q weight is about 1 / eta here).
+            "pen" => {
+                c.actor_lr = 3e-5;
+                c.critic_lr = 3e-5;
+                c.eta = if rest == "human" { 6.7 } else { 10.0 };
+                c.eta_lr = 0.0;
+            }
+            "kitchen" => {
+                c.eta = 100.0;
+                c.eta_lr = 0.0;
+                if rest == "complete" {
+                    c.diffusion_steps = 50;
+                }
+            }
             _ => return None,
         }
         Some(c)

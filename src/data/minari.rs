@@ -13,9 +13,13 @@
 //! the episodes in that order.
 //!
 //! Dictionary observations (a group instead of a dataset) are flattened to
-//! `[achieved_goal, observation]` when those keys exist, which for the
-//! antmaze datasets gives D4RL's 29-dimensional layout (x, y, then the rest
-//! of qpos and qvel); `desired_goal` is left out, as D4RL left the goal out.
+//! `[achieved_goal, observation]` when `achieved_goal` is one array, which
+//! for the antmaze datasets gives D4RL's 29-dimensional layout (x, y, then
+//! the rest of qpos and qvel; `desired_goal` is left out, as D4RL left the
+//! goal out). Any other dictionary (the kitchen's, whose goals are
+//! dictionaries of tasks) is flattened as Minari and gymnasium flatten a
+//! `Dict` space: every array, keys sorted at every level
+//! (`achieved_goal/kettle`, ..., `desired_goal/...`, `observation`).
 
 use std::path::{Path, PathBuf};
 
@@ -167,7 +171,8 @@ pub fn load(path: &Path) -> Result<RawDataset> {
     Ok(raw)
 }
 
-/// `observations` of one episode: a dataset, or a dictionary group.
+/// `observations` of one episode: a dataset, or a dictionary group
+/// (module docs).
 fn read_observations(g: &hdf5::Group, what: &str) -> Result<(usize, Vec<f32>)> {
     if g.dataset("observations").is_ok() {
         return h5::read_matrix(g, "observations", what);
@@ -175,17 +180,24 @@ fn read_observations(g: &hdf5::Group, what: &str) -> Result<(usize, Vec<f32>)> {
     if !h5::has(g, "observations") {
         bail!("{what}: missing");
     }
-    let keys: Vec<&str> = ["achieved_goal", "observation"]
-        .into_iter()
-        .filter(|k| h5::has(g, &format!("observations/{k}")))
-        .collect();
-    if !keys.contains(&"observation") {
+    if !h5::has(g, "observations/observation") {
         let found = g
             .group("observations")
             .and_then(|o| o.member_names())
             .unwrap_or_default();
         bail!("{what}: a dictionary without an 'observation' entry (has {found:?})");
     }
+    let keys: Vec<String> = if g.dataset("observations/achieved_goal").is_ok() {
+        // AntMaze: D4RL's layout, the goal left out.
+        vec!["achieved_goal".into(), "observation".into()]
+    } else {
+        let mut leaves = Vec::new();
+        dict_leaves(g, "observations", &mut leaves)?;
+        leaves
+            .into_iter()
+            .map(|l| l["observations/".len()..].to_string())
+            .collect()
+    };
     let parts: Vec<(usize, Vec<f32>)> = keys
         .iter()
         .map(|k| h5::read_matrix(g, &format!("observations/{k}"), &format!("{what}/{k}")))
@@ -202,4 +214,24 @@ fn read_observations(g: &hdf5::Group, what: &str) -> Result<(usize, Vec<f32>)> {
         }
     }
     Ok((cols, out))
+}
+
+/// The arrays under the group `path`, depth first with the keys of every
+/// group sorted, as gymnasium orders a `Dict` space's entries when it
+/// flattens one.
+fn dict_leaves(g: &hdf5::Group, path: &str, out: &mut Vec<String>) -> Result<()> {
+    let group = g
+        .group(path)
+        .map_err(|e| h5::h5_error(&format!("{path}: not a group"), e))?;
+    let mut names = group.member_names().map_err(|e| h5::h5_error(path, e))?;
+    names.sort();
+    for n in names {
+        let full = format!("{path}/{n}");
+        if g.dataset(&full).is_ok() {
+            out.push(full);
+        } else {
+            dict_leaves(g, &full, out)?;
+        }
+    }
+    Ok(())
 }

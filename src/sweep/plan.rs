@@ -609,7 +609,7 @@ fn resolve_task(file: &Path, env: Option<Task>) -> Result<Task> {
         (None, Some(e)) => Ok(e),
         (None, None) => bail!(
             "plan: neither Minari metadata nor the file name of dataset {} says its task: set \
-             `env` (hopper, walker2d, halfcheetah or antmaze; an antmaze file's name must also \
+             `env` (hopper, walker2d, halfcheetah, antmaze, pen or kitchen; an antmaze file's name must also \
              say its maze)",
             file.display()
         ),

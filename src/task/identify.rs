@@ -9,13 +9,16 @@
 //! is `antmaze-medium-play`, `mujoco/hopper/medium-v0` is `hopper-medium`).
 //! Without metadata the path decides ([`super::names`]): D4RL names and
 //! basenames, Minari folder names (a `mujoco/<task>/` folder is Gymnasium
-//! v5, everything else v4), D4RL's reference returns.
+//! v5, everything else v4; `D4RL/pen/` and `D4RL/kitchen/` folders are
+//! gymnasium-robotics' flavour, D4RL's file names D4RL's), D4RL's
+//! reference returns.
 
 use std::path::Path;
 
+use super::manipulation::{KITCHEN_COMPLETE_TASKS, KitchenSpec, ManipFlavour, PenSpec};
 use super::maze::AntMazeSpec;
 use super::minari::{MinariMetadata, SimSpec};
-use super::names::{guess_task, identify_antmaze, preset_key};
+use super::names::{guess_task, identify_antmaze, identify_manipulation, preset_key};
 use super::{EnvVersion, RefScores, Scoring, Task};
 
 /// Everything `dac` knows about a dataset before reading its arrays.
@@ -182,6 +185,18 @@ fn from_path(path: &Path) -> DatasetIdentity {
                 },
                 max_episode_steps: 1000,
             })
+        }
+        Some(Task::Pen) => {
+            let flavour = identify_manipulation(path).map_or(ManipFlavour::D4rl, |m| m.flavour);
+            Some(SimSpec::Pen(PenSpec::new(flavour)))
+        }
+        Some(Task::Kitchen) => {
+            let m = identify_manipulation(path);
+            Some(SimSpec::Kitchen(KitchenSpec::new(
+                m.map_or(ManipFlavour::D4rl, |m| m.flavour),
+                m.and_then(|m| m.kitchen_tasks)
+                    .unwrap_or(&KITCHEN_COMPLETE_TASKS),
+            )))
         }
         _ => None,
     };

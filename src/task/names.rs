@@ -7,10 +7,11 @@
 use std::path::Path;
 
 use super::Task;
+use super::manipulation::{KitchenSpec, KitchenTask, ManipFlavour};
 use super::maze::{Flavour, Maze};
 
 /// The datasets with published settings (section 7), by name.
-pub const PRESETS: [&str; 15] = [
+pub const PRESETS: [&str; 20] = [
     "halfcheetah-medium",
     "halfcheetah-medium-replay",
     "halfcheetah-medium-expert",
@@ -26,6 +27,11 @@ pub const PRESETS: [&str; 15] = [
     "antmaze-medium-diverse",
     "antmaze-large-play",
     "antmaze-large-diverse",
+    "pen-human",
+    "pen-cloned",
+    "kitchen-complete",
+    "kitchen-partial",
+    "kitchen-mixed",
 ];
 
 /// The task of a preset or dataset name ([`preset_key`]).
@@ -57,6 +63,7 @@ pub fn preset_key(name: &str) -> Option<&'static str> {
         .copied()
         .find(|p| *p == base)
         .or_else(|| identify_antmaze(Path::new(name)).map(|a| a.preset))
+        .or_else(|| identify_manipulation(Path::new(name)).and_then(|m| m.preset))
 }
 
 /// The part of a path that names the dataset: a file's name, or for a
@@ -90,6 +97,77 @@ pub fn guess_task(path: &Path) -> Option<Task> {
     }
     let s = dataset_name(path).to_ascii_lowercase();
     s.split(['/', '\\', '-', '.', '_']).find_map(Task::parse)
+}
+
+/// What a pen or kitchen dataset's name says about it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ManipDataset {
+    /// [`Task::Pen`] or [`Task::Kitchen`].
+    pub task: Task,
+    /// The preset, if the name is one of the appendix's datasets.
+    pub preset: Option<&'static str>,
+    /// `d4rl` for D4RL's names (`pen-human-v1`, `kitchen-mixed-v0`),
+    /// `gym-v1` for Minari's folders (`D4RL/pen/human-v2`).
+    pub flavour: ManipFlavour,
+    /// The kitchen tasks the name stands for (complete, partial, mixed).
+    pub kitchen_tasks: Option<&'static [KitchenTask]>,
+}
+
+/// Recognises a pen or kitchen dataset from its path: D4RL names
+/// (`pen-human-v1[.hdf5]`, `pen-cloned`, `pen-expert`,
+/// `kitchen-{complete,partial,mixed}-v0`) and Minari folders
+/// (`.../pen/human-v2`, `.../kitchen/mixed-v2`, as the folder or its
+/// `data/main_data.hdf5`).
+pub fn identify_manipulation(path: &Path) -> Option<ManipDataset> {
+    let mut parts: Vec<String> = path
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy().to_ascii_lowercase())
+        .collect();
+    if parts.last().is_some_and(|l| l == "main_data.hdf5") {
+        parts.pop();
+        if parts.last().is_some_and(|l| l == "data") {
+            parts.pop();
+        }
+    }
+    let strip = |s: &str| -> String {
+        let s = s.strip_suffix(".hdf5").unwrap_or(s);
+        match s.rsplit_once("-v") {
+            Some((b, v)) if !v.is_empty() && v.bytes().all(|c| c.is_ascii_digit()) => b.into(),
+            _ => s.into(),
+        }
+    };
+    let make = |task: Task, name: &str, flavour: ManipFlavour| -> Option<ManipDataset> {
+        let kitchen_tasks = match task {
+            Task::Kitchen => Some(KitchenSpec::tasks_of(name)?),
+            _ => None,
+        };
+        if task == Task::Pen && !["human", "cloned", "expert"].contains(&name) {
+            return None;
+        }
+        Some(ManipDataset {
+            task,
+            preset: {
+                let key = format!("{task}-{name}");
+                PRESETS.iter().copied().find(|p| *p == key)
+            },
+            flavour,
+            kitchen_tasks,
+        })
+    };
+    // Minari: a folder `<task>/<name>-v<k>` (a file name is D4RL's).
+    if parts.len() >= 2 && !parts[parts.len() - 1].ends_with(".hdf5") {
+        let (dir, name) = (&parts[parts.len() - 2], strip(&parts[parts.len() - 1]));
+        if let Some(t @ (Task::Pen | Task::Kitchen)) = Task::parse(dir) {
+            return make(t, &name, ManipFlavour::GymV1);
+        }
+    }
+    // D4RL: `pen-human-v1`, `kitchen-complete-v0`.
+    let stem = strip(parts.last()?);
+    let (task, name) = stem.split_once('-')?;
+    match Task::parse(task)? {
+        t @ (Task::Pen | Task::Kitchen) => make(t, name, ManipFlavour::D4rl),
+        _ => None,
+    }
 }
 
 /// What a dataset's name says about it: the DAC preset, the maze and the
@@ -284,5 +362,40 @@ mod tests {
         );
         // A folder the dataset sits in says nothing.
         assert_eq!(guess_task(Path::new("/tmp/hopper-tests/data.hdf5")), None);
+    }
+
+    #[test]
+    fn pen_and_kitchen_names() {
+        let m = identify_manipulation(Path::new("/d/pen-human-v1.hdf5")).unwrap();
+        assert_eq!(
+            (m.task, m.preset, m.flavour),
+            (Task::Pen, Some("pen-human"), ManipFlavour::D4rl)
+        );
+        let m = identify_manipulation(Path::new("/x/D4RL/kitchen/mixed-v2/data/main_data.hdf5"))
+            .unwrap();
+        assert_eq!(
+            (m.task, m.preset, m.flavour, m.kitchen_tasks),
+            (
+                Task::Kitchen,
+                Some("kitchen-mixed"),
+                ManipFlavour::GymV1,
+                Some(&super::super::manipulation::KITCHEN_MIXED_TASKS[..])
+            )
+        );
+        let m = identify_manipulation(Path::new("kitchen-partial-v0.hdf5")).unwrap();
+        assert_eq!(m.preset, Some("kitchen-partial"));
+        // pen-expert has no preset; kitchen-unknown is no kitchen dataset.
+        assert_eq!(
+            identify_manipulation(Path::new("pen-expert-v1.hdf5"))
+                .unwrap()
+                .preset,
+            None
+        );
+        assert!(identify_manipulation(Path::new("kitchen-unknown-v0.hdf5")).is_none());
+        assert_eq!(preset_key("D4RL/pen/cloned-v2"), Some("pen-cloned"));
+        assert_eq!(
+            guess_task(Path::new("/d/kitchen-complete-v0.hdf5")),
+            Some(Task::Kitchen)
+        );
     }
 }

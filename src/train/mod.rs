@@ -8,6 +8,7 @@
 //! - [`protocol`]: the run protocol (steps, cadences, seed, fine-tuning), its
 //!   defaults, validation, flags and comparison with a started run.
 //! - [`settings`]: the run's settings and their resolution (new runs, `--resume`).
+//! - [`manip`]: the pen or kitchen environment of a run.
 //! - [`files`]: the CSV logs, `summary.json` and `curve.png`.
 //! - [`run`]: the run folder's lock and state, the training loop.
 //! - [`online`]: online fine-tuning after `--finetune-at K` steps.
@@ -18,7 +19,7 @@
 //!
 //! | file | content |
 //! |---|---|
-//! | `config.toml` | `[run]` (dataset, env, `env_version`, preset, steps, intervals, seed, reward shaping, `finetune_at` and `buffer_size`, Minari's `ref_scores`, `dataset_fingerprint`, antmaze's `[run.antmaze]` maze and flavour, with the map, time limit and reward when not the defaults) and `[dac]` (every [`crate::dac::DacConfig`] field); its last line is the checksum of the rest, verified on every read |
+//! | `config.toml` | `[run]` (dataset, env, `env_version`, preset, steps, intervals, seed, reward shaping, `finetune_at` and `buffer_size`, Minari's `ref_scores`, `dataset_fingerprint`, antmaze's `[run.antmaze]` maze and flavour, with the map, time limit and reward when not the defaults; `[run.pen]` / `[run.kitchen]` flavour, time limit and the kitchen's tasks) and `[dac]` (every [`crate::dac::DacConfig`] field); its last line is the checksum of the rest, verified on every read |
 //! | `.lock` | the lock of the one process writing the folder, with its pid ([`crate::runlock`]) |
 //! | `metrics.csv` | every `log_every` steps and at each evaluation: the step and every [`crate::dac::StepStats`] field averaged over the steps since the previous row |
 //! | `eval.csv` | step, mean, median, std, min and max return, normalised score (antmaze: 100 x the success rate, and a `success_rate` column; the gym mazes without Minari references call that figure `success_percent`) |
@@ -38,6 +39,7 @@
 pub mod checkpoint;
 pub mod eval;
 pub mod files;
+pub mod manip;
 pub mod online;
 pub mod protocol;
 pub mod run;

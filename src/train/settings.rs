@@ -9,11 +9,13 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
+use super::manip::{check_obs_dim, parse_flavour, resolve_manip};
 use super::protocol::{Protocol, ProtocolArgs, Spelling};
 use crate::dac::DacConfig;
 use crate::data::{self, RewardShaping, Transitions, ViewOptions};
 use crate::env::{Env, make_sim_envs};
 use crate::task::Task;
+use crate::task::manipulation::{KitchenSpec, PenSpec};
 use crate::task::{
     AntMazeSpec, DatasetIdentity, EnvVersion, Flavour, Maze, PRESETS, RefScores, Scoring, SimSpec,
     preset_key,
@@ -30,6 +32,12 @@ pub struct RunSettings {
     /// and reward when a dataset's metadata gives other ones).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub antmaze: Option<AntMazeSpec>,
+    /// The pen's flavour and time limit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pen: Option<PenSpec>,
+    /// The kitchen's flavour, tasks and time limit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kitchen: Option<KitchenSpec>,
     /// Gymnasium's version of a locomotion task (absent: v4, as in runs
     /// made before v5 was simulated).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -59,10 +67,12 @@ pub struct RunSettings {
 /// [`Protocol`], which serde's `deny_unknown_fields` does not support, so
 /// [`read_config`] checks the keys against this list (a unit test keeps it
 /// equal to the fields).
-pub const RUN_KEYS: [&str; 16] = [
+pub const RUN_KEYS: [&str; 18] = [
     "dataset",
     "env",
     "antmaze",
+    "pen",
+    "kitchen",
     "env_version",
     "max_episode_steps",
     "ref_scores",
@@ -93,6 +103,15 @@ impl RunSettings {
                     max_episode_steps: self.max_episode_steps.unwrap_or(1000),
                 })
             }
+            (Task::Pen, _) => Ok(SimSpec::Pen(
+                self.pen.unwrap_or(PenSpec::new(Default::default())),
+            )),
+            (Task::Kitchen, _) => match &self.kitchen {
+                Some(k) => Ok(SimSpec::Kitchen(k.clone())),
+                None => {
+                    bail!("a kitchen run needs its tasks and flavour (config.toml [run.kitchen])")
+                }
+            },
             (Task::Custom, _) => bail!(
                 "the run's task is custom: dac has no simulator for it (evaluate it from Python \
                  with its own environment)"
@@ -130,8 +149,8 @@ pub struct TrainArgs {
     /// The dataset (a D4RL-layout HDF5 file, e.g. hopper-medium-replay-v2.hdf5).
     #[arg(long)]
     pub dataset: Option<PathBuf>,
-    /// The task: hopper, walker2d, halfcheetah or antmaze [default: from the
-    /// dataset's Minari metadata, else its file name].
+    /// The task: hopper, walker2d, halfcheetah, antmaze, pen or kitchen
+    /// [default: from the dataset's Minari metadata, else its file name].
     #[arg(long)]
     pub env: Option<String>,
     /// Reward shaping of the dataset view: iql_locomotion (the task's rule,
@@ -154,6 +173,11 @@ pub struct TrainArgs {
     /// gym-v4-reset-target, gym-v4-episodic, gym-v4-diverse-gr [default: from the file name, else d4rl-v0].
     #[arg(long)]
     pub antmaze_flavour: Option<String>,
+    /// The rules of a pen or kitchen run: d4rl or gym-v1 [default: from the
+    /// metadata, else gym-v1 for Minari `D4RL/pen/` and `D4RL/kitchen/`
+    /// folders, else d4rl].
+    #[arg(long)]
+    pub flavour: Option<String>,
     /// A preset of docs/ALGORITHM.md section 7 (default: inferred from the file name).
     #[arg(long)]
     pub preset: Option<String>,
@@ -247,13 +271,17 @@ pub fn run_envs(
 /// The final score averages this many last evaluations.
 pub const FINAL_EVALS: usize = 5;
 
-/// Parses `--env`: the three locomotion tasks and antmaze.
+/// Parses `--env`: the three locomotion tasks, antmaze, pen and kitchen.
 pub fn parse_env(name: &str) -> Result<Task> {
     match Task::parse(name) {
-        Some(t @ (Task::Hopper | Task::Walker2d | Task::Halfcheetah | Task::Antmaze)) => Ok(t),
-        _ => bail!("unknown --env '{name}' (choose hopper, walker2d, halfcheetah or antmaze)"),
+        Some(t @ (Task::Hopper | Task::Walker2d | Task::Halfcheetah | Task::Antmaze))
+        | Some(t @ (Task::Pen | Task::Kitchen)) => Ok(t),
+        _ => bail!("unknown --env '{name}' (choose {ENV_NAMES})"),
     }
 }
+
+/// The tasks `dac train` runs, for messages.
+const ENV_NAMES: &str = "hopper, walker2d, halfcheetah, antmaze, pen or kitchen";
 
 /// The task a run's `env` names: [`parse_env`]'s, or `custom` (a task dac
 /// does not simulate, run only with [`TrainArgs::envs`]).
@@ -390,7 +418,7 @@ pub(crate) fn resolve_task(
         (None, Some(t)) => parse_env(t.name()),
         (None, None) => bail!(
             "{}: neither Minari metadata nor the file name says the task: pass --env \
-             hopper|walker2d|halfcheetah|antmaze",
+             hopper|walker2d|halfcheetah|antmaze|pen|kitchen",
             dataset.display()
         ),
     }
@@ -520,8 +548,12 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
         _ => resolve_task(&dataset, &id, args.env.as_deref())?,
     };
     let antmaze = resolve_antmaze_run(&dataset, &id, env, args)?;
-    let (env_version, max_episode_steps) =
-        resolve_version(&id, antmaze.is_some(), args.env_version.as_deref())?;
+    let (pen, kitchen) = resolve_manip(&id, env, args.flavour.as_deref())?;
+    let (env_version, max_episode_steps) = resolve_version(
+        &id,
+        antmaze.is_some() || pen.is_some() || kitchen.is_some(),
+        args.env_version.as_deref(),
+    )?;
     let (preset, mut dac) = resolve_learner(args, env, id.preset)?;
     let protocol = args.protocol.resolve(Spelling::Flag)?;
     protocol.check_batch(dac.batch_size, Spelling::Flag)?;
@@ -532,6 +564,8 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
             dataset,
             env,
             antmaze,
+            pen,
+            kitchen,
             env_version,
             max_episode_steps,
             ref_scores: id.ref_scores,
@@ -650,6 +684,15 @@ pub(crate) fn resolve_resume(args: &TrainArgs, out: &Path) -> Result<RunConfig> 
     {
         return Err(differs("--antmaze-flavour"));
     }
+    if let Some(f) = &args.flavour {
+        let saved = r
+            .pen
+            .map(|p| p.flavour)
+            .or(r.kitchen.as_ref().map(|k| k.flavour));
+        if saved != Some(parse_flavour(f)?) {
+            return Err(differs("--flavour"));
+        }
+    }
     if let Some(v) = &args.env_version
         && (r.env == Task::Antmaze
             || EnvVersion::parse(v) != Some(r.env_version.unwrap_or_default()))
@@ -681,7 +724,11 @@ pub fn load_data(run: &RunSettings) -> Result<Transitions> {
         shaping: run.reward_shaping,
         clip_actions: true,
     };
-    data::load_transitions(&run.dataset, &opts, Some(run.env))
+    let t = data::load_transitions(&run.dataset, &opts, Some(run.env))?;
+    if matches!(run.env, Task::Pen | Task::Kitchen) {
+        check_obs_dim(&run.sim()?, t.obs_dim, &run.dataset)?;
+    }
+    Ok(t)
 }
 
 #[cfg(test)]
@@ -694,6 +741,11 @@ mod tests {
             dataset: "d.hdf5".into(),
             env: Task::Antmaze,
             antmaze: Some(AntMazeSpec::new(Maze::Umaze, Flavour::D4rlV0)),
+            pen: Some(PenSpec::new(Default::default())),
+            kitchen: Some(KitchenSpec::new(
+                Default::default(),
+                &crate::task::manipulation::KITCHEN_MIXED_TASKS,
+            )),
             env_version: Some(EnvVersion::V5),
             max_episode_steps: Some(500),
             ref_scores: Some(RefScores { min: 0.0, max: 1.0 }),

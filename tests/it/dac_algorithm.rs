@@ -583,7 +583,7 @@ fn guided_sampling_moves_samples_uphill() {
 
 #[test]
 fn presets_follow_the_table() {
-    assert_eq!(PRESETS.len(), 15);
+    assert_eq!(PRESETS.len(), 20);
     for name in PRESETS {
         let c = DacConfig::preset(name).unwrap();
         c.validate().unwrap();
@@ -621,6 +621,36 @@ fn presets_follow_the_table() {
         (au.rho, au.critic_lr, au.obs_dim, au.act_dim),
         (1.0, 3e-4, 29, 8)
     );
+    // The appendix: T = 50 on kitchen-complete only (the authors'), the
+    // rest ours (section 12).
+    let kc = DacConfig::preset("kitchen-complete-v0").unwrap();
+    assert_eq!(
+        (
+            kc.diffusion_steps,
+            kc.eta,
+            kc.eta_lr,
+            kc.obs_dim,
+            kc.act_dim
+        ),
+        (50, 100.0, 0.0, 60, 9)
+    );
+    for k in ["kitchen-partial", "kitchen-mixed"] {
+        assert_eq!(DacConfig::preset(k).unwrap().diffusion_steps, 5, "{k}");
+    }
+    let ph = DacConfig::preset("pen-human-v1").unwrap();
+    assert_eq!(
+        (
+            ph.diffusion_steps,
+            ph.eta,
+            ph.eta_lr,
+            ph.actor_lr,
+            ph.critic_lr,
+            ph.obs_dim,
+            ph.act_dim
+        ),
+        (5, 6.7, 0.0, 3e-5, 3e-5, 45, 24)
+    );
+    assert_eq!(DacConfig::preset("D4RL/pen/cloned-v2").unwrap().eta, 10.0);
     // D4RL file names map to presets.
     assert_eq!(
         DacConfig::preset("/data/hopper-medium-replay-v2.hdf5"),

@@ -37,6 +37,8 @@ fn fake(dir: &Path, f: &Fake) -> PathBuf {
             dataset: PathBuf::from(format!("/data/{}.hdf5", f.dataset)),
             env,
             antmaze: None,
+            pen: None,
+            kitchen: None,
             env_version: None,
             max_episode_steps: None,
             ref_scores: None,

@@ -370,7 +370,7 @@ fn bad_arguments_fail_with_one_clear_line() {
         &base("ant", ds),
         &[
             "unknown --env 'ant'",
-            "hopper, walker2d, halfcheetah or antmaze",
+            "hopper, walker2d, halfcheetah, antmaze, pen or kitchen",
         ],
     );
     assert_fails(
