@@ -57,6 +57,7 @@ pub mod antmaze;
 mod checkpoint;
 mod datasets;
 mod rollout;
+pub mod scripted;
 mod settings;
 mod snapshots;
 mod training;
@@ -116,7 +117,7 @@ pub fn parse_sac_env(name: &str) -> Result<Task> {
         ),
         _ => bail!(
             "unknown --env '{name}' (choose hopper, walker2d, halfcheetah, antmaze-umaze, \
-             antmaze-medium or antmaze-large)"
+             antmaze-medium, antmaze-large, pen or kitchen)"
         ),
     }
 }
@@ -195,10 +196,9 @@ pub fn collect(args: &CollectArgs, progress: bool) -> Result<Outcome> {
     })
 }
 
-/// `dac collect --env antmaze-MAZE`: the scripted navigator's file
-/// ([`crate::env::navigator`]); only `--rows` (default 100,000), `--seed`
-/// and `--out` apply.
-fn run_antmaze(args: &CollectArgs, maze: crate::task::Maze) -> Result<()> {
+/// Refuses the SAC-only flags for a scripted collection (`what`), which
+/// takes `--rows`, `--seed` and `--out` only.
+fn refuse_sac_flags(args: &CollectArgs, what: &str) -> Result<()> {
     let sac_only = [
         ("--train-steps", args.train_steps.is_some()),
         ("--resume", args.resume),
@@ -210,18 +210,36 @@ fn run_antmaze(args: &CollectArgs, maze: crate::task::Maze) -> Result<()> {
     ];
     if let Some((flag, _)) = sac_only.iter().find(|(_, given)| *given) {
         bail!(
-            "{flag} is for SAC collection; `dac collect --env {}` (the scripted navigator) takes --rows, --seed and --out",
+            "{flag} is for SAC collection; `dac collect --env {}` ({what}) takes --rows, --seed and --out",
             args.env
         );
     }
+    Ok(())
+}
+
+/// The output folder of a scripted collection.
+fn scripted_out(args: &CollectArgs) -> PathBuf {
+    args.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "runs/collect-{}-s{}",
+            args.env,
+            args.seed.unwrap_or(0)
+        ))
+    })
+}
+
+/// `dac collect --env antmaze-MAZE`: the scripted navigator's file
+/// ([`crate::env::navigator`]); only `--rows` (default 100,000), `--seed`
+/// and `--out` apply.
+fn run_antmaze(args: &CollectArgs, maze: crate::task::Maze) -> Result<()> {
+    refuse_sac_flags(args, "the scripted navigator")?;
+    if args.flavour.is_some() {
+        bail!("--flavour is for --env pen and kitchen");
+    }
     let seed = args.seed.unwrap_or(0);
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("runs/collect-{}-s{seed}", args.env)));
     let rows = args.rows.unwrap_or(100_000);
     let t = Instant::now();
-    let c = antmaze::collect_antmaze(maze, rows, seed, &out)?;
+    let c = antmaze::collect_antmaze(maze, rows, seed, &scripted_out(args))?;
     println!(
         "wrote {} ({} rows, {} episodes, {} reached the goal ({:.3}, {:.3})) in {:.1} s",
         c.file.display(),
@@ -235,10 +253,43 @@ fn run_antmaze(args: &CollectArgs, maze: crate::task::Maze) -> Result<()> {
     Ok(())
 }
 
+/// `dac collect --env pen|kitchen`: the noisy scripted policy's file
+/// ([`scripted`]); only `--rows` (default 10,000), `--seed` and `--out`.
+fn run_scripted(args: &CollectArgs, task: Task) -> Result<()> {
+    refuse_sac_flags(args, "a scripted policy")?;
+    let rows = args.rows.unwrap_or(10_000);
+    let flavour = match args.flavour.as_deref() {
+        Some(f) => crate::task::manipulation::ManipFlavour::parse(f)
+            .with_context(|| format!("unknown --flavour '{f}' (choose d4rl or gym-v1)"))?,
+        None => Default::default(),
+    };
+    let t = Instant::now();
+    let c = scripted::collect_scripted(
+        task,
+        flavour,
+        rows,
+        args.seed.unwrap_or(0),
+        &scripted_out(args),
+    )?;
+    println!(
+        "wrote {} ({} rows, {} episodes, {} terminal, {} success rows) in {:.1} s",
+        c.file.display(),
+        c.rows,
+        c.episodes,
+        c.terminals,
+        c.successes,
+        t.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
 /// `dac collect` from the command line, with a progress bar.
 pub fn run(args: &CollectArgs) -> Result<()> {
     if let Some(maze) = antmaze::parse_collect_maze(&args.env) {
         return run_antmaze(args, maze);
+    }
+    if let Some(t @ (Task::Pen | Task::Kitchen)) = Task::parse(&args.env) {
+        return run_scripted(args, t);
     }
     match collect(args, true)? {
         Outcome::Done(_) => Ok(()),

@@ -8,14 +8,19 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, clap::Args)]
 pub struct CollectArgs {
     /// The task: hopper, walker2d or halfcheetah (SAC), or antmaze-umaze,
-    /// antmaze-medium, antmaze-large (the scripted navigator).
+    /// antmaze-medium, antmaze-large (the scripted navigator), or pen,
+    /// kitchen (a noisy scripted policy).
     #[arg(long)]
     pub env: String,
+    /// The rules of a pen or kitchen collection: d4rl or gym-v1 [default: d4rl].
+    #[arg(long)]
+    pub flavour: Option<String>,
     /// SAC environment steps [default: 1000000].
     #[arg(long)]
     pub train_steps: Option<u64>,
     /// Rows of the medium and expert files [default: 1000000]; of the
-    /// antmaze file [default: 100000].
+    /// antmaze file [default: 100000]; of the pen or kitchen file
+    /// [default: 10000].
     #[arg(long)]
     pub rows: Option<usize>,
     /// Random seed [default: 0].
@@ -78,6 +83,9 @@ impl CollectSettings {
     /// The settings `args` ask for (defaults filled in), checked.
     pub fn from_args(args: &CollectArgs) -> Result<CollectSettings> {
         let env = parse_sac_env(&args.env)?;
+        if args.flavour.is_some() {
+            bail!("--flavour is for --env pen and kitchen");
+        }
         let mut sac = SacConfig::new(env.obs_dim(), env.act_dim());
         if let Some(h) = args.hidden {
             sac.hidden = h;

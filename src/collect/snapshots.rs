@@ -81,5 +81,5 @@ pub fn evaluate(task: Task, policy: &GaussianPolicy<f32>, seeds: &[u64]) -> Resu
             .collect();
         Tensor::from_fn(states.rows(), rows[0].cols(), |r, j| rows[r].get(0, j))
     })?;
-    Ok(results.into_iter().map(|(ret, _, _)| ret).collect())
+    Ok(results.into_iter().map(|e| e.ret).collect())
 }

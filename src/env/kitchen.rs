@@ -364,6 +364,10 @@ impl Env for Kitchen {
         self.obs.clone()
     }
 
+    fn tasks_completed(&self) -> Option<usize> {
+        Some(self.done.iter().filter(|&&d| d).count())
+    }
+
     fn qpos(&self) -> &[f64] {
         self.sim.data.qpos()
     }

@@ -157,6 +157,12 @@ pub trait Env: Send + std::fmt::Debug {
     /// of the same task); fails if it does not fit this environment.
     fn restore(&mut self, snap: &EnvSnapshot) -> Result<()>;
 
+    /// Tasks done so far in this episode, for tasks made of several (the
+    /// kitchen); `None` for the others.
+    fn tasks_completed(&self) -> Option<usize> {
+        None
+    }
+
     /// Sets the goal of a goal-reaching task (antmaze); fails for tasks
     /// without one.
     fn set_goal(&mut self, goal: [f64; 2]) -> Result<()> {

@@ -74,9 +74,12 @@ pub struct EvalRow {
     /// NaN for tasks without references (written as JSON `null`).
     #[serde(deserialize_with = "nan_if_null")]
     pub score: f64,
-    /// Fraction of episodes that reached the goal (antmaze only).
+    /// Fraction of episodes that reached the goal (antmaze, pen, kitchen).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub success_rate: Option<f64>,
+    /// Mean number of tasks done per episode (the kitchen).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tasks_completed: Option<f64>,
 }
 
 /// A float that JSON wrote as `null` (serde_json's NaN) reads back as NaN.

@@ -48,10 +48,31 @@ pub struct Episode {
     /// Normalised D4RL score (`None` for the bandit): of the return, or
     /// for antmaze 100 if the goal was reached, else 0.
     pub score: Option<f64>,
-    /// The goal was reached at some step (antmaze; false for tasks
-    /// without a goal).
+    /// The goal was reached at some step (antmaze, pen; the kitchen: every
+    /// task done; false for tasks without a goal).
     #[serde(default)]
     pub success: bool,
+    /// Tasks done in the episode (the kitchen).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tasks_completed: Option<usize>,
+}
+
+/// How one episode of [`run_episodes`] went.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EpisodeEnd {
+    /// Undiscounted return.
+    pub ret: f64,
+    /// Steps taken.
+    pub length: usize,
+    /// The goal was reached at some step.
+    pub success: bool,
+    /// Tasks done, for tasks made of several ([`Env::tasks_completed`]).
+    pub tasks_completed: Option<usize>,
+}
+
+/// Whether a task's episodes have a goal whose rate `eval.csv` reports.
+pub fn has_success(task: Task) -> bool {
+    matches!(task, Task::Antmaze | Task::Pen | Task::Kitchen)
 }
 
 /// The normalised score of one episode: antmaze's is 100 x success (its
@@ -81,9 +102,12 @@ pub struct EvalStats {
     /// Normalised score (`None` for the bandit): of the mean return, or
     /// for antmaze 100 x the success rate.
     pub score: Option<f64>,
-    /// Fraction of episodes that reached the goal (antmaze only).
+    /// Fraction of episodes that reached the goal (antmaze, pen, kitchen).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub success_rate: Option<f64>,
+    /// Mean number of tasks done per episode (the kitchen).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tasks_completed: Option<f64>,
 }
 
 impl EvalStats {
@@ -114,8 +138,13 @@ impl EvalStats {
         } else {
             0.5 * (sorted[m / 2 - 1] + sorted[m / 2])
         };
-        let success_rate = (task == Task::Antmaze)
-            .then(|| episodes.iter().filter(|e| e.success).count() as f64 / n);
+        let success_rate =
+            has_success(task).then(|| episodes.iter().filter(|e| e.success).count() as f64 / n);
+        let tasks_completed = episodes
+            .iter()
+            .map(|e| e.tasks_completed.map(|t| t as f64))
+            .sum::<Option<f64>>()
+            .map(|t| t / n);
         let score = match (scoring, success_rate) {
             (Scoring::Success, Some(s)) => Some(100.0 * s),
             (Scoring::Success, None) => None,
@@ -130,6 +159,7 @@ impl EvalStats {
             max: sorted[m - 1],
             score,
             success_rate,
+            tasks_completed,
             episodes,
         })
     }
@@ -184,7 +214,7 @@ pub fn run_episodes<T: Float>(
     envs: &mut [Box<dyn Env>],
     seeds: &[u64],
     mut act: impl FnMut(&[usize], &Tensor<T>) -> Tensor<T>,
-) -> Result<Vec<(f64, usize, bool)>> {
+) -> Result<Vec<EpisodeEnd>> {
     let n = seeds.len();
     if n == 0 {
         bail!("an evaluation needs at least one episode");
@@ -201,6 +231,7 @@ pub fn run_episodes<T: Float>(
     let mut ret = vec![0.0f64; n];
     let mut len = vec![0usize; n];
     let mut success = vec![false; n];
+    let mut tasks = vec![None; n];
     let mut live: Vec<usize> = (0..n).collect();
     while !live.is_empty() {
         let states = Tensor::from_fn(live.len(), od, |r, j| T::from_f64(obs[live[r]][j]));
@@ -218,17 +249,21 @@ pub fn run_episodes<T: Float>(
             success[i] |= step.success;
             let done = step.done();
             obs[i] = step.obs;
-            if !done {
+            if done {
+                tasks[i] = envs[i].tasks_completed();
+            } else {
                 still.push(i);
             }
         }
         live = still;
     }
-    Ok(ret
-        .into_iter()
-        .zip(len)
-        .zip(success)
-        .map(|((r, l), s)| (r, l, s))
+    Ok((0..n)
+        .map(|i| EpisodeEnd {
+            ret: ret[i],
+            length: len[i],
+            success: success[i],
+            tasks_completed: tasks[i],
+        })
         .collect())
 }
 
@@ -280,12 +315,13 @@ pub fn evaluate_scored<T: Float>(
     let episodes = results
         .into_iter()
         .zip(seeds)
-        .map(|((ret, length, success), &seed)| Episode {
+        .map(|(e, &seed)| Episode {
             seed,
-            ret,
-            length,
-            score: scoring.score(ret, success),
-            success,
+            ret: e.ret,
+            length: e.length,
+            score: scoring.score(e.ret, e.success),
+            success: e.success,
+            tasks_completed: e.tasks_completed,
         })
         .collect();
     EvalStats::from_episodes_scored(task, scoring, episodes)

@@ -75,16 +75,21 @@ pub(crate) fn metrics_header() -> String {
 }
 pub(crate) const EVAL_HEADER: &str =
     "step,mean_return,median_return,std_return,min_return,max_return,normalized_score\n";
-/// antmaze's `eval.csv` header: the success rate added.
-pub(crate) const EVAL_HEADER_ANTMAZE: &str = "step,mean_return,median_return,std_return,min_return,max_return,normalized_score,success_rate\n";
+/// The goal tasks' `eval.csv` header (antmaze, pen): the success rate added.
+pub(crate) const EVAL_HEADER_SUCCESS: &str = "step,mean_return,median_return,std_return,min_return,max_return,normalized_score,success_rate\n";
 /// The gym flavours' header without Minari references: the figure is 100 x
 /// the success rate, not a D4RL normalised score, and is named so.
 pub(crate) const EVAL_HEADER_GYM_SUCCESS: &str = "step,mean_return,median_return,std_return,min_return,max_return,success_percent,success_rate\n";
+/// The kitchen's header: the all-tasks success rate and the mean number of
+/// tasks done.
+pub(crate) const EVAL_HEADER_KITCHEN: &str = "step,mean_return,median_return,std_return,min_return,max_return,normalized_score,success_rate,tasks_completed\n";
 
 pub(crate) fn eval_header(run: &RunSettings) -> &'static str {
     match &run.antmaze {
         Some(a) if !a.flavour.is_d4rl() && run.scores_success() => EVAL_HEADER_GYM_SUCCESS,
-        Some(_) => EVAL_HEADER_ANTMAZE,
+        Some(_) => EVAL_HEADER_SUCCESS,
+        None if run.env == Task::Kitchen => EVAL_HEADER_KITCHEN,
+        None if run.env == Task::Pen => EVAL_HEADER_SUCCESS,
         None => EVAL_HEADER,
     }
 }
@@ -126,6 +131,9 @@ pub(crate) fn eval_line(e: &EvalRow) -> String {
     );
     if let Some(s) = e.success_rate {
         write!(l, ",{s}").unwrap();
+    }
+    if let Some(t) = e.tasks_completed {
+        write!(l, ",{t}").unwrap();
     }
     l.push('\n');
     l

@@ -22,7 +22,7 @@
 //! | `config.toml` | `[run]` (dataset, env, `env_version`, preset, steps, intervals, seed, reward shaping, `finetune_at` and `buffer_size`, Minari's `ref_scores`, `dataset_fingerprint`, antmaze's `[run.antmaze]` maze and flavour, with the map, time limit and reward when not the defaults; `[run.pen]` / `[run.kitchen]` flavour, time limit and the kitchen's tasks) and `[dac]` (every [`crate::dac::DacConfig`] field); its last line is the checksum of the rest, verified on every read |
 //! | `.lock` | the lock of the one process writing the folder, with its pid ([`crate::runlock`]) |
 //! | `metrics.csv` | every `log_every` steps and at each evaluation: the step and every [`crate::dac::StepStats`] field averaged over the steps since the previous row |
-//! | `eval.csv` | step, mean, median, std, min and max return, normalised score (antmaze: 100 x the success rate, and a `success_rate` column; the gym mazes without Minari references call that figure `success_percent`) |
+//! | `eval.csv` | step, mean, median, std, min and max return, normalised score (antmaze: 100 x the success rate, and a `success_rate` column; the gym mazes without Minari references call that figure `success_percent`; the pen: `success_rate`; the kitchen: `success_rate` (every task done) and `tasks_completed` (the mean per episode)) |
 //! | `online.csv` | with `--finetune-at`: per finished online episode, the step, episode index, return, normalised score, length, terminated (docs/ALGORITHM.md section 9) |
 //! | `curve.png` | normalised score (evaluations; with `--finetune-at` also the online episodes and the switch) and critic loss against steps |
 //! | `summary.json` | `final_score`, `best_score`, `steps`, `wall_s`, `updates_per_s` (written at the end); with `--finetune-at` also `online`: environment steps, episodes, the last 10 episodes' mean return and score, online and offline iterations per second |
@@ -45,7 +45,9 @@ pub mod protocol;
 pub mod run;
 pub mod settings;
 
-pub use eval::{Episode, EvalStats, act_per_episode, eval_seeds, evaluate, run_episodes};
+pub use eval::{
+    Episode, EpisodeEnd, EvalStats, act_per_episode, eval_seeds, evaluate, run_episodes,
+};
 pub use files::Summary;
 pub use run::{EvalReport, eval_run, train};
 pub use settings::{RunConfig, RunSettings, TrainArgs};

@@ -446,6 +446,7 @@ fn evaluate_and_checkpoint(
         max: ev.max,
         score: ev.score.unwrap_or(f64::NAN),
         success_rate: ev.success_rate,
+        tasks_completed: ev.tasks_completed,
     };
     lp.evalf.append(&eval_line(&row))?;
     lp.state.evals.push(row);
@@ -550,5 +551,8 @@ pub fn print_eval(r: &EvalReport) {
     }
     if let Some(r) = e.success_rate {
         println!("success rate {r:.3}");
+    }
+    if let Some(t) = e.tasks_completed {
+        println!("tasks completed per episode {t:.2}");
     }
 }

@@ -26,6 +26,7 @@ fn tmp(name: &str) -> PathBuf {
 
 fn args(out: &Path) -> CollectArgs {
     CollectArgs {
+        flavour: None,
         env: "hopper".into(),
         train_steps: None,
         rows: None,

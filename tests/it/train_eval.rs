@@ -157,6 +157,7 @@ fn statistics_and_normalised_scores_of_known_returns() {
             length: 10,
             score: Task::Hopper.normalized_score(r),
             success: false,
+            tasks_completed: None,
         })
         .collect();
     let s = EvalStats::from_episodes(Task::Hopper, eps).unwrap();
@@ -181,6 +182,7 @@ fn statistics_and_normalised_scores_of_known_returns() {
             length: 1,
             score: None,
             success: false,
+            tasks_completed: None,
         })
         .collect();
     assert_eq!(s.success_rate, None, "no success rate off antmaze");
@@ -193,11 +195,35 @@ fn statistics_and_normalised_scores_of_known_returns() {
             length: 5,
             score: dac::train::eval::episode_score(Task::Antmaze, r, ok),
             success: ok,
+            tasks_completed: None,
         })
         .collect();
     let a = EvalStats::from_episodes(Task::Antmaze, am).unwrap();
     assert_eq!(a.success_rate, Some(0.5));
     assert_eq!(a.score, Some(50.0));
+    assert_eq!(a.tasks_completed, None);
+    // The kitchen: the score of the mean return (0 / 4 references), the
+    // all-tasks success rate and the mean number of tasks done.
+    let ki: Vec<Episode> = [
+        (1.0, 1, false),
+        (4.0, 4, true),
+        (2.0, 2, false),
+        (0.0, 0, false),
+    ]
+    .iter()
+    .map(|&(r, t, ok)| Episode {
+        seed: 0,
+        ret: r,
+        length: 280,
+        score: Task::Kitchen.normalized_score(r),
+        success: ok,
+        tasks_completed: Some(t),
+    })
+    .collect();
+    let k = EvalStats::from_episodes(Task::Kitchen, ki).unwrap();
+    assert_eq!(k.success_rate, Some(0.25));
+    assert_eq!(k.tasks_completed, Some(1.75));
+    assert_eq!(k.score, Some(43.75));
     assert_eq!(a.episodes[1].score, Some(100.0));
     assert_eq!(
         EvalStats::from_episodes(Task::Hopper, three)
