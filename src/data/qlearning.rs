@@ -386,12 +386,14 @@ pub fn check_task(t: &Transitions, task: Task) -> Result<()> {
     if task == crate::task::Task::Custom {
         return Ok(());
     }
-    if t.obs_dim != task.obs_dim() || t.act_dim != task.act_dim() {
+    let dims = task.obs_dims();
+    if !dims.contains(&t.obs_dim) || t.act_dim != task.act_dim() {
+        let sizes: Vec<String> = dims.iter().map(|d| d.to_string()).collect();
         bail!(
             "the dataset has observations of size {} and actions of size {}, but {task} needs {} and {}",
             t.obs_dim,
             t.act_dim,
-            task.obs_dim(),
+            sizes.join(" or "),
             task.act_dim()
         );
     }

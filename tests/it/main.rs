@@ -30,6 +30,7 @@ mod gradcheck;
 mod house;
 mod minari_meta;
 mod pen_kitchen_parity;
+mod pen_kitchen_train;
 mod plot_figures;
 mod report;
 mod run_folders;
