@@ -15,7 +15,8 @@
 //! ```
 //!
 //! for the final score (mean of a run's last 5 evaluations, the published
-//! number) and for the best score (its best evaluation, an optimistic
+//! number; beside it the paper's own number for the run's preset, its
+//! Tables 1 and 5) and for the best score (its best evaluation, an optimistic
 //! number, labelled as such); with n = 1 the std is undefined and shown as
 //! `–` (NaN in the CSV). Unfinished runs are listed apart and never enter a
 //! mean.
@@ -33,6 +34,7 @@ use anyhow::{Context, Result, bail};
 use crate::atomic::write_atomic;
 use crate::plot::{BarChart, bar_chart};
 use crate::sweep::{dataset_stem, value_text};
+use crate::task::names::paper_score;
 use crate::train::Summary;
 use crate::train::checkpoint;
 use crate::train::settings::read_config;
@@ -124,6 +126,8 @@ pub struct Report {
     pub columns: Vec<Vec<String>>,
     /// Row names, sorted.
     pub datasets: Vec<String>,
+    /// The paper's score of each row's preset ([`paper_score`]).
+    pub paper: Vec<Option<f64>>,
     /// `entries[row][column]`; `None` where no run has that combination.
     pub entries: Vec<Vec<Option<Entry>>>,
     /// Runs without `summary.json`, by folder.
@@ -289,6 +293,14 @@ impl Report {
         });
         columns.dedup();
         let datasets: Vec<String> = by_dataset.keys().cloned().collect();
+        let paper = datasets
+            .iter()
+            .map(|d| {
+                by_dataset[d]
+                    .iter()
+                    .find_map(|r| r.settings.get("preset").and_then(|p| paper_score(p)))
+            })
+            .collect();
         let entries = datasets
             .iter()
             .map(|d| {
@@ -332,6 +344,7 @@ impl Report {
             keys,
             columns,
             datasets,
+            paper,
             entries,
             unfinished,
             unreadable: Vec::new(),
@@ -367,11 +380,17 @@ impl Report {
             "Normalised D4RL scores, mean ± sample standard deviation (n − 1 in the \
              denominator) over seeds. *final*: mean of a run's last 5 evaluations (the \
              published number); *best*: its best evaluation (optimistic). *seeds*: finished \
-             runs averaged.\n\n",
+             runs averaged. *paper*: the paper's number for the run's preset (its Tables 1 and \
+             5, D4RL's datasets and environments).\n\n",
         );
         let one = self.keys.is_empty();
+        let with_paper = self.paper.iter().any(Option::is_some);
         let mut head = String::from("| dataset |");
         let mut rule = String::from("|---|");
+        if with_paper {
+            head.push_str(" paper |");
+            rule.push_str("---:|");
+        }
         for c in 0..self.columns.len() {
             let l = self.column_label(c);
             if one {
@@ -385,8 +404,14 @@ impl Report {
         md.push('\n');
         md.push_str(&rule);
         md.push('\n');
-        for (d, row) in self.datasets.iter().zip(&self.entries) {
+        for ((d, row), paper) in self.datasets.iter().zip(&self.entries).zip(&self.paper) {
             write!(md, "| {d} |").unwrap();
+            if with_paper {
+                match paper {
+                    Some(p) => write!(md, " {p:.1} |").unwrap(),
+                    None => md.push_str(" – |"),
+                }
+            }
             for e in row {
                 match e {
                     None => md.push_str(" – | – | 0 |"),
@@ -447,8 +472,8 @@ impl Report {
         for k in &self.keys {
             write!(s, ",{k}").unwrap();
         }
-        s.push_str(",seeds,final_mean,final_std,best_mean,best_std,unfinished\n");
-        for (d, row) in self.datasets.iter().zip(&self.entries) {
+        s.push_str(",seeds,final_mean,final_std,best_mean,best_std,unfinished,paper\n");
+        for ((d, row), paper) in self.datasets.iter().zip(&self.entries).zip(&self.paper) {
             for (c, e) in row.iter().enumerate() {
                 let Some(e) = e else { continue };
                 s.push_str(&csv_field(d));
@@ -457,13 +482,14 @@ impl Report {
                 }
                 writeln!(
                     s,
-                    ",{},{},{},{},{},{}",
+                    ",{},{},{},{},{},{},{}",
                     e.seeds.len(),
                     e.final_score.mean,
                     e.final_score.std,
                     e.best_score.mean,
                     e.best_score.std,
-                    e.unfinished
+                    e.unfinished,
+                    paper.map_or(String::new(), |p| p.to_string())
                 )
                 .unwrap();
             }

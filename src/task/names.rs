@@ -34,6 +34,35 @@ pub const PRESETS: [&str; 20] = [
     "kitchen-mixed",
 ];
 
+/// The normalised score the paper reports for a preset's dataset (its
+/// Table 1; the appendix's Table 5 for pen and kitchen; docs/ALGORITHM.md
+/// sections 7 and 12), D4RL's scores in D4RL's environments.
+pub fn paper_score(preset: &str) -> Option<f64> {
+    Some(match preset {
+        "halfcheetah-medium" => 59.1,
+        "halfcheetah-medium-replay" => 55.0,
+        "halfcheetah-medium-expert" => 99.1,
+        "hopper-medium" => 101.2,
+        "hopper-medium-replay" => 103.1,
+        "hopper-medium-expert" => 111.7,
+        "walker2d-medium" => 96.8,
+        "walker2d-medium-replay" => 96.8,
+        "walker2d-medium-expert" => 113.6,
+        "antmaze-umaze" => 99.5,
+        "antmaze-umaze-diverse" => 85.0,
+        "antmaze-medium-play" => 85.8,
+        "antmaze-medium-diverse" => 84.0,
+        "antmaze-large-play" => 50.3,
+        "antmaze-large-diverse" => 55.3,
+        "pen-human" => 81.3,
+        "pen-cloned" => 63.9,
+        "kitchen-complete" => 77.4,
+        "kitchen-partial" => 50.0,
+        "kitchen-mixed" => 60.5,
+        _ => return None,
+    })
+}
+
 /// The task of a preset or dataset name ([`preset_key`]).
 pub fn preset_task(name: &str) -> Option<Task> {
     preset_key(name)

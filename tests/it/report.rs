@@ -268,15 +268,16 @@ fn report_table_matches_hand_computed_means_and_deviations() {
         .unwrap();
     assert_eq!(
         lines[head],
-        "| dataset | final (q_target=lcb) | best (q_target=lcb) | seeds (q_target=lcb) \
+        "| dataset | paper | final (q_target=lcb) | best (q_target=lcb) | seeds (q_target=lcb) \
          | final (q_target=min) | best (q_target=min) | seeds (q_target=min) |"
     );
     assert_eq!(
         &lines[head + 2..head + 5],
         &[
-            "| halfcheetah-medium-v2 | 42.0 ± – | 45.0 ± – | 1 | – | – | 0 |",
-            "| hopper-medium-v2 | 20.0 ± 10.0 | 50.0 ± 10.0 | 3 | 2.5 ± 2.1 | 5.0 ± 0.0 | 2 |",
-            "| walker2d-medium-v2 | 73.0 ± 2.6 | 81.5 ± 1.3 | 4 | – | – | 0 |",
+            // The paper's Table 1 beside each preset's row.
+            "| halfcheetah-medium-v2 | 59.1 | 42.0 ± – | 45.0 ± – | 1 | – | – | 0 |",
+            "| hopper-medium-v2 | 101.2 | 20.0 ± 10.0 | 50.0 ± 10.0 | 3 | 2.5 ± 2.1 | 5.0 ± 0.0 | 2 |",
+            "| walker2d-medium-v2 | 96.8 | 73.0 ± 2.6 | 81.5 ± 1.3 | 4 | – | – | 0 |",
         ]
     );
     // The unfinished walker2d runs are listed, not averaged.
@@ -314,7 +315,8 @@ fn report_table_matches_hand_computed_means_and_deviations() {
             "final_std",
             "best_mean",
             "best_std",
-            "unfinished"
+            "unfinished",
+            "paper"
         ]
     );
     assert_eq!(rows.len(), 4);
@@ -367,6 +369,12 @@ fn report_table_matches_hand_computed_means_and_deviations() {
             (r[0].as_str(), r[1].as_str(), r[2].as_str(), r[7].as_str()),
             (w.0, w.1, w.2, w.7)
         );
+        let paper = match w.0 {
+            "halfcheetah-medium-v2" => "59.1",
+            "hopper-medium-v2" => "101.2",
+            _ => "96.8",
+        };
+        assert_eq!(r[8], paper, "{}", w.0);
         close(&r[3], w.3);
         close(&r[5], w.5);
         for (s, v) in [(&r[4], w.4), (&r[6], w.6)] {
@@ -386,11 +394,11 @@ fn report_table_matches_hand_computed_means_and_deviations() {
     ok(&dac(&["report", w.to_str().unwrap()], &[]));
     let md = std::fs::read_to_string(w.join("report.md")).unwrap();
     assert!(
-        md.contains("| dataset | final score | best score | seeds |"),
+        md.contains("| dataset | paper | final score | best score | seeds |"),
         "{md}"
     );
     assert!(
-        md.contains("| walker2d-medium-v2 | 73.0 ± 2.6 | 81.5 ± 1.3 | 4 |"),
+        md.contains("| walker2d-medium-v2 | 96.8 | 73.0 ± 2.6 | 81.5 ± 1.3 | 4 |"),
         "{md}"
     );
 }

@@ -660,6 +660,47 @@ fn plans_set_online_fine_tuning_for_every_cell() {
 }
 
 #[test]
+fn the_shipped_appendix_plan_is_table_5() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("plans/appendix.toml");
+    let plan = Plan::from_file(&path).unwrap();
+    assert_eq!(plan.cells.len(), 40);
+    assert_eq!(
+        (
+            plan.protocol.steps,
+            plan.protocol.eval_every,
+            plan.protocol.eval_episodes
+        ),
+        (2_000_000, 10_000, 10)
+    );
+    let presets = [
+        ("pen-human", dac::task::Task::Pen, 81.3),
+        ("pen-cloned", dac::task::Task::Pen, 63.9),
+        ("kitchen-complete", dac::task::Task::Kitchen, 77.4),
+        ("kitchen-partial", dac::task::Task::Kitchen, 50.0),
+        ("kitchen-mixed", dac::task::Task::Kitchen, 60.5),
+    ];
+    for (k, c) in plan.cells.iter().enumerate() {
+        let (p, task, paper) = presets[k / 8];
+        assert_eq!((c.env, c.seed), (task, (k % 8) as u64), "{}", c.name);
+        let m = dac::task::names::identify_manipulation(&c.dataset).unwrap();
+        assert_eq!(m.preset, Some(p), "{}", c.name);
+        assert_eq!(m.flavour, dac::task::manipulation::ManipFlavour::D4rl);
+        assert_eq!(dac::task::names::paper_score(p), Some(paper));
+        let mut want = dac::dac::DacConfig::preset(p).unwrap();
+        want.total_steps = 2_000_000;
+        assert_eq!(c.expected_config(&plan).unwrap(), want, "{}", c.name);
+    }
+    assert_eq!(
+        plan.cells[16]
+            .expected_config(&plan)
+            .unwrap()
+            .diffusion_steps,
+        50,
+        "kitchen-complete: T = 50"
+    );
+}
+
+#[test]
 fn the_shipped_antmaze_plan_is_the_papers_protocol() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("plans/antmaze.toml");
     let plan = Plan::from_file(&path).unwrap();
