@@ -80,8 +80,9 @@ struct Args {
     #[arg(long, default_value = "bench-sweep")]
     sweep_out: PathBuf,
     /// Instead: environment steps/s of every simulated task (the three
-    /// locomotion tasks, the three mazes in both AntMaze flavours), one
-    /// thread, uniform random actions, median of 5 windows with min and max.
+    /// locomotion tasks, the three mazes in both AntMaze flavours, pen and
+    /// kitchen in both flavours), one thread, uniform random actions,
+    /// median of 5 windows with min and max.
     #[arg(long)]
     env_steps: bool,
 }
@@ -111,6 +112,16 @@ fn env_steps(args: &Args) -> Result<()> {
         for maze in Maze::ALL {
             let e = AntMaze::many(AntMazeSpec::new(maze, flavour), 0, 1)?.remove(0);
             envs.push((format!("antmaze-{maze} ({flavour})"), Box::new(e)));
+        }
+    }
+    {
+        use dac::env::{Kitchen, Pen};
+        use dac::task::manipulation::{KITCHEN_COMPLETE_TASKS, KitchenSpec, ManipFlavour, PenSpec};
+        for flavour in [ManipFlavour::D4rl, ManipFlavour::GymV1] {
+            let p = Pen::many(PenSpec::new(flavour), 1)?.remove(0);
+            envs.push((format!("pen ({flavour})"), Box::new(p)));
+            let k = Kitchen::many(KitchenSpec::new(flavour, &KITCHEN_COMPLETE_TASKS), 1)?.remove(0);
+            envs.push((format!("kitchen ({flavour})"), Box::new(k)));
         }
     }
     println!("environment steps/s, one thread, uniform random actions ({window:.1} s windows):");
