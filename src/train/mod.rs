@@ -8,7 +8,7 @@
 //! - [`protocol`]: the run protocol (steps, cadences, seed, fine-tuning), its
 //!   defaults, validation, flags and comparison with a started run.
 //! - [`settings`]: the run's settings and their resolution (new runs, `--resume`).
-//! - [`manip`]: the pen or kitchen environment of a run.
+//! - [`sim`]: the environment of a run beyond its task (maze, version, flavour).
 //! - [`files`]: the CSV logs, `summary.json` and `curve.png`.
 //! - [`run`]: the run folder's lock and state, the training loop.
 //! - [`online`]: online fine-tuning after `--finetune-at K` steps.
@@ -39,11 +39,11 @@
 pub mod checkpoint;
 pub mod eval;
 pub mod files;
-pub mod manip;
 pub mod online;
 pub mod protocol;
 pub mod run;
 pub mod settings;
+pub mod sim;
 
 pub use eval::{
     Episode, EpisodeEnd, EvalStats, act_per_episode, eval_seeds, evaluate, run_episodes,

@@ -9,16 +9,17 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
-use super::manip::{check_obs_dim, parse_flavour, resolve_manip};
 use super::protocol::{Protocol, ProtocolArgs, Spelling};
+use super::sim::{
+    check_obs_dim, parse_flavour, resolve_antmaze_run, resolve_manip, resolve_version,
+};
 use crate::dac::DacConfig;
 use crate::data::{self, RewardShaping, Transitions, ViewOptions};
 use crate::env::{Env, make_sim_envs};
 use crate::task::Task;
 use crate::task::manipulation::{KitchenSpec, PenSpec};
 use crate::task::{
-    AntMazeSpec, DatasetIdentity, EnvVersion, Flavour, Maze, PRESETS, RefScores, Scoring, SimSpec,
-    preset_key,
+    AntMazeSpec, DatasetIdentity, EnvVersion, PRESETS, RefScores, Scoring, SimSpec, preset_key,
 };
 
 /// The run settings of `config.toml`'s `[run]` table.
@@ -293,87 +294,6 @@ fn given_task(name: &str) -> Result<Task> {
     }
 }
 
-/// The maze and flavour of an antmaze run. With metadata, the metadata's
-/// evaluation environment, and `--maze` / `--antmaze-flavour` must agree
-/// with it. Otherwise `--maze` and `--antmaze-flavour` if given (the maze
-/// checked against what the file's name says), else what the name says,
-/// the flavour defaulting to d4rl-v0.
-pub fn resolve_antmaze(
-    dataset: &Path,
-    id: &DatasetIdentity,
-    maze: Option<&str>,
-    flavour: Option<&str>,
-) -> Result<AntMazeSpec> {
-    let given = maze
-        .map(|m| {
-            Maze::parse(m)
-                .with_context(|| format!("unknown --maze '{m}' (choose umaze, medium or large)"))
-        })
-        .transpose()?;
-    let given_flavour = flavour
-        .map(|f| {
-            Flavour::parse(f).with_context(|| {
-                format!(
-                    "unknown --antmaze-flavour '{f}' (choose {})",
-                    Flavour::NAMES.join(", ")
-                )
-            })
-        })
-        .transpose()?;
-    let named = id.antmaze();
-    if id.from_metadata {
-        let Some(spec) = named else {
-            bail!(
-                "{}: the metadata ({}) names no AntMaze environment",
-                dataset.display(),
-                id.source
-            );
-        };
-        let env_id = id.eval_env_id.as_ref().or(id.env_id.as_ref());
-        let env_id = env_id.map_or(String::new(), |i| format!(" {i}"));
-        if let Some(g) = given
-            && g != spec.maze
-        {
-            bail!(
-                "--maze {g} contradicts the metadata ({}): its environment{env_id} is the {} maze",
-                id.source,
-                spec.maze
-            );
-        }
-        if let Some(f) = given_flavour
-            && f != spec.flavour
-        {
-            bail!(
-                "--antmaze-flavour {f} contradicts the metadata ({}): its environment{env_id} is {}",
-                id.source,
-                spec.flavour
-            );
-        }
-        return Ok(spec.clone());
-    }
-    let maze = match (given, named) {
-        (Some(g), Some(n)) if g != n.maze => bail!(
-            "--maze {g} does not fit {}: {} says {} ({})",
-            dataset.display(),
-            id.source,
-            n.maze,
-            id.preset.unwrap_or("no preset")
-        ),
-        (Some(g), _) => g,
-        (None, Some(n)) => n.maze,
-        (None, None) => bail!(
-            "{}: the file name does not say which maze it is: pass --maze umaze|medium|large",
-            dataset.display()
-        ),
-    };
-    let flavour = given_flavour.unwrap_or(named.map_or(Flavour::D4rlV0, |n| n.flavour));
-    let spec = AntMazeSpec::new(maze, flavour);
-    if flavour == Flavour::GymV4DiverseGr && maze.diverse_gr_cells().is_none() {
-        bail!("gymnasium-robotics has no Diverse_GR umaze: use --antmaze-flavour gym-v4");
-    }
-    Ok(spec)
-}
-
 /// `n` evaluation (or fine-tuning) environments of a run; an antmaze v0
 /// goal is drawn from `goal_seed`.
 pub fn make_run_envs(run: &RunSettings, n: usize, goal_seed: u64) -> Result<Vec<Box<dyn Env>>> {
@@ -422,78 +342,6 @@ pub(crate) fn resolve_task(
             dataset.display()
         ),
     }
-}
-
-/// The maze and flavour of a new antmaze run ([`resolve_antmaze`]), with
-/// `--preset` checked against the maze; for the other tasks, none (and
-/// `--maze` / `--antmaze-flavour` refused).
-fn resolve_antmaze_run(
-    dataset: &Path,
-    id: &DatasetIdentity,
-    env: Task,
-    args: &TrainArgs,
-) -> Result<Option<AntMazeSpec>> {
-    if env != Task::Antmaze {
-        if args.maze.is_some() || args.antmaze_flavour.is_some() {
-            bail!("--maze and --antmaze-flavour are for --env antmaze");
-        }
-        return Ok(None);
-    }
-    let spec = resolve_antmaze(
-        dataset,
-        id,
-        args.maze.as_deref(),
-        args.antmaze_flavour.as_deref(),
-    )?;
-    if let Some(p) = args.preset.as_deref().and_then(preset_key)
-        && p.starts_with("antmaze-")
-        && !p.starts_with(&format!("antmaze-{}", spec.maze))
-    {
-        bail!("--preset {p} is for another maze than {}", spec.maze);
-    }
-    Ok(Some(spec))
-}
-
-/// Gymnasium's version and a time limit other than 1000 steps of a
-/// locomotion run: `--env-version` (checked against the metadata), else the
-/// metadata's or the folder's, else v4. None for antmaze.
-fn resolve_version(
-    id: &DatasetIdentity,
-    antmaze: bool,
-    env_version: Option<&str>,
-) -> Result<(Option<EnvVersion>, Option<usize>)> {
-    if antmaze {
-        if env_version.is_some() {
-            bail!("--env-version is for the locomotion tasks (hopper, walker2d, halfcheetah)");
-        }
-        return Ok((None, None));
-    }
-    let named = id.version();
-    let given = env_version
-        .map(|v| {
-            EnvVersion::parse(v)
-                .with_context(|| format!("unknown --env-version '{v}' (choose v4 or v5)"))
-        })
-        .transpose()?;
-    if let (Some(g), Some(n), true) = (given, named, id.from_metadata)
-        && g != n
-    {
-        bail!(
-            "--env-version {g} contradicts the metadata ({}): its environment {} is {n}",
-            id.source,
-            id.eval_env_id
-                .as_ref()
-                .or(id.env_id.as_ref())
-                .map_or("", |s| s.as_str())
-        );
-    }
-    let limit = match &id.eval {
-        Some(SimSpec::Locomotion {
-            max_episode_steps, ..
-        }) if *max_episode_steps != 1000 => Some(*max_episode_steps),
-        _ => None,
-    };
-    Ok((Some(given.or(named).unwrap_or_default()), limit))
 }
 
 /// The preset of a new run (`--preset`, checked against the task, else the
@@ -734,6 +582,7 @@ pub fn load_data(run: &RunSettings) -> Result<Transitions> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::task::{Flavour, Maze};
 
     #[test]
     fn run_keys_are_the_fields() {
