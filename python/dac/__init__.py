@@ -204,7 +204,8 @@ class Dataset:
         except AttributeError:
             pass
         task = None
-        for name, t in [("hopper", "hopper"), ("walker2d", "walker2d"), ("halfcheetah", "halfcheetah"), ("antmaze", "antmaze")]:
+        for name, t in [("hopper", "hopper"), ("walker2d", "walker2d"), ("halfcheetah", "halfcheetah"),
+                        ("antmaze", "antmaze"), ("adroithandpen", "pen"), ("frankakitchen", "kitchen")]:
             if name in env_id.lower().replace("_", ""):
                 task = t
         ds_id = getattr(dataset.spec, "dataset_id", "minari").replace("/", "-")

@@ -139,10 +139,10 @@ fn actuators(m: &mujoco_rs::prelude::MjModel) -> (Vec<f64>, Vec<f64>, Vec<f64>) 
 fn same_structure(m: &mujoco_rs::prelude::MjModel, want: &Value, what: &str) {
     let f = m.ffi();
     for (k, v) in [
-        ("nq", f.nq as i64),
-        ("nv", f.nv as i64),
-        ("nu", f.nu as i64),
-        ("nmocap", f.nmocap as i64),
+        ("nq", f.nq),
+        ("nv", f.nv),
+        ("nu", f.nu),
+        ("nmocap", f.nmocap),
         ("integrator", f.opt.integrator as i64),
         ("iterations", f.opt.iterations as i64),
         ("noslip_iterations", f.opt.noslip_iterations as i64),
@@ -357,11 +357,13 @@ fn kitchen_parity(flavour: ManipFlavour, tasks: &[KitchenTask], seed: u64) {
     let mut rng = Rng::new(seed);
     let cases = kitchen_cases(tasks, &mut rng);
     // Our side first: the noise of every observation, the steps taken.
+    /// A step with the state after it and the tasks left.
+    type OurStep = (Step, Vec<f64>, Vec<f64>, Vec<KitchenTask>);
     struct Ours {
         reset_obs: Vec<f64>,
         start_obs: Vec<f64>,
         noise: Vec<Vec<f64>>,
-        steps: Vec<(Step, Vec<f64>, Vec<f64>, Vec<KitchenTask>)>,
+        steps: Vec<OurStep>,
     }
     let ours: Vec<Ours> = cases
         .iter()
