@@ -396,7 +396,13 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
         _ => resolve_task(&dataset, &id, args.env.as_deref())?,
     };
     let antmaze = resolve_antmaze_run(&dataset, &id, env, args)?;
-    let (pen, kitchen) = resolve_manip(&id, env, args.flavour.as_deref())?;
+    let (pen, kitchen) = resolve_manip(
+        &dataset,
+        &id,
+        env,
+        args.flavour.as_deref(),
+        args.preset.as_deref(),
+    )?;
     let (env_version, max_episode_steps) = resolve_version(
         &id,
         antmaze.is_some() || pen.is_some() || kitchen.is_some(),

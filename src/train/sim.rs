@@ -13,7 +13,7 @@ use anyhow::{Context, Result, bail};
 
 use super::settings::TrainArgs;
 use crate::task::manipulation::{KITCHEN_COMPLETE_TASKS, KitchenSpec, ManipFlavour, PenSpec};
-use crate::task::names::preset_key;
+use crate::task::names::{identify_manipulation, preset_key};
 use crate::task::{AntMazeSpec, DatasetIdentity, EnvVersion, Flavour, Maze, SimSpec, Task};
 
 /// Parses `--flavour`.
@@ -23,11 +23,15 @@ pub fn parse_flavour(f: &str) -> Result<ManipFlavour> {
 }
 
 /// The pen or kitchen spec of a new run of task `env` (none for the other
-/// tasks, which refuse `--flavour`).
+/// tasks, which refuse `--flavour`). The kitchen's tasks are the
+/// metadata's, else those the file's name says (`kitchen-mixed-v0`), else
+/// those of `--preset` (`kitchen-mixed`), else the complete/partial ones.
 pub fn resolve_manip(
+    dataset: &Path,
     id: &DatasetIdentity,
     env: Task,
     flavour: Option<&str>,
+    preset: Option<&str>,
 ) -> Result<(Option<PenSpec>, Option<KitchenSpec>)> {
     let given = flavour.map(parse_flavour).transpose()?;
     if !matches!(env, Task::Pen | Task::Kitchen) {
@@ -54,21 +58,27 @@ pub fn resolve_manip(
         );
     }
     let flavour = given.or(named).unwrap_or_default();
-    Ok(match (env, &id.eval) {
-        (Task::Pen, Some(SimSpec::Pen(p))) if p.flavour == flavour => (Some(*p), None),
-        (Task::Pen, _) => (Some(PenSpec::new(flavour)), None),
-        (Task::Kitchen, Some(SimSpec::Kitchen(k))) if k.flavour == flavour => {
-            (None, Some(k.clone()))
-        }
-        (Task::Kitchen, Some(SimSpec::Kitchen(k))) => {
-            (None, Some(KitchenSpec::new(flavour, &k.tasks)))
-        }
-        (Task::Kitchen, _) => (
-            None,
-            Some(KitchenSpec::new(flavour, &KITCHEN_COMPLETE_TASKS)),
-        ),
-        _ => unreachable!("pen or kitchen"),
-    })
+    if env == Task::Pen {
+        return Ok(match &id.eval {
+            Some(SimSpec::Pen(p)) if p.flavour == flavour => (Some(*p), None),
+            _ => (Some(PenSpec::new(flavour)), None),
+        });
+    }
+    if let Some(SimSpec::Kitchen(k)) = &id.eval
+        && id.from_metadata
+    {
+        return Ok((None, Some(k.clone())));
+    }
+    let tasks = identify_manipulation(dataset)
+        .and_then(|m| m.kitchen_tasks)
+        .or_else(|| {
+            preset
+                .and_then(preset_key)
+                .and_then(|k| k.strip_prefix("kitchen-"))
+                .and_then(KitchenSpec::tasks_of)
+        })
+        .unwrap_or(&KITCHEN_COMPLETE_TASKS);
+    Ok((None, Some(KitchenSpec::new(flavour, tasks))))
 }
 
 /// Checks the data's observation size against the run's environment (the

@@ -438,3 +438,47 @@ fn bad_pen_and_kitchen_input_fails_with_one_line() {
     ));
     one_line(&e, &["--flavour is for --env pen and kitchen"]);
 }
+
+#[test]
+fn the_five_appendix_presets_train_and_evaluate() {
+    let d = dir("presets");
+    // The small test network on top of each preset: its other keys (T,
+    // eta, learning rates) stay the preset's.
+    let cfg = small_config(&d);
+    let pen = collected(&d, "pen", 600, None);
+    let kitchen = collected(&d, "kitchen", 300, None);
+    for (preset, file, t, eta) in [
+        ("pen-human", &pen, 5, 6.7),
+        ("pen-cloned", &pen, 5, 10.0),
+        ("kitchen-complete", &kitchen, 50, 100.0),
+        ("kitchen-partial", &kitchen, 5, 100.0),
+        ("kitchen-mixed", &kitchen, 5, 100.0),
+    ] {
+        let out = d.join(preset);
+        let a = train_line(
+            file,
+            &cfg,
+            &out,
+            &["--preset", preset, "--steps", "100", "--eval-episodes", "1"],
+        );
+        run(&a);
+        let c = dac::train::settings::read_config(&out).unwrap();
+        assert_eq!(c.run.preset, preset);
+        assert_eq!(
+            (c.dac.diffusion_steps, c.dac.eta, c.dac.eta_lr),
+            (t, eta, 0.0),
+            "{preset}"
+        );
+        let s = support::summary(&out);
+        assert_eq!(s.evaluations, 1, "{preset}");
+        assert!(s.final_score.is_finite(), "{preset}");
+        if preset == "kitchen-mixed" {
+            // The mixed tasks' goal vector, whatever the file was made with.
+            let k = c.run.kitchen.unwrap();
+            assert_eq!(
+                k.tasks,
+                dac::task::manipulation::KITCHEN_MIXED_TASKS.to_vec()
+            );
+        }
+    }
+}
