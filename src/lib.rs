@@ -14,6 +14,7 @@
 //! - [`progress`]: the commands' progress bars.
 //! - [`runlock`]: one writer per run folder.
 //! - [`runtime`]: the thread pool, freed-memory and subnormal settings.
+//! - [`tboard`]: TensorBoard event files (the CSV logs' scalars).
 //! - [`tensor`]: dense column-major matrices on faer, SIMD element kernels, the RNG.
 //!
 //! Floor 1:
@@ -55,6 +56,7 @@ pub mod checksum;
 pub mod progress;
 pub mod runlock;
 pub mod runtime;
+pub mod tboard;
 pub mod tensor;
 
 // Floor 1.

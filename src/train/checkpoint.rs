@@ -170,6 +170,13 @@ pub struct LoopState {
     /// Bytes of `online.csv` when the checkpoint was written.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub online_len: u64,
+    /// The run's TensorBoard event file (its name in the run folder), if
+    /// it writes one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub events_file: Option<String>,
+    /// Bytes of the event file when the checkpoint was written.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub events_len: u64,
 }
 
 /// The JSON side of a checkpoint.

@@ -115,6 +115,61 @@ pub(crate) fn online_line(e: &OnlineEpisode) -> String {
     )
 }
 
+/// The TensorBoard scalars of a `metrics.csv` row: `train/<column>`.
+pub(crate) fn metrics_scalars(s: &StepStats) -> Vec<(String, f64)> {
+    s.named()
+        .iter()
+        .map(|(k, v)| (format!("train/{k}"), *v))
+        .collect()
+}
+
+/// The TensorBoard scalars of an `eval.csv` row: `eval/<column>` (the
+/// score under the column's name, `normalized_score` or `success_percent`).
+pub(crate) fn eval_scalars(e: &EvalRow, score_column: &str) -> Vec<(String, f64)> {
+    let mut v = vec![
+        ("eval/mean_return".to_string(), e.mean),
+        ("eval/median_return".to_string(), e.median),
+        ("eval/std_return".to_string(), e.std),
+        ("eval/min_return".to_string(), e.min),
+        ("eval/max_return".to_string(), e.max),
+        (format!("eval/{score_column}"), e.score),
+    ];
+    if let Some(s) = e.success_rate {
+        v.push(("eval/success_rate".into(), s));
+    }
+    if let Some(t) = e.tasks_completed {
+        v.push(("eval/tasks_completed".into(), t));
+    }
+    v
+}
+
+/// The TensorBoard scalars of an `online.csv` row, at its update count.
+pub(crate) fn online_scalars(e: &OnlineEpisode) -> Vec<(String, f64)> {
+    let mut v = vec![
+        ("online/return".to_string(), e.ret),
+        ("online/length".to_string(), e.length as f64),
+        ("online/terminated".to_string(), e.terminated as u8 as f64),
+    ];
+    if let Some(s) = e.score {
+        v.push(("online/normalized_score".into(), s));
+    }
+    v
+}
+
+/// The name of the score column of `eval.csv` (its seventh).
+pub(crate) fn score_column(run: &RunSettings) -> &'static str {
+    eval_header(run)
+        .split(',')
+        .nth(6)
+        .map_or("normalized_score", |c| {
+            if c == "success_percent" {
+                "success_percent"
+            } else {
+                "normalized_score"
+            }
+        })
+}
+
 pub(crate) fn metrics_line(step: u64, s: &StepStats) -> String {
     let mut line = step.to_string();
     for (_, x) in s.named() {

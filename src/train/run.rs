@@ -14,8 +14,9 @@ use serde::{Deserialize, Serialize};
 use super::checkpoint::{self, EvalRow, LoopState};
 use super::eval::{EvalStats, eval_seeds, evaluate_scored};
 use super::files::{
-    Csv, ONLINE_HEADER, Summary, eval_header, eval_line, metrics_header, metrics_line, online_line,
-    score_label, summary, write_curve,
+    Csv, ONLINE_HEADER, Summary, eval_header, eval_line, eval_scalars, metrics_header,
+    metrics_line, metrics_scalars, online_line, online_scalars, score_column, score_label, summary,
+    write_curve,
 };
 use super::online::Online;
 use super::settings::{
@@ -28,6 +29,7 @@ use crate::data::Batch;
 use crate::data::{Batcher, Sampling, Transitions};
 use crate::env::Env;
 use crate::runtime::thread_pool;
+use crate::tboard::EventFile;
 
 /// Mixed into the run seed to seed the batch sampler.
 const BATCHER_SALT: u64 = 0xba7c_4e55;
@@ -130,13 +132,15 @@ pub fn train_until(args: &TrainArgs) -> Result<Trained> {
                     )?);
                 }
                 let o = lp.online.as_mut().expect("started above");
-                if let Some(ep) = o.env_step(&lp.agent, lp.agent.step + 1)? {
+                let ended = o.env_step(&lp.agent, lp.agent.step + 1)?;
+                o.sample(bsz, &mut batch);
+                if let Some(ep) = ended {
                     lp.online_csv
                         .as_mut()
                         .expect("online.csv of a fine-tuning run")
                         .append(&online_line(&ep))?;
+                    lp.log_scalars(ep.step, &online_scalars(&ep))?;
                 }
-                o.sample(bsz, &mut batch);
             } else {
                 data.gather(lp.batcher.next_indices(bsz), &mut batch);
             }
@@ -156,6 +160,7 @@ pub fn train_until(args: &TrainArgs) -> Result<Trained> {
             if step % run.protocol.log_every == 0 || eval_now {
                 let m = lp.state.acc.take_mean();
                 lp.metrics.append(&metrics_line(step, &m))?;
+                lp.log_scalars(step, &metrics_scalars(&m))?;
                 lp.state.critic_loss.push((step, m.critic_loss));
             }
             if eval_now {
@@ -282,6 +287,20 @@ struct Loop {
     /// `online.csv`, for runs with `--finetune-at`.
     online_csv: Option<Csv>,
     online: Option<Online>,
+    /// The TensorBoard view of the CSV rows (unless `--no-tensorboard`).
+    events: Option<EventFile>,
+}
+
+impl Loop {
+    /// Writes `scalars` at `step` to the event file, if there is one.
+    fn log_scalars(&mut self, step: u64, scalars: &[(String, f64)]) -> Result<()> {
+        if let Some(ev) = &mut self.events {
+            for (tag, v) in scalars {
+                ev.scalar(step, tag, *v)?;
+            }
+        }
+        Ok(())
+    }
 }
 
 /// A fresh run (folder, `config.toml`, agent, sampler, CSV headers) or,
@@ -349,14 +368,25 @@ fn start_or_resume(
             ),
             _ => None,
         };
+        let mut state = ck.state;
+        let events = match (&state.events_file, args.no_tensorboard) {
+            (_, true) => None,
+            (Some(name), false) => Some(EventFile::resume(out.join(name), state.events_len)?),
+            (None, false) => {
+                let e = EventFile::create(out)?;
+                state.events_file = Some(e.name());
+                Some(e)
+            }
+        };
         return Ok(Loop {
             agent: ck.agent,
             batcher: ck.batcher,
-            state: ck.state,
+            state,
             metrics,
             evalf,
             online_csv,
             online,
+            events,
         });
     }
     if !args.quiet {
@@ -377,6 +407,13 @@ fn start_or_resume(
     }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     write_atomic(&out.join("config.toml"), config_text(cfg)?.as_bytes())?;
+    let events = (!args.no_tensorboard)
+        .then(|| EventFile::create(out))
+        .transpose()?;
+    let state = LoopState {
+        events_file: events.as_ref().map(EventFile::name),
+        ..LoopState::default()
+    };
     Ok(Loop {
         agent: Agent::new(cfg.dac.clone(), run.protocol.seed)
             .map_err(|e| anyhow::anyhow!("{e}"))?,
@@ -385,7 +422,7 @@ fn start_or_resume(
             Sampling::Shuffled,
             run.protocol.seed ^ BATCHER_SALT,
         )?,
-        state: LoopState::default(),
+        state,
         metrics: Csv::create(out.join("metrics.csv"), &metrics_header())?,
         evalf: Csv::create(out.join("eval.csv"), eval_header(run))?,
         online_csv: run
@@ -394,6 +431,7 @@ fn start_or_resume(
             .map(|_| Csv::create(out.join("online.csv"), ONLINE_HEADER))
             .transpose()?,
         online: None,
+        events,
     })
 }
 
@@ -449,12 +487,16 @@ fn evaluate_and_checkpoint(
         tasks_completed: ev.tasks_completed,
     };
     lp.evalf.append(&eval_line(&row))?;
+    lp.log_scalars(step, &eval_scalars(&row, score_column(run)))?;
     lp.state.evals.push(row);
     write_curve(&out.join("curve.png"), cfg, &lp.state, lp.online.as_ref())?;
     lp.state.metrics_len = lp.metrics.sync()?;
     lp.state.eval_len = lp.evalf.sync()?;
     if let Some(c) = &mut lp.online_csv {
         lp.state.online_len = c.sync()?;
+    }
+    if let Some(e) = &mut lp.events {
+        lp.state.events_len = e.sync()?;
     }
     lp.state.online = lp.online.as_ref().map(Online::snapshot);
     let rows = lp.online.as_ref().map(|o| o.buffer.online_rows());

@@ -197,6 +197,10 @@ pub struct TrainArgs {
     /// Continue the run in --out from its newest checkpoint.
     #[arg(long)]
     pub resume: bool,
+    /// Write no TensorBoard event file (`events.out.tfevents.*`) beside
+    /// the CSV logs.
+    #[arg(long)]
+    pub no_tensorboard: bool,
     /// Stop once this many steps are done, as if killed (for tests).
     #[arg(long, hide = true)]
     pub halt_at: Option<u64>,

@@ -38,5 +38,6 @@ mod sac;
 mod sac_ops;
 mod sweep_local;
 mod sweep_slurm;
+mod tensorboard;
 mod train_eval;
 mod train_run;
