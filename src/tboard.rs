@@ -185,6 +185,9 @@ mod tests {
     use super::*;
 
     #[test]
+    // The mask written out as TensorBoard's own code has it (shifts), an
+    // independent check of the rotate above.
+    #[allow(clippy::manual_rotate)]
     fn crc32c_is_castagnolis() {
         // The catalogued check value of CRC-32C (iSCSI) for "123456789".
         assert_eq!(crc32c::crc32c(b"123456789"), 0xe306_9283);

@@ -857,10 +857,15 @@ impl Learner {
             if dir != m.dir {
                 // The logs as they stand with the newest checkpoint, so
                 // `dac train --resume` continues them.
-                for f in ["metrics.csv", "eval.csv", "online.csv", "curve.png"] {
-                    let src = m.dir.join(f);
+                let events = m.ck.state.events_file.clone();
+                for f in ["metrics.csv", "eval.csv", "online.csv", "curve.png"]
+                    .into_iter()
+                    .map(String::from)
+                    .chain(events)
+                {
+                    let src = m.dir.join(&f);
                     if src.exists() {
-                        std::fs::copy(&src, dir.join(f))?;
+                        std::fs::copy(&src, dir.join(&f))?;
                     }
                 }
             }

@@ -371,8 +371,12 @@ fn start_or_resume(
         let mut state = ck.state;
         let events = match (&state.events_file, args.no_tensorboard) {
             (_, true) => None,
-            (Some(name), false) => Some(EventFile::resume(out.join(name), state.events_len)?),
-            (None, false) => {
+            (Some(name), false) if out.join(name).is_file() => {
+                Some(EventFile::resume(out.join(name), state.events_len)?)
+            }
+            // A run started with --no-tensorboard, or one whose event file
+            // is gone (it is a view of the CSVs): a new file from here on.
+            (_, false) => {
                 let e = EventFile::create(out)?;
                 state.events_file = Some(e.name());
                 Some(e)

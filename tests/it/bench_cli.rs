@@ -124,7 +124,12 @@ fn env_steps_reports_every_environment() {
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
     let rows = v["env_steps"].as_array().unwrap();
     let names: Vec<&str> = rows.iter().map(|r| r["env"].as_str().unwrap()).collect();
-    assert_eq!(names.len(), 9, "{names:?}");
+    assert_eq!(names.len(), 13, "{names:?}");
+    for t in ["pen", "kitchen"] {
+        for f in ["d4rl", "gym-v1"] {
+            assert!(names.contains(&format!("{t} ({f})").as_str()), "{names:?}");
+        }
+    }
     for m in ["umaze", "medium", "large"] {
         for f in ["d4rl-v0", "gym-v4"] {
             assert!(

@@ -128,7 +128,7 @@ fn slurm_array_job_runs_the_sweep_and_report_aggregates_it() {
         .collect();
     assert_eq!(
         csv.lines().next().unwrap(),
-        "dataset,rho,seeds,final_mean,final_std,best_mean,best_std,unfinished"
+        "dataset,rho,seeds,final_mean,final_std,best_mean,best_std,unfinished,paper"
     );
     assert_eq!(rows.len(), 2, "{csv}");
     for (row, rho) in rows.iter().zip(["0", "1.5"]) {

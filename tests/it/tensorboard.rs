@@ -247,3 +247,37 @@ fn no_tensorboard_writes_none_and_changes_nothing_else() {
         }
     }
 }
+
+#[test]
+fn a_resume_without_its_event_file_starts_a_new_one() {
+    let d = support::dir("tensorboard", "lost");
+    let data = support::hopper_dataset(&d, "hopper-medium-v2.hdf5");
+    let cfg = small_config(&d);
+    let out = d.join("run");
+    let mut a = train_args(&data, &cfg, &out, 200, &[]);
+    a.extend(["--halt-at".into(), "150".into()]);
+    let a: Vec<&str> = a.iter().map(|s| s.as_str()).collect();
+    assert!(fails(&dac(&a, &[])).contains("halted at step 150"));
+    std::fs::remove_file(event_file(&out)).unwrap();
+    ok(&dac(
+        &[
+            "train",
+            "--resume",
+            "--out",
+            out.to_str().unwrap(),
+            "--threads",
+            "1",
+        ],
+        &[],
+    ));
+    // The event file is a view: the new one holds the steps after the
+    // checkpoint the run resumed from (100).
+    let ev = read(&event_file(&out), &d);
+    assert_eq!(
+        ev["train/critic_loss"]
+            .iter()
+            .map(|r| r.0)
+            .collect::<Vec<_>>(),
+        [150, 200]
+    );
+}
