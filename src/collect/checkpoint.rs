@@ -24,6 +24,13 @@ pub(super) struct LoopState {
     pub(super) snapshots: Vec<Snapshot>,
     /// Training wall-clock seconds so far.
     pub(super) wall_s: f64,
+    /// The TensorBoard event file of the SAC training (its name in the
+    /// output folder), if it writes one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(super) events_file: Option<String>,
+    /// Bytes of the event file at the checkpoint.
+    #[serde(default)]
+    pub(super) events_len: u64,
 }
 
 /// The whole run state.

@@ -183,13 +183,15 @@ pub fn collect(args: &CollectArgs, progress: bool) -> Result<Outcome> {
                 batch_rng: Rng::new(seed ^ BATCH_SALT),
                 snapshots: Vec::new(),
                 wall_s: 0.0,
+                events_file: None,
+                events_len: 0,
             },
             settings,
         }
     };
     let pool = thread_pool(args.threads)?;
     pool.install(|| -> Result<Outcome> {
-        if let Some(h) = train(&mut run, &out, args.halt_at, progress)? {
+        if let Some(h) = train(&mut run, &out, args.halt_at, progress, !args.no_tensorboard)? {
             return Ok(Outcome::Halted(h));
         }
         write_datasets(&run, &out).map(|r| Outcome::Done(Box::new(r)))

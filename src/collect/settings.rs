@@ -35,6 +35,9 @@ pub struct CollectArgs {
     /// Continue the run in --out from its checkpoint.
     #[arg(long)]
     pub resume: bool,
+    /// Write no TensorBoard event file of the SAC training.
+    #[arg(long)]
+    pub no_tensorboard: bool,
     /// Uniform-random steps before SAC starts [default: 10000].
     #[arg(long)]
     pub warmup: Option<u64>,

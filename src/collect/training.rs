@@ -1,11 +1,26 @@
-//! The training loop: SAC on the task, snapshots, checkpoints.
+//! The training loop: SAC on the task, snapshots, checkpoints, and the
+//! TensorBoard view of it (`events.out.tfevents.*`: `sac/episode_return`
+//! and `sac/episode_length` per episode, the update's statistics every
+//! 1000 steps, `snapshot/mean_return` and `snapshot/normalized_score`),
+//! cut back with the checkpoint on `--resume`.
 
 use super::{
     CHECKPOINT_FILE, Instant, Path, RunState, SacStats, Snapshot, checkpoint_bytes, episode_seed,
     eval_seeds, evaluate, make_env, progress, sample_action, write_atomic,
 };
 use crate::sac::replay::Transition;
+use crate::tboard::EventFile;
 use anyhow::{Context, Result, bail};
+
+/// Writes `scalars` at `step` to the event file, if there is one.
+fn log(events: &mut Option<EventFile>, step: u64, scalars: &[(&str, f64)]) -> Result<()> {
+    if let Some(e) = events {
+        for (tag, v) in scalars {
+            e.scalar(step, tag, *v)?;
+        }
+    }
+    Ok(())
+}
 
 /// SAC training with snapshots and checkpoints; `Some(step)` when halted.
 pub(super) fn train(
@@ -13,6 +28,7 @@ pub(super) fn train(
     out: &Path,
     halt_at: Option<u64>,
     progress: bool,
+    tensorboard: bool,
 ) -> Result<Option<u64>> {
     let s = run.settings.clone();
     let task = s.env;
@@ -38,11 +54,24 @@ pub(super) fn train(
     let mut fresh = true;
     let ad = task.act_dim();
     let mut last_stats: Option<SacStats> = None;
+    let mut events = match (tensorboard, &run.state.events_file) {
+        (false, _) => None,
+        (true, Some(name)) if out.join(name).is_file() => {
+            Some(EventFile::resume(out.join(name), run.state.events_len)?)
+        }
+        (true, _) => {
+            let e = EventFile::create(out)?;
+            run.state.events_file = Some(e.name());
+            Some(e)
+        }
+    };
+    let (mut ep_return, mut ep_len) = (0.0, 0u64);
     while run.state.step < s.train_steps {
         if fresh {
             obs = env.reset(episode_seed(s.seed, run.state.episodes));
             run.state.episodes += 1;
             fresh = false;
+            (ep_return, ep_len) = (0.0, 0);
         }
         let st = &mut run.state;
         let a: Vec<f64> = if st.step < s.warmup {
@@ -66,10 +95,25 @@ pub(super) fn train(
         });
         st.step += 1;
         let n = st.step;
+        ep_return += step.reward;
+        ep_len += 1;
         if n >= s.warmup {
             let batch = run.replay.sample(s.sac.batch_size, &mut st.batch_rng);
             let stats = run.sac.update(&batch);
             last_stats = Some(stats);
+            if n.is_multiple_of(1000) {
+                log(
+                    &mut events,
+                    n,
+                    &[
+                        ("sac/critic_loss", stats.critic_loss),
+                        ("sac/policy_loss", stats.policy_loss),
+                        ("sac/alpha", stats.alpha),
+                        ("sac/entropy", stats.entropy),
+                        ("sac/q_mean", stats.q_mean),
+                    ],
+                )?;
+            }
             if !stats.all_finite() {
                 pb.abandon();
                 bail!(
@@ -90,6 +134,15 @@ pub(super) fn train(
                 normalized_score: task.normalized_score(mean).unwrap_or(f64::NAN),
             });
             run.policies.push(run.sac.policy.clone());
+            let last = st.snapshots.last().expect("pushed above");
+            log(
+                &mut events,
+                n,
+                &[
+                    ("snapshot/mean_return", last.mean_return),
+                    ("snapshot/normalized_score", last.normalized_score),
+                ],
+            )?;
             pb.set_message(msg(&st.snapshots));
             if progress && pb.is_hidden() {
                 println!(
@@ -104,11 +157,22 @@ pub(super) fn train(
         obs = step.obs;
         if done {
             fresh = true;
+            log(
+                &mut events,
+                n,
+                &[
+                    ("sac/episode_return", ep_return),
+                    ("sac/episode_length", ep_len as f64),
+                ],
+            )?;
         }
         let end = n == s.train_steps;
         if end || (done && n - st.last_checkpoint >= s.checkpoint_every) {
             st.last_checkpoint = n;
             st.wall_s = wall0 + t0.elapsed().as_secs_f64();
+            if let Some(e) = &mut events {
+                st.events_len = e.sync()?;
+            }
             write_atomic(&ckpt, &checkpoint_bytes(run)?)?;
             if halt_at.is_some_and(|h| n >= h) && !end {
                 pb.abandon();

@@ -27,6 +27,7 @@ fn tmp(name: &str) -> PathBuf {
 fn args(out: &Path) -> CollectArgs {
     CollectArgs {
         flavour: None,
+        no_tensorboard: false,
         env: "hopper".into(),
         train_steps: None,
         rows: None,
@@ -328,6 +329,34 @@ fn a_resumed_run_equals_an_uninterrupted_one() {
         (v["snapshots"].clone(), v["chosen"].clone())
     };
     assert_eq!(snaps(&a), snaps(&b));
+    // The SAC training's TensorBoard view reads as one curve, the same as
+    // the uninterrupted run's.
+    let (ea, eb) = (
+        crate::tensorboard::read(&crate::tensorboard::event_file(&a), &a),
+        crate::tensorboard::read(&crate::tensorboard::event_file(&b), &b),
+    );
+    assert_eq!(ea, eb);
+    for tag in [
+        "sac/episode_return",
+        "sac/critic_loss",
+        "snapshot/mean_return",
+    ] {
+        let rows = &eb[tag];
+        assert!(
+            !rows.is_empty() && rows.windows(2).all(|w| w[0].0 < w[1].0),
+            "{tag}: {rows:?}"
+        );
+    }
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(b.join("collect.json")).unwrap()).unwrap();
+    let means: Vec<f64> = v["snapshots"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["mean_return"].as_f64().unwrap() as f32 as f64)
+        .collect();
+    let logged: Vec<f64> = eb["snapshot/mean_return"].iter().map(|r| r.1).collect();
+    assert_eq!(logged, means);
     for n in ["medium", "medium-replay", "expert", "medium-expert"] {
         let f = format!("hopper-{n}.hdf5");
         assert_eq!(

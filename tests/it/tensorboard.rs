@@ -17,9 +17,10 @@ use serde_json::Value;
 use support::{dac, fails, ok};
 
 /// `tag -> [(step, value)]` as TensorBoard reads `file`.
-type Scalars = BTreeMap<String, Vec<(u64, f64)>>;
+pub(crate) type Scalars = BTreeMap<String, Vec<(u64, f64)>>;
 
-fn read(file: &Path, d: &Path) -> Scalars {
+/// Reads `file` with TensorBoard's loader (scratch files in `d`).
+pub(crate) fn read(file: &Path, d: &Path) -> Scalars {
     let out = d.join("events.json");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/read_events.py");
     let py = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
@@ -49,7 +50,7 @@ fn read(file: &Path, d: &Path) -> Scalars {
 }
 
 /// The one event file of a run folder.
-fn event_file(run: &Path) -> PathBuf {
+pub(crate) fn event_file(run: &Path) -> PathBuf {
     let files: Vec<PathBuf> = std::fs::read_dir(run)
         .unwrap()
         .map(|e| e.unwrap().path())
