@@ -57,7 +57,16 @@ pub struct BanditOpts {
     pub learners: Vec<String>,
     /// Which picture to draw.
     pub figure: FigureLayout,
+    /// With `Some(n)`: also `bandit.gif`, the learners' samples every `n`
+    /// steps as they train (the learners layout only).
+    pub animate: Option<u64>,
 }
+
+/// Samples per learner in an animation frame.
+pub const FRAME_SAMPLES: usize = 300;
+
+/// One learner's samples at steps 0, n, 2n, ... (and the last step).
+type Frames = Vec<(u64, Vec<[f64; 2]>)>;
 
 /// `bandit.json`: one entry per learner.
 #[derive(Serialize)]
@@ -119,6 +128,8 @@ fn cost_rank(name: &str) -> usize {
 struct Trained {
     result: LearnerResult,
     learner: Learner,
+    /// The animation's frames (empty without `--animate`).
+    frames: Frames,
 }
 
 /// How progress is shown: bars on a terminal, plain lines every 10% when
@@ -175,6 +186,7 @@ impl Reporter {
 /// Runs `dac bandit`: trains, writes `bandit.json` and the picture(s).
 pub fn bandit(opts: BanditOpts) -> Result<()> {
     anyhow::ensure!(opts.steps >= 1, "--steps must be at least 1");
+    anyhow::ensure!(opts.animate != Some(0), "--frame-every must be at least 1");
     anyhow::ensure!(
         opts.dataset <= 3,
         "--dataset must be 0, 1, 2 or 3, got {}",
@@ -260,6 +272,7 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
             soft: None,
         };
         let mut soft = None;
+        let mut frames: Vec<(usize, Frames)> = Vec::new();
         for (j, &(d, k)) in jobs.iter().enumerate() {
             if d != ds {
                 continue;
@@ -269,12 +282,21 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
                 soft = Some(t.learner);
             }
             report.set(LEARNERS[k].0, t.result);
+            frames.push((k, t.frames));
         }
+        frames.sort_by_key(|(k, _)| *k);
         let dir = match opts.figure {
             FigureLayout::Learners => opts.out.clone(),
             FigureLayout::Paper => opts.out.join(format!("dataset-{which}")),
         };
         write_dataset(&dir, &data[ds], &report, soft.as_ref())?;
+        if opts.animate.is_some() {
+            let gif = write_animation(&dir, &data[ds], which, &frames)?;
+            println!(
+                "wrote {} (the learners' samples as they train)",
+                gif.display()
+            );
+        }
         outcomes.push((which, report, soft));
     }
     if opts.figure == FigureLayout::Paper {
@@ -289,8 +311,20 @@ pub fn bandit(opts: BanditOpts) -> Result<()> {
 fn run_job(data: &BanditData, k: usize, opts: &BanditOpts, progress: impl Fn(Progress)) -> Trained {
     let (_, guidance) = LEARNERS[k];
     let seed = opts.seed.wrapping_mul(1000).wrapping_add(k as u64 + 1);
+    // Frames sample with one fixed seed, so a frame differs from the last
+    // only by what the learner learned.
+    let frame_seed = seed ^ 0xf4a3;
+    let mut frames: Frames = Vec::new();
+    let steps = opts.steps;
+    let mut after = |step: u64, l: &Learner| {
+        if let Some(n) = opts.animate
+            && (step.is_multiple_of(n) || step == steps)
+        {
+            frames.push((step, l.sample(FRAME_SAMPLES, frame_seed)));
+        }
+    };
     let (learner, diverged_at_step) =
-        super::learner::train_learner(data, guidance, opts.steps, seed, &progress);
+        super::learner::train_learner_with(data, guidance, opts.steps, seed, &progress, &mut after);
     let samples = learner.sample(BANDIT_SAMPLES, seed ^ 0x5a);
     let (mean_true_reward, in_support) = score_samples(data, &samples);
     let non_finite_samples = samples
@@ -306,6 +340,7 @@ fn run_job(data: &BanditData, k: usize, opts: &BanditOpts, progress: impl Fn(Pro
             diverged_at_step,
         },
         learner,
+        frames,
     }
 }
 
@@ -420,6 +455,93 @@ fn write_dataset(
 const EXTENT: f64 = 1.5;
 /// Samples beyond this are drawn on the edge (the authors clip to 1.45).
 const EDGE: f64 = 1.45;
+
+/// Frames per second of `bandit.gif`.
+const GIF_FPS: u16 = 4;
+
+/// Writes `dir/bandit.gif`, atomically: a frame per recorded step, one
+/// panel per learner with its samples over the behaviour data, the step
+/// in the title. Frames are drawn as the PNG figures are, then quantised
+/// to GIF's 256 colours.
+fn write_animation(
+    dir: &std::path::Path,
+    data: &BanditData,
+    dataset: usize,
+    frames: &[(usize, Frames)],
+) -> Result<PathBuf> {
+    let Some((_, first)) = frames.first() else {
+        anyhow::bail!("--animate: no learner to animate");
+    };
+    let tmp = dir.join(".bandit-frame.png");
+    let mut images = Vec::with_capacity(first.len());
+    for f in 0..first.len() {
+        let step = first[f].0;
+        let panels = frames
+            .iter()
+            .map(|(k, fr)| {
+                let name = LEARNERS[*k].0;
+                BanditPanel {
+                    title: panel_title(name),
+                    sets: vec![SampleSet {
+                        style: *k,
+                        label: panel_title(name),
+                        points: on_plot(&fr[f].1),
+                    }],
+                    contour: None,
+                    behaviour: None,
+                }
+            })
+            .collect::<Vec<_>>();
+        let fig = BanditFigure {
+            title: format!("2-D bandit, dataset {dataset}, step {step}"),
+            behaviour: behaviour(data),
+            columns: panels.len(),
+            panels,
+            extent: EXTENT,
+            ..BanditFigure::default()
+        }
+        .with_square_panels(220);
+        plot::bandit_figure(&tmp, &fig)?;
+        images.push(read_png_rgb(&tmp)?);
+    }
+    let _ = std::fs::remove_file(&tmp);
+    let (w, h, _) = images[0];
+    let mut gif_bytes = Vec::new();
+    {
+        let mut enc =
+            gif::Encoder::new(&mut gif_bytes, w, h, &[]).context("starting bandit.gif")?;
+        enc.set_repeat(gif::Repeat::Infinite)?;
+        for (fw, fh, rgb) in &images {
+            let mut frame = gif::Frame::from_rgb_speed(*fw, *fh, rgb, 10);
+            frame.delay = 100 / GIF_FPS;
+            enc.write_frame(&frame)
+                .context("writing a frame of bandit.gif")?;
+        }
+    }
+    let path = dir.join("bandit.gif");
+    write_atomic(&path, &gif_bytes)?;
+    Ok(path)
+}
+
+/// An 8-bit RGB(A) PNG as `(width, height, rgb)`.
+fn read_png_rgb(path: &std::path::Path) -> Result<(u16, u16, Vec<u8>)> {
+    let file = std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .with_context(|| format!("decoding {}", path.display()))?;
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf)?;
+    let px = match info.color_type {
+        png::ColorType::Rgb => 3,
+        png::ColorType::Rgba => 4,
+        other => anyhow::bail!("{}: colour type {other:?}, expected RGB", path.display()),
+    };
+    let rgb: Vec<u8> = buf[..info.buffer_size()]
+        .chunks(px)
+        .flat_map(|p| [p[0], p[1], p[2]])
+        .collect();
+    Ok((info.width as u16, info.height as u16, rgb))
+}
 
 /// The samples as plot points, clamped to [-EDGE, EDGE]^2.
 fn on_plot(samples: &[[f64; 2]]) -> Vec<(f64, f64)> {

@@ -144,6 +144,19 @@ pub fn train_learner(
     seed: u64,
     progress: &dyn Fn(Progress),
 ) -> (Learner, Option<u64>) {
+    train_learner_with(data, guidance, steps, seed, progress, &mut |_, _| {})
+}
+
+/// [`train_learner`], calling `after` with the step count and the learner
+/// after every step (the animation's frames).
+pub fn train_learner_with(
+    data: &BanditData,
+    guidance: Guidance,
+    steps: u64,
+    seed: u64,
+    progress: &dyn Fn(Progress),
+    after: &mut dyn FnMut(u64, &Learner),
+) -> (Learner, Option<u64>) {
     let mut learner = Learner::new(guidance, steps, seed);
     let bsz = learner.batch_size();
     let mut rows = DistinctRows::new(data.len(), Rng::new(seed ^ 0xb47c4));
@@ -156,6 +169,7 @@ pub fn train_learner(
     };
     let mut first_bad = None;
     let every = (steps / 10).clamp(1, 100);
+    after(0, &learner);
     for step in 0..steps {
         let (idx, rewards) = rows.draw_with_rewards(data, bsz);
         for (i, (&k, &r)) in idx.iter().zip(&rewards).enumerate() {
@@ -167,6 +181,7 @@ pub fn train_learner(
         if first_bad.is_none() && !finite {
             first_bad = Some(step + 1);
         }
+        after(step + 1, &learner);
         if (step + 1).is_multiple_of(every) || step + 1 == steps {
             progress(Progress {
                 step: step + 1,

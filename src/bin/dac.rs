@@ -90,6 +90,13 @@ struct BanditArgs {
     /// denoised and soft samples overlaid; trains on all four datasets).
     #[arg(long, value_enum, default_value_t = FigureArg::Learners)]
     figure: FigureArg,
+    /// Also write bandit.gif: each learner's samples as it trains, a frame
+    /// every --frame-every steps.
+    #[arg(long)]
+    animate: bool,
+    /// Steps between the animation's frames [default: a twentieth of --steps].
+    #[arg(long, requires = "animate")]
+    frame_every: Option<u64>,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -119,6 +126,9 @@ fn main() -> ExitCode {
                 FigureArg::Learners => dac::bandit::FigureLayout::Learners,
                 FigureArg::Paper => dac::bandit::FigureLayout::Paper,
             },
+            animate: a
+                .animate
+                .then(|| a.frame_every.unwrap_or((a.steps / 20).max(1))),
         }),
         Cmd::Dataset {
             cmd: DatasetCmd::Data(cmd),

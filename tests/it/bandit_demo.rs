@@ -40,6 +40,7 @@ fn full_demo_shows_figure_2_on_dataset_0() {
         threads: None,
         learners: vec![],
         figure: FigureLayout::Learners,
+        animate: None,
     })
     .unwrap();
     let report: Value =
@@ -286,6 +287,7 @@ fn paper_layout_draws_four_datasets() {
         threads: Some(2),
         learners: vec!["hard".into(), "soft".into()],
         figure: FigureLayout::Paper,
+        animate: None,
     })
     .unwrap();
     for d in 0..4 {
@@ -314,6 +316,7 @@ fn bad_bandit_arguments_fail_clearly() {
         threads: Some(1),
         learners,
         figure: FigureLayout::Learners,
+        animate: None,
     };
     let e = bandit(mk(7, vec![])).unwrap_err().to_string();
     assert!(e.contains("--dataset"), "{e}");
@@ -334,4 +337,59 @@ fn bad_bandit_arguments_fail_clearly() {
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(err.contains(args[1]) || err.contains(args[2]), "{err}");
     }
+}
+
+#[test]
+fn animate_writes_a_gif_of_the_learners_training_and_changes_nothing_else() {
+    let opts = |out: PathBuf, animate| BanditOpts {
+        dataset: 1,
+        steps: 200,
+        seed: 3,
+        out,
+        threads: Some(2),
+        learners: vec!["bc".into(), "soft".into()],
+        figure: FigureLayout::Learners,
+        animate,
+    };
+    let (plain, anim) = (tmp("plain"), tmp("animated"));
+    bandit(opts(plain.clone(), None)).unwrap();
+    bandit(opts(anim.clone(), Some(50))).unwrap();
+    assert!(!plain.join("bandit.gif").exists());
+    // The learners train and sample as without the animation.
+    for f in ["bandit.json", "bandit.png"] {
+        assert_eq!(
+            std::fs::read(plain.join(f)).unwrap(),
+            std::fs::read(anim.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    // Frames at steps 0, 50, ..., 200: five, all the same size, each
+    // different from the one before (the samples move as they learn).
+    let file = std::fs::File::open(anim.join("bandit.gif")).unwrap();
+    let mut decode = gif::DecodeOptions::new();
+    decode.set_color_output(gif::ColorOutput::RGBA);
+    let mut dec = decode.read_info(file).unwrap();
+    let (w, h) = (dec.width(), dec.height());
+    let mut frames = Vec::new();
+    while let Some(f) = dec.read_next_frame().unwrap() {
+        assert_eq!((f.width, f.height), (w, h));
+        assert_eq!(f.delay, 25, "4 frames per second");
+        frames.push(f.buffer.to_vec());
+    }
+    assert_eq!(frames.len(), 5);
+    for k in 1..frames.len() {
+        let changed = frames[k]
+            .chunks(4)
+            .zip(frames[k - 1].chunks(4))
+            .filter(|(a, b)| a != b)
+            .count();
+        assert!(
+            changed > 100,
+            "frame {k} differs from frame {} in {changed} pixels",
+            k - 1
+        );
+    }
+    // A frame every 0 steps is refused.
+    let e = bandit(opts(tmp("zero"), Some(0))).unwrap_err().to_string();
+    assert!(e.contains("--frame-every"), "{e}");
 }
