@@ -482,3 +482,47 @@ fn the_five_appendix_presets_train_and_evaluate() {
         }
     }
 }
+
+#[test]
+fn a_kitchen_file_without_timeouts_ends_episodes_at_its_terminals() {
+    // D4RL's kitchen files have no `timeouts` (and no next_observations):
+    // a demonstration ends at its terminal row.
+    let d = dir("no-timeouts");
+    let src = collected(&d, "kitchen", 600, None);
+    let file = d.join("kitchen-complete-v0.hdf5");
+    std::fs::copy(&src, &file).unwrap();
+    let py = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+    let script = "import sys, h5py, numpy as np\n\
+                  f = h5py.File(sys.argv[1], 'r+')\n\
+                  del f['timeouts']; del f['next_observations']\n\
+                  t = np.zeros(600, bool); t[[199, 399, 599]] = True\n\
+                  del f['terminals']; f['terminals'] = t\n";
+    let o = Command::new(py)
+        .args(["-c", script])
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_str(&ok(&dac(
+        &["dataset", "info", file.to_str().unwrap(), "--json"],
+        &[],
+    )))
+    .unwrap();
+    assert_eq!(v["timeouts"], 0, "{v}");
+    assert_eq!(v["terminals"], 3, "{v}");
+    assert_eq!(v["episodes"], 3, "{v}");
+    // Terminal rows stay (mask 0); only the file's last row goes (with no
+    // next_observations it has no next state), as for every D4RL file.
+    assert_eq!(v["transitions"], 599, "{v}");
+    assert_eq!(v["identity"]["preset"], "kitchen-complete", "{v}");
+    let cfg = small_config(&d);
+    let out = d.join("run");
+    run(&train_line(
+        &file,
+        &cfg,
+        &out,
+        &["--steps", "100", "--eval-episodes", "1"],
+    ));
+    let c = dac::train::settings::read_config(&out).unwrap();
+    assert_eq!(c.dac.diffusion_steps, 50, "the kitchen-complete preset");
+}
