@@ -130,11 +130,15 @@ class Dataset:
         self._inner = inner
 
     @staticmethod
-    def from_file(path: "str | os.PathLike[str]", env: Optional[str] = None) -> "Dataset":
+    def from_file(
+        path: "str | os.PathLike[str]", env: Optional[str] = None, flavour: Optional[str] = None
+    ) -> "Dataset":
         """A D4RL HDF5 file or a Minari dataset folder (the task, preset and
         environment come from its metadata or name; `env` names the task
-        where neither says it)."""
-        return Dataset(_dac.Dataset.from_file(Path(path), env))
+        where neither says it; `flavour`, "d4rl" or "gym-v1", the pen's or
+        kitchen's rules, as `dac train --flavour`)."""
+        inner = _dac.Dataset.from_file(Path(path), env)
+        return Dataset(inner.with_flavour(flavour) if flavour else inner)
 
     @staticmethod
     def from_arrays(
@@ -147,6 +151,7 @@ class Dataset:
         env: Optional[str] = None,
         name: Optional[str] = None,
         folder: "Optional[str | os.PathLike[str]]" = None,
+        flavour: Optional[str] = None,
     ) -> "Dataset":
         """Transitions as arrays: observations and next_observations (N,
         obs_dim), actions (N, act_dim), rewards (N,), terminals and timeouts
@@ -156,7 +161,8 @@ class Dataset:
         The arrays are written to `folder/<name>.hdf5` (a D4RL-layout file;
         default: a new folder under the system's temporary directory), the
         file `fit` trains on; `name` is how dac recognises the task and
-        preset, as for any file (default: `<env>-arrays`)."""
+        preset, as for any file (default: `<env>-arrays`); `flavour` as in
+        `from_file`."""
         obs = _float_rows("observations", observations, 2)
         act = _float_rows("actions", actions, 2)
         rew = _float_rows("rewards", rewards, 1)
@@ -168,7 +174,7 @@ class Dataset:
         inner = _dac.Dataset.from_arrays(
             obs, act, rew, nxt, term, tout, env, name, None if folder is None else Path(folder)
         )
-        return Dataset(inner)
+        return Dataset(inner.with_flavour(flavour) if flavour else inner)
 
     @staticmethod
     def from_minari(dataset: Any, folder: "Optional[str | os.PathLike[str]]" = None) -> "Dataset":
@@ -209,7 +215,9 @@ class Dataset:
             if name in env_id.lower().replace("_", ""):
                 task = t
         ds_id = getattr(dataset.spec, "dataset_id", "minari").replace("/", "-")
-        return Dataset.from_arrays(**arrays, env=task or "custom", name=ds_id, folder=folder)
+        # gymnasium-robotics' pen and kitchen: their gym-v1 flavour.
+        flavour = "gym-v1" if task in ("pen", "kitchen") else None
+        return Dataset.from_arrays(**arrays, env=task or "custom", name=ds_id, folder=folder, flavour=flavour)
 
     def info(self) -> dict:
         """What `dac dataset info --json` prints, as a dict."""
@@ -219,6 +227,11 @@ class Dataset:
     def path(self) -> Path:
         """The file `fit` trains on."""
         return Path(self._inner.path)
+
+    @property
+    def flavour(self) -> Optional[str]:
+        """The pen's or kitchen's rules given (`d4rl`, `gym-v1`), if any."""
+        return self._inner.flavour
 
     @property
     def obs_dim(self) -> int:

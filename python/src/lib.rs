@@ -256,6 +256,8 @@ fn env_maker(make: Py<PyAny>, task: Task) -> EnvMaker {
 struct Dataset {
     path: PathBuf,
     env: Option<String>,
+    /// The pen's or kitchen's rules (`d4rl`, `gym-v1`), when given.
+    flavour: Option<String>,
     rows: usize,
     obs_dim: usize,
     act_dim: usize,
@@ -280,6 +282,7 @@ impl Dataset {
             act_dim: raw.act_dim,
             path,
             env,
+            flavour: None,
         })
     }
 
@@ -377,10 +380,35 @@ impl Dataset {
         Ok(Dataset {
             path,
             env,
+            flavour: None,
             rows: n,
             obs_dim,
             act_dim,
         })
+    }
+
+    /// The same dataset evaluated in the pen's or kitchen's `flavour`
+    /// (`d4rl` or `gym-v1`; `dac train --flavour`).
+    fn with_flavour(&self, flavour: String) -> PyResult<Dataset> {
+        if dac::task::manipulation::ManipFlavour::parse(&flavour).is_none() {
+            return Err(value_err(format!(
+                "unknown flavour '{flavour}' (choose d4rl or gym-v1)"
+            )));
+        }
+        Ok(Dataset {
+            path: self.path.clone(),
+            env: self.env.clone(),
+            flavour: Some(flavour),
+            rows: self.rows,
+            obs_dim: self.obs_dim,
+            act_dim: self.act_dim,
+        })
+    }
+
+    /// The flavour given, if any.
+    #[getter]
+    fn flavour(&self) -> Option<String> {
+        self.flavour.clone()
     }
 
     /// What `dac dataset info --json` prints, as a JSON string.
@@ -676,6 +704,7 @@ impl Learner {
         let args = TrainArgs {
             dataset: Some(dataset.path.clone()),
             env: dataset.env.clone(),
+            flavour: dataset.flavour.clone(),
             preset: self.preset.clone(),
             protocol,
             threads: self.threads,

@@ -195,3 +195,32 @@ def test_ctrl_c_stops_fit_within_a_second_and_the_newest_checkpoint_loads(tmp_pa
     assert late < 1.0, late
     m = dac.DAC.load(out)
     assert m.step > 0 and m.step % 500 == 0
+
+
+def test_a_kitchen_dataset_in_the_gym_flavour(tmp_path):
+    # Minari's flattened kitchen observation (81 = 11 + 11 + 59 for the
+    # complete tasks): from arrays it needs flavour="gym-v1", as
+    # `dac train --flavour gym-v1` does; without it the size is refused.
+    rng = np.random.default_rng(0)
+    n = 300
+    cols = dict(
+        observations=rng.normal(size=(n, 81)).astype(np.float32),
+        actions=rng.uniform(-1, 1, size=(n, 9)).astype(np.float32),
+        rewards=np.zeros(n, np.float32),
+        next_observations=rng.normal(size=(n, 81)).astype(np.float32),
+        terminals=np.zeros(n, bool),
+    )
+    m = dac.DAC(seed=0, threads=1, **SMALL)
+    plain = dac.Dataset.from_arrays(**cols, env="kitchen", name="kitchen-arrays", folder=tmp_path)
+    with pytest.raises(dac.DacError, match="gives 60 .*--flavour gym-v1"):
+        m.fit(plain, n_steps=20, eval_every=20, eval_episodes=1, log_every=20, log_dir=tmp_path / "bad")
+    ds = dac.Dataset.from_arrays(
+        **cols, env="kitchen", name="kitchen-arrays-gym", folder=tmp_path, flavour="gym-v1"
+    )
+    assert ds.flavour == "gym-v1"
+    h = m.fit(ds, n_steps=20, eval_every=20, eval_episodes=1, log_every=20, log_dir=tmp_path / "run")
+    assert h["eval"][0]["tasks_completed"] == 0.0
+    cfg = (tmp_path / "run" / "config.toml").read_text()
+    assert 'flavour = "gym-v1"' in cfg and "obs_dim = 81" in cfg
+    with pytest.raises(ValueError, match="unknown flavour 'gym-v9'"):
+        dac.Dataset.from_arrays(**cols, env="kitchen", name="x", folder=tmp_path, flavour="gym-v9")
