@@ -50,7 +50,9 @@ pub struct Panel {
     /// Logarithmic x axis (non-positive x skipped); ignored by
     /// [`curves_figure`], which uses the figure's `log_x`.
     pub log_x: bool,
-    /// Logarithmic y axis (non-positive y skipped).
+    /// Logarithmic y axis (non-positive y skipped); drawn linear when the
+    /// values span less than a factor of 10, where a log axis would show no
+    /// tick at all.
     pub log_y: bool,
 }
 
@@ -223,10 +225,18 @@ fn draw_panel(
         let xs = pts().filter(|p| p.1.is_finite()).map(|p| p.0);
         axis_range(finite_range(xs, log_x), log_x, 0.03)
     });
-    let ys = pts()
+    let ys: Vec<f64> = pts()
         .filter(|p| p.0.is_finite() && (!log_x || p.0 > 0.0))
-        .map(|p| p.1);
-    let (y0, y1) = axis_range(finite_range(ys, log_y), log_y, 0.05);
+        .map(|p| p.1)
+        .collect();
+    let (mut y0, mut y1) = axis_range(finite_range(ys.iter().copied(), log_y), log_y, 0.05);
+    // A log axis spanning less than a factor of 10 has no power of its base
+    // inside it, so no tick labels: such a panel is drawn linear instead.
+    let log_y = log_y && y1 / y0 >= 10.0;
+    if panel.log_y && !log_y {
+        let positive = ys.iter().copied().filter(|y| *y > 0.0);
+        (y0, y1) = axis_range(finite_range(positive, false), false, 0.05);
+    }
     let (bx, by) = (log_base(x0, x1), log_base(y0, y1));
     let (lx, ly) = ((x0..x1).log_scale().base(bx), (y0..y1).log_scale().base(by));
     match (log_x, log_y) {

@@ -524,3 +524,32 @@ fn colormap_runs_from_dark_to_bright() {
     assert_eq!(colormap(-1.0), colormap(0.0));
     assert_eq!(colormap(f64::NAN), colormap(0.0));
 }
+
+#[test]
+fn a_log_panel_spanning_less_than_a_decade_is_drawn_linear() {
+    // Critic losses between 5 and 7 on a log axis would show no tick (no
+    // power of the base inside): the panel is the linear one, pixel for
+    // pixel; a wide range stays logarithmic.
+    let mk = |log_y, lo, hi| CurvesFigure {
+        panels: vec![Panel {
+            series: vec![Series::new("loss", vec![(0.0, lo), (8.0, hi)])],
+            log_y,
+            ..Panel::default()
+        }],
+        width: 500,
+        height: 300,
+        ..CurvesFigure::default()
+    };
+    let draw = |name: &str, f: &CurvesFigure| {
+        let path = tmp(name);
+        let frames = curves::render_curves(&path, f).unwrap();
+        (frames[0].y, load(&path))
+    };
+    let (log_frame, log_img) = draw("narrow-log.png", &mk(true, 5.0, 7.0));
+    let (lin_frame, lin_img) = draw("narrow-lin.png", &mk(false, 5.0, 7.0));
+    assert_eq!(log_frame, lin_frame);
+    assert!(log_img == lin_img, "the narrow log panel is the linear one");
+    let (wide_log, _) = draw("wide-log.png", &mk(true, 0.1, 100.0));
+    let (wide_lin, _) = draw("wide-lin.png", &mk(false, 0.1, 100.0));
+    assert_ne!(wide_log, wide_lin, "a wide range stays logarithmic");
+}
