@@ -2,6 +2,10 @@
 //! target's folder, which is synced and renamed over the target, then the
 //! folder is synced. A reader sees the old file or the new one, never a
 //! part, and a killed writer leaves at most a stray temporary file.
+//!
+//! Append-only logs (a run's CSV files, its TensorBoard events) are the
+//! other kind: a checkpoint records their length, and a resumed run cuts
+//! them back to it ([`reopen_cut`]).
 
 use std::path::{Path, PathBuf};
 
@@ -18,6 +22,28 @@ fn temp_path(path: &Path) -> Result<(PathBuf, PathBuf)> {
     let name = path.file_name().context("a file name")?.to_string_lossy();
     let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
     Ok((dir, tmp))
+}
+
+/// Opens the append-only file `path` for appending after cutting it to
+/// `len` bytes, the length a checkpoint recorded (what was written after
+/// that checkpoint is dropped); a file shorter than that is an error.
+pub fn reopen_cut(path: &Path, len: u64) -> Result<std::fs::File> {
+    use std::io::{Seek, SeekFrom};
+    let mut file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    let have = file.metadata()?.len();
+    if have < len {
+        anyhow::bail!(
+            "{}: {have} bytes, shorter than the {len} recorded in the checkpoint",
+            path.display()
+        );
+    }
+    file.set_len(len)?;
+    file.seek(SeekFrom::End(0))?;
+    Ok(file)
 }
 
 /// Writes `path` atomically with `write`, which gets the temporary file's

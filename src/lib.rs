@@ -14,7 +14,6 @@
 //! - [`progress`]: the commands' progress bars.
 //! - [`runlock`]: one writer per run folder.
 //! - [`runtime`]: the thread pool, freed-memory and subnormal settings.
-//! - [`tboard`]: TensorBoard event files (the CSV logs' scalars).
 //! - [`tensor`]: dense column-major matrices on faer, SIMD element kernels, the RNG.
 //!
 //! Floor 1:
@@ -22,6 +21,7 @@
 //! - [`plot`]: the PNG figures.
 //! - [`task`]: the tasks `dac` knows, their sizes and score references, and what a
 //!   dataset is (Minari metadata, D4RL names, maze maps; section 11).
+//! - [`tboard`]: TensorBoard event files (the CSV logs' scalars).
 //!
 //! Floor 2:
 //! - [`data`]: D4RL and Minari files, the Q-learning view, batches (section 6).
@@ -37,7 +37,8 @@
 //!
 //! Floor 5:
 //! - [`env`]: environments: the bandit, the MuJoCo locomotion tasks, AntMaze in
-//!   its D4RL and gymnasium-robotics flavours (section 10), the scripted navigator.
+//!   its D4RL and gymnasium-robotics flavours (section 10), the scripted navigator,
+//!   Adroit pen and Franka Kitchen (section 12).
 //!
 //! Floor 6:
 //! - [`train`]: `dac train` and `dac eval`: the protocol of section 7, checkpoints,
@@ -56,13 +57,13 @@ pub mod checksum;
 pub mod progress;
 pub mod runlock;
 pub mod runtime;
-pub mod tboard;
 pub mod tensor;
 
 // Floor 1.
 pub mod autograd;
 pub mod plot;
 pub mod task;
+pub mod tboard;
 
 // Floor 2.
 pub mod data;

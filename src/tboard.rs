@@ -21,10 +21,12 @@
 //! length a checkpoint recorded when a run resumes, so a resumed run's file
 //! reads as one curve with every step once.
 
-use std::io::{Seek, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
+
+use crate::atomic::reopen_cut;
 
 /// The version string of the first record.
 pub const FILE_VERSION: &str = "brain.Event:2";
@@ -134,20 +136,7 @@ impl EventFile {
     /// Opens `path` for appending after cutting it to `len` bytes (the
     /// records written after the checkpoint a resumed run starts from).
     pub fn resume(path: PathBuf, len: u64) -> Result<EventFile> {
-        let mut file = std::fs::OpenOptions::new()
-            .read(true)
-            .write(true)
-            .open(&path)
-            .with_context(|| format!("opening {}", path.display()))?;
-        let have = file.metadata()?.len();
-        if have < len {
-            bail!(
-                "{}: {have} bytes, shorter than the {len} recorded in the checkpoint",
-                path.display()
-            );
-        }
-        file.set_len(len)?;
-        file.seek(std::io::SeekFrom::End(0))?;
+        let file = reopen_cut(&path, len)?;
         Ok(EventFile { file, path })
     }
 

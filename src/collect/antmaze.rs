@@ -16,10 +16,11 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 
 use crate::atomic::write_atomic_with;
-use crate::data::d4rl::{self, Columns, Extras, MetaValue, RawDataset};
+use crate::data::d4rl::{self, MetaValue};
 use crate::env::Env;
 use crate::env::antmaze::AntMaze;
 use crate::env::navigator::Navigator;
+use crate::sac::replay::{Replay, Transition};
 use crate::task::{AntMazeSpec, Flavour, Maze};
 use crate::tensor::Rng;
 
@@ -69,15 +70,9 @@ pub fn collect_antmaze(
     let mut nav = Navigator::new(&env)?;
     let mut rng = Rng::new(seed ^ 0xa17_3a2e);
     let cells = maze.free_cells();
-    let mut raw = RawDataset {
-        obs_dim: 29,
-        act_dim: 8,
-        ..RawDataset::default()
-    };
-    let mut next_obs = Vec::new();
-    let (mut qpos_rows, mut qvel_rows) = (Vec::new(), Vec::new());
+    let mut rec = Replay::new(29, 8, env.qpos().len(), env.qvel().len());
     let (mut episodes, mut successes) = (0usize, 0usize);
-    while raw.len < rows {
+    while rec.len < rows {
         let mut obs = env.reset(rng.next_u64());
         if rng.uniform(0.0, 1.0) < 0.5 {
             let c = spec.cell_centre(cells[rng.below(cells.len())]);
@@ -93,7 +88,7 @@ pub fn collect_antmaze(
             target = spec.cell_centre(cells[rng.below(cells.len())]);
         }
         episodes += 1;
-        loop {
+        while rec.len < rows {
             if !to_goal {
                 let xy = env.xy();
                 if ((xy[0] - target[0]).powi(2) + (xy[1] - target[1]).powi(2)).sqrt() < 1.0 {
@@ -104,49 +99,40 @@ pub fn collect_antmaze(
             for x in &mut a {
                 *x = (*x + ACTION_NOISE * rng.normal()).clamp(-1.0, 1.0);
             }
-            qpos_rows.extend(env.qpos().iter().map(|&v| v as f32));
-            qvel_rows.extend(env.qvel().iter().map(|&v| v as f32));
+            let (qpos, qvel) = (env.qpos().to_vec(), env.qvel().to_vec());
             let st = env.step(&a)?;
-            raw.observations.extend(obs.iter().map(|&v| v as f32));
-            raw.actions.extend(a.iter().map(|&v| v as f32));
-            raw.rewards.push(st.reward as f32);
-            next_obs.extend(st.obs.iter().map(|&v| v as f32));
-            raw.len += 1;
-            let full = raw.len >= rows;
-            raw.terminals.push(st.terminated);
-            raw.timeouts.push(!st.terminated && (st.truncated || full));
+            rec.push(&Transition {
+                obs: &obs,
+                act: &a,
+                rew: st.reward,
+                next_obs: &st.obs,
+                terminated: st.terminated,
+                truncated: st.truncated && !st.terminated,
+                qpos: &qpos,
+                qvel: &qvel,
+            });
             successes += st.terminated as usize;
-            let done = st.done();
-            obs = st.obs;
-            if done || full {
+            if st.done() {
                 break;
             }
+            obs = st.obs;
         }
     }
-    raw.next_observations = Some(next_obs);
-    let extras = Extras {
-        qpos: Some(Columns {
-            cols: 15,
-            data: qpos_rows,
-        }),
-        qvel: Some(Columns {
-            cols: 14,
-            data: qvel_rows,
-        }),
-        metadata: vec![
-            (
-                "algorithm".into(),
-                MetaValue::Str("dac scripted navigator (trot gait, BFS waypoints)".into()),
-            ),
-            ("maze".into(), MetaValue::Str(maze.name().into())),
-            ("flavour".into(), MetaValue::Str(spec.flavour.name().into())),
-            (
-                "goal".into(),
-                MetaValue::F32s(vec![goal[0] as f32, goal[1] as f32]),
-            ),
-            ("seed".into(), MetaValue::I64(seed as i64)),
-        ],
-    };
+    // The row budget's cut: the last row a timeout unless terminal.
+    let (raw, mut extras) = rec.to_d4rl(rec.len);
+    extras.metadata = vec![
+        (
+            "algorithm".into(),
+            MetaValue::Str("dac scripted navigator (trot gait, BFS waypoints)".into()),
+        ),
+        ("maze".into(), MetaValue::Str(maze.name().into())),
+        ("flavour".into(), MetaValue::Str(spec.flavour.name().into())),
+        (
+            "goal".into(),
+            MetaValue::F32s(vec![goal[0] as f32, goal[1] as f32]),
+        ),
+        ("seed".into(), MetaValue::I64(seed as i64)),
+    ];
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let file = out.join(collection_name(maze));
     write_atomic_with(&file, |tmp| d4rl::write(tmp, &raw, &extras))?;

@@ -22,8 +22,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 
 use crate::atomic::write_atomic_with;
-use crate::data::d4rl::{self, Columns, Extras, MetaValue, RawDataset};
+use crate::data::d4rl::{self, MetaValue};
 use crate::env::make_sim_envs;
+use crate::sac::replay::{Replay, Transition};
 use crate::task::manipulation::{KITCHEN_COMPLETE_TASKS, KitchenSpec, ManipFlavour, PenSpec};
 use crate::task::{SimSpec, Task};
 use crate::tensor::Rng;
@@ -83,70 +84,56 @@ pub fn collect_scripted(
         _ => SimSpec::Kitchen(KitchenSpec::new(flavour, &KITCHEN_COMPLETE_TASKS)),
     };
     let mut env = make_sim_envs(&sim, 1, 0)?.remove(0);
-    let (od, ad) = (env.obs_dim(), env.act_dim());
-    let (nq, nv) = (env.qpos().len(), env.qvel().len());
+    let ad = env.act_dim();
     let mut rng = Rng::new(seed ^ 0x5c41_97ed);
-    let mut raw = RawDataset {
-        obs_dim: od,
-        act_dim: ad,
-        ..RawDataset::default()
-    };
-    let mut next_obs = Vec::new();
-    let (mut qpos_rows, mut qvel_rows) = (Vec::new(), Vec::new());
+    let mut rec = Replay::new(env.obs_dim(), ad, env.qpos().len(), env.qvel().len());
     let (mut episodes, mut terminals, mut successes) = (0, 0, 0);
-    while raw.len < rows {
+    while rec.len < rows {
         let mut obs = env.reset(rng.next_u64());
         let mut x = vec![0.0; ad];
         episodes += 1;
-        loop {
+        while rec.len < rows {
             for v in &mut x {
                 *v += -THETA * *v + SIGMA * rng.normal();
             }
             let a: Vec<f64> = x.iter().map(|v| v.clamp(-1.0, 1.0)).collect();
-            qpos_rows.extend(env.qpos().iter().map(|&v| v as f32));
-            qvel_rows.extend(env.qvel().iter().map(|&v| v as f32));
+            let (qpos, qvel) = (env.qpos().to_vec(), env.qvel().to_vec());
             let st = env.step(&a)?;
-            raw.observations.extend(obs.iter().map(|&v| v as f32));
-            raw.actions.extend(a.iter().map(|&v| v as f32));
-            raw.rewards.push(st.reward as f32);
-            next_obs.extend(st.obs.iter().map(|&v| v as f32));
-            raw.len += 1;
-            let full = raw.len >= rows;
-            raw.terminals.push(st.terminated);
-            raw.timeouts.push(!st.terminated && (st.truncated || full));
+            rec.push(&Transition {
+                obs: &obs,
+                act: &a,
+                rew: st.reward,
+                next_obs: &st.obs,
+                terminated: st.terminated,
+                // A terminal row is no timeout (gym-v1's last kitchen step
+                // can be both).
+                truncated: st.truncated && !st.terminated,
+                qpos: &qpos,
+                qvel: &qvel,
+            });
             terminals += st.terminated as usize;
             successes += match task {
                 Task::Kitchen => (st.reward > 0.0) as usize,
                 _ => st.success as usize,
             };
-            let done = st.done();
-            obs = st.obs;
-            if done || full {
+            if st.done() {
                 break;
             }
+            obs = st.obs;
         }
     }
-    raw.next_observations = Some(next_obs);
-    let extras = Extras {
-        qpos: Some(Columns {
-            cols: nq,
-            data: qpos_rows,
-        }),
-        qvel: Some(Columns {
-            cols: nv,
-            data: qvel_rows,
-        }),
-        metadata: vec![
-            (
-                "algorithm".into(),
-                MetaValue::Str(format!(
-                    "dac scripted policy (Ornstein-Uhlenbeck actions, theta {THETA}, sigma {SIGMA})"
-                )),
-            ),
-            ("flavour".into(), MetaValue::Str(flavour.name().into())),
-            ("seed".into(), MetaValue::I64(seed as i64)),
-        ],
-    };
+    // The row budget's cut: the last row a timeout unless terminal.
+    let (raw, mut extras) = rec.to_d4rl(rec.len);
+    extras.metadata = vec![
+        (
+            "algorithm".into(),
+            MetaValue::Str(format!(
+                "dac scripted policy (Ornstein-Uhlenbeck actions, theta {THETA}, sigma {SIGMA})"
+            )),
+        ),
+        ("flavour".into(), MetaValue::Str(flavour.name().into())),
+        ("seed".into(), MetaValue::I64(seed as i64)),
+    ];
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let file = out.join(scripted_name(task, flavour));
     write_atomic_with(&file, |tmp| d4rl::write(tmp, &raw, &extras))?;

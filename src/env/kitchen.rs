@@ -219,15 +219,22 @@ impl Kitchen {
             .collect()
     }
 
+    /// Draws per observation: robot qpos and qvel (9 + 9), object qpos
+    /// (21), object qvel (D4RL 21, gymnasium-robotics 20).
+    fn noise_len(&self) -> usize {
+        match self.spec.flavour {
+            ManipFlavour::D4rl => 60,
+            ManipFlavour::GymV1 => 59,
+        }
+    }
+
     /// Draws the noise of a new observation and builds it.
     fn observe(&mut self) {
         let d4rl = self.spec.flavour == ManipFlavour::D4rl;
         let (robot_ratio, obj_ratio) = if d4rl { (0.1, 0.1) } else { (0.01, 0.0005) };
-        let n_obj_vel = if d4rl { 21 } else { 20 };
+        let draws = self.noise_len();
         let rng = &mut self.sim.rng;
-        self.noise = (0..(9 + 9 + 21 + n_obj_vel))
-            .map(|_| rng.uniform(-1.0, 1.0))
-            .collect();
+        self.noise = (0..draws).map(|_| rng.uniform(-1.0, 1.0)).collect();
         let u = &self.noise;
         let (qpos, qvel) = (self.sim.data.qpos(), self.sim.data.qvel());
         let robot_qpos: Vec<f64> = (0..9)
@@ -281,15 +288,6 @@ impl Kitchen {
         }
         self.obs = obs;
     }
-
-    /// The positions tasks are judged on: the noisy observed ones (D4RL)
-    /// or the simulator's (gymnasium-robotics).
-    fn judged_qpos(&self) -> Vec<f64> {
-        match self.spec.flavour {
-            ManipFlavour::D4rl => self.obs[..30].to_vec(),
-            ManipFlavour::GymV1 => self.sim.data.qpos().to_vec(),
-        }
-    }
 }
 
 impl Env for Kitchen {
@@ -332,10 +330,15 @@ impl Env for Kitchen {
             self.sim.data.step();
         }
         self.observe();
-        let judged = self.judged_qpos();
+        // The positions tasks are judged on: the noisy observed ones
+        // (D4RL) or the simulator's (gymnasium-robotics).
+        let judged: &[f64] = match self.spec.flavour {
+            ManipFlavour::D4rl => &self.obs[..30],
+            ManipFlavour::GymV1 => self.sim.data.qpos(),
+        };
         let mut reward = 0.0;
         for (k, t) in self.spec.tasks.iter().enumerate() {
-            if self.remaining[k] && t.done_in(&judged) {
+            if self.remaining[k] && t.done_in(judged) {
                 reward += 1.0;
                 self.done[k] = true;
                 if self.spec.remove_completed {
@@ -415,14 +418,5 @@ impl Env for Kitchen {
         self.obs = e[o..o + self.spec.obs_dim()].to_vec();
         self.noise = e[o + self.spec.obs_dim()..].to_vec();
         Ok(())
-    }
-}
-
-impl Kitchen {
-    fn noise_len(&self) -> usize {
-        match self.spec.flavour {
-            ManipFlavour::D4rl => 60,
-            ManipFlavour::GymV1 => 59,
-        }
     }
 }

@@ -213,6 +213,21 @@ impl Pen {
         }
     }
 
+    /// The 45-d observation of a reading of the current state.
+    fn observation_of(&self, r: &Reading) -> Vec<f64> {
+        let d = &self.sim.data;
+        let eps = d.site_xpos()[self.ids.eps_ball];
+        let mut obs = Vec::with_capacity(45);
+        obs.extend_from_slice(&d.qpos()[..24]);
+        obs.extend_from_slice(&r.pos);
+        obs.extend_from_slice(&d.qvel()[24..]);
+        obs.extend_from_slice(&r.orien);
+        obs.extend_from_slice(&r.target);
+        obs.extend_from_slice(&sub(r.pos, eps));
+        obs.extend_from_slice(&sub(r.orien, r.target));
+        obs
+    }
+
     /// Whether the pen is within 0.075 of the point with orientation
     /// similarity above 0.95 in the current state.
     pub fn goal_achieved(&self) -> bool {
@@ -278,7 +293,7 @@ impl Env for Pen {
         let truncated = !terminated && self.sim.steps >= self.spec.max_episode_steps;
         self.sim.running = !(terminated || truncated);
         Ok(Step {
-            obs: self.observation(),
+            obs: self.observation_of(&r),
             reward,
             terminated,
             truncated,
@@ -287,18 +302,7 @@ impl Env for Pen {
     }
 
     fn observation(&self) -> Vec<f64> {
-        let r = self.read();
-        let d = &self.sim.data;
-        let eps = d.site_xpos()[self.ids.eps_ball];
-        let mut obs = Vec::with_capacity(45);
-        obs.extend_from_slice(&d.qpos()[..24]);
-        obs.extend_from_slice(&r.pos);
-        obs.extend_from_slice(&d.qvel()[24..]);
-        obs.extend_from_slice(&r.orien);
-        obs.extend_from_slice(&r.target);
-        obs.extend_from_slice(&sub(r.pos, eps));
-        obs.extend_from_slice(&sub(r.orien, r.target));
-        obs
+        self.observation_of(&self.read())
     }
 
     fn qpos(&self) -> &[f64] {

@@ -7,12 +7,14 @@ use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
 use super::checkpoint::{EvalRow, LoopState};
+use super::eval::has_success;
 use super::online::{Online, OnlineEpisode};
 use super::settings::{FINAL_EVALS, RunConfig, RunSettings};
+use crate::atomic::reopen_cut;
 use crate::dac::StepStats;
 use crate::plot::{CurvesFigure, Panel, Series, curves_figure};
 use crate::task::Task;
@@ -84,21 +86,30 @@ pub(crate) const EVAL_HEADER_GYM_SUCCESS: &str = "step,mean_return,median_return
 /// tasks done.
 pub(crate) const EVAL_HEADER_KITCHEN: &str = "step,mean_return,median_return,std_return,min_return,max_return,normalized_score,success_rate,tasks_completed\n";
 
+/// Whether the run's score figure is a success rate in percent rather than
+/// a D4RL normalised score: the gym mazes without Minari references.
+fn scores_success_percent(run: &RunSettings) -> bool {
+    run.antmaze.as_ref().is_some_and(|a| !a.flavour.is_d4rl()) && run.scores_success()
+}
+
 pub(crate) fn eval_header(run: &RunSettings) -> &'static str {
-    match &run.antmaze {
-        Some(a) if !a.flavour.is_d4rl() && run.scores_success() => EVAL_HEADER_GYM_SUCCESS,
-        Some(_) => EVAL_HEADER_SUCCESS,
-        None if run.env == Task::Kitchen => EVAL_HEADER_KITCHEN,
-        None if run.env == Task::Pen => EVAL_HEADER_SUCCESS,
-        None => EVAL_HEADER,
+    if scores_success_percent(run) {
+        EVAL_HEADER_GYM_SUCCESS
+    } else if run.env == Task::Kitchen {
+        EVAL_HEADER_KITCHEN
+    } else if has_success(run.env) {
+        EVAL_HEADER_SUCCESS
+    } else {
+        EVAL_HEADER
     }
 }
 
 /// The name of the score figure in curves and messages.
 pub(crate) fn score_label(run: &RunSettings) -> &'static str {
-    match &run.antmaze {
-        Some(a) if !a.flavour.is_d4rl() && run.scores_success() => "success (%)",
-        _ => "normalised score",
+    if scores_success_percent(run) {
+        "success (%)"
+    } else {
+        "normalised score"
     }
 }
 pub(crate) const ONLINE_HEADER: &str = "step,episode,return,normalized_score,length,terminated\n";
@@ -158,16 +169,11 @@ pub(crate) fn online_scalars(e: &OnlineEpisode) -> Vec<(String, f64)> {
 
 /// The name of the score column of `eval.csv` (its seventh).
 pub(crate) fn score_column(run: &RunSettings) -> &'static str {
-    eval_header(run)
-        .split(',')
-        .nth(6)
-        .map_or("normalized_score", |c| {
-            if c == "success_percent" {
-                "success_percent"
-            } else {
-                "normalized_score"
-            }
-        })
+    if scores_success_percent(run) {
+        "success_percent"
+    } else {
+        "normalized_score"
+    }
 }
 
 pub(crate) fn metrics_line(step: u64, s: &StepStats) -> String {
@@ -211,23 +217,8 @@ impl Csv {
     /// Opens for appending after cutting to `len` bytes (rows written
     /// after the checkpoint a resumed run starts from are dropped).
     pub(crate) fn resume(path: PathBuf, len: u64) -> Result<Csv> {
-        let file = std::fs::OpenOptions::new()
-            .read(true)
-            .write(true)
-            .open(&path)
-            .with_context(|| format!("opening {}", path.display()))?;
-        let have = file.metadata()?.len();
-        if have < len {
-            bail!(
-                "{}: {have} bytes, shorter than the {len} recorded in the checkpoint",
-                path.display()
-            );
-        }
-        file.set_len(len)?;
-        let mut c = Csv { file, path };
-        use std::io::Seek;
-        c.file.seek(std::io::SeekFrom::End(0))?;
-        Ok(c)
+        let file = reopen_cut(&path, len)?;
+        Ok(Csv { file, path })
     }
 
     pub(crate) fn append(&mut self, line: &str) -> Result<()> {

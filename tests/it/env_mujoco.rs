@@ -193,7 +193,7 @@ fn bad_input_is_an_error() {
 
 /// gymnasium-robotics 1.4.2's Adroit pen and Franka kitchen models, which
 /// `scripts/setup.sh` takes out of its wheel (issue 23), compile in MuJoCo
-/// 3.17 as ADROIT-KITCHEN's facts say: pen nq = nv = 30, nu = 24, one
+/// 3.17 with the sizes docs/ALGORITHM.md section 12 relies on: pen nq = nv = 30, nu = 24, one
 /// mocap body, dt 0.002; kitchen nq 30, nv 29, nu 9, 5 equality
 /// constraints, dt 0.002.
 #[test]

@@ -89,8 +89,9 @@ fn saturated(rng: &mut Rng, n: usize, dim: usize) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// Compares one step with the reference's row.
-fn same_step(st: &Step, env: &dyn Env, r: &Value, at: &str) {
+/// Compares one step, and the state `(qpos, qvel)` after it, with the
+/// reference's row.
+fn same_step(st: &Step, qpos: &[f64], qvel: &[f64], r: &Value, at: &str) {
     assert_eq!(
         st.terminated,
         r["terminated"].as_bool().unwrap(),
@@ -110,14 +111,8 @@ fn same_step(st: &Step, env: &dyn Env, r: &Value, at: &str) {
     );
     let d = max_abs_diff(&st.obs, &floats(&r["obs"]));
     assert!(d <= TOL, "{at}: obs differs by {d}");
-    assert!(
-        max_abs_diff(env.qpos(), &floats(&r["qpos"])) <= TOL,
-        "{at}: qpos"
-    );
-    assert!(
-        max_abs_diff(env.qvel(), &floats(&r["qvel"])) <= TOL,
-        "{at}: qvel"
-    );
+    assert!(max_abs_diff(qpos, &floats(&r["qpos"])) <= TOL, "{at}: qpos");
+    assert!(max_abs_diff(qvel, &floats(&r["qvel"])) <= TOL, "{at}: qvel");
 }
 
 /// The model's actuator table in the reference's layout.
@@ -265,7 +260,8 @@ fn pen_parity(flavour: ManipFlavour, seed: u64) {
         let mut n = 0;
         for (t, (a, r)) in case.actions.iter().zip(rows).enumerate() {
             let st = env.step(a).unwrap();
-            same_step(&st, &env, r, &format!("{what}, case {k}, step {t}"));
+            let at = format!("{what}, case {k}, step {t}");
+            same_step(&st, env.qpos(), env.qvel(), r, &at);
             n += 1;
             successes += st.success as usize;
             // The pen's height is observation entry 26.
@@ -442,22 +438,9 @@ fn kitchen_parity(flavour: ManipFlavour, tasks: &[KitchenTask], seed: u64) {
         );
         for (t, ((st, qpos, qvel, remaining), r)) in o.steps.iter().zip(rows).enumerate() {
             let at = format!("{what}, case {k}, step {t}");
-            assert_eq!(
-                st.terminated,
-                r["terminated"].as_bool().unwrap(),
-                "{at}: terminated"
-            );
-            assert_eq!(
-                st.truncated,
-                r["truncated"].as_bool().unwrap(),
-                "{at}: truncated"
-            );
-            assert_eq!(st.success, r["success"].as_bool().unwrap(), "{at}: success");
+            same_step(st, qpos, qvel, r, &at);
+            // Task counts: exact.
             assert_eq!(st.reward, r["reward"].as_f64().unwrap(), "{at}: reward");
-            let d = max_abs_diff(&st.obs, &floats(&r["obs"]));
-            assert!(d <= TOL, "{at}: obs differs by {d}");
-            assert!(max_abs_diff(qpos, &floats(&r["qpos"])) <= TOL, "{at}: qpos");
-            assert!(max_abs_diff(qvel, &floats(&r["qvel"])) <= TOL, "{at}: qvel");
             let mut mine: Vec<&str> = remaining.iter().map(|t| t.name()).collect();
             mine.sort();
             let theirs: Vec<&str> = r["remaining"]

@@ -114,17 +114,12 @@ fn train_line(file: &Path, cfg: &Path, out: &Path, extra: &[&str]) -> Vec<String
     a
 }
 
-fn run(args: &[String]) -> String {
-    let a: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
-    ok(&dac(&a, &[]))
-}
-
 /// Train, stop at 100 and resume, and `dac eval`, for one task and flavour.
 fn train_resume_eval(file: &Path, d: &Path, name: &str, flavour: &str, header_end: &str) {
     let cfg = small_config(d);
     let full = d.join(format!("{name}-full"));
     let f = ["--flavour", flavour];
-    run(&train_line(file, &cfg, &full, &f));
+    support::train_ok(&train_line(file, &cfg, &full, &f));
     for x in [
         "config.toml",
         "metrics.csv",
@@ -169,21 +164,8 @@ fn train_resume_eval(file: &Path, d: &Path, name: &str, flavour: &str, header_en
     );
 
     let stopped = d.join(format!("{name}-stopped"));
-    let mut halted = train_line(file, &cfg, &stopped, &f);
-    halted.extend(["--halt-at".into(), "100".into()]);
-    let a: Vec<&str> = halted.iter().map(|s| s.as_str()).collect();
-    assert!(fails(&dac(&a, &[])).contains("halted at step 100"));
-    ok(&dac(
-        &[
-            "train",
-            "--resume",
-            "--out",
-            stopped.to_str().unwrap(),
-            "--threads",
-            "1",
-        ],
-        &[],
-    ));
+    support::train_halted(&train_line(file, &cfg, &stopped, &f), 100);
+    support::train_resumed(&stopped);
     let (a, b) = (
         checkpoint::load_latest(&full).unwrap(),
         checkpoint::load_latest(&stopped).unwrap(),
@@ -256,7 +238,7 @@ fn fine_tuning_runs_and_resumes_in_both_tasks() {
             "50",
         ];
         let full = sub.join("full");
-        run(&train_line(&file, &cfg, &full, &ft));
+        support::train_ok(&train_line(&file, &cfg, &full, &ft));
         let on = support::summary(&full).online.unwrap();
         assert_eq!(
             on.env_steps, 100,
@@ -266,30 +248,14 @@ fn fine_tuning_runs_and_resumes_in_both_tasks() {
         // state (the pen's target, the kitchen's tasks and noise) is in the
         // checkpoint, so the run ends as the uninterrupted one.
         let stopped = sub.join("stopped");
-        let mut halted = train_line(&file, &cfg, &stopped, &ft);
-        halted.extend(["--halt-at".into(), "150".into()]);
-        let a: Vec<&str> = halted.iter().map(|s| s.as_str()).collect();
-        assert!(
-            fails(&dac(&a, &[])).contains("halted at step 150"),
-            "{name}"
-        );
+        support::train_halted(&train_line(&file, &cfg, &stopped, &ft), 150);
         let ck = checkpoint::load_latest(&stopped).unwrap();
         assert_eq!(
             ck.state.online.unwrap().env.extra.len(),
             extra_len,
             "{name}"
         );
-        ok(&dac(
-            &[
-                "train",
-                "--resume",
-                "--out",
-                stopped.to_str().unwrap(),
-                "--threads",
-                "1",
-            ],
-            &[],
-        ));
+        support::train_resumed(&stopped);
         assert_eq!(
             checkpoint::load_latest(&full).unwrap().agent,
             checkpoint::load_latest(&stopped).unwrap().agent,
@@ -347,7 +313,7 @@ fn minari_pen_and_kitchen_folders_train_from_their_metadata() {
     assert_eq!(&raw.observations[..12], &want[..]);
     assert_eq!(raw.observations[12..14], [-0.88, -0.01]);
     let out = d.join("kitchen");
-    run(&train_line(&kitchen, &cfg, &out, &[]));
+    support::train_ok(&train_line(&kitchen, &cfg, &out, &[]));
     let t = std::fs::read_to_string(out.join("config.toml")).unwrap();
     for k in [
         "flavour = \"gym-v1\"",
@@ -376,7 +342,7 @@ fn minari_pen_and_kitchen_folders_train_from_their_metadata() {
     // The pen: AdroitHandPen-v1, Minari's references.
     let pen = root.join("D4RL/pen/human-v2");
     let out = d.join("pen");
-    run(&train_line(&pen, &cfg, &out, &[]));
+    support::train_ok(&train_line(&pen, &cfg, &out, &[]));
     let t = std::fs::read_to_string(out.join("config.toml")).unwrap();
     assert!(
         t.contains("flavour = \"gym-v1\"") && t.contains("max_episode_steps = 40"),
@@ -461,7 +427,7 @@ fn the_five_appendix_presets_train_and_evaluate() {
             &out,
             &["--preset", preset, "--steps", "100", "--eval-episodes", "1"],
         );
-        run(&a);
+        support::train_ok(&a);
         let c = dac::train::settings::read_config(&out).unwrap();
         assert_eq!(c.run.preset, preset);
         assert_eq!(
@@ -517,7 +483,7 @@ fn a_kitchen_file_without_timeouts_ends_episodes_at_its_terminals() {
     assert_eq!(v["identity"]["preset"], "kitchen-complete", "{v}");
     let cfg = small_config(&d);
     let out = d.join("run");
-    run(&train_line(
+    support::train_ok(&train_line(
         &file,
         &cfg,
         &out,

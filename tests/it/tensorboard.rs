@@ -14,7 +14,6 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use serde_json::Value;
-use support::{dac, fails, ok};
 
 /// `tag -> [(step, value)]` as TensorBoard reads `file`.
 pub(crate) type Scalars = BTreeMap<String, Vec<(u64, f64)>>;
@@ -98,11 +97,6 @@ fn same_as_csv(ev: &Scalars, csv: &Scalars, prefix: &str, what: &str) {
     }
 }
 
-fn run(args: &[String]) -> String {
-    let a: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
-    ok(&dac(&a, &[]))
-}
-
 #[test]
 fn event_files_hold_the_csv_scalars_and_resume_as_one_curve() {
     let d = support::dir("tensorboard", "resume");
@@ -110,23 +104,10 @@ fn event_files_hold_the_csv_scalars_and_resume_as_one_curve() {
     let cfg = small_config(&d);
     let extra = ["--finetune-at", "200", "--buffer-size", "5000"];
     let full = d.join("full");
-    run(&train_args(&data, &cfg, &full, 300, &extra));
+    support::train_ok(&train_args(&data, &cfg, &full, 300, &extra));
     let stopped = d.join("stopped");
-    let mut a = train_args(&data, &cfg, &stopped, 300, &extra);
-    a.extend(["--halt-at".into(), "250".into()]);
-    let a: Vec<&str> = a.iter().map(|s| s.as_str()).collect();
-    assert!(fails(&dac(&a, &[])).contains("halted at step 250"));
-    ok(&dac(
-        &[
-            "train",
-            "--resume",
-            "--out",
-            stopped.to_str().unwrap(),
-            "--threads",
-            "1",
-        ],
-        &[],
-    ));
+    support::train_halted(&train_args(&data, &cfg, &stopped, 300, &extra), 250);
+    support::train_resumed(&stopped);
     let ev_full = read(&event_file(&full), &d);
     let ev = read(&event_file(&stopped), &d);
     for (tag, rows) in &ev {
@@ -180,7 +161,7 @@ fn a_truncated_or_damaged_event_file_is_read_up_to_the_damage() {
     let data = support::hopper_dataset(&d, "hopper-medium-v2.hdf5");
     let cfg = small_config(&d);
     let out = d.join("run");
-    run(&train_args(&data, &cfg, &out, 200, &[]));
+    support::train_ok(&train_args(&data, &cfg, &out, 200, &[]));
     let file = event_file(&out);
     let all = read(&file, &d);
     let count = |s: &Scalars| s.values().map(Vec::len).sum::<usize>();
@@ -211,8 +192,8 @@ fn no_tensorboard_writes_none_and_changes_nothing_else() {
     let cfg = small_config(&d);
     let on = d.join("on");
     let off = d.join("off");
-    run(&train_args(&data, &cfg, &on, 200, &[]));
-    run(&train_args(&data, &cfg, &off, 200, &["--no-tensorboard"]));
+    support::train_ok(&train_args(&data, &cfg, &on, 200, &[]));
+    support::train_ok(&train_args(&data, &cfg, &off, 200, &["--no-tensorboard"]));
     let names = |r: &Path| -> Vec<String> {
         let mut v: Vec<String> = std::fs::read_dir(r)
             .unwrap()
@@ -255,22 +236,9 @@ fn a_resume_without_its_event_file_starts_a_new_one() {
     let data = support::hopper_dataset(&d, "hopper-medium-v2.hdf5");
     let cfg = small_config(&d);
     let out = d.join("run");
-    let mut a = train_args(&data, &cfg, &out, 200, &[]);
-    a.extend(["--halt-at".into(), "150".into()]);
-    let a: Vec<&str> = a.iter().map(|s| s.as_str()).collect();
-    assert!(fails(&dac(&a, &[])).contains("halted at step 150"));
+    support::train_halted(&train_args(&data, &cfg, &out, 200, &[]), 150);
     std::fs::remove_file(event_file(&out)).unwrap();
-    ok(&dac(
-        &[
-            "train",
-            "--resume",
-            "--out",
-            out.to_str().unwrap(),
-            "--threads",
-            "1",
-        ],
-        &[],
-    ));
+    support::train_resumed(&out);
     // The event file is a view: the new one holds the steps after the
     // checkpoint the run resumed from (100).
     let ev = read(&event_file(&out), &d);

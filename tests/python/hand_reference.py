@@ -52,8 +52,8 @@ is put in place (start_obs), noise[k + 2] for the one after step k.
   then observation).
   d4rl: D4RL's KitchenBase / KitchenV0 / Robot_VelAct rules written here over
   the mujoco bindings, on kitchen_env_model_d4rl.xml (the gymnasium-robotics
-  model with the robot pedestal made non-colliding; written next to the
-  original when missing). Each observation takes 60 draws (robot qpos 9,
+  model with the robot pedestal made non-colliding, which scripts/setup.sh
+  writes next to the original). Each observation takes 60 draws (robot qpos 9,
   robot qvel 9, object qpos 21 = qpos[9:30], object qvel 21 = qvel[8:29]),
   scaled by 0.1 * D4RL's franka_config amplitudes. The 60-vector observation
   is noisy qpos[:9] | noisy qpos[9:30] | the 30-vector goal. The next action is
@@ -74,13 +74,12 @@ warnings.filterwarnings("ignore")
 
 import mujoco  # noqa: E402
 
-ASSETS = os.environ.get("DAC_MUJOCO_ASSETS", "/work/main/.deps/mujoco/assets")
+# The model folder scripts/setup.sh fills, as dac looks it up.
+ASSETS = os.environ.get("DAC_MUJOCO_ASSETS") or os.path.join(
+    os.path.dirname(os.path.abspath(__file__)), "..", "..", ".deps", "mujoco", "assets")
 PEN_XML = os.path.join(ASSETS, "gymnasium_robotics", "adroit_hand", "adroit_pen.xml")
 KITCHEN_DIR = os.path.join(ASSETS, "gymnasium_robotics", "kitchen_franka", "kitchen_assets")
-KITCHEN_XML = os.path.join(KITCHEN_DIR, "kitchen_env_model.xml")
 KITCHEN_D4RL_XML = os.path.join(KITCHEN_DIR, "kitchen_env_model_d4rl.xml")
-PEDESTAL = "<geom type='cylinder' size='.120 .90' pos='-.04 0 -0.90'/>"
-PEDESTAL_D4RL = "<geom type='cylinder' size='.120 .90' pos='-.04 0 -0.90' contype='0' conaffinity='0'/>"
 
 PEN_FRAME_SKIP = 5
 KITCHEN_FRAME_SKIP = 40
@@ -334,15 +333,11 @@ def goal_vector(tasks):
 
 
 def d4rl_kitchen_xml():
-    """kitchen_env_model_d4rl.xml: the gymnasium-robotics model with a non-colliding pedestal."""
+    """kitchen_env_model_d4rl.xml: the gymnasium-robotics model with a
+    non-colliding pedestal, as scripts/setup.sh writes it (the parity test
+    checks the pedestal's contact flags from "model")."""
     if not os.path.exists(KITCHEN_D4RL_XML):
-        with open(KITCHEN_XML) as f:
-            text = f.read()
-        assert text.count(PEDESTAL) == 1, "pedestal geom line not found in kitchen_env_model.xml"
-        tmp = KITCHEN_D4RL_XML + ".%d.tmp" % os.getpid()
-        with open(tmp, "w") as f:
-            f.write(text.replace(PEDESTAL, PEDESTAL_D4RL))
-        os.replace(tmp, KITCHEN_D4RL_XML)
+        sys.exit(KITCHEN_D4RL_XML + " is missing: run `bash scripts/setup.sh`")
     return KITCHEN_D4RL_XML
 
 

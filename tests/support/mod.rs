@@ -216,6 +216,35 @@ pub fn train_output(args: &[String], envs: &[(&str, &str)]) -> Output {
     c.output().unwrap()
 }
 
+/// `dac train ARGS`, which must succeed; its stdout.
+pub fn train_ok(args: &[String]) -> String {
+    ok(&train_output(args, &[]))
+}
+
+/// `dac train ARGS --halt-at K`, which must stop there as if killed.
+pub fn train_halted(args: &[String], k: u64) {
+    let mut a = args.to_vec();
+    a.extend(["--halt-at".to_string(), k.to_string()]);
+    let e = fails(&train_output(&a, &[]));
+    assert!(e.contains(&format!("halted at step {k}")), "{e}");
+}
+
+/// `dac train --resume --out OUT --threads 1`, which must succeed.
+pub fn train_resumed(out: &Path) -> String {
+    let a: Vec<String> = [
+        "train",
+        "--resume",
+        "--out",
+        &out.display().to_string(),
+        "--threads",
+        "1",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    train_ok(&a)
+}
+
 /// Writes `d/plan.toml`: output root `out`, the one dataset `data`, then
 /// `keys` (TOML lines) and, when given, `[dac]` with `dac_keys`.
 pub fn write_plan(
