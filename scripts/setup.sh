@@ -18,10 +18,16 @@ want_tests=0
 # through pkg-config (hdf5.pc -> /usr/include/hdf5/serial) and links
 # libhdf5_serial.so.103 from the default library path, so neither HDF5_DIR
 # nor an rpath is needed.
+# libegl1, libegl-mesa0, libgl1-mesa-dri: `dac record`'s offscreen OpenGL
+# (glvnd's EGL, Mesa's EGL vendor and its llvmpipe software rasteriser, so no
+# GPU or display is needed); mujoco-rs loads libEGL.so.1 at run time.
 # With --tests, slurm-wlm and munge too: tests/it/sweep_slurm.rs submits a sweep
-# to a one-node cluster on localhost (scripts/slurm-up.sh starts it).
-apt_pkgs=(pkg-config fonts-dejavu-core libhdf5-dev python3-pip python3-venv unzip)
-if [ $want_tests -eq 1 ]; then apt_pkgs+=(slurm-wlm munge); fi
+# to a one-node cluster on localhost (scripts/slurm-up.sh starts it); and
+# ffmpeg, which `dac record --format mp4` encodes with and whose ffprobe the
+# tests read the mp4 with (without it `dac record` still writes GIFs).
+apt_pkgs=(pkg-config fonts-dejavu-core libhdf5-dev python3-pip python3-venv unzip
+          libegl1 libegl-mesa0 libgl1-mesa-dri)
+if [ $want_tests -eq 1 ]; then apt_pkgs+=(slurm-wlm munge ffmpeg); fi
 missing=()
 for p in "${apt_pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

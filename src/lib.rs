@@ -46,6 +46,7 @@
 //!
 //! Floor 7:
 //! - [`collect`]: `dac collect`: D4RL-style datasets from SAC runs and the antmaze navigator.
+//! - [`record`]: `dac record`: videos of a run's policy in its MuJoCo task.
 //! - [`sweep`]: `dac sweep`: grids of runs, locally or on Slurm.
 //!
 //! Floor 8:
@@ -85,6 +86,7 @@ pub mod train;
 
 // Floor 7.
 pub mod collect;
+pub mod record;
 pub mod sweep;
 
 // Floor 8.

@@ -22,8 +22,10 @@ use serde::Serialize;
 
 use super::data::BanditData;
 use super::learner::{LEARNERS, Learner, LearnerResult, Progress, critic_grid, score_samples};
-use crate::atomic::write_atomic;
-use crate::plot::{self, BanditFigure, BanditPanel, Behaviour, SampleSet};
+use crate::atomic::{write_atomic, write_atomic_keeping_extension};
+use crate::plot::{
+    self, BanditFigure, BanditPanel, Behaviour, SampleSet, VideoFormat, VideoWriter,
+};
 use crate::progress;
 use crate::runtime::thread_pool;
 use crate::tensor::Rng;
@@ -457,7 +459,7 @@ const EXTENT: f64 = 1.5;
 const EDGE: f64 = 1.45;
 
 /// Frames per second of `bandit.gif`.
-const GIF_FPS: u16 = 4;
+const GIF_FPS: u32 = 4;
 
 /// Writes `dir/bandit.gif`, atomically: a frame per recorded step, one
 /// panel per learner with its samples over the behaviour data, the step
@@ -473,53 +475,58 @@ fn write_animation(
         anyhow::bail!("--animate: no learner to animate");
     };
     let tmp = dir.join(".bandit-frame.png");
-    let mut images = Vec::with_capacity(first.len());
-    for f in 0..first.len() {
-        let step = first[f].0;
-        let panels = frames
-            .iter()
-            .map(|(k, fr)| {
-                let name = LEARNERS[*k].0;
-                BanditPanel {
-                    title: panel_title(name),
-                    sets: vec![SampleSet {
-                        style: *k,
-                        label: panel_title(name),
-                        points: on_plot(&fr[f].1),
-                    }],
-                    contour: None,
-                    behaviour: None,
-                }
-            })
-            .collect::<Vec<_>>();
-        let fig = BanditFigure {
-            title: format!("2-D bandit, dataset {dataset}, step {step}"),
-            behaviour: behaviour(data),
-            columns: panels.len(),
-            panels,
-            extent: EXTENT,
-            ..BanditFigure::default()
-        }
-        .with_square_panels(220);
-        plot::bandit_figure(&tmp, &fig)?;
-        images.push(read_png_rgb(&tmp)?);
-    }
-    let _ = std::fs::remove_file(&tmp);
-    let (w, h, _) = images[0];
-    let mut gif_bytes = Vec::new();
-    {
-        let mut enc =
-            gif::Encoder::new(&mut gif_bytes, w, h, &[]).context("starting bandit.gif")?;
-        enc.set_repeat(gif::Repeat::Infinite)?;
-        for (fw, fh, rgb) in &images {
-            let mut frame = gif::Frame::from_rgb_speed(*fw, *fh, rgb, 10);
-            frame.delay = 100 / GIF_FPS;
-            enc.write_frame(&frame)
-                .context("writing a frame of bandit.gif")?;
-        }
-    }
     let path = dir.join("bandit.gif");
-    write_atomic(&path, &gif_bytes)?;
+    let mut size = None;
+    write_atomic_keeping_extension(&path, |gif_tmp| {
+        let mut video = None;
+        for f in 0..first.len() {
+            let step = first[f].0;
+            let panels = frames
+                .iter()
+                .map(|(k, fr)| {
+                    let name = LEARNERS[*k].0;
+                    BanditPanel {
+                        title: panel_title(name),
+                        sets: vec![SampleSet {
+                            style: *k,
+                            label: panel_title(name),
+                            points: on_plot(&fr[f].1),
+                        }],
+                        contour: None,
+                        behaviour: None,
+                    }
+                })
+                .collect::<Vec<_>>();
+            let fig = BanditFigure {
+                title: format!("2-D bandit, dataset {dataset}, step {step}"),
+                behaviour: behaviour(data),
+                columns: panels.len(),
+                panels,
+                extent: EXTENT,
+                ..BanditFigure::default()
+            }
+            .with_square_panels(220);
+            plot::bandit_figure(&tmp, &fig)?;
+            let (w, h, rgb) = read_png_rgb(&tmp)?;
+            if size.is_some_and(|s| s != (w, h)) {
+                anyhow::bail!("bandit.gif: frame {f} is not the first frame's size");
+            }
+            size = Some((w, h));
+            let v = match &mut video {
+                Some(v) => v,
+                None => video.insert(VideoWriter::create(
+                    gif_tmp,
+                    VideoFormat::Gif,
+                    u32::from(w),
+                    u32::from(h),
+                    GIF_FPS,
+                )?),
+            };
+            v.push(&rgb)?;
+        }
+        video.context("bandit.gif: no frame")?.finish().map(|_| ())
+    })?;
+    let _ = std::fs::remove_file(&tmp);
     Ok(path)
 }
 

@@ -38,6 +38,9 @@ enum Cmd {
     /// Make D4RL-style datasets (medium, medium-replay, expert,
     /// medium-expert) with an online SAC into --out DIR.
     Collect(dac::collect::CollectArgs),
+    /// Film the newest checkpoint of a run acting in its MuJoCo task
+    /// (its evaluation episodes, offscreen) as a GIF or mp4.
+    Record(dac::record::RecordArgs),
 }
 
 #[derive(Subcommand)]
@@ -152,6 +155,7 @@ fn main() -> ExitCode {
         Cmd::Sweep(a) => dac::sweep::run(&a),
         Cmd::Report(a) => dac::report::run(&a),
         Cmd::Collect(a) => dac::collect::run(&a),
+        Cmd::Record(a) => dac::record::run(&a),
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,

@@ -294,6 +294,12 @@ impl Env for AntMaze {
         Ok(())
     }
 
+    fn draw<'c>(&mut self, canvas: &'c mut super::render::Canvas) -> Result<&'c [u8]> {
+        let view = super::render::View::maze_from_above(&self.spec);
+        let goal = super::render::maze_goal_marker(self.goal);
+        canvas.draw(&mut self.sim.data, &view, &[goal])
+    }
+
     fn restore(&mut self, snap: &EnvSnapshot) -> Result<()> {
         if snap.extra.len() != 2 || snap.extra.iter().any(|x| !x.is_finite()) {
             bail!(

@@ -398,6 +398,10 @@ impl Env for Kitchen {
         self.sim.snapshot(extra)
     }
 
+    fn draw<'c>(&mut self, canvas: &'c mut super::render::Canvas) -> Result<&'c [u8]> {
+        canvas.draw(&mut self.sim.data, &super::render::View::kitchen(), &[])
+    }
+
     fn restore(&mut self, snap: &EnvSnapshot) -> Result<()> {
         let k = self.spec.tasks.len();
         let noise = self.noise_len();

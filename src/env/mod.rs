@@ -47,6 +47,7 @@ pub mod kitchen;
 pub mod mujoco;
 pub mod navigator;
 pub mod pen;
+pub mod render;
 pub mod replay;
 
 use anyhow::{Result, bail};
@@ -161,6 +162,14 @@ pub trait Env: Send + std::fmt::Debug {
     /// kitchen); `None` for the others.
     fn tasks_completed(&self) -> Option<usize> {
         None
+    }
+
+    /// Draws the current state on `canvas` with the task's camera
+    /// ([`render`]) and returns the picture (rows of RGB pixels, top
+    /// first); fails for the bandit, which has no scene.
+    fn draw<'c>(&mut self, canvas: &'c mut render::Canvas) -> Result<&'c [u8]> {
+        let _ = canvas;
+        bail!("{} has no MuJoCo scene to draw", self.task())
     }
 
     /// Sets the goal of a goal-reaching task (antmaze); fails for tasks

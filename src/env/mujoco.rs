@@ -531,6 +531,11 @@ impl Env for Locomotion {
         self.sim.snapshot(Vec::new())
     }
 
+    fn draw<'c>(&mut self, canvas: &'c mut super::render::Canvas) -> Result<&'c [u8]> {
+        let view = super::render::View::locomotion(self.spec.task);
+        canvas.draw(&mut self.sim.data, &view, &[])
+    }
+
     fn restore(&mut self, snap: &EnvSnapshot) -> Result<()> {
         if !snap.extra.is_empty() {
             bail!(

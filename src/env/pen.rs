@@ -324,6 +324,10 @@ impl Env for Pen {
         self.sim.snapshot(extra)
     }
 
+    fn draw<'c>(&mut self, canvas: &'c mut super::render::Canvas) -> Result<&'c [u8]> {
+        canvas.draw(&mut self.sim.data, &super::render::View::pen(), &[])
+    }
+
     fn restore(&mut self, snap: &EnvSnapshot) -> Result<()> {
         let [w, x, y, z, pen, tar] = snap.extra[..] else {
             bail!(

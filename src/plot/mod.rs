@@ -1,5 +1,8 @@
 //! PNG figures written by `dac`, drawn with plotters' bitmap backend.
 //!
+//! Videos ([`VideoWriter`]: GIF or mp4, a frame at a time) and the text
+//! written on their frames ([`caption`]) live here too.
+//!
 //! Four figure types, each a plain-data struct and one function
 //! `fn(path, &Figure) -> anyhow::Result<()>`:
 //!
@@ -28,11 +31,13 @@ mod contour;
 mod curves;
 #[cfg(test)]
 mod tests;
+mod video;
 
 pub use bandit::{BanditFigure, BanditPanel, Behaviour, SampleSet, bandit_figure};
 pub use bars::{BarChart, bar_chart};
 pub use contour::{Grid, contour_levels, contour_lines, contour_segments};
 pub use curves::{CurvesFigure, LineGrid, Panel, Series, curves_figure, line_plot_grid};
+pub use video::{NO_FFMPEG_HINT, VideoFormat, VideoWriter, caption};
 
 use anyhow::{Context, Result, anyhow, bail};
 use plotters::coord::Shift;

@@ -202,6 +202,23 @@ pub fn act_per_episode<T: Float>(
     Tensor::from_fn(n, d, |i, j| rows[i].get(0, j))
 }
 
+/// What the watcher of [`run_episodes_watched`] is shown: one episode
+/// right after its reset (`length` 0) or right after one of its steps.
+pub struct Moment<'a> {
+    /// The episode's index in the seeds.
+    pub episode: usize,
+    /// Its environment, in the state reached.
+    pub env: &'a mut dyn Env,
+    /// Steps taken so far.
+    pub length: usize,
+    /// Return so far.
+    pub ret: f64,
+    /// The goal was reached at some step so far.
+    pub success: bool,
+    /// The episode just ended.
+    pub done: bool,
+}
+
 /// Runs one episode per seed in lockstep, episode i in `envs[i]` (at
 /// least as many environments as seeds): each step, `act(live, states)`
 /// gets the live episodes' indices and their states (one row each) and
@@ -209,11 +226,23 @@ pub fn act_per_episode<T: Float>(
 /// [-1, 1] and those environments stepped. Returns each episode's return,
 /// length and whether it reached the goal at some step. The one episode
 /// runner of `dac` (evaluation here, the
-/// snapshots' evaluation of `dac collect`).
+/// snapshots' evaluation of `dac collect`, the videos of `dac record`).
 pub fn run_episodes<T: Float>(
     envs: &mut [Box<dyn Env>],
     seeds: &[u64],
+    act: impl FnMut(&[usize], &Tensor<T>) -> Tensor<T>,
+) -> Result<Vec<EpisodeEnd>> {
+    run_episodes_watched(envs, seeds, act, |_| Ok(()))
+}
+
+/// [`run_episodes`], showing `watch` every episode after its reset and
+/// after each of its steps ([`Moment`]); an error from `watch` ends the
+/// run with it. Watching changes nothing in the episodes.
+pub fn run_episodes_watched<T: Float>(
+    envs: &mut [Box<dyn Env>],
+    seeds: &[u64],
     mut act: impl FnMut(&[usize], &Tensor<T>) -> Tensor<T>,
+    mut watch: impl FnMut(Moment<'_>) -> Result<()>,
 ) -> Result<Vec<EpisodeEnd>> {
     let n = seeds.len();
     if n == 0 {
@@ -223,11 +252,18 @@ pub fn run_episodes<T: Float>(
         bail!("{} environments for {n} episodes", envs.len());
     }
     let od = envs[0].obs_dim();
-    let mut obs: Vec<Vec<f64>> = envs
-        .iter_mut()
-        .zip(seeds)
-        .map(|(e, &s)| e.reset(s))
-        .collect();
+    let mut obs: Vec<Vec<f64>> = Vec::with_capacity(n);
+    for (i, (e, &s)) in envs.iter_mut().zip(seeds).enumerate() {
+        obs.push(e.reset(s));
+        watch(Moment {
+            episode: i,
+            env: &mut **e,
+            length: 0,
+            ret: 0.0,
+            success: false,
+            done: false,
+        })?;
+    }
     let mut ret = vec![0.0f64; n];
     let mut len = vec![0usize; n];
     let mut success = vec![false; n];
@@ -254,6 +290,14 @@ pub fn run_episodes<T: Float>(
             } else {
                 still.push(i);
             }
+            watch(Moment {
+                episode: i,
+                env: &mut *envs[i],
+                length: len[i],
+                ret: ret[i],
+                success: success[i],
+                done,
+            })?;
         }
         live = still;
     }
@@ -265,6 +309,25 @@ pub fn run_episodes<T: Float>(
             tasks_completed: tasks[i],
         })
         .collect())
+}
+
+/// The evaluation's acting rule for the episodes seeded `seeds`, as the
+/// `act` of [`run_episodes`]: each episode draws from its own policy
+/// generator ([`policy_rng`]), the live ones in one call of
+/// [`act_per_episode`].
+pub fn policy_actor<'a, T: Float>(
+    acting: &'a Acting<'a, T>,
+    seeds: &[u64],
+) -> impl FnMut(&[usize], &Tensor<T>) -> Tensor<T> + 'a {
+    let mut rngs: Vec<Rng> = seeds.iter().map(|&s| policy_rng(s)).collect();
+    move |live, states| {
+        let mut live_rngs: Vec<Rng> = live.iter().map(|&i| rngs[i].clone()).collect();
+        let actions = act_per_episode(acting, states, &mut live_rngs);
+        for (r, &i) in live.iter().enumerate() {
+            rngs[i] = live_rngs[r].clone();
+        }
+        actions
+    }
 }
 
 /// Evaluates `agent` on one episode per seed ([`run_episodes`]), each step
@@ -302,16 +365,8 @@ pub fn evaluate_scored<T: Float>(
             agent.cfg.act_dim
         );
     }
-    let mut rngs: Vec<Rng> = seeds.iter().map(|&s| policy_rng(s)).collect();
     let acting = Acting::of(agent);
-    let results = run_episodes(envs, seeds, |live, states| {
-        let mut live_rngs: Vec<Rng> = live.iter().map(|&i| rngs[i].clone()).collect();
-        let actions = act_per_episode(&acting, states, &mut live_rngs);
-        for (r, &i) in live.iter().enumerate() {
-            rngs[i] = live_rngs[r].clone();
-        }
-        actions
-    })?;
+    let results = run_episodes(envs, seeds, policy_actor(&acting, seeds))?;
     let episodes = results
         .into_iter()
         .zip(seeds)

@@ -32,6 +32,7 @@ mod minari_meta;
 mod pen_kitchen_parity;
 mod pen_kitchen_train;
 mod plot_figures;
+mod record;
 mod report;
 mod run_folders;
 mod sac;

@@ -35,13 +35,15 @@ use dac::data::{self, Batcher, RewardShaping, Sampling, Transitions};
 use dac::plot::{LineGrid, Panel, Series, line_plot_grid};
 use dac::tensor::{Rng, Tensor};
 
+mod envs;
+
 #[derive(Parser)]
 #[command(
     name = "dac-bench",
     version,
     about = "Official DAC update throughput on this machine"
 )]
-struct Args {
+pub(crate) struct Args {
     /// Shapes of a task: hopper (11/3), walker2d, halfcheetah (17/6), antmaze (29/8).
     #[arg(long)]
     preset: Option<String>,
@@ -85,83 +87,15 @@ struct Args {
     /// median of 5 windows with min and max.
     #[arg(long)]
     env_steps: bool,
-}
-
-/// `--env-steps`: steps/s per environment (see [`Args::env_steps`]).
-fn env_steps(args: &Args) -> Result<()> {
-    use dac::env::antmaze::AntMaze;
-    use dac::env::{Env, make_env};
-    use dac::task::Task;
-    use dac::task::{AntMazeSpec, Flavour, Maze};
-    let window = if args.quick {
-        0.2
-    } else {
-        (args.seconds / 5.0).max(0.2)
-    };
-    let mut envs: Vec<(String, Box<dyn Env>)> = Vec::new();
-    for t in [Task::Hopper, Task::Walker2d, Task::Halfcheetah] {
-        envs.push((t.name().to_string(), make_env(t)?));
-    }
-    for flavour in [
-        Flavour::D4rlV0,
-        Flavour::GymV4 {
-            continuing: true,
-            reset_target: false,
-        },
-    ] {
-        for maze in Maze::ALL {
-            let e = AntMaze::many(AntMazeSpec::new(maze, flavour), 0, 1)?.remove(0);
-            envs.push((format!("antmaze-{maze} ({flavour})"), Box::new(e)));
-        }
-    }
-    {
-        use dac::env::{Kitchen, Pen};
-        use dac::task::manipulation::{KITCHEN_COMPLETE_TASKS, KitchenSpec, ManipFlavour, PenSpec};
-        for flavour in [ManipFlavour::D4rl, ManipFlavour::GymV1] {
-            let p = Pen::many(PenSpec::new(flavour), 1)?.remove(0);
-            envs.push((format!("pen ({flavour})"), Box::new(p)));
-            let k = Kitchen::many(KitchenSpec::new(flavour, &KITCHEN_COMPLETE_TASKS), 1)?.remove(0);
-            envs.push((format!("kitchen ({flavour})"), Box::new(k)));
-        }
-    }
-    println!("environment steps/s, one thread, uniform random actions ({window:.1} s windows):");
-    println!("| environment | median | min | max |");
-    println!("|---|---|---|---|");
-    let mut rows = Vec::new();
-    for (name, mut env) in envs {
-        let mut rng = Rng::new(1);
-        let d = env.act_dim();
-        let mut episode = 0;
-        env.reset(episode);
-        let mut rates = Vec::new();
-        for _ in 0..5 {
-            let t0 = Instant::now();
-            let mut n = 0u64;
-            while t0.elapsed().as_secs_f64() < window {
-                let a: Vec<f64> = (0..d).map(|_| rng.uniform(-1.0, 1.0)).collect();
-                if env.step(&a)?.done() {
-                    episode += 1;
-                    env.reset(episode);
-                }
-                n += 1;
-            }
-            rates.push(n as f64 / t0.elapsed().as_secs_f64());
-        }
-        rates.sort_by(f64::total_cmp);
-        println!(
-            "| {name} | {:.0} | {:.0} | {:.0} |",
-            rates[2], rates[0], rates[4]
-        );
-        rows.push(json!({"env": name, "median": rates[2], "min": rates[0], "max": rates[4]}));
-    }
-    if let Some(p) = &args.json {
-        std::fs::write(
-            p,
-            serde_json::to_string_pretty(&json!({ "env_steps": rows }))?,
-        )
-        .with_context(|| format!("writing {}", p.display()))?;
-    }
-    Ok(())
+    /// Instead: frames/s of the offscreen renderer (`dac record`) per
+    /// MuJoCo task at --size, one thread: an environment step and a draw
+    /// per frame, and the GIF encoder's frames/s on those frames; median of
+    /// 5 windows with min and max.
+    #[arg(long)]
+    render: bool,
+    /// The picture size of --render, WIDTHxHEIGHT.
+    #[arg(long, default_value = "480x480")]
+    size: String,
 }
 
 /// The sweep's axes: name, values, and how a value changes the settings.
@@ -676,7 +610,10 @@ fn run(args: Args) -> Result<()> {
         bail!("--seconds must be a positive number");
     }
     if args.env_steps {
-        return env_steps(&args);
+        return envs::env_steps(&args);
+    }
+    if args.render {
+        return envs::render(&args);
     }
     let pool = dac::runtime::thread_pool(args.threads)?;
     if args.sweep {

@@ -1,0 +1,346 @@
+//! `dac record`: a video of a run's policy (docs/ALGORITHM.md section 13).
+//!
+//! The newest checkpoint acts by the evaluation's rule
+//! ([`crate::train::eval`]: the acting policy, N_a candidates, clipped
+//! actions) in the run's environment, one episode after another, each from
+//! its seed: by default the seeds of the run's own evaluation at the
+//! checkpoint's step ([`eval_seeds`]), so the first recorded episodes are
+//! the ones that evaluation logged (an episode's trajectory depends only on
+//! its seed, whether it runs alone or in lockstep with others). Every
+//! state is drawn offscreen ([`crate::env::render`]): the reset state, then
+//! one frame per step, so an episode of `L` steps gives `L + 1` frames.
+//! The caption on each frame gives the checkpoint, the episode, the step,
+//! the return so far and, for tasks with a goal, whether it was reached.
+//!
+//! Beside the video (GIF or mp4, [`VideoWriter`]) a JSON file records what
+//! is in it ([`Recording`]): per episode its seed, return, length,
+//! success, the frames it spans and its last caption. Both files are
+//! written atomically.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+
+use crate::atomic::{write_atomic, write_atomic_keeping_extension};
+use crate::dac::policy::Acting;
+use crate::env::render::Canvas;
+use crate::plot::{VideoFormat, VideoWriter, caption};
+use crate::runtime::thread_pool;
+use crate::task::Task;
+use crate::train::checkpoint;
+use crate::train::eval::{Moment, eval_seeds, has_success, policy_actor, run_episodes_watched};
+use crate::train::settings::{make_run_envs, read_config};
+
+/// Options of `dac record`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct RecordArgs {
+    /// The run directory (the --out of `dac train`).
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Episodes to record, one after the other in one video.
+    #[arg(long, default_value_t = 1)]
+    pub episodes: usize,
+    /// The first episode's seed, as `dac eval --json` lists them (the next
+    /// ones take seed + 1, ...) [default: the seeds of the run's
+    /// evaluation at the checkpoint's step].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// The video file [default: RUN/videos/step-STEP.gif, or .mp4].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// gif or mp4 (mp4 needs ffmpeg) [default: --out's extension, else gif].
+    #[arg(long)]
+    pub format: Option<String>,
+    /// Picture size, WIDTHxHEIGHT (Gymnasium's 480x480 by default).
+    #[arg(long, default_value = "480x480")]
+    pub size: String,
+    /// Frames per second of the video (a GIF's delays are whole hundredths
+    /// of a second: 50 plays exactly).
+    #[arg(long, default_value_t = 50)]
+    pub fps: u32,
+    /// Leave the frames without the caption.
+    #[arg(long)]
+    pub no_caption: bool,
+    /// Worker threads of the policy (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// One recorded episode.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RecordedEpisode {
+    /// The episode's seed (environment reset and policy noise).
+    pub seed: u64,
+    /// Undiscounted return.
+    #[serde(rename = "return")]
+    pub ret: f64,
+    /// Steps taken.
+    pub length: usize,
+    /// Whether the goal was reached (tasks with a goal only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub success: Option<bool>,
+    /// Tasks done (the kitchen).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tasks_completed: Option<usize>,
+    /// Normalised score of the episode, scored as the run's evaluation.
+    pub score: Option<f64>,
+    /// Index of the episode's first frame in the video.
+    pub first_frame: usize,
+    /// Its frames: `length + 1`.
+    pub frames: usize,
+    /// The caption of its last frame (empty with `--no-caption`).
+    pub last_caption: Vec<String>,
+}
+
+/// The JSON file beside a video: what it shows.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Recording {
+    /// The run directory.
+    pub run: PathBuf,
+    /// The checkpoint's step.
+    pub step: u64,
+    /// The task.
+    pub task: Task,
+    /// The video file.
+    pub video: PathBuf,
+    /// Its format.
+    pub format: VideoFormat,
+    /// Picture width.
+    pub width: u32,
+    /// Picture height.
+    pub height: u32,
+    /// The frame rate asked for.
+    pub fps: u32,
+    /// The frame rate the file plays at ([`VideoFormat::played_fps`]).
+    pub played_fps: f64,
+    /// Frames in the video.
+    pub frames: usize,
+    /// The episodes, in order.
+    pub episodes: Vec<RecordedEpisode>,
+}
+
+/// `WIDTHxHEIGHT` as two numbers.
+pub fn parse_size(s: &str) -> Result<(u32, u32)> {
+    let bad = || anyhow::anyhow!("--size {s:?}: expected WIDTHxHEIGHT, e.g. 480x480");
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
+    let w: u32 = w.trim().parse().map_err(|_| bad())?;
+    let h: u32 = h.trim().parse().map_err(|_| bad())?;
+    if !(16..=4096).contains(&w) || !(16..=4096).contains(&h) {
+        bail!("--size {w}x{h}: both sides must be in 16..=4096 pixels");
+    }
+    Ok((w, h))
+}
+
+/// `dac record`: records the episodes and prints where they went.
+pub fn run(args: &RecordArgs) -> Result<()> {
+    let rec = record(args)?;
+    let returns: Vec<String> = rec
+        .episodes
+        .iter()
+        .map(|e| format!("{:.2}", e.ret))
+        .collect();
+    println!(
+        "{}: {} episode{} of the checkpoint at step {} ({} frames at {}x{}, returns {}); \
+         what is in it: {}",
+        rec.video.display(),
+        rec.episodes.len(),
+        if rec.episodes.len() == 1 { "" } else { "s" },
+        rec.step,
+        rec.frames,
+        rec.width,
+        rec.height,
+        returns.join(", "),
+        sidecar_path(&rec.video).display()
+    );
+    Ok(())
+}
+
+/// The JSON file beside the video `video`: its name with `.json`.
+pub fn sidecar_path(video: &Path) -> PathBuf {
+    video.with_extension("json")
+}
+
+/// Records the episodes of `args` and returns what was written.
+pub fn record(args: &RecordArgs) -> Result<Recording> {
+    let dir = &args.run;
+    if !dir.is_dir() {
+        bail!("{}: no such run directory", dir.display());
+    }
+    if dir.join("bandit.json").is_file() && !dir.join("config.toml").is_file() {
+        bail!(
+            "{}: a `dac bandit` folder has no MuJoCo scene to film; `dac bandit --animate` \
+             draws its learners' samples as they train",
+            dir.display()
+        );
+    }
+    let (width, height) = parse_size(&args.size)?;
+    if args.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    if args.fps == 0 || args.fps > 1000 {
+        bail!("--fps {}: must be in 1..=1000", args.fps);
+    }
+    let format = match (&args.format, &args.out) {
+        (Some(f), _) => VideoFormat::parse(f).map_err(|e| anyhow::anyhow!("--format: {e}"))?,
+        (None, Some(out)) => VideoFormat::of_path(out).unwrap_or(VideoFormat::Gif),
+        (None, None) => VideoFormat::Gif,
+    };
+    if let Some(out) = &args.out
+        && let Some(named) = VideoFormat::of_path(out)
+        && named != format
+    {
+        bail!(
+            "--out {} has the extension .{} but --format is {}",
+            out.display(),
+            named.extension(),
+            format.extension()
+        );
+    }
+    let cfg = read_config(dir)?;
+    let task = cfg.run.env;
+    if matches!(task, Task::Bandit | Task::Custom) {
+        bail!(
+            "{}: a {task} run has no MuJoCo scene to film (dac record films the MuJoCo tasks)",
+            dir.display()
+        );
+    }
+    let ck = checkpoint::load_latest(dir)?;
+    let step = ck.agent.step;
+    let seeds: Vec<u64> = match args.seed {
+        Some(s) => (0..args.episodes as u64)
+            .map(|k| s.wrapping_add(k))
+            .collect(),
+        None => eval_seeds(cfg.run.protocol.seed, step, args.episodes),
+    };
+    let out = match &args.out {
+        Some(o) => o.clone(),
+        None => {
+            let videos = dir.join("videos");
+            std::fs::create_dir_all(&videos)
+                .with_context(|| format!("creating {}", videos.display()))?;
+            videos.join(format!("step-{step}.{}", format.extension()))
+        }
+    };
+    let scoring = cfg.run.scoring();
+    let label = run_label(&cfg.run.dataset, task);
+    let mut envs = make_run_envs(&cfg.run, 1, cfg.run.protocol.seed)?;
+    let mut canvas = Canvas::new(width, height)?;
+    let pool = thread_pool(args.threads)?;
+    let acting = Acting::of(&ck.agent);
+    let mut episodes = Vec::with_capacity(seeds.len());
+    let mut frame = Vec::new();
+    let mut frames = 0usize;
+    write_atomic_keeping_extension(&out, |tmp| {
+        let mut video = VideoWriter::create(tmp, format, width, height, args.fps)?;
+        for (k, &seed) in seeds.iter().enumerate() {
+            canvas.new_episode();
+            let first_frame = video.frames();
+            let mut last_caption = Vec::new();
+            let head = format!(
+                "{label}  checkpoint {step}  episode {}/{}",
+                k + 1,
+                seeds.len()
+            );
+            let mut actor = policy_actor(&acting, &[seed]);
+            let ends = run_episodes_watched(
+                &mut envs,
+                &[seed],
+                |live: &[usize], states: &crate::tensor::Tensor<f32>| {
+                    pool.install(|| actor(live, states))
+                },
+                |m: Moment<'_>| {
+                    let lines = caption_lines(&head, task, &m);
+                    let rgb = m.env.draw(&mut canvas)?;
+                    frame.clear();
+                    frame.extend_from_slice(rgb);
+                    if !args.no_caption {
+                        caption(&mut frame, width, height, &lines)?;
+                        last_caption = lines;
+                    }
+                    video.push(&frame)
+                },
+            )?;
+            let end = ends[0];
+            let has_goal = has_success(task);
+            episodes.push(RecordedEpisode {
+                seed,
+                ret: end.ret,
+                length: end.length,
+                success: has_goal.then_some(end.success),
+                tasks_completed: end.tasks_completed,
+                score: scoring.score(end.ret, end.success),
+                first_frame,
+                frames: video.frames() - first_frame,
+                last_caption: std::mem::take(&mut last_caption),
+            });
+        }
+        frames = video.finish()?;
+        Ok(())
+    })?;
+    let rec = Recording {
+        run: dir.clone(),
+        step,
+        task,
+        video: out.clone(),
+        format,
+        width,
+        height,
+        fps: args.fps,
+        played_fps: format.played_fps(args.fps),
+        frames,
+        episodes,
+    };
+    let json = serde_json::to_string_pretty(&rec)? + "\n";
+    write_atomic(&sidecar_path(&out), json.as_bytes())?;
+    Ok(rec)
+}
+
+/// The run's name on the frames: the dataset's file name without its
+/// extension, else the task.
+fn run_label(dataset: &Path, task: Task) -> String {
+    dataset
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| task.to_string())
+}
+
+/// The caption of one frame: the run, checkpoint and episode; the step and
+/// return so far; for tasks with a goal, whether it was reached (and the
+/// kitchen's tasks done).
+fn caption_lines(head: &str, task: Task, m: &Moment<'_>) -> Vec<String> {
+    let mut lines = vec![
+        head.to_string(),
+        format!("step {}  return {:.2}", m.length, m.ret),
+    ];
+    if has_success(task) {
+        let mut l = format!("success {}", if m.success { "yes" } else { "no" });
+        if let Some(t) = m.env.tasks_completed() {
+            l.push_str(&format!("  tasks done {t}"));
+        }
+        lines.push(l);
+    }
+    lines
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_parse() {
+        assert_eq!(parse_size("480x320").unwrap(), (480, 320));
+        assert_eq!(parse_size("64X64").unwrap(), (64, 64));
+        for bad in ["480", "x", "480x", "0x480", "480x99999", "a x b"] {
+            assert!(parse_size(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn the_sidecar_sits_beside_the_video() {
+        assert_eq!(
+            sidecar_path(Path::new("r/videos/step-10.gif")),
+            PathBuf::from("r/videos/step-10.json")
+        );
+    }
+}
