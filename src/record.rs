@@ -62,6 +62,10 @@ pub struct RecordArgs {
     /// Leave the frames without the caption.
     #[arg(long)]
     pub no_caption: bool,
+    /// Draw no shadows: 2-4 times faster on a software renderer, no longer
+    /// Gymnasium's picture.
+    #[arg(long)]
+    pub no_shadows: bool,
     /// Worker threads of the policy (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -226,6 +230,9 @@ pub fn record(args: &RecordArgs) -> Result<Recording> {
     let label = run_label(&cfg.run.dataset, task);
     let mut envs = make_run_envs(&cfg.run, 1, cfg.run.protocol.seed)?;
     let mut canvas = Canvas::new(width, height)?;
+    if args.no_shadows {
+        canvas = canvas.without_shadows();
+    }
     let pool = thread_pool(args.threads)?;
     let acting = Acting::of(&ck.agent);
     let mut episodes = Vec::with_capacity(seeds.len());

@@ -157,6 +157,7 @@ pub struct Marker {
 pub struct Canvas {
     width: u32,
     height: u32,
+    shadows: bool,
     renderer: Option<MjRenderer>,
     /// The first frame's point looked at and the followed body's (x, y).
     origin: Option<([f64; 3], [f64; 2])>,
@@ -167,6 +168,7 @@ impl std::fmt::Debug for Canvas {
         f.debug_struct("Canvas")
             .field("width", &self.width)
             .field("height", &self.height)
+            .field("shadows", &self.shadows)
             .field("started", &self.renderer.is_some())
             .finish()
     }
@@ -186,9 +188,18 @@ impl Canvas {
         Ok(Canvas {
             width,
             height,
+            shadows: true,
             renderer: None,
             origin: None,
         })
+    }
+
+    /// The same canvas drawing no shadows: 2-4 times faster on a software
+    /// renderer (the shadow map is MuJoCo's 4096 x 4096 per light), but no
+    /// longer Gymnasium's picture. Before the first draw only.
+    pub fn without_shadows(mut self) -> Canvas {
+        self.shadows = false;
+        self
     }
 
     /// Width and height in pixels.
@@ -214,6 +225,10 @@ impl Canvas {
         let global = &mut sized.vis_mut().global;
         global.offwidth = global.offwidth.max(self.width as i32);
         global.offheight = global.offheight.max(self.height as i32);
+        if !self.shadows {
+            // No shadow map: MuJoCo then draws no shadows.
+            sized.vis_mut().quality.shadowsize = 0;
+        }
         let renderer = MjRenderer::builder()
             .width(self.width)
             .height(self.height)

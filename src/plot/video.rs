@@ -239,6 +239,27 @@ impl VideoWriter {
     }
 }
 
+/// A video dropped before [`VideoWriter::finish`] (an error on the way)
+/// stops its encoder: the GIF worker is joined, ffmpeg is killed.
+impl Drop for VideoWriter {
+    fn drop(&mut self) {
+        match &mut self.sink {
+            Sink::Gif { frames, worker } => {
+                drop(frames.take());
+                if let Some(w) = worker.take() {
+                    let _ = w.join();
+                }
+            }
+            Sink::Mp4 { child, stdin } => {
+                if stdin.take().is_some() {
+                    let _ = child.kill();
+                }
+                let _ = child.wait();
+            }
+        }
+    }
+}
+
 /// What a child process wrote to its piped stderr (first line kept short).
 trait StderrText {
     fn wait_with_output_stderr(&mut self) -> String;

@@ -382,6 +382,18 @@ fn a_recording_is_the_runs_evaluation() {
         std::fs::read(&again).unwrap(),
         std::fs::read(&video).unwrap()
     );
+    // Without shadows: the same episodes, other pictures.
+    let plain = run.join("plain.gif");
+    let p = plain.to_str().unwrap();
+    let mut args = vec!["--run", &s, "--out", p];
+    args.extend("--episodes 2 --size 96x80 --fps 25 --threads 1 --no-shadows".split(' '));
+    support::ok(&record(&args, &[]));
+    let rec2: Recording =
+        serde_json::from_slice(&std::fs::read(run.join("plain.json")).unwrap()).unwrap();
+    assert_eq!(rec2.episodes, rec.episodes);
+    let plain = gif_frames(&plain);
+    assert_eq!(plain.len(), frames.len());
+    assert_ne!(plain[0].0, frames[0].0);
 }
 
 #[test]

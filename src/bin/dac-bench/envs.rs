@@ -73,8 +73,9 @@ pub(crate) fn render(args: &Args) -> Result<()> {
         .into_iter()
         .filter(|(name, _)| seen.insert(name.split([' ', '-']).next().unwrap_or("").to_string()))
         .collect();
+    let shadows = if args.no_shadows { ", no shadows" } else { "" };
     println!(
-        "offscreen frames/s at {w}x{h}, one thread ({window:.1} s windows; a frame = a step + a \
+        "offscreen frames/s at {w}x{h}{shadows}, one thread ({window:.1} s windows; a frame = a step + a \
          draw; GIF = quantising and writing a frame):"
     );
     println!("| task | frames/s median | min | max | GIF frames/s median | min | max |");
@@ -83,6 +84,9 @@ pub(crate) fn render(args: &Args) -> Result<()> {
     let mut rows = Vec::new();
     for (name, mut env) in envs {
         let mut canvas = Canvas::new(w, h)?;
+        if args.no_shadows {
+            canvas = canvas.without_shadows();
+        }
         let mut rng = Rng::new(1);
         let d = env.act_dim();
         let mut episode = 0;

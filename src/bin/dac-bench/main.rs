@@ -96,6 +96,9 @@ pub(crate) struct Args {
     /// The picture size of --render, WIDTHxHEIGHT.
     #[arg(long, default_value = "480x480")]
     size: String,
+    /// --render without shadows (`dac record --no-shadows`).
+    #[arg(long)]
+    no_shadows: bool,
 }
 
 /// The sweep's axes: name, values, and how a value changes the settings.
