@@ -22,9 +22,13 @@ import gymnasium_robotics  # noqa: E402
 from hand_reference import patch_joint_helpers  # noqa: E402
 
 
-def rate(env, window):
+def rate(env, window, render=False):
+    """Steps/s in five windows (median, min, max); with `render`, each step
+    followed by env.render() (the first render made before the windows)."""
     env.action_space.seed(1)
     env.reset(seed=0)
+    if render:
+        env.render()
     episode = 0
     rates = []
     for _ in range(5):
@@ -35,6 +39,8 @@ def rate(env, window):
             if term or trunc:
                 episode += 1
                 env.reset(seed=episode)
+            if render:
+                env.render()
             n += 1
         rates.append(n / (time.perf_counter() - t0))
     rates.sort()

@@ -12,7 +12,6 @@ Usage: .venv/bin/python scripts/gym_render_fps.py [SECONDS_PER_WINDOW] [SIZE]
 import os
 import sys
 import tempfile
-import time
 import warnings
 
 warnings.filterwarnings("ignore")
@@ -25,26 +24,8 @@ import gymnasium_robotics.envs.franka_kitchen.franka_env  # noqa: E402,F401
 
 from hand_reference import patch_joint_helpers  # noqa: E402
 
-
-def rate(env, window):
-    env.action_space.seed(1)
-    env.reset(seed=0)
-    env.render()  # the context, outside the windows
-    episode = 0
-    rates = []
-    for _ in range(5):
-        t0 = time.perf_counter()
-        n = 0
-        while time.perf_counter() - t0 < window:
-            _, _, term, trunc, _ = env.step(env.action_space.sample())
-            if term or trunc:
-                episode += 1
-                env.reset(seed=episode)
-            env.render()
-            n += 1
-        rates.append(n / (time.perf_counter() - t0))
-    rates.sort()
-    return rates[2], rates[0], rates[4]
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from gym_env_steps import rate  # noqa: E402
 
 
 def main():
@@ -62,7 +43,7 @@ def main():
                         ("AntMaze_UMaze-v4", {}), ("AdroitHandPen-v1", {}),
                         ("FrankaKitchen-v1", {"tasks_to_complete": tasks})]:
         env = gym.make(name, **kw, **extra)
-        med, lo, hi = rate(env, window)
+        med, lo, hi = rate(env, window, render=True)
         print(f"| {name} | {med:.1f} | {lo:.1f} | {hi:.1f} |")
         env.close()
 

@@ -359,7 +359,7 @@ mod tests {
         let path = dir.join("t.gif");
         let mut w = VideoWriter::create(&path, VideoFormat::Gif, 8, 6, 25).unwrap();
         for k in 0..3u8 {
-            w.push(&vec![80 * k; 3 * 8 * 6]).unwrap();
+            w.push(&[80 * k; 3 * 8 * 6]).unwrap();
         }
         assert!(w.push(&[0; 5]).is_err());
         assert_eq!(w.finish().unwrap(), 3);

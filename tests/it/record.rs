@@ -279,21 +279,14 @@ fn gif_frames(path: &Path) -> Vec<(Vec<u8>, u16)> {
 fn a_recording_is_the_runs_evaluation() {
     let run = hopper_run();
     let s = run.display().to_string();
-    let o = support::ok(&record(
-        &[
-            "--run",
-            &s,
-            "--episodes",
-            "2",
-            "--size",
-            "96x80",
-            "--fps",
-            "25",
-            "--threads",
-            "1",
-        ],
-        &[],
-    ));
+    // Two episodes at 96x80, 25 frames/s, with `extra` flags.
+    let two = |extra: &[&str]| {
+        let mut args = vec!["--run", &s];
+        args.extend("--episodes 2 --size 96x80 --fps 25 --threads 1".split(' '));
+        args.extend_from_slice(extra);
+        support::ok(&record(&args, &[]))
+    };
+    let o = two(&[]);
     let video = run.join("videos/step-100.gif");
     assert!(o.contains(&video.display().to_string()), "{o}");
     let rec: Recording =
@@ -361,33 +354,14 @@ fn a_recording_is_the_runs_evaluation() {
     }
     // Same command, same file.
     let again = run.join("again.gif");
-    support::ok(&record(
-        &[
-            "--run",
-            &s,
-            "--episodes",
-            "2",
-            "--size",
-            "96x80",
-            "--fps",
-            "25",
-            "--threads",
-            "1",
-            "--out",
-            again.to_str().unwrap(),
-        ],
-        &[],
-    ));
+    two(&["--out", again.to_str().unwrap()]);
     assert_eq!(
         std::fs::read(&again).unwrap(),
         std::fs::read(&video).unwrap()
     );
     // Without shadows: the same episodes, other pictures.
     let plain = run.join("plain.gif");
-    let p = plain.to_str().unwrap();
-    let mut args = vec!["--run", &s, "--out", p];
-    args.extend("--episodes 2 --size 96x80 --fps 25 --threads 1 --no-shadows".split(' '));
-    support::ok(&record(&args, &[]));
+    two(&["--no-shadows", "--out", plain.to_str().unwrap()]);
     let rec2: Recording =
         serde_json::from_slice(&std::fs::read(run.join("plain.json")).unwrap()).unwrap();
     assert_eq!(rec2.episodes, rec.episodes);
@@ -486,36 +460,28 @@ fn bad_requests_are_one_line_each() {
         &[],
     ));
     line(&["--run", bandit.to_str().unwrap()], &[], "dac bandit");
-    // No EGL vendor: no renderer.
-    let out = d.join("x.gif");
-    line(
-        &[
+    // No EGL vendor: no renderer; no ffmpeg for an mp4. Neither leaves a file.
+    for (file, env, want) in [
+        (
+            "x.gif",
+            ("__EGL_VENDOR_LIBRARY_FILENAMES", "/nonexistent/egl.json"),
+            "no offscreen OpenGL renderer",
+        ),
+        ("x.mp4", ("PATH", "/nonexistent"), "ffmpeg"),
+    ] {
+        let out = d.join(file);
+        let args = [
             "--run",
             s,
             "--size",
             "32x32",
             "--out",
             out.to_str().unwrap(),
-        ],
-        &[("__EGL_VENDOR_LIBRARY_FILENAMES", "/nonexistent/egl.json")],
-        "no offscreen OpenGL renderer",
-    );
-    assert!(!out.exists());
-    // No ffmpeg for an mp4.
+        ];
+        line(&args, &[env], want);
+        assert!(!out.exists());
+    }
     let mp4 = d.join("x.mp4");
-    line(
-        &[
-            "--run",
-            s,
-            "--size",
-            "32x32",
-            "--out",
-            mp4.to_str().unwrap(),
-        ],
-        &[("PATH", "/nonexistent")],
-        "ffmpeg",
-    );
-    assert!(!mp4.exists());
     let stray: Vec<_> = std::fs::read_dir(&d)
         .unwrap()
         .filter(|e| {

@@ -53,6 +53,36 @@ fn every_env() -> Result<Vec<(String, Box<dyn Env>)>> {
     Ok(envs)
 }
 
+/// Steps/s in 5 windows of `window` seconds: each step a uniform random
+/// action (seeded), then `after(env, reset)`, `reset` telling whether the
+/// step ended the episode and the environment was reset (seeds 1, 2, ...).
+fn timed_windows(
+    env: &mut dyn Env,
+    window: f64,
+    mut after: impl FnMut(&mut dyn Env, bool) -> Result<()>,
+) -> Result<Vec<f64>> {
+    let mut rng = Rng::new(1);
+    let d = env.act_dim();
+    let mut episode = 0;
+    let mut rates = Vec::with_capacity(5);
+    for _ in 0..5 {
+        let t0 = Instant::now();
+        let mut n = 0u64;
+        while t0.elapsed().as_secs_f64() < window {
+            let a: Vec<f64> = (0..d).map(|_| rng.uniform(-1.0, 1.0)).collect();
+            let reset = env.step(&a)?.done();
+            if reset {
+                episode += 1;
+                env.reset(episode);
+            }
+            after(env, reset)?;
+            n += 1;
+        }
+        rates.push(n as f64 / t0.elapsed().as_secs_f64());
+    }
+    Ok(rates)
+}
+
 /// The median, min and max of `rates` (5 of them).
 fn spread(mut rates: Vec<f64>) -> (f64, f64, f64) {
     rates.sort_by(f64::total_cmp);
@@ -87,31 +117,19 @@ pub(crate) fn render(args: &Args) -> Result<()> {
         if args.no_shadows {
             canvas = canvas.without_shadows();
         }
-        let mut rng = Rng::new(1);
-        let d = env.act_dim();
-        let mut episode = 0;
-        env.reset(episode);
+        env.reset(0);
         env.draw(&mut canvas)?; // the context, outside the windows
         let mut frames: Vec<Vec<u8>> = Vec::new();
-        let mut rates = Vec::new();
-        for _ in 0..5 {
-            let t0 = Instant::now();
-            let mut n = 0u64;
-            while t0.elapsed().as_secs_f64() < window {
-                let a: Vec<f64> = (0..d).map(|_| rng.uniform(-1.0, 1.0)).collect();
-                if env.step(&a)?.done() {
-                    episode += 1;
-                    env.reset(episode);
-                    canvas.new_episode();
-                }
-                let rgb = env.draw(&mut canvas)?;
-                if frames.len() < 50 {
-                    frames.push(rgb.to_vec());
-                }
-                n += 1;
+        let rates = timed_windows(&mut *env, window, |env, reset| {
+            if reset {
+                canvas.new_episode();
             }
-            rates.push(n as f64 / t0.elapsed().as_secs_f64());
-        }
+            let rgb = env.draw(&mut canvas)?;
+            if frames.len() < 50 {
+                frames.push(rgb.to_vec());
+            }
+            Ok(())
+        })?;
         let mut gif_rates = Vec::new();
         for _ in 0..5 {
             let t0 = Instant::now();
@@ -149,24 +167,8 @@ pub(crate) fn env_steps(args: &Args) -> Result<()> {
     println!("|---|---|---|---|");
     let mut rows = Vec::new();
     for (name, mut env) in envs {
-        let mut rng = Rng::new(1);
-        let d = env.act_dim();
-        let mut episode = 0;
-        env.reset(episode);
-        let mut rates = Vec::new();
-        for _ in 0..5 {
-            let t0 = Instant::now();
-            let mut n = 0u64;
-            while t0.elapsed().as_secs_f64() < window {
-                let a: Vec<f64> = (0..d).map(|_| rng.uniform(-1.0, 1.0)).collect();
-                if env.step(&a)?.done() {
-                    episode += 1;
-                    env.reset(episode);
-                }
-                n += 1;
-            }
-            rates.push(n as f64 / t0.elapsed().as_secs_f64());
-        }
+        env.reset(0);
+        let rates = timed_windows(&mut *env, window, |_, _| Ok(()))?;
         let (m, lo, hi) = spread(rates);
         println!("| {name} | {m:.0} | {lo:.0} | {hi:.0} |");
         rows.push(json!({"env": name, "median": m, "min": lo, "max": hi}));
