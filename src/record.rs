@@ -62,7 +62,7 @@ pub struct RecordArgs {
     /// Leave the frames without the caption.
     #[arg(long)]
     pub no_caption: bool,
-    /// Draw no shadows: 2-4 times faster on a software renderer, no longer
+    /// Draw no shadows: 3-6 times faster on a software renderer, no longer
     /// Gymnasium's picture.
     #[arg(long)]
     pub no_shadows: bool,

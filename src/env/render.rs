@@ -194,7 +194,7 @@ impl Canvas {
         })
     }
 
-    /// The same canvas drawing no shadows: 2-4 times faster on a software
+    /// The same canvas drawing no shadows: 3-6 times faster on a software
     /// renderer (the shadow map is MuJoCo's 4096 x 4096 per light), but no
     /// longer Gymnasium's picture. Before the first draw only.
     pub fn without_shadows(mut self) -> Canvas {

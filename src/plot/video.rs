@@ -284,7 +284,8 @@ impl StderrText for Child {
 
 /// Writes `lines` in white on a dark translucent band at the top left of
 /// the frame (`height` rows of `width` RGB pixels), the text's height
-/// `height / 24` pixels (20 at 480).
+/// `height / 24` pixels (20 at 480), or less where the widest line would
+/// not fit.
 pub fn caption(rgb: &mut [u8], width: u32, height: u32, lines: &[String]) -> Result<()> {
     if rgb.len() != 3 * width as usize * height as usize {
         bail!(
@@ -296,20 +297,31 @@ pub fn caption(rgb: &mut [u8], width: u32, height: u32, lines: &[String]) -> Res
         return Ok(());
     }
     ensure_font()?;
-    let size = (height / 24).max(8);
     let root = BitMapBackend::with_buffer(rgb, (width, height)).into_drawing_area();
+    let widest = |size: u32| {
+        let style = TextStyle::from((FAMILY, size).into_font());
+        lines
+            .iter()
+            .map(|l| {
+                root.estimate_text_size(l, &style)
+                    .map(|(w, _)| w)
+                    .unwrap_or(0)
+            })
+            .max()
+            .unwrap_or(0)
+    };
+    // height / 24 pixels, smaller (down to 8) where the widest line would
+    // not fit the frame.
+    let mut size = (height / 24).max(8);
+    let room = width.saturating_sub(2 * (size / 3).max(2));
+    let w0 = widest(size);
+    if w0 > room {
+        size = ((size as f64 * room as f64 / w0 as f64).floor() as u32).max(8);
+    }
     let style = TextStyle::from((FAMILY, size).into_font()).color(&WHITE);
     let pad = (size / 3).max(2) as i32;
     let line_h = (size as f64 * 1.25).round() as i32;
-    let text_w = lines
-        .iter()
-        .map(|l| {
-            root.estimate_text_size(l, &style)
-                .map(|(w, _)| w)
-                .unwrap_or(0)
-        })
-        .max()
-        .unwrap_or(0) as i32;
+    let text_w = widest(size) as i32;
     let band = Rectangle::new(
         [
             (0, 0),
