@@ -390,16 +390,30 @@ mod tests {
 
     #[test]
     fn a_caption_changes_the_top_left_only() {
-        let (w, h) = (240u32, 120u32);
+        let (w, h) = (480u32, 240u32);
+        let lines = ["step 12".to_string(), "return 3.5".to_string()];
         let mut rgb = vec![100u8; 3 * (w * h) as usize];
-        caption(&mut rgb, w, h, &["step 12".into(), "return 3.5".into()]).unwrap();
-        let px = |x: u32, y: u32| rgb[3 * (y * w + x) as usize];
-        assert!(px(2, 2) < 100, "the band darkens the corner");
-        assert_eq!(px(w - 1, h - 1), 100, "the far corner is untouched");
-        let bright = (0..60)
-            .flat_map(|y| (0..120).map(move |x| (x, y)))
-            .filter(|&(x, y)| px(x, y) > 200)
-            .count();
-        assert!(bright > 20, "white text: {bright} bright pixels");
+        caption(&mut rgb, w, h, &lines).unwrap();
+        let px = |rgb: &[u8], x: u32, y: u32| rgb[3 * (y * w + x) as usize];
+        assert!(px(&rgb, 2, 2) < 100, "the band darkens the corner");
+        assert_eq!(px(&rgb, w - 1, h - 1), 100, "the far corner is untouched");
+        let bright = |rgb: &[u8], width: u32| {
+            (0..h)
+                .flat_map(|y| (0..width).map(move |x| (x, y)))
+                .filter(|&(x, y)| px(rgb, x, y) > 200)
+                .count()
+        };
+        let text = bright(&rgb, w);
+        assert!(text > 20, "white text: {text} bright pixels");
+        // A line too long for a narrow frame at height / 24 = 20 pixels is
+        // drawn smaller, all of it inside: the band ends before the
+        // frame's right edge (at 20 pixels it would run past it).
+        let (nw, nh) = (240u32, 480u32);
+        let long = ["hopper-medium-expert  checkpoint 10000".to_string()];
+        let mut small = vec![100u8; 3 * (nw * nh) as usize];
+        caption(&mut small, nw, nh, &long).unwrap();
+        let at = |x: u32, y: u32| small[3 * (y * nw + x) as usize];
+        assert!(at(2, 2) < 100, "a band");
+        assert_eq!(at(nw - 1, 2), 100, "the band stops inside the frame");
     }
 }
