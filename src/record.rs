@@ -219,13 +219,14 @@ pub fn record(args: &RecordArgs) -> Result<Recording> {
     };
     let out = match &args.out {
         Some(o) => o.clone(),
-        None => {
-            let videos = dir.join("videos");
-            std::fs::create_dir_all(&videos)
-                .with_context(|| format!("creating {}", videos.display()))?;
-            videos.join(format!("step-{step}.{}", format.extension()))
-        }
+        None => dir
+            .join("videos")
+            .join(format!("step-{step}.{}", format.extension())),
     };
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("creating {}", parent.display()))?;
+    }
     let scoring = cfg.run.scoring();
     let label = run_label(&cfg.run.dataset, task);
     let mut envs = make_run_envs(&cfg.run, 1, cfg.run.protocol.seed)?;

@@ -359,11 +359,12 @@ fn a_recording_is_the_runs_evaluation() {
         std::fs::read(&again).unwrap(),
         std::fs::read(&video).unwrap()
     );
-    // Without shadows: the same episodes, other pictures.
-    let plain = run.join("plain.gif");
+    // Without shadows: the same episodes, other pictures (into a folder
+    // that did not exist).
+    let plain = run.join("new/folder/plain.gif");
     two(&["--no-shadows", "--out", plain.to_str().unwrap()]);
     let rec2: Recording =
-        serde_json::from_slice(&std::fs::read(run.join("plain.json")).unwrap()).unwrap();
+        serde_json::from_slice(&std::fs::read(run.join("new/folder/plain.json")).unwrap()).unwrap();
     assert_eq!(rec2.episodes, rec.episodes);
     let plain = gif_frames(&plain);
     assert_eq!(plain.len(), frames.len());
