@@ -165,9 +165,48 @@ pub fn sidecar_path(video: &Path) -> PathBuf {
     video.with_extension("json")
 }
 
-/// Records the episodes of `args` and returns what was written.
-pub fn record(args: &RecordArgs) -> Result<Recording> {
-    let dir = &args.run;
+/// What `dac record` was asked for, checked: the picture, the encoding,
+/// the episode count.
+struct Request {
+    width: u32,
+    height: u32,
+    format: VideoFormat,
+}
+
+/// Checks the options that need no run: size, episodes, fps, and the
+/// format against `--out`'s extension.
+fn check_request(args: &RecordArgs) -> Result<Request> {
+    let (width, height) = parse_size(&args.size)?;
+    if args.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    if args.fps == 0 || args.fps > 1000 {
+        bail!("--fps {}: must be in 1..=1000", args.fps);
+    }
+    let named = args.out.as_deref().and_then(VideoFormat::of_path);
+    let format = match &args.format {
+        Some(f) => VideoFormat::parse(f).map_err(|e| anyhow::anyhow!("--format: {e}"))?,
+        None => named.unwrap_or(VideoFormat::Gif),
+    };
+    if let (Some(out), Some(named)) = (&args.out, named)
+        && named != format
+    {
+        bail!(
+            "--out {} has the extension .{} but --format is {}",
+            out.display(),
+            named.extension(),
+            format.extension()
+        );
+    }
+    Ok(Request {
+        width,
+        height,
+        format,
+    })
+}
+
+/// Fails unless `dir` is a `dac train` run folder of a MuJoCo task.
+fn check_run_folder(dir: &Path) -> Result<()> {
     if !dir.is_dir() {
         bail!("{}: no such run directory", dir.display());
     }
@@ -178,29 +217,14 @@ pub fn record(args: &RecordArgs) -> Result<Recording> {
             dir.display()
         );
     }
-    let (width, height) = parse_size(&args.size)?;
-    if args.episodes == 0 {
-        bail!("--episodes must be at least 1");
-    }
-    if args.fps == 0 || args.fps > 1000 {
-        bail!("--fps {}: must be in 1..=1000", args.fps);
-    }
-    let format = match (&args.format, &args.out) {
-        (Some(f), _) => VideoFormat::parse(f).map_err(|e| anyhow::anyhow!("--format: {e}"))?,
-        (None, Some(out)) => VideoFormat::of_path(out).unwrap_or(VideoFormat::Gif),
-        (None, None) => VideoFormat::Gif,
-    };
-    if let Some(out) = &args.out
-        && let Some(named) = VideoFormat::of_path(out)
-        && named != format
-    {
-        bail!(
-            "--out {} has the extension .{} but --format is {}",
-            out.display(),
-            named.extension(),
-            format.extension()
-        );
-    }
+    Ok(())
+}
+
+/// Records the episodes of `args` and returns what was written.
+pub fn record(args: &RecordArgs) -> Result<Recording> {
+    let dir = &args.run;
+    check_run_folder(dir)?;
+    let req = check_request(args)?;
     let cfg = read_config(dir)?;
     let task = cfg.run.env;
     if matches!(task, Task::Bandit | Task::Custom) {
@@ -221,67 +245,39 @@ pub fn record(args: &RecordArgs) -> Result<Recording> {
         Some(o) => o.clone(),
         None => dir
             .join("videos")
-            .join(format!("step-{step}.{}", format.extension())),
+            .join(format!("step-{step}.{}", req.format.extension())),
     };
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent)
             .with_context(|| format!("creating {}", parent.display()))?;
     }
-    let scoring = cfg.run.scoring();
-    let label = run_label(&cfg.run.dataset, task);
     let mut envs = make_run_envs(&cfg.run, 1, cfg.run.protocol.seed)?;
-    let mut canvas = Canvas::new(width, height)?;
+    let film = Film {
+        label: run_label(&cfg.run.dataset, task),
+        step,
+        task,
+        caption: !args.no_caption,
+        scoring: cfg.run.scoring(),
+        pool: thread_pool(args.threads)?,
+    };
+    let mut canvas = Canvas::new(req.width, req.height)?;
     if args.no_shadows {
         canvas = canvas.without_shadows();
     }
-    let pool = thread_pool(args.threads)?;
     let acting = Acting::of(&ck.agent);
     let mut episodes = Vec::with_capacity(seeds.len());
-    let mut frame = Vec::new();
     let mut frames = 0usize;
     write_atomic_keeping_extension(&out, |tmp| {
-        let mut video = VideoWriter::create(tmp, format, width, height, args.fps)?;
+        let mut video = VideoWriter::create(tmp, req.format, req.width, req.height, args.fps)?;
         for (k, &seed) in seeds.iter().enumerate() {
-            canvas.new_episode();
-            let first_frame = video.frames();
-            let mut last_caption = Vec::new();
-            let head = format!(
-                "{label}  checkpoint {step}  episode {}/{}",
-                k + 1,
-                seeds.len()
-            );
-            let mut actor = policy_actor(&acting, &[seed]);
-            let ends = run_episodes_watched(
+            episodes.push(film.episode(
+                &acting,
                 &mut envs,
-                &[seed],
-                |live: &[usize], states: &crate::tensor::Tensor<f32>| {
-                    pool.install(|| actor(live, states))
-                },
-                |m: Moment<'_>| {
-                    let lines = caption_lines(&head, task, &m);
-                    let rgb = m.env.draw(&mut canvas)?;
-                    frame.clear();
-                    frame.extend_from_slice(rgb);
-                    if !args.no_caption {
-                        caption(&mut frame, width, height, &lines)?;
-                        last_caption = lines;
-                    }
-                    video.push(&frame)
-                },
-            )?;
-            let end = ends[0];
-            let has_goal = has_success(task);
-            episodes.push(RecordedEpisode {
                 seed,
-                ret: end.ret,
-                length: end.length,
-                success: has_goal.then_some(end.success),
-                tasks_completed: end.tasks_completed,
-                score: scoring.score(end.ret, end.success),
-                first_frame,
-                frames: video.frames() - first_frame,
-                last_caption: std::mem::take(&mut last_caption),
-            });
+                (k, seeds.len()),
+                &mut canvas,
+                &mut video,
+            )?);
         }
         frames = video.finish()?;
         Ok(())
@@ -291,17 +287,91 @@ pub fn record(args: &RecordArgs) -> Result<Recording> {
         step,
         task,
         video: out.clone(),
-        format,
-        width,
-        height,
+        format: req.format,
+        width: req.width,
+        height: req.height,
         fps: args.fps,
-        played_fps: format.played_fps(args.fps),
+        played_fps: req.format.played_fps(args.fps),
         frames,
         episodes,
     };
     let json = serde_json::to_string_pretty(&rec)? + "\n";
     write_atomic(&sidecar_path(&out), json.as_bytes())?;
     Ok(rec)
+}
+
+/// How the episodes of one recording are filmed.
+struct Film {
+    /// The run's name on the frames.
+    label: String,
+    /// The checkpoint's step.
+    step: u64,
+    task: Task,
+    /// Whether the frames get their caption.
+    caption: bool,
+    scoring: crate::task::Scoring,
+    /// The policy's threads.
+    pool: rayon::ThreadPool,
+}
+
+impl Film {
+    /// Runs the episode seeded `seed`, the `which.0`-th of `which.1`, as
+    /// the evaluation runs it (one episode of [`run_episodes_watched`] with
+    /// [`policy_actor`]), pushing a frame after the reset and after every
+    /// step.
+    fn episode(
+        &self,
+        acting: &Acting<'_, f32>,
+        envs: &mut [Box<dyn crate::env::Env>],
+        seed: u64,
+        which: (usize, usize),
+        canvas: &mut Canvas,
+        video: &mut VideoWriter,
+    ) -> Result<RecordedEpisode> {
+        canvas.new_episode();
+        let first_frame = video.frames();
+        let (width, height) = canvas.size();
+        let head = format!(
+            "{}  checkpoint {}  episode {}/{}",
+            self.label,
+            self.step,
+            which.0 + 1,
+            which.1
+        );
+        let mut last_caption = Vec::new();
+        let mut frame = Vec::new();
+        let mut actor = policy_actor(acting, &[seed]);
+        let ends = run_episodes_watched(
+            envs,
+            &[seed],
+            |live: &[usize], states: &crate::tensor::Tensor<f32>| {
+                self.pool.install(|| actor(live, states))
+            },
+            |m: Moment<'_>| {
+                let lines = self.caption.then(|| caption_lines(&head, self.task, &m));
+                let rgb = m.env.draw(canvas)?;
+                frame.clear();
+                frame.extend_from_slice(rgb);
+                if let Some(lines) = lines {
+                    caption(&mut frame, width, height, &lines)?;
+                    last_caption = lines;
+                }
+                video.push(&frame)
+            },
+        )?;
+        let end = ends[0];
+        Ok(RecordedEpisode {
+            seed,
+            ret: end.ret,
+            length: end.length,
+            success: has_success(self.task).then_some(end.success),
+            tasks_completed: end.tasks_completed,
+            score: self.scoring.score(end.ret, end.success),
+            first_frame,
+            frames: video.frames() - first_frame,
+            last_caption,
+        })
+    }
 }
 
 /// The run's name on the frames: the dataset's file name without its
