@@ -423,6 +423,35 @@ class DAC:
         adapters = _env_factory(env)(n)
         return json.loads(self._inner.evaluate_envs(adapters, seeds))
 
+    def record(
+        self,
+        path: "Optional[str | os.PathLike[str]]" = None,
+        n_episodes: int = 1,
+        seed: Optional[int] = None,
+        format: Optional[str] = None,
+        size: "tuple[int, int]" = (480, 480),
+        fps: int = 50,
+        caption: bool = True,
+        shadows: bool = True,
+    ) -> dict:
+        """`dac record`: a GIF (or, with format="mp4" or a `.mp4` path, an
+        mp4 through ffmpeg) of the run folder's newest checkpoint acting in
+        dac's simulator of the run's task, offscreen: the run's own
+        evaluation episodes at that step (or those seeded `seed`, `seed +
+        1`, ...), Gymnasium's camera, the step, return and success written
+        on each frame (docs/ALGORITHM.md section 13). `path` defaults to
+        `run_dir/videos/step-STEP.gif`. Returns what was recorded (per
+        episode: seed, return, length, success, frames), as the JSON file
+        written beside the video."""
+        d = self.run_dir
+        if d is None:
+            raise ValueError("record films a run folder's checkpoint: fit, load or save first")
+        w, h = (int(v) for v in size)
+        return json.loads(_dac.record(
+            d, None if path is None else Path(path), int(n_episodes), None if seed is None else int(seed),
+            format, w, h, int(fps), bool(caption), bool(shadows), self._inner.threads,
+        ))
+
     def episode_policy(self, seed: int) -> "_dac.EpisodePolicy":
         """The acting rule with the generator of the evaluation episode
         seeded `seed`: `.act(obs)` per step (clipped to [-1, 1]) acts as

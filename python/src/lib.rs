@@ -1092,6 +1092,12 @@ impl Learner {
         })
     }
 
+    /// The worker threads asked for (`None`: all cores).
+    #[getter]
+    fn threads(&self) -> Option<usize> {
+        self.threads
+    }
+
     /// The run's seed (the model's folder's, else the one given).
     #[getter]
     fn run_seed(&self) -> u64 {
@@ -1194,6 +1200,42 @@ fn eval_seeds(seed: u64, step: u64, n: usize) -> Vec<u64> {
     dac::train::eval::eval_seeds(seed, step, n)
 }
 
+/// `dac record` on the run folder `run_dir`: films its newest
+/// checkpoint's evaluation episodes (or those seeded `seed`, `seed + 1`,
+/// ...); the recording's JSON (what the sidecar file holds).
+#[pyfunction]
+#[pyo3(signature = (run_dir, out=None, episodes=1, seed=None, format=None, width=480, height=480, fps=50, caption=true, shadows=true, threads=None))]
+#[allow(clippy::too_many_arguments)]
+fn record(
+    py: Python<'_>,
+    run_dir: PathBuf,
+    out: Option<PathBuf>,
+    episodes: usize,
+    seed: Option<u64>,
+    format: Option<String>,
+    width: u32,
+    height: u32,
+    fps: u32,
+    caption: bool,
+    shadows: bool,
+    threads: Option<usize>,
+) -> PyResult<String> {
+    let args = dac::record::RecordArgs {
+        run: run_dir,
+        episodes,
+        seed,
+        out,
+        format,
+        size: format!("{width}x{height}"),
+        fps,
+        no_caption: !caption,
+        no_shadows: !shadows,
+        threads,
+    };
+    let rec = py.detach(|| dac::record::record(&args)).map_err(dac_err)?;
+    serde_json::to_string(&rec).map_err(|e| DacError::new_err(e.to_string()))
+}
+
 /// Actions (rows x act) as a numpy array, clipped to [-1, 1] as the
 /// evaluation clips them.
 fn clipped_actions<'py>(py: Python<'py>, t: &Tensor<f32>) -> Bound<'py, PyArray2<f32>> {
@@ -1259,6 +1301,7 @@ fn _dac(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(read_csv, m)?)?;
     m.add_function(wrap_pyfunction!(eval_seeds, m)?)?;
     m.add_function(wrap_pyfunction!(reset_state, m)?)?;
+    m.add_function(wrap_pyfunction!(record, m)?)?;
     m.add_class::<EpisodePolicy>()?;
     Ok(())
 }

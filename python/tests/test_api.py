@@ -76,6 +76,26 @@ def test_a_cli_run_loads_acts_and_evaluates(cli_run, hopper_file):
     assert r == json.loads(cli)["eval"]
 
 
+def test_record_films_the_runs_evaluation_episodes(tmp_path, cli_run):
+    from PIL import Image
+
+    m = dac.DAC.load(cli_run)
+    rec = m.record(tmp_path / "v" / "hop.gif", n_episodes=2, size=(64, 48), fps=25)
+    ev = m.evaluate(n_episodes=2)
+    assert [e["seed"] for e in rec["episodes"]] == [e["seed"] for e in ev["episodes"]]
+    assert [e["return"] for e in rec["episodes"]] == [e["ret"] for e in ev["episodes"]]
+    assert all(e["frames"] == e["length"] + 1 for e in rec["episodes"])
+    with Image.open(tmp_path / "v" / "hop.gif") as im:
+        assert im.size == (64, 48) and im.n_frames == rec["frames"]
+    import json
+
+    assert json.loads((tmp_path / "v" / "hop.json").read_text()) == rec
+    with pytest.raises(dac.DacError, match="WIDTHxHEIGHT|16..=4096"):
+        m.record(tmp_path / "x.gif", size=(8, 8))
+    with pytest.raises(ValueError, match="run folder"):
+        dac.DAC(seed=0).record(tmp_path / "y.gif")
+
+
 def test_a_python_folder_resumes_in_the_cli_and_ends_as_the_uninterrupted_run(tmp_path, hopper_file, small_toml, cli_run):
     class Stop(Exception):
         pass
