@@ -153,12 +153,22 @@ impl EventFile {
             .unwrap_or_default()
     }
 
-    /// Appends one scalar (non-finite values are written as they are;
-    /// TensorBoard shows NaN as a gap).
-    pub fn scalar(&mut self, step: u64, tag: &str, value: f64) -> Result<()> {
-        let r = record(&scalar_event(now(), step as i64, tag, value as f32));
+    /// Appends one record per `(tag, value)`, all at `step`, in one write
+    /// (non-finite values are written as they are; TensorBoard shows NaN
+    /// as a gap).
+    pub fn scalars<T: AsRef<str>>(&mut self, step: u64, scalars: &[(T, f64)]) -> Result<()> {
+        let t = now();
+        let mut bytes = Vec::new();
+        for (tag, value) in scalars {
+            bytes.extend(record(&scalar_event(
+                t,
+                step as i64,
+                tag.as_ref(),
+                *value as f32,
+            )));
+        }
         self.file
-            .write_all(&r)
+            .write_all(&bytes)
             .with_context(|| format!("writing {}", self.path.display()))
     }
 

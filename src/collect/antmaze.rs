@@ -20,7 +20,7 @@ use crate::data::d4rl::{self, MetaValue};
 use crate::env::Env;
 use crate::env::antmaze::AntMaze;
 use crate::env::navigator::Navigator;
-use crate::sac::replay::{Replay, Transition};
+use crate::sac::replay::Replay;
 use crate::task::{AntMazeSpec, Flavour, Maze};
 use crate::tensor::Rng;
 
@@ -99,18 +99,7 @@ pub fn collect_antmaze(
             for x in &mut a {
                 *x = (*x + ACTION_NOISE * rng.normal()).clamp(-1.0, 1.0);
             }
-            let (qpos, qvel) = (env.qpos().to_vec(), env.qvel().to_vec());
-            let st = env.step(&a)?;
-            rec.push(&Transition {
-                obs: &obs,
-                act: &a,
-                rew: st.reward,
-                next_obs: &st.obs,
-                terminated: st.terminated,
-                truncated: st.truncated && !st.terminated,
-                qpos: &qpos,
-                qvel: &qvel,
-            });
+            let st = super::step_recorded(&mut env, &mut rec, &obs, &a)?;
             successes += st.terminated as usize;
             if st.done() {
                 break;

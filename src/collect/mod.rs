@@ -200,6 +200,32 @@ pub fn collect(args: &CollectArgs, progress: bool) -> Result<Outcome> {
 
 /// Refuses the SAC-only flags for a scripted collection (`what`), which
 /// takes `--rows`, `--seed` and `--out` only.
+/// Steps `env` with `a` from the observation `obs` and records the
+/// transition in `rec`, with the simulator state before the step: the
+/// scripted collectors' (antmaze navigator, pen, kitchen) one recording
+/// step. A terminal row is no timeout (gym-v1's last kitchen step can be
+/// both).
+fn step_recorded(
+    env: &mut dyn crate::env::Env,
+    rec: &mut Replay,
+    obs: &[f64],
+    a: &[f64],
+) -> Result<crate::env::Step> {
+    let (qpos, qvel) = (env.qpos().to_vec(), env.qvel().to_vec());
+    let st = env.step(a)?;
+    rec.push(&crate::sac::replay::Transition {
+        obs,
+        act: a,
+        rew: st.reward,
+        next_obs: &st.obs,
+        terminated: st.terminated,
+        truncated: st.truncated && !st.terminated,
+        qpos: &qpos,
+        qvel: &qvel,
+    });
+    Ok(st)
+}
+
 fn refuse_sac_flags(args: &CollectArgs, what: &str) -> Result<()> {
     let sac_only = [
         ("--train-steps", args.train_steps.is_some()),

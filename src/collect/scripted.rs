@@ -24,7 +24,7 @@ use anyhow::{Context, Result, bail};
 use crate::atomic::write_atomic_with;
 use crate::data::d4rl::{self, MetaValue};
 use crate::env::make_sim_envs;
-use crate::sac::replay::{Replay, Transition};
+use crate::sac::replay::Replay;
 use crate::task::manipulation::{KITCHEN_COMPLETE_TASKS, KitchenSpec, ManipFlavour, PenSpec};
 use crate::task::{SimSpec, Task};
 use crate::tensor::Rng;
@@ -97,20 +97,7 @@ pub fn collect_scripted(
                 *v += -THETA * *v + SIGMA * rng.normal();
             }
             let a: Vec<f64> = x.iter().map(|v| v.clamp(-1.0, 1.0)).collect();
-            let (qpos, qvel) = (env.qpos().to_vec(), env.qvel().to_vec());
-            let st = env.step(&a)?;
-            rec.push(&Transition {
-                obs: &obs,
-                act: &a,
-                rew: st.reward,
-                next_obs: &st.obs,
-                terminated: st.terminated,
-                // A terminal row is no timeout (gym-v1's last kitchen step
-                // can be both).
-                truncated: st.truncated && !st.terminated,
-                qpos: &qpos,
-                qvel: &qvel,
-            });
+            let st = super::step_recorded(&mut *env, &mut rec, &obs, &a)?;
             terminals += st.terminated as usize;
             successes += match task {
                 Task::Kitchen => (st.reward > 0.0) as usize,

@@ -14,12 +14,10 @@ use anyhow::{Context, Result, bail};
 
 /// Writes `scalars` at `step` to the event file, if there is one.
 fn log(events: &mut Option<EventFile>, step: u64, scalars: &[(&str, f64)]) -> Result<()> {
-    if let Some(e) = events {
-        for (tag, v) in scalars {
-            e.scalar(step, tag, *v)?;
-        }
+    match events {
+        Some(e) => e.scalars(step, scalars),
+        None => Ok(()),
     }
-    Ok(())
 }
 
 /// SAC training with snapshots and checkpoints; `Some(step)` when halted.

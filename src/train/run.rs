@@ -294,12 +294,10 @@ struct Loop {
 impl Loop {
     /// Writes `scalars` at `step` to the event file, if there is one.
     fn log_scalars(&mut self, step: u64, scalars: &[(String, f64)]) -> Result<()> {
-        if let Some(ev) = &mut self.events {
-            for (tag, v) in scalars {
-                ev.scalar(step, tag, *v)?;
-            }
+        match &mut self.events {
+            Some(ev) => ev.scalars(step, scalars),
+            None => Ok(()),
         }
-        Ok(())
     }
 }
 
