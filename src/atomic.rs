@@ -62,15 +62,78 @@ pub fn write_atomic_keeping_extension(
     write: impl FnOnce(&Path) -> Result<()>,
 ) -> Result<()> {
     let (dir, tmp) = temp_path(path)?;
-    let tmp = match path.extension() {
+    let tmp = with_extension_of(&tmp, path);
+    finish_atomic(path, &dir, &tmp, write)
+}
+
+/// [`write_atomic_keeping_extension`] for a file that must not exist yet:
+/// the finished temporary file is linked to `path`, which fails (and
+/// leaves whatever is there alone) if `path` appeared meanwhile, e.g.
+/// written by a second process; the temporary file is removed either way.
+pub fn write_new_keeping_extension(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<()>,
+) -> Result<()> {
+    let (dir, tmp) = temp_path(path)?;
+    let tmp = with_extension_of(&tmp, path);
+    finish(path, &dir, &tmp, write, Commit::New)
+}
+
+/// `tmp` with `path`'s extension appended (`.NAME.tmpPID.EXT`).
+fn with_extension_of(tmp: &Path, path: &Path) -> PathBuf {
+    match path.extension() {
         Some(e) => tmp.with_file_name(format!(
             "{}.{}",
             tmp.file_name().expect("a name").to_string_lossy(),
             e.to_string_lossy()
         )),
-        None => tmp,
+        None => tmp.to_path_buf(),
+    }
+}
+
+/// The temporary files [`write_atomic_keeping_extension`] and
+/// [`write_new_keeping_extension`] would use for `path`, left behind by
+/// processes that no longer run (a `kill -9` mid-write): `.NAME.tmpPID`
+/// and `.NAME.tmpPID.EXT` in `path`'s folder whose PID is not a live
+/// process. Removes them and returns how many there were.
+pub fn remove_dead_temporaries(path: &Path) -> Result<usize> {
+    let (dir, _) = temp_path(path)?;
+    let name = path.file_name().context("a file name")?.to_string_lossy();
+    let prefix = format!(".{name}.tmp");
+    let ext = path
+        .extension()
+        .map(|e| format!(".{}", e.to_string_lossy()))
+        .unwrap_or_default();
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        return Ok(0);
     };
-    finish_atomic(path, &dir, &tmp, write)
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let f = e.file_name().to_string_lossy().into_owned();
+        let Some(rest) = f.strip_prefix(&prefix) else {
+            continue;
+        };
+        let pid = rest.strip_suffix(ext.as_str()).unwrap_or(rest);
+        let Ok(pid) = pid.parse::<u32>() else {
+            continue;
+        };
+        let alive = pid != std::process::id() && Path::new(&format!("/proc/{pid}")).exists();
+        if !alive && e.file_type().is_ok_and(|t| t.is_file()) {
+            std::fs::remove_file(e.path())
+                .with_context(|| format!("removing the leftover {}", e.path().display()))?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
+}
+
+/// How a finished temporary file takes its place.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Commit {
+    /// Renamed over whatever is there.
+    Replace,
+    /// Linked to a name that must not exist.
+    New,
 }
 
 fn finish_atomic(
@@ -79,16 +142,41 @@ fn finish_atomic(
     tmp: &Path,
     write: impl FnOnce(&Path) -> Result<()>,
 ) -> Result<()> {
+    finish(path, dir, tmp, write, Commit::Replace)
+}
+
+fn finish(
+    path: &Path,
+    dir: &Path,
+    tmp: &Path,
+    write: impl FnOnce(&Path) -> Result<()>,
+    commit: Commit,
+) -> Result<()> {
     let tmp = tmp.to_path_buf();
-    if let Err(e) = write(&tmp) {
+    let placed = write(&tmp)
+        .and_then(|()| {
+            std::fs::File::open(&tmp)
+                .and_then(|f| f.sync_all())
+                .with_context(|| format!("syncing {}", tmp.display()))
+        })
+        .and_then(|()| match commit {
+            Commit::Replace => std::fs::rename(&tmp, path)
+                .with_context(|| format!("renaming {} to {}", tmp.display(), path.display())),
+            Commit::New => match std::fs::hard_link(&tmp, path) {
+                Ok(()) => Ok(()),
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Err(anyhow::anyhow!(
+                    "{} appeared while this was being written (a second writer?); it is left as \
+                     it is",
+                    path.display()
+                )),
+                Err(e) => Err(e)
+                    .with_context(|| format!("linking {} to {}", tmp.display(), path.display())),
+            },
+        });
+    if placed.is_err() || commit == Commit::New {
         let _ = std::fs::remove_file(&tmp);
-        return Err(e);
     }
-    std::fs::File::open(&tmp)
-        .and_then(|f| f.sync_all())
-        .with_context(|| format!("syncing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+    placed?;
     if let Ok(d) = std::fs::File::open(dir) {
         let _ = d.sync_all();
     }

@@ -16,13 +16,26 @@
 //! is in it ([`Recording`]): per episode its seed, return, length,
 //! success, the frames it spans and its last caption. Both files are
 //! written atomically.
+//!
+//! What `dac record` writes ([`check_target`]): only a new video and its
+//! sidecar, or, with `--force`, an earlier recording of its own (a video
+//! whose sidecar reads as a [`Recording`] naming it); never a directory,
+//! never into a `checkpoints/` folder, never a sidecar named like a run's
+//! own files. The requested work is bounded before any frame is drawn
+//! ([`MAX_EPISODES`], [`MAX_FRAMES`], [`MAX_PIXELS`]) and its size and
+//! time estimated on stdout. SIGTERM and SIGINT stop the command-line
+//! recording between two frames and leave no temporary file; one left by
+//! a killed process is removed by the next recording to the same name.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
-use crate::atomic::{write_atomic, write_atomic_keeping_extension};
+use crate::atomic::{
+    remove_dead_temporaries, write_atomic_keeping_extension, write_atomic_with,
+    write_new_keeping_extension,
+};
 use crate::dac::policy::Acting;
 use crate::env::render::Canvas;
 use crate::plot::{VideoFormat, VideoWriter, caption};
@@ -66,10 +79,29 @@ pub struct RecordArgs {
     /// Gymnasium's picture.
     #[arg(long)]
     pub no_shadows: bool,
+    /// Replace an earlier recording of `dac record` at --out (never any
+    /// other file).
+    #[arg(long)]
+    pub force: bool,
     /// Worker threads of the policy (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
 }
+
+/// The most episodes one recording takes.
+pub const MAX_EPISODES: usize = 1000;
+/// The most frames one recording may hold (about 67 minutes at 50 frames/s).
+pub const MAX_FRAMES: usize = 200_000;
+/// The most pixels one recording may draw, frames times picture size
+/// (200,000 frames of 480 x 480, or 1,200 of 4096 x 4096).
+pub const MAX_PIXELS: u64 = 200_000 * 480 * 480;
+/// Frames per second the estimate assumes: MuJoCo's software renderer at
+/// 480 x 480 with shadows draws 13-19 (BENCHMARKS.md, "Rendering"), about
+/// 15 x 480 x 480 pixels a second, 3-6 times more without shadows.
+const PIXELS_PER_S: f64 = 15.0 * 480.0 * 480.0;
+
+/// The names of a run folder's own JSON files, which a sidecar never takes.
+const RUN_JSON: [&str; 3] = ["summary.json", "collect.json", "bandit.json"];
 
 /// One recorded episode.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -136,8 +168,10 @@ pub fn parse_size(s: &str) -> Result<(u32, u32)> {
     Ok((w, h))
 }
 
-/// `dac record`: records the episodes and prints where they went.
+/// `dac record`: records the episodes and prints where they went. SIGTERM
+/// and SIGINT stop it between two frames, leaving no temporary file.
 pub fn run(args: &RecordArgs) -> Result<()> {
+    crate::runtime::catch_stop_signals();
     let rec = record(args)?;
     let returns: Vec<String> = rec
         .episodes
@@ -177,13 +211,31 @@ struct Request {
 /// format against `--out`'s extension.
 fn check_request(args: &RecordArgs) -> Result<Request> {
     let (width, height) = parse_size(&args.size)?;
-    if args.episodes == 0 {
-        bail!("--episodes must be at least 1");
+    if !(1..=MAX_EPISODES).contains(&args.episodes) {
+        bail!(
+            "--episodes {}: must be in 1..={MAX_EPISODES}",
+            args.episodes
+        );
     }
     if args.fps == 0 || args.fps > 1000 {
         bail!("--fps {}: must be in 1..=1000", args.fps);
     }
     let named = args.out.as_deref().and_then(VideoFormat::of_path);
+    if let Some(out) = &args.out {
+        if out.is_dir() {
+            bail!(
+                "--out {}: is a directory; name the video file in it, e.g. {}",
+                out.display(),
+                out.join("video.gif").display()
+            );
+        }
+        if named.is_none() {
+            bail!(
+                "--out {}: a video's name ends in .gif or .mp4",
+                out.display()
+            );
+        }
+    }
     let format = match &args.format {
         Some(f) => VideoFormat::parse(f).map_err(|e| anyhow::anyhow!("--format: {e}"))?,
         None => named.unwrap_or(VideoFormat::Gif),
@@ -220,6 +272,101 @@ fn check_run_folder(dir: &Path) -> Result<()> {
     Ok(())
 }
 
+/// Fails unless `dac record` may write the video `out` and its sidecar
+/// (see the module docs): neither is a directory, the folder is no
+/// `checkpoints/`, the sidecar is not named like a run's own JSON file,
+/// and both are new or, with `force`, an earlier recording: a sidecar that
+/// reads as a [`Recording`] of a video of this name. Returns whether an
+/// earlier recording is there to replace.
+pub fn check_target(out: &Path, force: bool) -> Result<bool> {
+    let side = sidecar_path(out);
+    for p in [out, side.as_path()] {
+        if p.is_dir() {
+            bail!(
+                "{}: is a directory, where dac record would write its {}; choose another --out",
+                p.display(),
+                if p == out { "video" } else { "JSON sidecar" }
+            );
+        }
+    }
+    let folder = out.parent().filter(|p| !p.as_os_str().is_empty());
+    if folder
+        .and_then(Path::file_name)
+        .is_some_and(|n| n == "checkpoints")
+    {
+        bail!(
+            "--out {}: dac record never writes into a checkpoints/ folder (a run's checkpoints \
+             live there); choose another --out",
+            out.display()
+        );
+    }
+    if let Some(n) = side.file_name().and_then(|n| n.to_str())
+        && RUN_JSON.contains(&n)
+    {
+        bail!(
+            "--out {}: its JSON sidecar would be {}, the name of a run's own file; choose another \
+             --out",
+            out.display(),
+            side.display()
+        );
+    }
+    let there = |p: &Path| std::fs::symlink_metadata(p).is_ok();
+    if !there(out) && !there(&side) {
+        return Ok(false);
+    }
+    let ours = std::fs::read(&side)
+        .ok()
+        .and_then(|b| serde_json::from_slice::<Recording>(&b).ok())
+        .is_some_and(|r| r.video.file_name() == out.file_name());
+    if !ours {
+        let which = if there(out) { out } else { side.as_path() };
+        bail!(
+            "{}: already exists and is not a recording of dac record (that would have {} beside \
+             it, naming the video); dac record writes new files only: choose another --out",
+            which.display(),
+            side.display()
+        );
+    }
+    if !force {
+        bail!(
+            "{}: holds an earlier recording (see {}); pass --force to replace it, or choose \
+             another --out",
+            out.display(),
+            side.display()
+        );
+    }
+    Ok(true)
+}
+
+/// What one recording will cost, checked against [`MAX_FRAMES`] and
+/// [`MAX_PIXELS`] before any work: at most `episodes` x (time limit + 1)
+/// frames. Returns the line that says so.
+fn check_cost(episodes: usize, limit: usize, width: u32, height: u32) -> Result<String> {
+    let frames = episodes.saturating_mul(limit.saturating_add(1));
+    let pixels = (frames as u64).saturating_mul(u64::from(width) * u64::from(height));
+    if frames > MAX_FRAMES {
+        bail!(
+            "{episodes} episodes of up to {limit} steps are up to {frames} frames, more than the \
+             {MAX_FRAMES} one recording holds: ask for at most {} episodes",
+            (MAX_FRAMES / (limit + 1)).max(1)
+        );
+    }
+    if pixels > MAX_PIXELS {
+        bail!(
+            "up to {frames} frames of {width}x{height} are {:.1e} pixels to draw, more than the \
+             {MAX_PIXELS:.1e} one recording draws (hours on a software renderer): fewer \
+             --episodes or a smaller --size",
+            pixels as f64
+        );
+    }
+    Ok(format!(
+        "recording up to {frames} frames of {width}x{height}: about {:.0} s on a software \
+         renderer ({:.0} s without shadows)",
+        pixels as f64 / PIXELS_PER_S,
+        pixels as f64 / PIXELS_PER_S / 3.0
+    ))
+}
+
 /// Records the episodes of `args` and returns what was written.
 pub fn record(args: &RecordArgs) -> Result<Recording> {
     let dir = &args.run;
@@ -247,11 +394,22 @@ pub fn record(args: &RecordArgs) -> Result<Recording> {
             .join("videos")
             .join(format!("step-{step}.{}", req.format.extension())),
     };
+    let replace = check_target(&out, args.force)?;
+    let mut envs = make_run_envs(&cfg.run, 1, cfg.run.protocol.seed)?;
+    let estimate = check_cost(
+        seeds.len(),
+        envs[0].max_episode_steps(),
+        req.width,
+        req.height,
+    )?;
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent)
             .with_context(|| format!("creating {}", parent.display()))?;
     }
-    let mut envs = make_run_envs(&cfg.run, 1, cfg.run.protocol.seed)?;
+    for p in [out.clone(), sidecar_path(&out)] {
+        remove_dead_temporaries(&p)?;
+    }
+    println!("{estimate}");
     let film = Film {
         label: run_label(&cfg.run.dataset, task),
         step,
@@ -267,7 +425,7 @@ pub fn record(args: &RecordArgs) -> Result<Recording> {
     let acting = Acting::of(&ck.agent);
     let mut episodes = Vec::with_capacity(seeds.len());
     let mut frames = 0usize;
-    write_atomic_keeping_extension(&out, |tmp| {
+    let write_video = |tmp: &Path| -> Result<()> {
         let mut video = VideoWriter::create(tmp, req.format, req.width, req.height, args.fps)?;
         for (k, &seed) in seeds.iter().enumerate() {
             episodes.push(film.episode(
@@ -281,7 +439,12 @@ pub fn record(args: &RecordArgs) -> Result<Recording> {
         }
         frames = video.finish()?;
         Ok(())
-    })?;
+    };
+    if replace {
+        write_atomic_keeping_extension(&out, write_video)?;
+    } else {
+        write_new_keeping_extension(&out, write_video)?;
+    }
     let rec = Recording {
         run: dir.clone(),
         step,
@@ -296,7 +459,18 @@ pub fn record(args: &RecordArgs) -> Result<Recording> {
         episodes,
     };
     let json = serde_json::to_string_pretty(&rec)? + "\n";
-    write_atomic(&sidecar_path(&out), json.as_bytes())?;
+    let side = sidecar_path(&out);
+    let written = write_atomic_with(&side, |tmp| {
+        std::fs::write(tmp, json.as_bytes()).with_context(|| format!("writing {}", side.display()))
+    });
+    if let Err(e) = written {
+        // A video without its sidecar is no recognisable recording.
+        let _ = std::fs::remove_file(&out);
+        return Err(e.context(format!(
+            "{} was not kept: what is in it could not be written",
+            out.display()
+        )));
+    }
     Ok(rec)
 }
 
@@ -348,6 +522,9 @@ impl Film {
                 self.pool.install(|| actor(live, states))
             },
             |m: Moment<'_>| {
+                if let Some(sig) = crate::runtime::stop_signal() {
+                    bail!("stopped by {sig}: no video written");
+                }
                 let lines = self.caption.then(|| caption_lines(&head, self.task, &m));
                 let rgb = m.env.draw(canvas)?;
                 frame.clear();

@@ -113,3 +113,34 @@ pub fn check_fits(what: &str, bytes: f64) -> Result<()> {
     }
     Ok(())
 }
+
+/// The stop signal caught by [`catch_stop_signals`], 0 while none came.
+static STOP_SIGNAL: std::sync::atomic::AtomicI32 = std::sync::atomic::AtomicI32::new(0);
+
+extern "C" fn note_stop_signal(sig: libc::c_int) {
+    // Only an atomic store: the one thing a signal handler may safely do here.
+    STOP_SIGNAL.store(sig, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// From now on SIGTERM and SIGINT no longer end the process at once: they
+/// are noted, and a long job that asks [`stop_signal`] between two pieces
+/// of work ends with an error, removing its temporary files on the way
+/// out. For the command-line tools only (Python keeps its own handlers).
+pub fn catch_stop_signals() {
+    // SAFETY: the handler only stores to an atomic.
+    unsafe {
+        let h = note_stop_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
+        libc::signal(libc::SIGTERM, h);
+        libc::signal(libc::SIGINT, h);
+    }
+}
+
+/// The stop signal that came since [`catch_stop_signals`], by name.
+pub fn stop_signal() -> Option<&'static str> {
+    match STOP_SIGNAL.load(std::sync::atomic::Ordering::SeqCst) {
+        0 => None,
+        libc::SIGTERM => Some("SIGTERM"),
+        libc::SIGINT => Some("SIGINT"),
+        _ => Some("a signal"),
+    }
+}

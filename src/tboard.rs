@@ -97,6 +97,9 @@ pub fn record(data: &[u8]) -> Vec<u8> {
     r
 }
 
+/// How every event file's name starts.
+pub const FILE_PREFIX: &str = "events.out.tfevents.";
+
 /// The file name TensorBoard looks for: `events.out.tfevents.<secs>.<host>`.
 pub fn file_name(secs: u64) -> String {
     let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
@@ -104,7 +107,7 @@ pub fn file_name(secs: u64) -> String {
         .map(|h| h.trim().to_string())
         .filter(|h| !h.is_empty())
         .unwrap_or_else(|| "localhost".into());
-    format!("events.out.tfevents.{secs}.{host}")
+    format!("{FILE_PREFIX}{secs}.{host}")
 }
 
 /// Seconds since the Unix epoch.

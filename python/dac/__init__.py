@@ -25,7 +25,7 @@ from typing import Any, Callable, Optional
 import numpy as np
 
 from . import _dac
-from ._dac import DacError
+from ._dac import DEFAULT_MAX_EPISODE_STEPS, MAX_EPISODE_STEPS, DacError
 
 __all__ = ["DAC", "Dataset", "DacError", "eval_seeds"]
 
@@ -47,8 +47,9 @@ def _flags(name: str, a: Any, n: int) -> np.ndarray:
     arr = np.asarray(a)
     if arr.ndim != 1:
         raise ValueError(f"{name}: 1-d array expected, got shape {arr.shape}")
-    if arr.dtype.kind == "f" and not np.all(np.isin(arr, (0.0, 1.0))):
-        raise ValueError(f"{name}: flags must be 0 or 1")
+    if arr.dtype.kind in "fiu" and not np.all(np.isin(arr, (0, 1))):
+        bad = int(np.flatnonzero(~np.isin(arr, (0, 1)))[0])
+        raise ValueError(f"{name}: row {bad} is {arr[bad]}, expected a 0/1 flag (or bool)")
     return np.ascontiguousarray(arr.astype(bool))
 
 
@@ -71,9 +72,11 @@ class _EnvAdapter:
     truncated, success)` with `success` from `info["success"]` or
     `info["is_success"]`. Actions arrive in [-1, 1]; environments whose
     action space has other bounds should be wrapped in
-    `gymnasium.wrappers.RescaleAction(env, -1, 1)`."""
+    `gymnasium.wrappers.RescaleAction(env, -1, 1)`. Episodes end at
+    `max_episode_steps`: the one given, else the environment's own time
+    limit (its spec's), else DEFAULT_MAX_EPISODE_STEPS."""
 
-    def __init__(self, env: Any) -> None:
+    def __init__(self, env: Any, max_episode_steps: Optional[int] = None) -> None:
         self.env = env
         space = env.action_space
         shape = getattr(space, "shape", None)
@@ -85,7 +88,14 @@ class _EnvAdapter:
         self.obs_dim = int(_flatten_obs(first).size)
         spec = getattr(env, "spec", None)
         limit = getattr(spec, "max_episode_steps", None) if spec is not None else None
-        self.max_episode_steps = int(limit) if limit else 2**62
+        if max_episode_steps is not None:
+            limit = max_episode_steps
+        self.max_episode_steps = int(limit) if limit else DEFAULT_MAX_EPISODE_STEPS
+        if not 1 <= self.max_episode_steps <= MAX_EPISODE_STEPS:
+            raise ValueError(
+                f"max_episode_steps={self.max_episode_steps}: must be in 1..={MAX_EPISODE_STEPS}, "
+                "the longest episode dac runs"
+            )
 
     def reset(self, seed: int) -> list:
         obs, _ = self.env.reset(seed=int(seed))
@@ -98,21 +108,21 @@ class _EnvAdapter:
         return _flatten_obs(obs).tolist(), float(r), bool(term), bool(trunc), success
 
 
-def _env_factory(env: Any) -> Callable[[int], list]:
+def _env_factory(env: Any, max_episode_steps: Optional[int] = None) -> Callable[[int], list]:
     """`make(n) -> [adapter, ...]` from a Gymnasium env (copied with
     `gymnasium.make(env.spec)`), a callable returning one new env, or a
-    list of envs."""
+    list of envs; episodes bounded as `_EnvAdapter` bounds them."""
     if isinstance(env, (list, tuple)):
         envs = list(env)
 
         def from_list(n: int) -> list:
             if len(envs) < n:
                 raise ValueError(f"{len(envs)} environments given for {n} episodes")
-            return [_EnvAdapter(e) for e in envs[:n]]
+            return [_EnvAdapter(e, max_episode_steps) for e in envs[:n]]
 
         return from_list
     if callable(env) and not hasattr(env, "step"):
-        return lambda n: [_EnvAdapter(env()) for _ in range(n)]
+        return lambda n: [_EnvAdapter(env(), max_episode_steps) for _ in range(n)]
     spec = getattr(env, "spec", None)
     if spec is None:
         raise ValueError("an environment without a spec cannot be copied: pass a factory (lambda: make_env())")
@@ -120,7 +130,7 @@ def _env_factory(env: Any) -> Callable[[int], list]:
 
     # Fresh copies every time: the fine-tuning environment and the
     # evaluation ones must not share a simulator.
-    return lambda n: [_EnvAdapter(gym.make(spec)) for _ in range(n)]
+    return lambda n: [_EnvAdapter(gym.make(spec), max_episode_steps) for _ in range(n)]
 
 
 class Dataset:
@@ -403,7 +413,13 @@ class DAC:
         )
         return {"mean": mean, "std": std, "lcb": lcb}
 
-    def evaluate(self, env: Any = None, n_episodes: Optional[int] = None, seed: Optional[int] = None) -> dict:
+    def evaluate(
+        self,
+        env: Any = None,
+        n_episodes: Optional[int] = None,
+        seed: Optional[int] = None,
+        max_episode_steps: Optional[int] = None,
+    ) -> dict:
         """Evaluation episodes, as the run evaluates: in lockstep, one
         batched policy call per step, episode i reset with the seed
         `dac.eval_seeds(seed, step, n)[i]` and acting with its own
@@ -411,16 +427,21 @@ class DAC:
         the run's task (`dac eval`: `seed` is the run's); with `env` (a
         Gymnasium env, a factory, or a list of envs), in copies of it.
         Returns mean/std/min/max return, the episodes and, for tasks with
-        D4RL or Minari references, the normalised score."""
+        D4RL or Minari references, the normalised score. Episodes in `env`
+        end at `max_episode_steps` (default: the environment's time limit,
+        else DEFAULT_MAX_EPISODE_STEPS, 1000); Ctrl-C raises
+        KeyboardInterrupt."""
         if env is None:
             if seed is not None:
                 raise ValueError("seed: dac's own evaluation uses the run's seed (pass env= to choose one)")
+            if max_episode_steps is not None:
+                raise ValueError("max_episode_steps: dac's own simulator keeps the task's time limit (pass env= to choose one)")
             return json.loads(self._inner.evaluate_native(n_episodes))["eval"]
         n = 10 if n_episodes is None else int(n_episodes)
         if n < 1:
             raise ValueError("n_episodes must be at least 1")
         seeds = _dac.eval_seeds(self._run_seed() if seed is None else int(seed), self.step, n)
-        adapters = _env_factory(env)(n)
+        adapters = _env_factory(env, max_episode_steps)(n)
         return json.loads(self._inner.evaluate_envs(adapters, seeds))
 
     def record(
@@ -433,6 +454,7 @@ class DAC:
         fps: int = 50,
         caption: bool = True,
         shadows: bool = True,
+        force: bool = False,
     ) -> dict:
         """`dac record`: a GIF (or, with format="mp4" or a `.mp4` path, an
         mp4 through ffmpeg) of the run folder's newest checkpoint acting in
@@ -442,14 +464,15 @@ class DAC:
         on each frame (docs/ALGORITHM.md section 13). `path` defaults to
         `run_dir/videos/step-STEP.gif`. Returns what was recorded (per
         episode: seed, return, length, success, frames), as the JSON file
-        written beside the video."""
+        written beside the video. A file already at `path` is replaced
+        only when it is an earlier recording and `force` is true."""
         d = self.run_dir
         if d is None:
             raise ValueError("record films a run folder's checkpoint: fit, load or save first")
         w, h = (int(v) for v in size)
         return json.loads(_dac.record(
             d, None if path is None else Path(path), int(n_episodes), None if seed is None else int(seed),
-            format, w, h, int(fps), bool(caption), bool(shadows), self._inner.threads,
+            format, w, h, int(fps), bool(caption), bool(shadows), self._inner.threads, bool(force),
         ))
 
     def episode_policy(self, seed: int) -> "_dac.EpisodePolicy":

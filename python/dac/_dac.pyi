@@ -7,6 +7,9 @@ from typing import Any, Callable, Optional
 import numpy as np
 import numpy.typing as npt
 
+MAX_EPISODE_STEPS: int
+DEFAULT_MAX_EPISODE_STEPS: int
+
 class DacError(Exception):
     """An error of dac's Rust core, with the CLI's one-line message."""
 
@@ -105,4 +108,5 @@ def record(
     caption: bool = True,
     shadows: bool = True,
     threads: Optional[int] = None,
+    force: bool = False,
 ) -> str: ...

@@ -97,6 +97,21 @@ impl std::fmt::Debug for PyEnv {
     }
 }
 
+/// Set when a Python environment's step raised KeyboardInterrupt (Ctrl-C
+/// during an evaluation), so that the evaluation's error is raised as
+/// KeyboardInterrupt rather than DacError ([`eval_err`]).
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+/// The error of an evaluation in Python environments: KeyboardInterrupt
+/// if Ctrl-C stopped it, else [`dac_err`].
+fn eval_err(e: anyhow::Error) -> PyErr {
+    if INTERRUPTED.swap(false, Ordering::SeqCst) {
+        PyKeyboardInterrupt::new_err(format!("evaluation interrupted ({})", line(&e)))
+    } else {
+        dac_err(e)
+    }
+}
+
 fn py_line(py: Python<'_>, e: PyErr) -> String {
     let tb = e.value(py).to_string();
     format!(
@@ -172,10 +187,17 @@ impl Env for PyEnv {
             anyhow::bail!("step() without a running episode: reset first");
         }
         let (obs, reward, terminated, truncated, success) = Python::attach(|py| {
+            let interrupted = |py: Python<'_>, e: PyErr| {
+                if e.is_instance_of::<PyKeyboardInterrupt>(py) {
+                    INTERRUPTED.store(true, Ordering::SeqCst);
+                }
+                py_line(py, e)
+            };
+            py.check_signals().map_err(|e| interrupted(py, e))?;
             let r = self
                 .adapter
                 .call_method1(py, "step", (action.to_vec(),))
-                .map_err(|e| py_line(py, e))?;
+                .map_err(|e| interrupted(py, e))?;
             r.extract::<(Vec<f64>, f64, bool, bool, bool)>(py)
                 .map_err(|e| py_line(py, e))
         })
@@ -1077,7 +1099,7 @@ impl Learner {
                     dac::train::eval::evaluate_scored(&m.ck.agent, &mut envs, &seeds, scoring)
                 })
             })
-            .map_err(dac_err)?;
+            .map_err(eval_err)?;
         serde_json::to_string(&stats).map_err(|e| DacError::new_err(e.to_string()))
     }
 
@@ -1204,7 +1226,7 @@ fn eval_seeds(seed: u64, step: u64, n: usize) -> Vec<u64> {
 /// checkpoint's evaluation episodes (or those seeded `seed`, `seed + 1`,
 /// ...); the recording's JSON (what the sidecar file holds).
 #[pyfunction]
-#[pyo3(signature = (run_dir, out=None, episodes=1, seed=None, format=None, width=480, height=480, fps=50, caption=true, shadows=true, threads=None))]
+#[pyo3(signature = (run_dir, out=None, episodes=1, seed=None, format=None, width=480, height=480, fps=50, caption=true, shadows=true, threads=None, force=false))]
 #[allow(clippy::too_many_arguments)]
 fn record(
     py: Python<'_>,
@@ -1219,6 +1241,7 @@ fn record(
     caption: bool,
     shadows: bool,
     threads: Option<usize>,
+    force: bool,
 ) -> PyResult<String> {
     let args = dac::record::RecordArgs {
         run: run_dir,
@@ -1230,6 +1253,7 @@ fn record(
         fps,
         no_caption: !caption,
         no_shadows: !shadows,
+        force,
         threads,
     };
     let rec = py.detach(|| dac::record::record(&args)).map_err(dac_err)?;
@@ -1296,6 +1320,11 @@ fn _dac(m: &Bound<'_, PyModule>) -> PyResult<()> {
     // (no page faults and zeroing on every update's activations).
     dac::runtime::keep_freed_memory();
     m.add("DacError", m.py().get_type::<DacError>())?;
+    m.add("MAX_EPISODE_STEPS", dac::task::MAX_EPISODE_STEPS)?;
+    m.add(
+        "DEFAULT_MAX_EPISODE_STEPS",
+        dac::task::DEFAULT_MAX_EPISODE_STEPS,
+    )?;
     m.add_class::<Dataset>()?;
     m.add_class::<Learner>()?;
     m.add_function(wrap_pyfunction!(read_csv, m)?)?;

@@ -152,6 +152,12 @@ def test_bad_input_raises_the_right_exception_with_the_cli_message(tmp_path, cli
         dac.Dataset.from_arrays(**{**cols, "rewards": bad})
     with pytest.raises(ValueError, match="float32 or float64"):
         dac.Dataset.from_arrays(**{**cols, "observations": cols["observations"].astype(np.int32)})
+    # Flags are 0/1 (or bool) in every dtype: 2 and 0.5 alike are refused.
+    for bad_flag in (2, 0.5):
+        t = np.zeros(50, np.asarray(bad_flag).dtype)
+        t[9] = bad_flag
+        with pytest.raises(ValueError, match=f"terminals: row 9 is {bad_flag}, expected a 0/1 flag"):
+            dac.Dataset.from_arrays(**{**cols, "terminals": t})
     with pytest.raises(ValueError, match="hiddn"):
         dac.DAC(hiddn=3)
     with pytest.raises(ValueError, match="unknown preset"):

@@ -111,6 +111,57 @@ def test_bad_environments_are_one_line_errors(pendulum_run):
         model.evaluate(lambda: gym.make("CartPole-v1"), n_episodes=1)
 
 
+class _Endless:
+    """Pendulum's dynamics without a time limit or spec (gym.make's
+    TimeLimit taken off), and optionally a fault at step `fault_at`:
+    KeyboardInterrupt (as Ctrl-C raises it in Python code) or a NaN
+    observation."""
+
+    def __init__(self, fault=None, fault_at=0):
+        self.inner = RescaleAction(gym.make("Pendulum-v1").unwrapped, -1.0, 1.0)
+        self.action_space = self.inner.action_space
+        self.observation_space = self.inner.observation_space
+        self.fault, self.fault_at, self.t = fault, fault_at, 0
+
+    def reset(self, seed=None):
+        self.t = 0
+        return self.inner.reset(seed=seed)
+
+    def step(self, a):
+        self.t += 1
+        obs, r, term, trunc, info = self.inner.step(a)
+        if self.fault is not None and self.t == self.fault_at:
+            if self.fault == "ctrl-c":
+                raise KeyboardInterrupt
+            obs = obs.copy()
+            obs[1] = np.nan
+        return obs, r, term, trunc, info
+
+
+def test_an_environment_without_a_time_limit_has_bounded_episodes(pendulum_run):
+    model, _, _ = pendulum_run
+    ev = model.evaluate(lambda: _Endless(), n_episodes=1, seed=3)
+    assert [e["length"] for e in ev["episodes"]] == [dac.DEFAULT_MAX_EPISODE_STEPS]
+    ev = model.evaluate(lambda: _Endless(), n_episodes=2, seed=3, max_episode_steps=37)
+    assert [e["length"] for e in ev["episodes"]] == [37, 37]
+    # Pendulum's own 200-step limit stays its limit.
+    assert model.evaluate(pendulum, n_episodes=1, seed=3)["episodes"][0]["length"] == 200
+    with pytest.raises(ValueError, match="max_episode_steps=100001: must be in 1..=100000"):
+        model.evaluate(lambda: _Endless(), n_episodes=1, max_episode_steps=dac.MAX_EPISODE_STEPS + 1)
+
+
+def test_ctrl_c_in_an_evaluation_raises_keyboard_interrupt(pendulum_run):
+    model, _, _ = pendulum_run
+    with pytest.raises(KeyboardInterrupt):
+        model.evaluate(lambda: _Endless("ctrl-c", 5), n_episodes=2, seed=3)
+
+
+def test_a_non_finite_observation_is_refused_naming_the_step(pendulum_run):
+    model, _, _ = pendulum_run
+    with pytest.raises(dac.DacError, match="non-finite observation at step 4"):
+        model.evaluate(lambda: _Endless("nan", 4), n_episodes=1, seed=3)
+
+
 def _record(root, dataset_id, data_format, episodes=6, seed=0):
     """A Hopper-v5 dataset of random actions by Minari's own DataCollector."""
     import os

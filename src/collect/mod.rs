@@ -266,6 +266,7 @@ fn run_antmaze(args: &CollectArgs, maze: crate::task::Maze) -> Result<()> {
     }
     let seed = args.seed.unwrap_or(0);
     let rows = args.rows.unwrap_or(100_000);
+    crate::runlock::refuse_other_run(&scripted_out(args), "dac collect")?;
     let t = Instant::now();
     let c = antmaze::collect_antmaze(maze, rows, seed, &scripted_out(args))?;
     println!(
@@ -291,6 +292,7 @@ fn run_scripted(args: &CollectArgs, task: Task) -> Result<()> {
             .with_context(|| format!("unknown --flavour '{f}' (choose d4rl or gym-v1)"))?,
         None => Default::default(),
     };
+    crate::runlock::refuse_other_run(&scripted_out(args), "dac collect")?;
     let t = Instant::now();
     let c = scripted::collect_scripted(
         task,

@@ -406,6 +406,7 @@ pub fn read_states(path: &Path, rows: usize) -> Result<Option<States>> {
             [r, c] if *r == rows => *c,
             s => bail!("{what}: shape {s:?}, expected ({rows}, columns)"),
         };
+        h5::check_declared(&ds, &what, 8)?;
         let v = ds.read_raw::<f64>().map_err(|e| h5::h5_error(&what, e))?;
         if let Some(i) = v.iter().position(|x| !x.is_finite()) {
             bail!("{what}: row {} has a non-finite value", i / cols.max(1));

@@ -121,8 +121,32 @@ pub fn dataset(group: &hdf5::Group, name: &str, what: &str) -> Result<hdf5::Data
         .map_err(|e| h5_error(&format!("{what}: not a dataset"), e))
 }
 
+/// Fails, naming the dataset and its shape, when reading `ds` at
+/// `bytes_per_value` would take more memory than the machine has: a file
+/// of a few kilobytes can declare any shape, and a read allocates it all.
+pub fn check_declared(ds: &hdf5::Dataset, what: &str, bytes_per_value: usize) -> Result<()> {
+    let shape = ds.shape();
+    let values = shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
+    let bytes = values.map_or(f64::INFINITY, |v| v as f64 * bytes_per_value as f64);
+    if let Some(total) = crate::runtime::memory_bytes()
+        && bytes > total
+    {
+        bail!(
+            "{what}: declares shape {shape:?} ({} values, {:.1} GiB to read), more than this \
+             machine's {:.1} GiB of memory: the file is damaged or was not made for a machine \
+             this size",
+            values.map_or("too many".to_string(), |v| format!("{v:.3e}")),
+            bytes / (1u64 << 30) as f64,
+            total / (1u64 << 30) as f64
+        );
+    }
+    Ok(())
+}
+
 /// Reads any numeric (or boolean) dataset as `f32` values.
 pub fn read_floats(ds: &hdf5::Dataset, what: &str) -> Result<Floats> {
+    // The widest read (8 bytes) plus the f32 copy.
+    check_declared(ds, what, 12)?;
     let shape = ds.shape();
     let desc = ds
         .dtype()
@@ -160,22 +184,27 @@ pub fn read_floats(ds: &hdf5::Dataset, what: &str) -> Result<Floats> {
     Ok(Floats { shape, data })
 }
 
-/// Reads a flag dataset (h5py's bool enum, or any integer / float type,
-/// non-zero meaning true) as booleans, with its shape.
+/// Reads a flag dataset (h5py's bool enum, or any integer / float type
+/// holding only 0 and 1: anything else is an error naming its row) as
+/// booleans, with its shape.
 pub fn read_flags(ds: &hdf5::Dataset, what: &str) -> Result<(Vec<usize>, Vec<bool>)> {
     let desc = ds
         .dtype()
         .and_then(|t| t.to_descriptor())
         .map_err(|e| h5_error(what, e))?;
     if desc == TypeDescriptor::Boolean {
+        check_declared(ds, what, 1)?;
         let v = ds.read_raw::<bool>().map_err(|e| h5_error(what, e))?;
         return Ok((ds.shape(), v));
     }
     let f = read_floats(ds, what)?;
-    if let Some(i) = f.data.iter().position(|x| x.is_nan()) {
-        bail!("{what}: row {i} is NaN, expected a 0/1 flag");
+    if let Some(i) = f.data.iter().position(|&x| x != 0.0 && x != 1.0) {
+        bail!(
+            "{what}: row {i} is {}, expected a 0/1 flag (or bool)",
+            f.data[i]
+        );
     }
-    Ok((f.shape, f.data.into_iter().map(|x| x != 0.0).collect()))
+    Ok((f.shape, f.data.into_iter().map(|x| x == 1.0).collect()))
 }
 
 /// Reads a rank-1 (`(n,)` or `(n, 1)`) numeric dataset.

@@ -92,7 +92,7 @@ use crate::task::names::preset_key;
 use crate::train::checkpoint;
 use crate::train::protocol::Protocol;
 use crate::train::settings::{RunConfig, read_config};
-pub use plan::{MAX_SEEDS, dataset_stem, value_text};
+pub use plan::{MAX_CELLS, MAX_SEEDS, dataset_stem, value_text};
 use plan::{effective_base, with_overrides};
 
 /// Options of `dac sweep`.

@@ -311,6 +311,7 @@ impl Plan {
             axes: &axes,
             seeds: &seeds,
         };
+        grid.check_size(files.len())?;
         let mut cells = Vec::new();
         for file in &files {
             grid.cells_of(file, &mut cells)?;
@@ -498,6 +499,32 @@ struct Grid<'a> {
 }
 
 impl Grid<'_> {
+    /// Fails when the grid over `files` datasets would have more than
+    /// [`MAX_CELLS`] cells, counted before any is made.
+    fn check_size(&self, files: usize) -> Result<()> {
+        let counts = [files, self.presets.len(), self.seeds.len()]
+            .into_iter()
+            .chain(self.axes.iter().map(|(_, v)| v.len()));
+        let cells = counts.fold(Some(1usize), |a, n| a.and_then(|a| a.checked_mul(n)));
+        if cells.is_none_or(|c| c > MAX_CELLS) {
+            let axes: Vec<String> = self
+                .axes
+                .iter()
+                .map(|(k, v)| format!("{} {k}", v.len()))
+                .collect();
+            bail!(
+                "plan: the grid has {} cells ({files} datasets x {} presets x {} seeds{}{}), more \
+                 than the {MAX_CELLS} one sweep runs; split it into several plans",
+                cells.map_or("too many".to_string(), |c| c.to_string()),
+                self.presets.len(),
+                self.seeds.len(),
+                if axes.is_empty() { "" } else { " x " },
+                axes.join(" x ")
+            );
+        }
+        Ok(())
+    }
+
     /// The product of the `[dac]` axes, the last varying fastest.
     fn combos(&self) -> Vec<Vec<(String, toml::Value)>> {
         let mut combos: Vec<Vec<(String, toml::Value)>> = vec![Vec::new()];
@@ -594,6 +621,10 @@ fn identify_file(file: &Path) -> Result<crate::task::DatasetIdentity> {
 
 /// The most seeds a plan may ask for.
 pub const MAX_SEEDS: usize = 10_000;
+
+/// The most cells one plan may have (datasets x presets x axes x seeds):
+/// each trains a whole run, so more is a typo or a grid to split.
+pub const MAX_CELLS: usize = 10_000;
 
 /// The task of a dataset file: from its metadata or name, else the plan's
 /// `env`.

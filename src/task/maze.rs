@@ -400,6 +400,12 @@ impl AntMazeSpec {
         if steps == 0 {
             return Err("max_episode_steps must be at least 1".into());
         }
+        if steps > super::MAX_EPISODE_STEPS {
+            return Err(format!(
+                "max_episode_steps {steps} is more than the {} steps dac simulates in an episode",
+                super::MAX_EPISODE_STEPS
+            ));
+        }
         self.max_episode_steps = steps;
         Ok(self)
     }

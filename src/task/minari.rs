@@ -145,6 +145,13 @@ impl GymSpec {
         let max_episode_steps = match o.get("max_episode_steps") {
             None | Some(Value::Null) => None,
             Some(v) => match v.as_u64() {
+                Some(n) if n > super::MAX_EPISODE_STEPS as u64 => {
+                    return Err(format!(
+                        "{what}: max_episode_steps is {n}, more than the {} steps dac simulates \
+                         in an episode",
+                        super::MAX_EPISODE_STEPS
+                    ));
+                }
                 Some(n) if n >= 1 => Some(n as usize),
                 _ => {
                     return Err(format!(
@@ -580,12 +587,25 @@ impl MinariMetadata {
             ref_min_score: score("ref_min_score")?,
             ref_max_score: score("ref_max_score")?,
         };
-        if let (Some(lo), Some(hi)) = (m.ref_min_score, m.ref_max_score)
-            && lo == hi
-        {
-            return Err(format!(
-                "{shown}: ref_min_score and ref_max_score are both {lo}: no score can be normalised"
-            ));
+        if let (Some(lo), Some(hi)) = (m.ref_min_score, m.ref_max_score) {
+            if lo == hi {
+                return Err(format!(
+                    "{shown}: ref_min_score and ref_max_score are both {lo}: no score can be \
+                     normalised"
+                ));
+            }
+            if lo > hi {
+                return Err(format!(
+                    "{shown}: ref_min_score {lo} is above ref_max_score {hi}: the random \
+                     policy's return must be the lower one"
+                ));
+            }
+            if !(hi - lo).is_finite() {
+                return Err(format!(
+                    "{shown}: ref_min_score {lo} and ref_max_score {hi} are too far apart to \
+                     normalise a score (their difference is not a finite number)"
+                ));
+            }
         }
         Ok(m)
     }

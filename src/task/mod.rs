@@ -32,6 +32,18 @@ pub use maze::{AntMazeSpec, Flavour, Maze, RewardType};
 pub use minari::{GymSpec, MinariMetadata, SimSpec};
 pub use names::{PRESETS, guess_task, preset_key, preset_task};
 
+/// The longest episode `dac` simulates: 100 times the longest time limit
+/// of the paper's tasks (1,000 steps). A dataset's metadata asking for more
+/// is refused, since an evaluation of such episodes would not end in
+/// reasonable time (a hopper step with acting takes about 0.5 ms, so one
+/// episode at the bound is about a minute).
+pub const MAX_EPISODE_STEPS: usize = 100_000;
+
+/// The time limit of an environment that states none (a Python
+/// environment without a spec's `max_episode_steps`): the locomotion
+/// tasks' 1,000 steps.
+pub const DEFAULT_MAX_EPISODE_STEPS: usize = 1000;
+
 /// A task a dataset is recorded on and a policy is evaluated in.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]

@@ -235,6 +235,9 @@ pub fn run_episodes<T: Float>(
     run_episodes_watched(envs, seeds, act, |_| Ok(()))
 }
 
+/// Seconds between two progress lines of a long evaluation (on stderr).
+const PROGRESS_EVERY_S: u64 = 30;
+
 /// [`run_episodes`], showing `watch` every episode after its reset and
 /// after each of its steps ([`Moment`]); an error from `watch` ends the
 /// run with it. Watching changes nothing in the episodes.
@@ -269,7 +272,20 @@ pub fn run_episodes_watched<T: Float>(
     let mut success = vec![false; n];
     let mut tasks = vec![None; n];
     let mut live: Vec<usize> = (0..n).collect();
+    let started = std::time::Instant::now();
+    let mut told = 0u64;
     while !live.is_empty() {
+        // A long evaluation says how far it is, every PROGRESS_EVERY_S.
+        let t = started.elapsed().as_secs();
+        if t >= (told + 1) * PROGRESS_EVERY_S {
+            told = t / PROGRESS_EVERY_S;
+            eprintln!(
+                "evaluation: {t} s, {} of {n} episodes ended, the others at step {} of at most {}",
+                n - live.len(),
+                len[live[0]],
+                envs[live[0]].max_episode_steps()
+            );
+        }
         let states = Tensor::from_fn(live.len(), od, |r, j| T::from_f64(obs[live[r]][j]));
         let actions = act(&live, &states);
         let mut still = Vec::with_capacity(live.len());
@@ -280,6 +296,19 @@ pub fn run_episodes_watched<T: Float>(
             let step = envs[i]
                 .step(&a)
                 .with_context(|| format!("evaluation episode {i} (seed {})", seeds[i]))?;
+            if !step.reward.is_finite() || step.obs.iter().any(|x| !x.is_finite()) {
+                bail!(
+                    "evaluation episode {i} (seed {}): the environment returned a non-finite {} \
+                     at step {}",
+                    seeds[i],
+                    if step.reward.is_finite() {
+                        "observation"
+                    } else {
+                        "reward"
+                    },
+                    len[i] + 1
+                );
+            }
             ret[i] += step.reward;
             len[i] += 1;
             success[i] |= step.success;

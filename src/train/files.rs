@@ -41,6 +41,10 @@ pub struct Summary {
     /// The online phase, for runs with `--finetune-at`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub online: Option<OnlineSummary>,
+    /// The datasets trained on, each from its step, when there was more
+    /// than one file or fingerprint (config.toml's dataset history).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub datasets: Vec<super::settings::DatasetUse>,
 }
 
 /// The online phase's figures in `summary.json`.
@@ -282,6 +286,7 @@ pub(crate) fn summary(
         env: cfg.run.env,
         preset: cfg.run.preset.clone(),
         online,
+        datasets: cfg.run.dataset_history.clone(),
     }
 }
 

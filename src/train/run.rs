@@ -70,12 +70,17 @@ pub fn train(args: &TrainArgs) -> Result<Summary> {
 /// [`train`], stopping early (before a step) when [`TrainArgs::cancel`]
 /// is set.
 pub fn train_until(args: &TrainArgs) -> Result<Trained> {
-    let (out, cfg, data, _lock) = prepare(args)?;
-    let run = &cfg.run;
+    let (out, mut cfg, data, _lock) = prepare(args)?;
     // The environments are made before training so a missing MuJoCo set-up
     // fails now, not at the first evaluation.
-    let mut envs = run_envs(args, run, run.protocol.eval_episodes, run.protocol.seed)?;
-    let mut lp = start_or_resume(args, &out, &cfg, &data)?;
+    let mut envs = run_envs(
+        args,
+        &cfg.run,
+        cfg.run.protocol.eval_episodes,
+        cfg.run.protocol.seed,
+    )?;
+    let mut lp = start_or_resume(args, &out, &mut cfg, &data)?;
+    let run = &cfg.run;
     if lp.agent.step >= run.protocol.steps && !args.quiet {
         println!(
             "{}: already trained for {} steps",
@@ -201,6 +206,51 @@ pub const START_FILES: [&str; 6] = [
     "summary.json",
 ];
 
+/// On `--resume`: the data loaded (`cfg.run.dataset`, the recorded file or
+/// `--dataset`) checked against the fingerprint the run trained on. The
+/// same data at a new path (a moved file) is accepted; other data only with
+/// `--allow-other-dataset`. Either change is recorded in `config.toml`'s
+/// dataset history from `step` on ([`RunSettings::use_dataset`]).
+fn resume_dataset(
+    args: &TrainArgs,
+    out: &Path,
+    cfg: &mut RunConfig,
+    data: &Transitions,
+    step: u64,
+) -> Result<()> {
+    let got = data.fingerprint();
+    let path = args
+        .dataset
+        .clone()
+        .unwrap_or_else(|| cfg.run.dataset.clone());
+    let run = &cfg.run;
+    if let Some(want) = &run.dataset_fingerprint
+        && got != *want
+        && !args.allow_other_dataset
+    {
+        bail!(
+            "{}: {} is not the data this run trained on (fingerprint {got}, the run's {want}): \
+             pass --dataset with the file it trained on (wherever it is now), or add \
+             --allow-other-dataset to go on with this one (recorded in config.toml)",
+            out.display(),
+            path.display()
+        );
+    }
+    let before = cfg.run.clone();
+    cfg.run.use_dataset(step, &path, &got);
+    if cfg.run != before {
+        write_atomic(&out.join("config.toml"), config_text(cfg)?.as_bytes())?;
+        if !args.quiet {
+            println!(
+                "{}: trains on {} from step {step} on (recorded in config.toml)",
+                out.display(),
+                cfg.run.dataset.display()
+            );
+        }
+    }
+    Ok(())
+}
+
 /// Settings, data and the folder's lock of a run about to train. A new
 /// run's settings and data are checked before anything is written; then
 /// the folder is locked ([`crate::runlock`]) and its state looked at
@@ -228,6 +278,7 @@ fn prepare(args: &TrainArgs) -> Result<(PathBuf, RunConfig, Transitions, RunLock
         Some((cfg, data))
     };
     let lock = runlock::acquire(&out, "dac train")?;
+    refuse_directories_at_file_paths(&out)?;
     let have_ckpt = checkpoint::latest_step(&out)?.is_some();
     let (cfg, data) = match fresh {
         None => {
@@ -242,7 +293,13 @@ fn prepare(args: &TrainArgs) -> Result<(PathBuf, RunConfig, Transitions, RunLock
                 checkpoint::load_latest(&out)?;
             }
             let cfg = resolve_resume(args, &out)?;
-            let data = load_data(&cfg.run)?;
+            // The recorded file, or --dataset (checked against the
+            // recorded fingerprint once the checkpoint is loaded).
+            let mut from = cfg.run.clone();
+            if let Some(d) = &args.dataset {
+                from.dataset = d.clone();
+            }
+            let data = load_data(&from)?;
             (cfg, data)
         }
         Some((mut cfg, data)) => {
@@ -276,6 +333,51 @@ fn prepare(args: &TrainArgs) -> Result<(PathBuf, RunConfig, Transitions, RunLock
     Ok((out, RunConfig { dac, ..cfg }, data, lock))
 }
 
+/// Fails if a directory stands where the run writes one of its files (its
+/// start files, event files, `checkpoints/latest` and the checkpoint
+/// pairs), naming it: a checkpoint could never be written there, so the
+/// run would retrain from an older one and fail again at every save.
+fn refuse_directories_at_file_paths(out: &Path) -> Result<()> {
+    let mut paths: Vec<PathBuf> = START_FILES.iter().map(|f| out.join(f)).collect();
+    let entries = |dir: &Path| -> Result<Vec<PathBuf>> {
+        match std::fs::read_dir(dir) {
+            Ok(rd) => Ok(rd.flatten().map(|e| e.path()).collect()),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Vec::new()),
+            Err(e) => Err(e).with_context(|| format!("reading {}", dir.display())),
+        }
+    };
+    let named = |p: &Path, f: &dyn Fn(&str) -> bool| {
+        p.file_name().and_then(|n| n.to_str()).is_some_and(|n| f(n))
+    };
+    paths.extend(
+        entries(out)?
+            .into_iter()
+            .filter(|p| named(p, &|n| n.starts_with(crate::tboard::FILE_PREFIX))),
+    );
+    let ck = checkpoint::checkpoint_dir(out);
+    if ck.exists() && !ck.is_dir() {
+        bail!(
+            "{}: a file stands where the run keeps its checkpoints folder: move it away and run \
+             again",
+            ck.display()
+        );
+    }
+    paths.push(ck.join("latest"));
+    paths.extend(
+        entries(&ck)?
+            .into_iter()
+            .filter(|p| named(p, &|n| n.starts_with("step-"))),
+    );
+    if let Some(p) = paths.iter().find(|p| p.is_dir()) {
+        bail!(
+            "{}: is a directory, where the run writes a file; remove it (rm -r '{}') and run again",
+            p.display(),
+            p.display()
+        );
+    }
+    Ok(())
+}
+
 /// What the training loop carries: the learner, the batch sampler, the
 /// loop's state, the CSV files and, once started, the online phase.
 struct Loop {
@@ -307,10 +409,9 @@ impl Loop {
 fn start_or_resume(
     args: &TrainArgs,
     out: &Path,
-    cfg: &RunConfig,
+    cfg: &mut RunConfig,
     data: &Transitions,
 ) -> Result<Loop> {
-    let run = &cfg.run;
     if args.resume {
         let ck = checkpoint::load_latest(out)?;
         if ck.agent.cfg != cfg.dac {
@@ -319,17 +420,8 @@ fn start_or_resume(
                 out.display()
             );
         }
-        if let Some(want) = &run.dataset_fingerprint {
-            let got = data.fingerprint();
-            if got != *want && !args.allow_other_dataset {
-                bail!(
-                    "{}: {} is not the data this run trained on (fingerprint {got}, the run's {want}): \
-                     point --dataset at the original file, or pass --allow-other-dataset to go on anyway",
-                    out.display(),
-                    run.dataset.display()
-                );
-            }
-        }
+        resume_dataset(args, out, cfg, data, ck.agent.step)?;
+        let run = &cfg.run;
         if ck.batcher.len() != data.len {
             bail!(
                 "{}: the checkpoint was trained on {} transitions, {} has {}",
@@ -391,6 +483,7 @@ fn start_or_resume(
             events,
         });
     }
+    let run = &cfg.run;
     if !args.quiet {
         println!(
             "dataset {} ({} transitions), env {}, preset {}{}",

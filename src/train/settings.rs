@@ -54,6 +54,13 @@ pub struct RunSettings {
     /// its size and a hash of its arrays); `--resume` refuses other data.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dataset_fingerprint: Option<String>,
+    /// Every dataset the run has trained on, each from the step it started
+    /// at, once the data changed (`--allow-other-dataset`) or moved
+    /// (`--resume --dataset NEW` with the same fingerprint); empty while
+    /// the run has only ever trained on `dataset`. `dataset` and
+    /// `dataset_fingerprint` are the newest entry.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub dataset_history: Vec<DatasetUse>,
     /// The preset used, or `default` for the spec's defaults.
     pub preset: String,
     /// Steps, evaluation and logging cadence, seed, fine-tuning (the
@@ -64,11 +71,53 @@ pub struct RunSettings {
     pub reward_shaping: RewardShaping,
 }
 
+/// One dataset a run trained on, in `config.toml`'s
+/// `[[run.dataset_history]]` and `summary.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DatasetUse {
+    /// The step from which the run trained on it.
+    pub from_step: u64,
+    /// The file.
+    pub path: PathBuf,
+    /// Its [`Transitions::fingerprint`].
+    pub fingerprint: String,
+}
+
+impl RunSettings {
+    /// Makes `path` (of fingerprint `fingerprint`) the run's dataset from
+    /// step `step` on, in the history (which first gets the dataset the
+    /// run started with, from step 0). Nothing changes if it already is.
+    pub fn use_dataset(&mut self, step: u64, path: &Path, fingerprint: &str) {
+        if self.dataset == path
+            && self
+                .dataset_fingerprint
+                .as_deref()
+                .is_none_or(|f| f == fingerprint)
+        {
+            return;
+        }
+        if self.dataset_history.is_empty() {
+            self.dataset_history.push(DatasetUse {
+                from_step: 0,
+                path: self.dataset.clone(),
+                fingerprint: self.dataset_fingerprint.clone().unwrap_or_default(),
+            });
+        }
+        self.dataset_history.push(DatasetUse {
+            from_step: step,
+            path: path.to_path_buf(),
+            fingerprint: fingerprint.to_string(),
+        });
+        self.dataset = path.to_path_buf();
+        self.dataset_fingerprint = Some(fingerprint.to_string());
+    }
+}
+
 /// The keys of `config.toml`'s `[run]` table. [`RunSettings`] flattens its
 /// [`Protocol`], which serde's `deny_unknown_fields` does not support, so
 /// [`read_config`] checks the keys against this list (a unit test keeps it
 /// equal to the fields).
-pub const RUN_KEYS: [&str; 18] = [
+pub const RUN_KEYS: [&str; 19] = [
     "dataset",
     "env",
     "antmaze",
@@ -78,6 +127,7 @@ pub const RUN_KEYS: [&str; 18] = [
     "max_episode_steps",
     "ref_scores",
     "dataset_fingerprint",
+    "dataset_history",
     "preset",
     "steps",
     "eval_every",
@@ -428,6 +478,7 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
             max_episode_steps,
             ref_scores: id.ref_scores,
             dataset_fingerprint: None,
+            dataset_history: Vec::new(),
             preset,
             protocol,
             reward_shaping: args
@@ -482,6 +533,7 @@ pub fn read_config(run: &Path) -> Result<RunConfig> {
         )
     })?;
     let body = text.trim_end_matches('\n');
+    let mut checked = false;
     if let Some(at) = body.rfind('\n').map(|i| i + 1).or(Some(0))
         && let Some(rest) = body[at..].strip_prefix(CONFIG_CHECKSUM)
     {
@@ -493,9 +545,24 @@ pub fn read_config(run: &Path) -> Result<RunConfig> {
                 p.display()
             );
         }
+        checked = true;
     }
     let table: toml::Table =
         toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {}", p.display(), e.message()))?;
+    // The checksum line and `dataset_fingerprint` came in the same
+    // version: a file with the fingerprint and no checksum had its line
+    // deleted, which would make a hand edit trusted again.
+    if !checked
+        && let Some(toml::Value::Table(run)) = table.get("run")
+        && run.contains_key("dataset_fingerprint")
+    {
+        bail!(
+            "{}: its checksum line is missing, though the dac that wrote it (it records \
+             dataset_fingerprint) always writes one: the file was edited (a run's settings cannot \
+             change; start a new run with --out elsewhere)",
+            p.display()
+        );
+    }
     if let Some(toml::Value::Table(run)) = table.get("run")
         && let Some(k) = run.keys().find(|k| !RUN_KEYS.contains(&k.as_str()))
     {
@@ -520,9 +587,6 @@ pub(crate) fn resolve_resume(args: &TrainArgs, out: &Path) -> Result<RunConfig> 
             out.join("config.toml").display()
         )
     };
-    if args.dataset.as_ref().is_some_and(|d| *d != r.dataset) {
-        return Err(differs("--dataset"));
-    }
     if let Some(e) = &args.env
         && given_task(e)? != r.env
     {
@@ -609,6 +673,11 @@ mod tests {
             max_episode_steps: Some(500),
             ref_scores: Some(RefScores { min: 0.0, max: 1.0 }),
             dataset_fingerprint: Some("f".into()),
+            dataset_history: vec![DatasetUse {
+                from_step: 0,
+                path: "d.hdf5".into(),
+                fingerprint: "f".into(),
+            }],
             preset: "default".into(),
             protocol: Protocol {
                 finetune_at: Some(3),

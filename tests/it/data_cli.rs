@@ -548,3 +548,65 @@ fn actions_far_outside_the_unit_box() {
     let (ok, _, err) = info(&[p.to_str().unwrap()]);
     assert!(ok, "{err}");
 }
+
+#[test]
+fn a_declared_shape_beyond_memory_is_refused_before_reading() {
+    // A file of a few kilobytes declaring 10^12 x 11 observations (chunked,
+    // no chunk written): reading it would allocate 44 TB.
+    let p = tmp("huge_declared.hdf5");
+    let good = write("huge_good.hdf5", &hopper_like());
+    std::fs::copy(&good, &p).unwrap();
+    let f = hdf5::File::append(&p).unwrap();
+    f.unlink("observations").unwrap();
+    f.new_dataset::<f32>()
+        .chunk((1024, 11))
+        .shape((1_000_000_000_000usize, 11))
+        .create("observations")
+        .unwrap();
+    drop(f);
+    assert!(std::fs::metadata(&p).unwrap().len() < 1 << 20);
+    assert_fails(
+        &[p.to_str().unwrap()],
+        &["key 'observations'", "[1000000000000, 11]", "memory"],
+    );
+    // `dac train` says the same before anything is written.
+    let out = tmp("huge_declared_run");
+    let o = Command::new(env!("CARGO_BIN_EXE_dac"))
+        .args(["train", "--dataset", p.to_str().unwrap(), "--env", "hopper"])
+        .args(["--steps", "10", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("[1000000000000, 11]"), "{err}");
+    assert!(!out.exists());
+}
+
+#[test]
+fn flags_are_zero_or_one_in_every_reader() {
+    // terminals stored as floats: 0.5 (or 2) is no flag, in the D4RL
+    // reader as in Python's from_arrays.
+    for bad in [0.5f32, 2.0] {
+        let p = tmp(&format!("half_terminal_{bad}.hdf5"));
+        let good = write(&format!("half_terminal_good_{bad}.hdf5"), &hopper_like());
+        std::fs::copy(&good, &p).unwrap();
+        let f = hdf5::File::append(&p).unwrap();
+        f.unlink("terminals").unwrap();
+        let mut t = vec![0.0f32; 12];
+        t[3] = bad;
+        f.new_dataset::<f32>()
+            .shape(12)
+            .create("terminals")
+            .unwrap()
+            .write_raw(&t)
+            .unwrap();
+        drop(f);
+        assert_fails(
+            &[p.to_str().unwrap()],
+            &[
+                "key 'terminals'",
+                &format!("row 3 is {bad}, expected a 0/1 flag"),
+            ],
+        );
+    }
+}

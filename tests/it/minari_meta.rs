@@ -329,6 +329,49 @@ fn bad_metadata_is_one_line_and_writes_nothing() {
     std::fs::write(&meta, v3.to_string()).unwrap();
     let e = fails(&dac(&["dataset", "info", base.to_str().unwrap()], &[]));
     assert!(e.contains("ref_min_score without ref_max_score"), "{e}");
+    // Inverted references (a random hopper would score 90.9) and ones too
+    // far apart to normalise with are refused.
+    for (lo, hi, want) in [
+        (
+            3234.3,
+            -20.3,
+            "ref_min_score 3234.3 is above ref_max_score -20.3",
+        ),
+        (-1e308, 1e308, "too far apart to normalise"),
+    ] {
+        let mut v5 = v.clone();
+        v5["ref_min_score"] = serde_json::json!(lo);
+        v5["ref_max_score"] = serde_json::json!(hi);
+        std::fs::write(&meta, v5.to_string()).unwrap();
+        let e = fails(&dac(&["dataset", "info", base.to_str().unwrap()], &[]));
+        assert!(e.contains(want), "{e}");
+    }
+    // A time limit no evaluation could run to (Minari's u64::MAX, 10^12)
+    // is refused naming the bound; the bound itself is accepted.
+    for (steps, ok) in [
+        (u64::MAX, false),
+        (1_000_000_000_000, false),
+        (dac::task::MAX_EPISODE_STEPS as u64 + 1, false),
+        (dac::task::MAX_EPISODE_STEPS as u64, true),
+    ] {
+        let mut spec: Value = serde_json::from_str(v["env_spec"].as_str().unwrap()).unwrap();
+        spec["max_episode_steps"] = serde_json::json!(steps);
+        let mut v4 = v.clone();
+        v4["env_spec"] = Value::String(spec.to_string());
+        std::fs::write(&meta, v4.to_string()).unwrap();
+        let o = dac(&["dataset", "info", base.to_str().unwrap()], &[]);
+        if ok {
+            crate::support::ok(&o);
+        } else {
+            let e = fails(&o);
+            assert!(
+                e.contains(&format!(
+                    "max_episode_steps is {steps}, more than the 100000 steps"
+                )),
+                "{e}"
+            );
+        }
+    }
     // --env that contradicts the metadata.
     std::fs::write(&meta, &good).unwrap();
     let e = fails(&dac(

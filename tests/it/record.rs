@@ -524,3 +524,155 @@ fn bad_requests_are_one_line_each() {
         "no such run directory",
     );
 }
+
+/// The files in `d` whose names start with a dot and hold `.tmp`.
+fn temporaries(d: &Path) -> Vec<String> {
+    std::fs::read_dir(d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with('.') && n.contains(".tmp"))
+        .collect()
+}
+
+#[test]
+fn record_writes_only_new_files_or_its_own() {
+    let run = hopper_run();
+    let s = run.to_str().unwrap();
+    let d = support::dir("record", "own-files");
+    let small = |out: &Path, extra: &[&str]| {
+        let mut a = vec!["--run", s, "--size", "32x32", "--threads", "1"];
+        a.extend(["--no-shadows", "--out", out.to_str().unwrap()]);
+        a.extend_from_slice(extra);
+        record(&a, &[])
+    };
+    let refused = |out: &Path, extra: &[&str], want: &str| {
+        let e = support::fails(&small(out, extra));
+        assert!(e.contains(want), "{}: {e}", out.display());
+        assert_eq!(e.trim().lines().count(), 1, "{e}");
+    };
+    // A run's own files and a checkpoint (through the sidecar), a dataset
+    // and any file dac record did not write stay as they were.
+    let guarded = [
+        run.join("config.toml"),
+        run.join("eval.csv"),
+        run.join("checkpoints/step-0000000100.json"),
+        run.join("checkpoints/step-0000000100.safetensors"),
+    ];
+    let before: Vec<Vec<u8>> = guarded.iter().map(|p| std::fs::read(p).unwrap()).collect();
+    refused(&run.join("config.toml"), &[], "ends in .gif or .mp4");
+    refused(&run.join("eval.csv"), &["--force"], "ends in .gif or .mp4");
+    refused(
+        &run.join("checkpoints/step-0000000100.gif"),
+        &["--force"],
+        "never writes into a checkpoints/ folder",
+    );
+    refused(
+        &run.join("summary.gif"),
+        &[],
+        "the name of a run's own file",
+    );
+    let data = d.join("mine.gif");
+    std::fs::write(&data, b"not a recording").unwrap();
+    refused(&data, &["--force"], "is not a recording of dac record");
+    let json = d.join("notes.json");
+    std::fs::write(&json, b"{\"mine\": 1}").unwrap();
+    refused(
+        &d.join("notes.mp4"),
+        &["--force"],
+        "is not a recording of dac record",
+    );
+    refused(&d.join("x.webm"), &[], "ends in .gif or .mp4");
+    // A directory, refused before rendering.
+    let folder = d.join("folder.gif");
+    std::fs::create_dir_all(&folder).unwrap();
+    refused(&folder, &[], "is a directory");
+    for (p, b) in guarded.iter().zip(&before) {
+        assert_eq!(&std::fs::read(p).unwrap(), b, "{}", p.display());
+    }
+    assert_eq!(std::fs::read(&data).unwrap(), b"not a recording");
+    assert_eq!(std::fs::read(&json).unwrap(), b"{\"mine\": 1}");
+
+    // Its own earlier video: only with --force. A leftover temporary file
+    // of a killed recording (a pid that no longer runs) is cleaned up.
+    let video = d.join("clip.gif");
+    let stale = d.join(format!(".clip.gif.tmp{}.gif", u32::MAX - 1));
+    std::fs::write(&stale, b"half a gif").unwrap();
+    let out = support::ok(&small(&video, &[]));
+    assert!(
+        out.contains("recording up to 1001 frames of 32x32"),
+        "{out}"
+    );
+    assert!(!stale.exists());
+    let first = std::fs::read(&video).unwrap();
+    refused(&video, &[], "holds an earlier recording");
+    support::ok(&small(&video, &["--force", "--seed", "5"]));
+    assert_ne!(std::fs::read(&video).unwrap(), first);
+    let rec: Recording =
+        serde_json::from_slice(&std::fs::read(d.join("clip.json")).unwrap()).unwrap();
+    assert_eq!(rec.episodes[0].seed, 5);
+    assert!(temporaries(&d).is_empty(), "{:?}", temporaries(&d));
+}
+
+#[test]
+fn record_bounds_its_work_and_stops_cleanly_on_sigterm() {
+    let run = hopper_run();
+    let s = run.to_str().unwrap();
+    let d = support::dir("record", "bounds");
+    let out = d.join("v.gif");
+    let o = out.to_str().unwrap();
+    for (args, want) in [
+        (
+            vec!["--episodes", "18446744073709551615"],
+            "--episodes 18446744073709551615: must be in 1..=1000",
+        ),
+        (vec!["--episodes", "4294967296"], "must be in 1..=1000"),
+        (vec!["--episodes", "100000000"], "must be in 1..=1000"),
+        (
+            vec!["--episodes", "500"],
+            "500 episodes of up to 1000 steps are up to 500500 frames, more than the 200000",
+        ),
+        (
+            vec!["--episodes", "20", "--size", "4096x4096"],
+            "fewer --episodes or a smaller --size",
+        ),
+    ] {
+        let mut a = vec!["--run", s, "--out", o];
+        a.extend_from_slice(&args);
+        let t = std::time::Instant::now();
+        let e = support::fails(&record(&a, &[]));
+        assert!(e.contains(want), "{args:?}: {e}");
+        assert_eq!(e.trim().lines().count(), 1, "{e}");
+        assert!(
+            t.elapsed().as_secs() < 30,
+            "{args:?} took {:?}",
+            t.elapsed()
+        );
+    }
+    assert!(!out.exists());
+    // SIGTERM while frames are drawn: a non-zero exit, no video, no
+    // temporary file.
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_dac"))
+        .args(["record", "--run", s, "--out", o, "--episodes", "50"])
+        .args(["--size", "64x64", "--threads", "1"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t = std::time::Instant::now();
+    while temporaries(&d).is_empty() {
+        assert!(t.elapsed().as_secs() < 60, "no temporary file appeared");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    // SAFETY: signals the child this test started.
+    unsafe {
+        libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
+    }
+    let res = child.wait_with_output().unwrap();
+    assert!(!res.status.success());
+    let e = support::text(&res.stderr);
+    assert!(e.contains("stopped by SIGTERM"), "{e}");
+    assert!(!out.exists());
+    assert!(!d.join("v.json").exists());
+    assert!(temporaries(&d).is_empty(), "{:?}", temporaries(&d));
+}

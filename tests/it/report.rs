@@ -43,6 +43,7 @@ fn fake(dir: &Path, f: &Fake) -> PathBuf {
             max_episode_steps: None,
             ref_scores: None,
             dataset_fingerprint: None,
+            dataset_history: Vec::new(),
             preset: preset.into(),
             protocol: Protocol {
                 steps: 1000,
@@ -69,6 +70,7 @@ fn fake(dir: &Path, f: &Fake) -> PathBuf {
             env,
             preset: preset.into(),
             online: None,
+            datasets: Vec::new(),
         };
         std::fs::write(dir.join("summary.json"), serde_json::to_string(&s).unwrap()).unwrap();
     }

@@ -102,6 +102,15 @@ fn two_writers_never_share_a_folder() {
         &[],
     ));
     assert!(e.contains(&format!("(pid {})", child.id())), "{e}");
+    // The lock is the folder's, not its .lock file's: removing the file
+    // lets no second writer in.
+    std::fs::remove_file(live.join(".lock")).unwrap();
+    let e = fails(&dac(
+        &["train", "--resume", "--out", live.to_str().unwrap()],
+        &[],
+    ));
+    assert!(e.contains("is being written by another process"), "{e}");
+    assert!(dac::runlock::holder(&live).unwrap().is_some());
     kill9(child.id());
     child.wait().unwrap();
     assert_eq!(dac::runlock::holder(&live).unwrap(), None);
@@ -312,6 +321,17 @@ fn data_and_checkpoints_are_what_they_say() {
     std::fs::write(&cfgp, read(&cfgp).replace("steps = 300", "steps = 3000")).unwrap();
     let e = fails(&resume(&full, &[]));
     assert!(e.contains("do not match their checksum"), "{e}");
+    // ... and so is one whose checksum line was deleted as well.
+    let text = read(&cfgp);
+    let cut: String = text
+        .lines()
+        .filter(|l| !l.starts_with("# dac checksum "))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert_ne!(cut, text);
+    std::fs::write(&cfgp, cut).unwrap();
+    let e = fails(&resume(&full, &[]));
+    assert!(e.contains("its checksum line is missing"), "{e}");
 }
 
 #[test]
@@ -552,4 +572,144 @@ fn one_bad_file_does_not_stop_a_sweep_or_a_report() {
         text.lines().any(|l| l.starts_with("| hopper-medium-v2")),
         "{text}"
     );
+}
+
+#[test]
+fn a_folder_holds_one_tools_run_and_its_files_stay_files() {
+    let d = dir("run_folders", "one-tool");
+    let data = hopper_dataset(&d, "hopper-medium-v2.hdf5");
+    let cfg = small_config(&d);
+    let run = d.join("run");
+    let args = train_args(&data, &cfg, &run, 100, &["--eval-every", "50"]);
+    crate::support::train_halted(&args, 50);
+    // `dac collect` (SAC or scripted) into a train run folder, and `dac
+    // train` into a collect folder, are refused before any work.
+    let before = read(&run.join("config.toml"));
+    for env in ["hopper", "pen"] {
+        let e = fails(&dac(
+            &["collect", "--env", env, "--out", run.to_str().unwrap()],
+            &[],
+        ));
+        assert!(
+            e.contains("holds a dac train run (config.toml is there)"),
+            "{e}"
+        );
+    }
+    assert_eq!(read(&run.join("config.toml")), before);
+    let collected = d.join("collected");
+    std::fs::create_dir_all(&collected).unwrap();
+    std::fs::write(collected.join("collect.json"), "{}").unwrap();
+    let e = fails(&crate::support::train_output(
+        &train_args(&data, &cfg, &collected, 100, &[]),
+        &[],
+    ));
+    assert!(
+        e.contains("holds a dac collect run (collect.json is there)"),
+        "{e}"
+    );
+    assert!(!collected.join("config.toml").exists());
+
+    // A directory where the newest checkpoint's JSON goes: named before any
+    // training, with the command that clears it.
+    let eval_before = read(&run.join("eval.csv"));
+    let json = run.join("checkpoints/step-0000000050.json");
+    std::fs::remove_file(&json).unwrap();
+    std::fs::create_dir_all(json.join("x")).unwrap();
+    let e = fails(&dac(
+        &["train", "--resume", "--out", run.to_str().unwrap()],
+        &[],
+    ));
+    assert!(
+        e.contains("is a directory, where the run writes a file")
+            && e.contains(&format!("rm -r '{}'", json.display())),
+        "{e}"
+    );
+    assert_eq!(read(&run.join("eval.csv")), eval_before);
+}
+
+#[test]
+fn every_dataset_a_run_trained_on_is_recorded() {
+    let d = dir("run_folders", "dataset-history");
+    let data = hopper_dataset(&d, "hopper-medium-v2.hdf5");
+    // Other data of the same size: one reward changed.
+    let other = d.join("other.hdf5");
+    std::fs::copy(&data, &other).unwrap();
+    {
+        let f = hdf5::File::append(&other).unwrap();
+        let ds = f.dataset("rewards").unwrap();
+        let mut r: Vec<f32> = ds.read_raw().unwrap();
+        r[0] += 1.0;
+        ds.write_raw(&r).unwrap();
+    }
+    let cfg = small_config(&d);
+    let settings = |out: &Path| dac::train::settings::read_config(out).unwrap().run;
+    // A moved file (same fingerprint) resumes with --resume --dataset NEW.
+    let moved_run = d.join("moved");
+    crate::support::train_halted(
+        &train_args(&data, &cfg, &moved_run, 100, &["--eval-every", "50"]),
+        50,
+    );
+    let fp = settings(&moved_run).dataset_fingerprint.unwrap();
+    let moved = d.join("elsewhere/hopper-medium-v2.hdf5");
+    std::fs::create_dir_all(moved.parent().unwrap()).unwrap();
+    std::fs::rename(&data, &moved).unwrap();
+    let resume_with = |out: &Path, file: &Path, extra: &[&str]| {
+        let mut a = vec![
+            "train",
+            "--resume",
+            "--out",
+            out.to_str().unwrap(),
+            "--dataset",
+            file.to_str().unwrap(),
+            "--threads",
+            "1",
+        ];
+        a.extend_from_slice(extra);
+        dac(&a, &[])
+    };
+    ok(&resume_with(&moved_run, &moved, &[]));
+    let r = settings(&moved_run);
+    assert_eq!(r.dataset, moved);
+    let h: Vec<(u64, PathBuf, String)> = r
+        .dataset_history
+        .iter()
+        .map(|u| (u.from_step, u.path.clone(), u.fingerprint.clone()))
+        .collect();
+    assert_eq!(
+        h,
+        vec![
+            (0, data.clone(), fp.clone()),
+            (50, moved.clone(), fp.clone())
+        ]
+    );
+    let s = crate::support::summary(&moved_run);
+    assert_eq!(s.datasets, r.dataset_history);
+    std::fs::rename(&moved, &data).unwrap();
+
+    // Other data: refused with advice that works, then recorded with
+    // --allow-other-dataset.
+    let mixed = d.join("mixed");
+    crate::support::train_halted(
+        &train_args(&data, &cfg, &mixed, 100, &["--eval-every", "50"]),
+        50,
+    );
+    let e = fails(&resume_with(&mixed, &other, &[]));
+    assert!(
+        e.contains("is not the data this run trained on")
+            && e.contains("pass --dataset with the file it trained on")
+            && e.contains("--allow-other-dataset"),
+        "{e}"
+    );
+    assert!(settings(&mixed).dataset_history.is_empty());
+    ok(&resume_with(&mixed, &other, &["--allow-other-dataset"]));
+    let r = settings(&mixed);
+    assert_eq!(r.dataset_history.len(), 2);
+    assert_eq!(r.dataset_history[1].from_step, 50);
+    assert_eq!(r.dataset_history[1].path, other);
+    assert_ne!(r.dataset_history[1].fingerprint, fp);
+    assert_eq!(
+        r.dataset_fingerprint.as_ref(),
+        Some(&r.dataset_history[1].fingerprint)
+    );
+    assert_eq!(crate::support::summary(&mixed).datasets.len(), 2);
 }

@@ -275,6 +275,39 @@ fn bad_plans_fail_with_one_line_naming_the_problem() {
             "`out` (the output root) is required",
         ),
         (format!("{base}[dac\n"), "not valid TOML (line 4)"),
+        // 2 seeds x 100 x 60 = 12,000 cells, counted before expanding;
+        // 10^12 (six axes of 100) neither hangs nor aborts.
+        (
+            format!(
+                "{base}[dac]\nrho = [{}]\neta = [{}]\n",
+                (1..=100)
+                    .map(|i| format!("{i}.0"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                (1..=60)
+                    .map(|i| format!("{i}.0"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            "the grid has 12000 cells (1 datasets x 1 presets x 2 seeds x 60 eta x 100 rho), \
+             more than the 10000 one sweep runs",
+        ),
+        (
+            format!(
+                "{base}[dac]\n{}",
+                ["rho", "eta", "tau", "critic_lr", "actor_lr", "gamma"]
+                    .iter()
+                    .map(|k| format!(
+                        "{k} = [{}]\n",
+                        (1..=100)
+                            .map(|i| format!("{}", i as f64 / 1000.0))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ))
+                    .collect::<String>()
+            ),
+            "more than the 10000 one sweep runs",
+        ),
     ];
     for (plan, want) in &cases {
         let p = write_plan_text(&d, plan);
