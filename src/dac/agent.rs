@@ -195,45 +195,81 @@ impl<T: Float> Agent<T> {
         }
     }
 
-    /// One training step: critic, then actor.
+    /// One training step: critic, then actor, with the step's random
+    /// draws from the agent's generator ([`Self::draw_step`]).
     pub fn update(&mut self, batch: &Batch<T>) -> StepStats {
+        let draws = self.draw_step(batch);
+        self.update_drawn(batch, &draws)
+    }
+
+    /// The random draws of one training step on `batch`, from the agent's
+    /// generator in the order the step uses them: the target sampler's
+    /// chain noise (none when every mask is 0), `rand_convex`'s ensemble
+    /// weights, the actor's `t` and `eps`, then the `denoised` chain's
+    /// generator.
+    pub fn draw_step(&mut self, batch: &Batch<T>) -> StepDraws<T> {
+        let b = batch.s.rows();
+        let target = (!batch.mask.data().iter().all(|&m| m == T::ZERO)).then(|| {
+            ChainNoise::draw(
+                b * self.cfg.n_q,
+                self.cfg.act_dim,
+                &self.schedule(),
+                self.cfg.sampler,
+                &mut self.rng,
+            )
+        });
+        let convex_weights = match (&target, self.cfg.q_target) {
+            (Some(_), QTarget::RandConvex) => (0..b * self.cfg.ensemble)
+                .map(|_| self.rng.uniform01())
+                .collect(),
+            _ => Vec::new(),
+        };
+        let actor = self.draw_actor_inputs(&batch.a);
+        let chain_rng = self.rng.fork();
+        StepDraws {
+            target,
+            convex_weights,
+            actor,
+            chain_rng,
+        }
+    }
+
+    /// One training step on `batch` with the random draws `draws` (those
+    /// of [`Self::draw_step`], or another learner's, which is how a step is
+    /// compared with the authors' code).
+    pub fn update_drawn(&mut self, batch: &Batch<T>, draws: &StepDraws<T>) -> StepStats {
         let _ftz = FlushDenormals::new();
         let mut st = StepStats::default();
-        self.update_critic(batch, &mut st);
-        self.update_actor(batch, &mut st);
+        self.update_critic(batch, draws, &mut st);
+        self.update_actor(batch, draws, &mut st);
         self.step += 1;
         st
     }
 
-    /// The critic targets y (B x 1) from the target networks.
-    pub fn critic_target(&mut self, batch: &Batch<T>) -> Tensor<T> {
+    /// The critic targets y (B x 1) from the target networks, with the
+    /// target sampler's noise and `rand_convex`'s weights of `draws`.
+    pub fn critic_target(&self, batch: &Batch<T>, draws: &StepDraws<T>) -> Tensor<T> {
         let b = batch.s.rows();
         let mut y = batch.r.clone();
-        if batch.mask.data().iter().all(|&m| m == T::ZERO) {
+        let Some(noise) = &draws.target else {
             return y;
-        }
+        };
         let nq = self.cfg.n_q;
         let sched = self.schedule();
         let opts = self.sampler_opts();
         let e = &self.engine;
-        let a2 = e.sample_repeated(
-            &self.actor_tar,
-            &sched,
-            &batch.s2,
-            nq,
-            opts,
-            &mut self.rng,
-            None,
-        );
+        let a2 = e.sample_repeated_with(&self.actor_tar, &sched, &batch.s2, nq, opts, noise);
         let qs = e.q_values(&self.critic_tar, &batch.s2, &a2);
         // v[h][i]: reduce over the N_q samples of row i (rows k * B + i).
         let v: Vec<Vec<f64>> = qs
             .iter()
             .map(|q| reduce_samples(q, nq, self.cfg.sample_reduce))
             .collect();
+        let h = v.len();
         for i in 0..b {
             let vals: Vec<f64> = v.iter().map(|vh| vh[i]).collect();
-            let vi = reduce_ensemble(&vals, self.cfg.q_target, self.cfg.rho, &mut self.rng);
+            let w = draws.convex_weights.get(i * h..(i + 1) * h).unwrap_or(&[]);
+            let vi = reduce_ensemble_with(&vals, self.cfg.q_target, self.cfg.rho, w);
             let yi =
                 batch.r.get(i, 0).to_f64() + self.cfg.gamma * batch.mask.get(i, 0).to_f64() * vi;
             y.set(i, 0, T::from_f64(yi));
@@ -241,8 +277,8 @@ impl<T: Float> Agent<T> {
         y
     }
 
-    fn update_critic(&mut self, batch: &Batch<T>, st: &mut StepStats) {
-        let y = self.critic_target(batch);
+    fn update_critic(&mut self, batch: &Batch<T>, draws: &StepDraws<T>, st: &mut StepStats) {
+        let y = self.critic_target(batch, draws);
         let h = self.critic.len();
         let x = Tensor::hcat(&[&batch.s, &batch.a]);
         // Each member's (Q_h - y)^2 / H on its own, in parallel: the loss
@@ -416,9 +452,9 @@ impl<T: Float> Agent<T> {
         (v1 + v2, g1)
     }
 
-    fn update_actor(&mut self, batch: &Batch<T>, st: &mut StepStats) {
-        let inp = self.draw_actor_inputs(&batch.a);
-        let mut chain_rng = self.rng.fork();
+    fn update_actor(&mut self, batch: &Batch<T>, draws: &StepDraws<T>, st: &mut StepStats) {
+        let inp = &draws.actor;
+        let mut chain_rng = draws.chain_rng.clone();
         let ActorLoss {
             bc,
             guidance,
@@ -426,7 +462,7 @@ impl<T: Float> Agent<T> {
             grad_abs_mean,
             mut grads,
             ..
-        } = self.actor_loss(batch, &inp, &mut chain_rng);
+        } = self.actor_loss(batch, inp, &mut chain_rng);
         st.bc_loss = bc;
         st.guidance_loss = guidance;
         st.q_norm = q_norm;
@@ -522,6 +558,21 @@ pub fn draw_actor_inputs<T: Float>(
     ActorInputs { t, eps, x_t }
 }
 
+/// The random draws of one training step ([`Agent::draw_step`]).
+#[derive(Clone, Debug)]
+pub struct StepDraws<T> {
+    /// The target sampler's chain noise for the `B N_q` next actions (row
+    /// `k B + i` is next state `i`); `None` when every mask is 0 (`y = r`).
+    pub target: Option<ChainNoise<T>>,
+    /// `rand_convex`'s weights `u_h ~ U(0, 1)`, `H` per transition
+    /// (transition-major); empty for the other rules.
+    pub convex_weights: Vec<f64>,
+    /// The actor step's `t`, `eps` and `x_t`.
+    pub actor: ActorInputs<T>,
+    /// The generator of the `denoised` guidance chain's noise.
+    pub chain_rng: Rng,
+}
+
 /// The diffusion inputs of one actor step.
 #[derive(Clone, Debug)]
 pub struct ActorInputs<T> {
@@ -606,6 +657,16 @@ pub fn reduce_samples<T: Float>(q: &Tensor<T>, nq: usize, how: SampleReduce) -> 
 
 /// Reduces the H target values of one transition (section 4, critic 3).
 pub fn reduce_ensemble(v: &[f64], how: QTarget, rho: f64, rng: &mut Rng) -> f64 {
+    let w: Vec<f64> = match how {
+        QTarget::RandConvex => v.iter().map(|_| rng.uniform01()).collect(),
+        _ => Vec::new(),
+    };
+    reduce_ensemble_with(v, how, rho, &w)
+}
+
+/// [`reduce_ensemble`] with `rand_convex`'s weights `u_h` given (unused by
+/// the other rules).
+pub fn reduce_ensemble_with(v: &[f64], how: QTarget, rho: f64, u: &[f64]) -> f64 {
     let h = v.len() as f64;
     let min = v.iter().cloned().fold(f64::INFINITY, f64::min);
     let max = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
@@ -618,9 +679,8 @@ pub fn reduce_ensemble(v: &[f64], how: QTarget, rho: f64, rng: &mut Rng) -> f64 
         QTarget::Min => min,
         QTarget::Convex => rho * min + (1.0 - rho) * max,
         QTarget::RandConvex => {
-            let w: Vec<f64> = v.iter().map(|_| rng.uniform01()).collect();
-            let total: f64 = w.iter().sum();
-            v.iter().zip(&w).map(|(x, w)| x * w).sum::<f64>() / total
+            let total: f64 = u.iter().sum();
+            v.iter().zip(u).map(|(x, w)| x * w).sum::<f64>() / total
         }
     }
 }

@@ -83,6 +83,24 @@ impl<T: Float> Engine<T> {
         super::sampler::sample(actor, sched, &s.repeat_rows(reps), opts, rng, guide)
     }
 
+    /// [`Self::sample_repeated`] without guidance, with the chain's noise
+    /// given (as [`super::sampler::ChainNoise::draw`] draws it for `B reps`
+    /// rows).
+    pub fn sample_repeated_with(
+        &self,
+        actor: &Actor<T>,
+        sched: &NoiseSchedule,
+        s: &Tensor<T>,
+        reps: usize,
+        opts: SamplerOpts,
+        noise: &super::sampler::ChainNoise<T>,
+    ) -> Tensor<T> {
+        if self.fuses_actor(actor) {
+            return fused::sample_repeated_with(actor, sched, s, reps, opts, noise, &self.ws);
+        }
+        super::sampler::sample_given(actor, sched, &s.repeat_rows(reps), opts, noise, None)
+    }
+
     /// Q_h(s_i, a_r) for every member, `a` holding rows k B + i for state i.
     pub fn q_values(&self, critic: &Critic<T>, s: &Tensor<T>, a: &Tensor<T>) -> Vec<Tensor<T>> {
         if self.fuses_critic(critic) {

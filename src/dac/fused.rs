@@ -298,10 +298,24 @@ pub fn sample_repeated<T: Float>(
     rng: &mut Rng,
     ws: &Workspaces<T>,
 ) -> Tensor<T> {
+    let noise = ChainNoise::draw(s.rows() * reps, actor.act_dim(), sched, opts.kind, rng);
+    sample_repeated_with(actor, sched, s, reps, opts, &noise, ws)
+}
+
+/// [`sample_repeated`] with the chain's noise given (`B reps` rows).
+pub fn sample_repeated_with<T: Float>(
+    actor: &Actor<T>,
+    sched: &NoiseSchedule,
+    s: &Tensor<T>,
+    reps: usize,
+    opts: SamplerOpts,
+    noise: &ChainNoise<T>,
+    ws: &Workspaces<T>,
+) -> Tensor<T> {
     let (b, obs) = s.shape();
     let d = actor.act_dim();
     let rows = b * reps;
-    let noise = ChainNoise::draw(rows, d, sched, opts.kind, rng);
+    assert_eq!(noise.start.shape(), (rows, d), "the chain's noise has other rows");
     let net = &actor.net;
     let hidden = net.layers[0].fan_out();
 

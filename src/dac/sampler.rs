@@ -164,11 +164,35 @@ pub fn sample<T: Float>(
     rng: &mut Rng,
     guide: Option<Guide<'_, T>>,
 ) -> Tensor<T> {
-    let rows = s.rows();
-    let noise = ChainNoise::draw(rows, actor.act_dim(), sched, opts.kind, rng);
-    if rows <= SAMPLE_BLOCK_ROWS {
-        return sample_with(actor, sched, s, opts, &noise, guide);
+    let noise = ChainNoise::draw(s.rows(), actor.act_dim(), sched, opts.kind, rng);
+    sample_given(actor, sched, s, opts, &noise, guide)
+}
+
+/// [`sample`] with the chain's noise given: one block on the calling
+/// thread, or blocks of [`SAMPLE_BLOCK_ROWS`] rows in parallel.
+pub fn sample_given<T: Float>(
+    actor: &Actor<T>,
+    sched: &NoiseSchedule,
+    s: &Tensor<T>,
+    opts: SamplerOpts,
+    noise: &ChainNoise<T>,
+    guide: Option<Guide<'_, T>>,
+) -> Tensor<T> {
+    if s.rows() <= SAMPLE_BLOCK_ROWS {
+        return sample_with(actor, sched, s, opts, noise, guide);
     }
+    sample_blocks(actor, sched, s, opts, noise, guide)
+}
+
+fn sample_blocks<T: Float>(
+    actor: &Actor<T>,
+    sched: &NoiseSchedule,
+    s: &Tensor<T>,
+    opts: SamplerOpts,
+    noise: &ChainNoise<T>,
+    guide: Option<Guide<'_, T>>,
+) -> Tensor<T> {
+    let rows = s.rows();
     let blocks: Vec<(usize, usize)> = (0..rows)
         .step_by(SAMPLE_BLOCK_ROWS)
         .map(|lo| (lo, (lo + SAMPLE_BLOCK_ROWS).min(rows)))

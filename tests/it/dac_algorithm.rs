@@ -237,7 +237,8 @@ fn critic_target_lcb_min_convex_and_masks() {
         constant_critic(&mut agent, &cs);
         let mut b = batch::<f64>(5, 2, 2, 2, 1.0);
         b.mask.set(3, 0, 0.0);
-        let y = agent.critic_target(&b);
+        let d = agent.draw_step(&b);
+        let y = agent.critic_target(&b, &d);
         for i in 0..5 {
             let m = if i == 3 { 0.0 } else { 1.0 };
             let want = b.r.get(i, 0) + 0.99 * m * v;
@@ -255,16 +256,20 @@ fn all_terminal_batches_skip_next_action_sampling() {
     let mut agent = Agent::<f64>::new(tiny_cfg(Guidance::Soft), 1).unwrap();
     let b = batch::<f64>(5, 2, 2, 3, 0.0);
     let before = agent.rng.clone();
-    let y = agent.critic_target(&b);
+    let d = agent.draw_step(&b);
+    assert!(d.target.is_none(), "no next actions are drawn");
+    let y = agent.critic_target(&b, &d);
     assert_eq!(y, b.r, "y = r when every mask is 0");
-    assert_eq!(agent.rng, before, "no next actions were drawn");
+    // The generator moved by the actor's draws alone (t, eps, the chain's fork).
+    let mut only_actor = before.clone();
+    dac::dac::agent::draw_actor_inputs(&agent.schedule(), &b.a, &mut only_actor);
+    only_actor.fork();
+    assert_eq!(agent.rng, only_actor);
     let mut b1 = b.clone();
     b1.mask.set(0, 0, 1.0);
-    agent.critic_target(&b1);
-    assert_ne!(
-        agent.rng, before,
-        "with a live mask the target actor samples"
-    );
+    let d1 = agent.draw_step(&b1);
+    let noise = d1.target.expect("with a live mask the target actor samples");
+    assert_eq!(noise.start.shape(), (5 * agent.cfg.n_q, agent.cfg.act_dim));
 }
 
 fn inputs(agent: &mut Agent<f64>, b: &Batch<f64>) -> ActorInputs<f64> {

@@ -10,6 +10,7 @@ mod support;
 
 mod antmaze_parity;
 mod antmaze_train;
+mod authors_parity;
 mod bandit_demo;
 mod bench_cli;
 mod checkpoint_format;

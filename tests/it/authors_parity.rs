@@ -1,0 +1,57 @@
+//! dac's learner against the authors' (github.com/Fang-Lin93/DAC), step by
+//! step: `scripts/authors/step_compare.py` starts both from the same
+//! parameters and steps them on the same batches with the same random
+//! draws (docs/ALGORITHM.md section 4). Needs the authors' checkout
+//! (`DAC_AUTHORS_CHECKOUT`, or `.deps/authors-DAC`) and their venv
+//! (`.venv-authors`, made by scripts/authors/side_by_side.sh); without
+//! either the test says so on stderr and checks nothing else.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use serde_json::Value;
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn twenty_steps_agree_with_the_authors_learner() {
+    let checkout = std::env::var_os("DAC_AUTHORS_CHECKOUT")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo().join(".deps/authors-DAC"));
+    let python = repo().join(".venv-authors/bin/python");
+    if !checkout.join("agents/dac.py").is_file() || !python.is_file() {
+        eprintln!(
+            "authors_parity skipped: needs a checkout of github.com/Fang-Lin93/DAC (at {} or \
+             DAC_AUTHORS_CHECKOUT) and .venv-authors (scripts/authors/side_by_side.sh makes it)",
+            checkout.display()
+        );
+        return;
+    }
+    let out = repo().join("target/tmp/authors_parity");
+    let o = Command::new(&python)
+        .arg(repo().join("scripts/authors/step_compare.py"))
+        .arg(&checkout)
+        .args(["--steps", "20", "--params-at", "1,10,20", "--json", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let last: Value = serde_json::from_str(stdout.lines().last().unwrap_or("{}")).unwrap();
+    // f32 on both sides, products summed in other orders: after 20 steps
+    // every logged quantity, gradient norm and parameter group agrees to
+    // about 1e-5 (measured; BENCHMARKS.md); 1e-3 leaves room for other
+    // CPUs' kernels while any changed term (a mask, a reduction, a clip, an
+    // EMA rate, Adam's epsilon) moves them by far more from step 1.
+    let rtol = 1e-3;
+    for (name, r) in last["max_rel"].as_object().expect("a summary line") {
+        assert!(r.as_f64().unwrap() < rtol, "{name}: {r}\n{stdout}");
+    }
+    for (name, r) in last["params_max_rel"].as_object().unwrap() {
+        assert!(r.as_f64().unwrap() < rtol, "{name}: {r}\n{stdout}");
+    }
+    assert_eq!(last["max_rel"].as_object().unwrap().len(), 10);
+    assert_eq!(last["params_max_rel"].as_object().unwrap().len(), 12);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
