@@ -15,8 +15,9 @@ fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-#[test]
-fn twenty_steps_agree_with_the_authors_learner() {
+/// The authors' checkout and their venv's Python, or `None` (said on
+/// stderr) when either is missing.
+fn authors() -> Option<(PathBuf, PathBuf)> {
     let checkout = std::env::var_os("DAC_AUTHORS_CHECKOUT")
         .map(PathBuf::from)
         .unwrap_or_else(|| repo().join(".deps/authors-DAC"));
@@ -27,8 +28,45 @@ fn twenty_steps_agree_with_the_authors_learner() {
              DAC_AUTHORS_CHECKOUT) and .venv-authors (scripts/authors/side_by_side.sh makes it)",
             checkout.display()
         );
-        return;
+        return None;
     }
+    Some((checkout, python))
+}
+
+#[test]
+fn the_data_pipelines_agree_array_by_array() {
+    let Some((checkout, python)) = authors() else {
+        return;
+    };
+    let d = crate::support::dir("authors_parity", "data");
+    let file = crate::support::hopper_dataset(&d, "hopper-medium-v2.hdf5");
+    let o = Command::new(&python)
+        .arg(repo().join("scripts/authors/data_compare.py"))
+        .arg(&checkout)
+        .arg(&file)
+        .arg("--json")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let r: Value = serde_json::from_str(stdout.lines().last().unwrap_or("{}")).unwrap();
+    // The same rows, the same arrays; rewards within f32 rounding of the
+    // scale (their trajectory returns are float32 sums, dac's float64).
+    assert_eq!(r["rows"]["authors"], r["rows"]["dac"], "{stdout}");
+    assert!(r["rows"]["dac"].as_u64().unwrap() >= 1000);
+    for k in ["observations", "actions", "next_observations", "masks"] {
+        assert_eq!(r["arrays"][k]["max_abs"].as_f64(), Some(0.0), "{k}: {stdout}");
+    }
+    assert!(r["arrays"]["rewards"]["max_rel"].as_f64().unwrap() < 1e-6, "{stdout}");
+    assert_eq!(r["trajectories"]["authors"], r["trajectories"]["dac"]);
+    assert_eq!(r["agree"], true, "{stdout}");
+    assert!(o.status.success());
+}
+
+#[test]
+fn twenty_steps_agree_with_the_authors_learner() {
+    let Some((checkout, python)) = authors() else {
+        return;
+    };
     let out = repo().join("target/tmp/authors_parity");
     let o = Command::new(&python)
         .arg(repo().join("scripts/authors/step_compare.py"))
