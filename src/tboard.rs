@@ -97,6 +97,43 @@ pub fn record(data: &[u8]) -> Vec<u8> {
     r
 }
 
+/// Checks the first `len` bytes of the event file `path` record by record
+/// (each record's length and data against their CRCs): an error naming the
+/// first damage, or the file being shorter than `len`.
+pub fn check_records(path: &Path, len: u64) -> Result<()> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let len = usize::try_from(len).unwrap_or(usize::MAX);
+    if bytes.len() < len {
+        anyhow::bail!(
+            "{}: {} bytes, shorter than the {len} recorded in the checkpoint",
+            path.display(),
+            bytes.len()
+        );
+    }
+    let mut at = 0usize;
+    let u32_at = |b: &[u8], i: usize| u32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+    while at < len {
+        let damaged = || anyhow::anyhow!("{}: the record at byte {at} is damaged", path.display());
+        if at + 12 > len {
+            return Err(damaged());
+        }
+        let head = &bytes[at..at + 8];
+        if masked_crc(head) != u32_at(&bytes, at + 8) {
+            return Err(damaged());
+        }
+        let n = u64::from_le_bytes(head.try_into().expect("8 bytes")) as usize;
+        let end = at
+            .checked_add(12 + n + 4)
+            .filter(|&e| e <= len)
+            .ok_or_else(damaged)?;
+        if masked_crc(&bytes[at + 12..at + 12 + n]) != u32_at(&bytes, at + 12 + n) {
+            return Err(damaged());
+        }
+        at = end;
+    }
+    Ok(())
+}
+
 /// How every event file's name starts.
 pub const FILE_PREFIX: &str = "events.out.tfevents.";
 

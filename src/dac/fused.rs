@@ -315,7 +315,11 @@ pub fn sample_repeated_with<T: Float>(
     let (b, obs) = s.shape();
     let d = actor.act_dim();
     let rows = b * reps;
-    assert_eq!(noise.start.shape(), (rows, d), "the chain's noise has other rows");
+    assert_eq!(
+        noise.start.shape(),
+        (rows, d),
+        "the chain's noise has other rows"
+    );
     let net = &actor.net;
     let hidden = net.layers[0].fan_out();
 

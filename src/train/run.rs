@@ -251,6 +251,89 @@ fn resume_dataset(
     Ok(())
 }
 
+/// The event file a resumed run appends to: its own, cut to the
+/// checkpoint's length, when that part is intact (every record's CRCs);
+/// otherwise (gone, damaged, or a run started with `--no-tensorboard`) a
+/// new one rebuilt from the CSV files, which are the run's record, up to
+/// the checkpoint, so TensorBoard still shows the whole curve. A damaged
+/// file is kept aside as `damaged-events.*` (a name TensorBoard does not
+/// read), and a warning says what happened.
+fn resume_events(out: &Path, state: &mut LoopState, quiet: bool) -> Result<EventFile> {
+    let old = state.events_file.as_ref().map(|n| out.join(n));
+    let problem = match &old {
+        None => None,
+        Some(p) if !p.exists() => Some(format!("{} is gone", p.display())),
+        Some(p) => match crate::tboard::check_records(p, state.events_len) {
+            Ok(()) => return EventFile::resume(p.clone(), state.events_len),
+            Err(e) => {
+                let name = p.file_name().map(|n| n.to_string_lossy().into_owned());
+                let aside = name
+                    .as_deref()
+                    .and_then(|n| n.strip_prefix(crate::tboard::FILE_PREFIX))
+                    .map(|rest| out.join(format!("damaged-events.{rest}")));
+                if let Some(a) = &aside {
+                    std::fs::rename(p, a)
+                        .with_context(|| format!("moving {} aside", p.display()))?;
+                }
+                Some(format!(
+                    "{e:#} (kept as {})",
+                    aside.as_deref().unwrap_or(p).display()
+                ))
+            }
+        },
+    };
+    let mut ev = EventFile::create(out)?;
+    rebuild_events(out, state, &mut ev)?;
+    if let Some(why) = problem
+        && !quiet
+    {
+        eprintln!(
+            "warning: {why}; {} rebuilt from metrics.csv, eval.csv and online.csv up to the \
+             checkpoint (resume with --no-tensorboard to write none)",
+            ev.name()
+        );
+    }
+    state.events_file = Some(ev.name());
+    Ok(ev)
+}
+
+/// Writes the scalars of the CSV rows a checkpoint holds (the first
+/// `metrics_len`, `eval_len` and `online_len` bytes of the files) to `ev`,
+/// under the tags the run writes them with: `train/<column>`,
+/// `eval/<column>`, `online/<column>` (the episode number and empty cells
+/// left out).
+fn rebuild_events(out: &Path, state: &LoopState, ev: &mut EventFile) -> Result<()> {
+    for (file, len, prefix) in [
+        ("metrics.csv", state.metrics_len, "train"),
+        ("eval.csv", state.eval_len, "eval"),
+        ("online.csv", state.online_len, "online"),
+    ] {
+        if len == 0 {
+            continue;
+        }
+        let p = out.join(file);
+        let bytes = std::fs::read(&p).with_context(|| format!("reading {}", p.display()))?;
+        let text = String::from_utf8_lossy(&bytes[..(len as usize).min(bytes.len())]).into_owned();
+        let mut lines = text.lines();
+        let head: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+        for l in lines {
+            let cells: Vec<&str> = l.split(',').collect();
+            let Some(step) = cells.first().and_then(|c| c.parse::<u64>().ok()) else {
+                continue;
+            };
+            let scalars: Vec<(String, f64)> = head
+                .iter()
+                .zip(&cells)
+                .skip(1)
+                .filter(|(h, c)| **h != "episode" && !c.is_empty())
+                .filter_map(|(h, c)| c.parse::<f64>().ok().map(|v| (format!("{prefix}/{h}"), v)))
+                .collect();
+            ev.scalars(step, &scalars)?;
+        }
+    }
+    Ok(())
+}
+
 /// Settings, data and the folder's lock of a run about to train. A new
 /// run's settings and data are checked before anything is written; then
 /// the folder is locked ([`crate::runlock`]) and its state looked at
@@ -459,18 +542,10 @@ fn start_or_resume(
             _ => None,
         };
         let mut state = ck.state;
-        let events = match (&state.events_file, args.no_tensorboard) {
-            (_, true) => None,
-            (Some(name), false) if out.join(name).is_file() => {
-                Some(EventFile::resume(out.join(name), state.events_len)?)
-            }
-            // A run started with --no-tensorboard, or one whose event file
-            // is gone (it is a view of the CSVs): a new file from here on.
-            (_, false) => {
-                let e = EventFile::create(out)?;
-                state.events_file = Some(e.name());
-                Some(e)
-            }
+        let events = if args.no_tensorboard {
+            None
+        } else {
+            Some(resume_events(out, &mut state, args.quiet)?)
         };
         return Ok(Loop {
             agent: ck.agent,

@@ -54,9 +54,16 @@ fn the_data_pipelines_agree_array_by_array() {
     assert_eq!(r["rows"]["authors"], r["rows"]["dac"], "{stdout}");
     assert!(r["rows"]["dac"].as_u64().unwrap() >= 1000);
     for k in ["observations", "actions", "next_observations", "masks"] {
-        assert_eq!(r["arrays"][k]["max_abs"].as_f64(), Some(0.0), "{k}: {stdout}");
+        assert_eq!(
+            r["arrays"][k]["max_abs"].as_f64(),
+            Some(0.0),
+            "{k}: {stdout}"
+        );
     }
-    assert!(r["arrays"]["rewards"]["max_rel"].as_f64().unwrap() < 1e-6, "{stdout}");
+    assert!(
+        r["arrays"]["rewards"]["max_rel"].as_f64().unwrap() < 1e-6,
+        "{stdout}"
+    );
     assert_eq!(r["trajectories"]["authors"], r["trajectories"]["dac"]);
     assert_eq!(r["agree"], true, "{stdout}");
     assert!(o.status.success());

@@ -268,7 +268,9 @@ fn all_terminal_batches_skip_next_action_sampling() {
     let mut b1 = b.clone();
     b1.mask.set(0, 0, 1.0);
     let d1 = agent.draw_step(&b1);
-    let noise = d1.target.expect("with a live mask the target actor samples");
+    let noise = d1
+        .target
+        .expect("with a live mask the target actor samples");
     assert_eq!(noise.start.shape(), (5 * agent.cfg.n_q, agent.cfg.act_dim));
 }
 

@@ -231,22 +231,77 @@ fn no_tensorboard_writes_none_and_changes_nothing_else() {
 }
 
 #[test]
-fn a_resume_without_its_event_file_starts_a_new_one() {
+fn a_resume_without_its_event_file_rebuilds_it_from_the_csvs() {
     let d = support::dir("tensorboard", "lost");
     let data = support::hopper_dataset(&d, "hopper-medium-v2.hdf5");
     let cfg = small_config(&d);
-    let out = d.join("run");
-    support::train_halted(&train_args(&data, &cfg, &out, 200, &[]), 150);
-    std::fs::remove_file(event_file(&out)).unwrap();
-    support::train_resumed(&out);
-    // The event file is a view: the new one holds the steps after the
-    // checkpoint the run resumed from (100).
-    let ev = read(&event_file(&out), &d);
-    assert_eq!(
-        ev["train/critic_loss"]
-            .iter()
-            .map(|r| r.0)
-            .collect::<Vec<_>>(),
-        [150, 200]
-    );
+    // Gone, damaged in the middle, or never written (--no-tensorboard at
+    // the start): the resumed run's one event file holds the whole curve,
+    // every scalar equal to its CSV row, and says why on stderr.
+    for case in ["gone", "damaged", "never"] {
+        let out = d.join(case);
+        let mut args = train_args(&data, &cfg, &out, 200, &[]);
+        if case == "never" {
+            args.push("--no-tensorboard".into());
+        }
+        support::train_halted(&args, 150);
+        match case {
+            "gone" => std::fs::remove_file(event_file(&out)).unwrap(),
+            "damaged" => {
+                let f = event_file(&out);
+                let mut b = std::fs::read(&f).unwrap();
+                let mid = b.len() / 2;
+                b[mid] ^= 0xff;
+                std::fs::write(&f, b).unwrap();
+            }
+            _ => {}
+        }
+        let o = support::dac(
+            &[
+                "train",
+                "--resume",
+                "--out",
+                out.to_str().unwrap(),
+                "--threads",
+                "1",
+            ],
+            &[],
+        );
+        let err = support::text(&o.stderr);
+        assert!(o.status.success(), "{case}: {err}");
+        match case {
+            "gone" => assert!(
+                err.contains("is gone") && err.contains("rebuilt from"),
+                "{err}"
+            ),
+            "damaged" => {
+                assert!(
+                    err.contains("is damaged") && err.contains("damaged-events."),
+                    "{err}"
+                )
+            }
+            _ => assert!(!err.contains("warning"), "{err}"),
+        }
+        let ev = read(&event_file(&out), &d);
+        assert_eq!(
+            ev["train/critic_loss"]
+                .iter()
+                .map(|r| r.0)
+                .collect::<Vec<_>>(),
+            [50, 100, 150, 200],
+            "{case}"
+        );
+        same_as_csv(
+            &ev,
+            &csv_columns(&out.join("metrics.csv"), "step"),
+            "train",
+            case,
+        );
+        same_as_csv(
+            &ev,
+            &csv_columns(&out.join("eval.csv"), "step"),
+            "eval",
+            case,
+        );
+    }
 }
