@@ -41,6 +41,7 @@ pub mod eval;
 pub mod files;
 pub mod online;
 pub mod protocol;
+mod resume;
 pub mod run;
 pub mod settings;
 pub mod sim;
