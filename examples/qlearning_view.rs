@@ -13,14 +13,14 @@
 //! return of each trajectory the shaping saw), all f32 except the returns
 //! (f64, as dac sums them).
 use std::collections::HashMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use dac::codec::TensorWriter;
 use dac::data::{RewardShaping, ViewOptions, load_transitions};
 
-fn write(file: &PathBuf, out: &PathBuf, shaping: RewardShaping) -> Result<()> {
+fn write(file: &Path, out: &Path, shaping: RewardShaping) -> Result<()> {
     let opts = ViewOptions {
         shaping,
         clip_actions: true,

@@ -502,10 +502,10 @@ impl Grid<'_> {
     /// Fails when the grid over `files` datasets would have more than
     /// [`MAX_CELLS`] cells, counted before any is made.
     fn check_size(&self, files: usize) -> Result<()> {
-        let counts = [files, self.presets.len(), self.seeds.len()]
+        let mut counts = [files, self.presets.len(), self.seeds.len()]
             .into_iter()
             .chain(self.axes.iter().map(|(_, v)| v.len()));
-        let cells = counts.fold(Some(1usize), |a, n| a.and_then(|a| a.checked_mul(n)));
+        let cells = counts.try_fold(1usize, |a, n| a.checked_mul(n));
         if cells.is_none_or(|c| c > MAX_CELLS) {
             let axes: Vec<String> = self
                 .axes

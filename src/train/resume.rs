@@ -29,9 +29,8 @@ pub(super) fn refuse_directories_at_file_paths(out: &Path) -> Result<()> {
             Err(e) => Err(e).with_context(|| format!("reading {}", dir.display())),
         }
     };
-    let named = |p: &Path, f: &dyn Fn(&str) -> bool| {
-        p.file_name().and_then(|n| n.to_str()).is_some_and(|n| f(n))
-    };
+    let named =
+        |p: &Path, f: &dyn Fn(&str) -> bool| p.file_name().and_then(|n| n.to_str()).is_some_and(f);
     paths.extend(
         entries(out)?
             .into_iter()
