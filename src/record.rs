@@ -250,6 +250,9 @@ fn check_request(args: &RecordArgs) -> Result<Request> {
             format.extension()
         );
     }
+    if format == VideoFormat::Mp4 && (width % 2 == 1 || height % 2 == 1) {
+        bail!("an mp4 of {width}x{height}: H.264's 4:2:0 colour needs an even width and height");
+    }
     Ok(Request {
         width,
         height,
@@ -314,10 +317,21 @@ pub fn check_target(out: &Path, force: bool) -> Result<bool> {
     if !there(out) && !there(&side) {
         return Ok(false);
     }
-    let ours = std::fs::read(&side)
+    let earlier = std::fs::read(&side)
         .ok()
-        .and_then(|b| serde_json::from_slice::<Recording>(&b).ok())
-        .is_some_and(|r| r.video.file_name() == out.file_name());
+        .and_then(|b| serde_json::from_slice::<Recording>(&b).ok());
+    if let Some(r) = &earlier
+        && r.video.file_name() != out.file_name()
+    {
+        bail!(
+            "--out {}: its JSON sidecar {} is the sidecar of another recording ({}); choose \
+             another --out",
+            out.display(),
+            side.display(),
+            r.video.display()
+        );
+    }
+    let ours = earlier.is_some();
     if !ours {
         let which = if there(out) { out } else { side.as_path() };
         bail!(

@@ -605,6 +605,12 @@ fn record_writes_only_new_files_or_its_own() {
     assert!(!stale.exists());
     let first = std::fs::read(&video).unwrap();
     refused(&video, &[], "holds an earlier recording");
+    // An mp4 of the same name would take the GIF's sidecar.
+    refused(
+        &d.join("clip.mp4"),
+        &["--force"],
+        "is the sidecar of another recording",
+    );
     support::ok(&small(&video, &["--force", "--seed", "5"]));
     assert_ne!(std::fs::read(&video).unwrap(), first);
     let rec: Recording =
