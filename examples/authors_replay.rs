@@ -24,11 +24,11 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use dac::codec::{TensorReader, TensorWriter, read_metadata};
-use dac::dac::agent::{ActorInputs, StepDraws};
+use dac::dac::agent::{StepDraws, actor_inputs};
 use dac::dac::sampler::ChainNoise;
 use dac::dac::{Agent, DacConfig};
 use dac::data::Batch;
-use dac::tensor::{Rng, Tensor};
+use dac::tensor::Rng;
 use dac::train::checkpoint::visit_tensors;
 
 fn meta<T: std::str::FromStr>(m: &HashMap<String, String>, key: &str) -> Result<T> {
@@ -91,16 +91,12 @@ fn replay(trace: &Path, out: &Path) -> Result<()> {
             bail!("step {k}: a t outside 1..={}", sched.steps);
         }
         let eps = get("eps")?;
-        let x_t = Tensor::from_fn(eps.rows(), eps.cols(), |i, j| {
-            let ab = sched.alpha_bar[t[i]];
-            (ab.sqrt() as f32) * batch.a.get(i, j) + ((1.0 - ab).sqrt() as f32) * eps.get(i, j)
-        });
         let all_terminal = batch.mask.data().iter().all(|&x| x == 0.0);
         let start = get("target_start")?;
         let draws = StepDraws {
             target: (!all_terminal).then_some(ChainNoise { start, z }),
             convex_weights: Vec::new(),
-            actor: ActorInputs { t, eps, x_t },
+            actor: actor_inputs(&sched, &batch.a, t, eps),
             chain_rng: Rng::new(0),
         };
         let st = agent.update_drawn(&batch, &draws);

@@ -551,6 +551,18 @@ pub fn draw_actor_inputs<T: Float>(
     let (b, d) = a.shape();
     let t: Vec<usize> = (0..b).map(|_| 1 + rng.below(sched.steps)).collect();
     let eps = Tensor::<T>::randn(b, d, rng);
+    actor_inputs(sched, a, t, eps)
+}
+
+/// The diffusion inputs of actions `a` for given `t` (1..=T per row) and
+/// `eps`: x_t = sqrt(abar_t) a + sqrt(1 - abar_t) eps.
+pub fn actor_inputs<T: Float>(
+    sched: &NoiseSchedule,
+    a: &Tensor<T>,
+    t: Vec<usize>,
+    eps: Tensor<T>,
+) -> ActorInputs<T> {
+    let (b, d) = a.shape();
     let x_t = Tensor::from_fn(b, d, |i, j| {
         let ab = sched.alpha_bar[t[i]];
         T::from_f64(ab.sqrt() * a.get(i, j).to_f64() + (1.0 - ab).sqrt() * eps.get(i, j).to_f64())

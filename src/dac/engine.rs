@@ -77,8 +77,15 @@ impl<T: Float> Engine<T> {
         rng: &mut Rng,
         guide: Option<super::sampler::Guide<'_, T>>,
     ) -> Tensor<T> {
-        if guide.is_none() && self.fuses_actor(actor) {
-            return fused::sample_repeated(actor, sched, s, reps, opts, rng, &self.ws);
+        if guide.is_none() {
+            let noise = super::sampler::ChainNoise::draw(
+                s.rows() * reps,
+                actor.act_dim(),
+                sched,
+                opts.kind,
+                rng,
+            );
+            return self.sample_repeated_with(actor, sched, s, reps, opts, &noise);
         }
         super::sampler::sample(actor, sched, &s.repeat_rows(reps), opts, rng, guide)
     }
