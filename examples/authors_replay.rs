@@ -15,7 +15,7 @@
 //! `stepK.target_z0 .. z{T-2}` (the chain's noise at t = T .. 2), `stepK.t`
 //! (B x 1, 1..=T) and `stepK.eps` (B x d). Its metadata names the preset,
 //! `obs_dim`, `act_dim`, `batch`, `steps`, `total_steps` (the cosine
-//! horizon) and `params_at` (steps after which the parameters are written
+//! horizon), optionally `actor_ema_start`, and `params_at` (steps after which the parameters are written
 //! to `OUT_DIR/params-K.safetensors`). Prints one JSON line per step:
 //! the step's statistics (`StepStats::named`).
 use std::collections::HashMap;
@@ -53,6 +53,9 @@ fn replay(trace: &Path, out: &Path) -> Result<()> {
     cfg.act_dim = meta(&m, "act_dim")?;
     cfg.batch_size = meta(&m, "batch")?;
     cfg.total_steps = meta(&m, "total_steps")?;
+    if m.contains_key("actor_ema_start") {
+        cfg.actor_ema_start = meta(&m, "actor_ema_start")?;
+    }
     let steps: u64 = meta(&m, "steps")?;
     let params_at: Vec<u64> = m
         .get("params_at")

@@ -3,7 +3,7 @@ parameters, on the same batches with the same random draws.
 
     .venv-authors/bin/python scripts/authors/step_compare.py AUTHORS_CHECKOUT \
         [--steps 20] [--dataset FILE.hdf5] [--preset hopper-medium] [--horizon 2000000] \
-        [--params-at 1,10] [--out DIR] [--json]
+        [--ema-start 1000] [--params-at 1,10] [--out DIR] [--json]
 
 AUTHORS_CHECKOUT is a checkout of github.com/Fang-Lin93/DAC (read at commit
 e254357; not fetched here). `.venv-authors` is the speed driver's venv
@@ -14,9 +14,13 @@ What it does:
 1. Builds their `DACLearner` as their main.py builds it for the preset
    (hopper-medium: rho 1.5, eta 1, eta_lr 0.001, bc_threshold 1, 10 critic
    heads, 10 Q samples, T 5, soft guidance, LCB target), with the cosine
-   horizon `--horizon` (dac's `total_steps`, given the same).
-2. Runs `--steps` of their updates eagerly (`jax.disable_jit()`), recording
-   every `jax.random.normal` and `jax.random.randint` they draw: per step
+   horizon `--horizon` (dac's `total_steps`, given the same) and the
+   target actor's start `--ema-start` (their `step_start_ema`, dac's
+   `actor_ema_start`: after that many steps, every 5th step moves the
+   target actor). Below 1000 it tests that path in a short run.
+2. Runs `--steps` of their (jitted) updates, recording every
+   `jax.random.normal` and `jax.random.randint` they draw (an ordered
+   `jax.debug.callback` per draw, so the order is the draws'): per step
    the target sampler's start noise and its T per-step noises (their rows
    b N + n), then the actor's t and eps. Batches are rows of `--dataset`
    (a D4RL-layout file: s, a, r, s' = the next row, mask = 1 - terminal;
@@ -81,6 +85,18 @@ FLOOR = {"q_mean": 1e-2, "guidance_loss": 1e-3}
 
 
 def batches_from(args, obs_dim, act_dim, batch):
+    if args.their_pipeline:
+        # As equal_steps.py (their main.py): numpy's global generator seeded
+        # 0, their D4RLDataset with scanning batches (the last batch of a
+        # pass is short), iql_locomotion rewards.
+        from data_compare import their_dataset
+
+        np.random.seed(0)
+        ds, tune = their_dataset(args.checkout, args.dataset)
+        ds.rewards = tune(ds.rewards)
+        while True:
+            b = ds.sample(batch)
+            yield dict(s=b.observations, a=b.actions, r=b.rewards, s2=b.next_observations, mask=b.masks)
     rng = np.random.default_rng(0)
     if args.dataset:
         import h5py
@@ -169,12 +185,18 @@ def main():
     ap.add_argument("--dataset")
     ap.add_argument("--preset", default="hopper-medium", choices=sorted(PRESETS))
     ap.add_argument("--horizon", type=int, default=2_000_000, help="cosine decay steps of both learners")
+    ap.add_argument("--ema-start", type=int, default=1000,
+                    help="steps before the target actor starts to move (both learners)")
+    ap.add_argument("--their-pipeline", action="store_true",
+                    help="batches from their data path (D4RLDataset, scanning, iql_locomotion rewards; needs --dataset)")
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--params-at", default="1,10")
     ap.add_argument("--rtol", type=float, default=1e-3)
     ap.add_argument("--out", help="folder for the trace and dac's output (default: a temporary one)")
     ap.add_argument("--json", action="store_true", help="print one JSON line per step instead of a table")
     args = ap.parse_args()
+    if args.their_pipeline and not args.dataset:
+        sys.exit("error: --their-pipeline reads --dataset FILE.hdf5")
     if not os.path.isfile(os.path.join(args.checkout, "agents", "dac.py")):
         sys.exit(f"error: {args.checkout} is not a checkout of Fang-Lin93/DAC (no agents/dac.py)")
 
@@ -190,7 +212,7 @@ def main():
         np.zeros((1, obs_dim), np.float32), np.zeros((1, act_dim), np.float32), seed=0,
         lr_decay_steps=args.horizon, num_qs=H, num_q_samples=N, num_action_samples=10, T=T,
         Q_guidance="soft", q_tar="lcb", actor_lr=3e-4, critic_lr=3e-4, hidden_dims=(256, 256, 256),
-        clip_grad_norm=1.0, discount=0.99, ema_tau=0.005, update_ema_every=5, step_start_ema=1000,
+        clip_grad_norm=1.0, discount=0.99, ema_tau=0.005, update_ema_every=5, step_start_ema=args.ema_start,
         **PRESETS[args.preset],
     )
     trace = dac_tensors(learner, H)
@@ -231,6 +253,10 @@ def main():
     B = args.batch
     params_at = sorted({int(x) for x in args.params_at.split(",") if x})
     their_params = {}
+    out = args.out or tempfile.mkdtemp(prefix="dac-step-compare-")
+    os.makedirs(out, exist_ok=True)
+    # Their side's per-step rows as they come (a long run's first half).
+    log = open(os.path.join(out, "authors.jsonl"), "w")
     try:
         if True:
             for k in range(1, args.steps + 1):
@@ -244,6 +270,7 @@ def main():
                 want = ["normal"] * (1 + T) + ["randint", "normal"]
                 if kinds != want:
                     sys.exit(f"error: step {k}: their update drew {kinds}, expected {want}")
+                B = len(b["s"])  # short at the end of a scanning pass
                 start = drawn[0][1]
                 # Their rows b N + n; dac's k B + i (sample n of state b).
                 to_dac = lambda x: x.reshape(B, N, act_dim).transpose(1, 0, 2).reshape(B * N, act_dim)
@@ -260,17 +287,19 @@ def main():
                     sys.exit(f"error: step {k}: {len(norms)} gradient norms, expected the critic's and the actor's")
                 row["critic_grad_norm"], row["actor_grad_norm"] = norms
                 theirs.append(row)
+                log.write(json.dumps({"step": k, **row}) + "\n")
+                log.flush()
                 if k in params_at:
                     their_params[k] = dac_tensors(learner, H)
     finally:
         jax.random.normal, jax.random.randint = real_normal, real_randint
         Model.apply_gradient = real_apply_gradient
 
-    out = args.out or tempfile.mkdtemp(prefix="dac-step-compare-")
-    os.makedirs(out, exist_ok=True)
+    log.close()
     path = os.path.join(out, "trace.safetensors")
-    meta = dict(preset=args.preset, obs_dim=str(obs_dim), act_dim=str(act_dim), batch=str(B),
-                steps=str(args.steps), total_steps=str(args.horizon), params_at=",".join(map(str, params_at)))
+    meta = dict(preset=args.preset, obs_dim=str(obs_dim), act_dim=str(act_dim), batch=str(args.batch),
+                steps=str(args.steps), total_steps=str(args.horizon),
+                actor_ema_start=str(args.ema_start), params_at=",".join(map(str, params_at)))
     save_file({k: np.ascontiguousarray(v) for k, v in trace.items()}, path, metadata=meta)
     exe = os.path.join(REPO, "target", "release", "examples", "authors_replay")
     if not os.path.exists(exe):

@@ -4,7 +4,7 @@
 use faer::{Accum, Par};
 
 use super::tape::{Tape, TapeStats, Var};
-use crate::tensor::{Float, Tensor, product};
+use crate::tensor::{Float, Precision, Tensor, product_in};
 
 /// What produced a node.
 #[derive(Clone, Debug)]
@@ -17,6 +17,8 @@ pub enum Op {
         trans_a: bool,
         b: Var,
         trans_b: bool,
+        /// The number format of the forward and both backward products.
+        precision: Precision,
     },
     /// `a + b`.
     Add(Var, Var),
@@ -71,11 +73,24 @@ pub enum Op {
 impl<'a, T: Float> Tape<'a, T> {
     /// `op(a) op(b)`.
     pub fn matmul_t(&mut self, a: Var, trans_a: bool, b: Var, trans_b: bool) -> Var {
+        self.matmul_t_in(Precision::F32, a, trans_a, b, trans_b)
+    }
+
+    /// [`Tape::matmul_t`] in `precision`, forward and backward.
+    pub fn matmul_t_in(
+        &mut self,
+        precision: Precision,
+        a: Var,
+        trans_a: bool,
+        b: Var,
+        trans_b: bool,
+    ) -> Var {
         let (av, bv) = (self.value(a), self.value(b));
         let m = if trans_a { av.cols() } else { av.rows() };
         let n = if trans_b { bv.rows() } else { bv.cols() };
         let mut out = Tensor::zeros(m, n);
-        product(
+        product_in(
+            precision,
             out.as_mat_mut(),
             Accum::Replace,
             view(av, trans_a),
@@ -89,6 +104,7 @@ impl<'a, T: Float> Tape<'a, T> {
                 trans_a,
                 b,
                 trans_b,
+                precision,
             },
             out,
             ng,
@@ -98,6 +114,11 @@ impl<'a, T: Float> Tape<'a, T> {
     /// `a b`.
     pub fn matmul(&mut self, a: Var, b: Var) -> Var {
         self.matmul_t(a, false, b, false)
+    }
+
+    /// `a b` in `precision`.
+    pub fn matmul_in(&mut self, precision: Precision, a: Var, b: Var) -> Var {
+        self.matmul_t_in(precision, a, false, b, false)
     }
 
     fn binary(&mut self, a: Var, b: Var, name: &str, k: fn(&mut [T], &[T], &[T]), op: Op) -> Var {
@@ -366,12 +387,14 @@ impl<'a, T: Float> Tape<'a, T> {
                 trans_a,
                 b,
                 trans_b,
+                precision,
             } => {
                 let (av, bv) = (self.value(a), self.value(b));
                 if self.ng(a) {
                     let mut da = Tensor::zeros(av.rows(), av.cols());
                     if trans_a {
-                        product(
+                        product_in(
+                            precision,
                             da.as_mat_mut(),
                             Accum::Replace,
                             view(bv, trans_b),
@@ -379,7 +402,8 @@ impl<'a, T: Float> Tape<'a, T> {
                             Par::Seq,
                         );
                     } else {
-                        product(
+                        product_in(
+                            precision,
                             da.as_mat_mut(),
                             Accum::Replace,
                             g.as_mat(),
@@ -393,7 +417,8 @@ impl<'a, T: Float> Tape<'a, T> {
                 if self.ng(b) {
                     let mut db = Tensor::zeros(bv.rows(), bv.cols());
                     if trans_b {
-                        product(
+                        product_in(
+                            precision,
                             db.as_mat_mut(),
                             Accum::Replace,
                             view(g, true),
@@ -401,7 +426,8 @@ impl<'a, T: Float> Tape<'a, T> {
                             Par::Seq,
                         );
                     } else {
-                        product(
+                        product_in(
+                            precision,
                             db.as_mat_mut(),
                             Accum::Replace,
                             view(av, !trans_a),

@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::schedule::ScheduleKind;
+pub use crate::tensor::Precision;
 
 /// How the N_q target values of one next state are reduced (section 4, critic 2).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -145,6 +146,10 @@ pub struct DacConfig {
     pub batch_size: usize,
     /// Gradient steps of the run (the cosine decay horizon).
     pub total_steps: u64,
+    /// The number format of the actor's and the critics' matrix products
+    /// (docs/ALGORITHM.md section 9): `f32` (default) or `bf16` operands
+    /// with f32 accumulation.
+    pub precision: Precision,
 }
 
 impl Default for DacConfig {
@@ -185,6 +190,7 @@ impl Default for DacConfig {
             act_temperature: 0.0,
             batch_size: 256,
             total_steps: 2_000_000,
+            precision: Precision::F32,
         }
     }
 }

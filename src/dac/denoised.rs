@@ -56,7 +56,7 @@ use super::sampler::{ChainNoise, SamplerOpts, StepCoefs, sample_tape_with};
 use super::schedule::NoiseSchedule;
 use crate::autograd::Tape;
 use crate::nn::ParamSet;
-use crate::tensor::{Float, Tensor, product};
+use crate::tensor::{Float, Tensor, product_in};
 
 /// Column sums of rows `lo..hi` of `m` (1 x cols).
 fn col_sums<T: Float>(m: &Tensor<T>, lo: usize, hi: usize) -> Vec<T> {
@@ -125,7 +125,8 @@ fn time_rows<T: Float>(actor: &Actor<T>, steps: usize) -> TimeRows<T> {
         "the time embedding is 16 -> 32 -> Mish -> 32"
     );
     let mut tz = Tensor::zeros(steps, tl[0].fan_out());
-    product(
+    product_in(
+        actor.time.mlp.precision,
         tz.as_mat_mut(),
         Accum::Replace,
         feats.as_mat(),
@@ -137,7 +138,8 @@ fn time_rows<T: Float>(actor: &Actor<T>, steps: usize) -> TimeRows<T> {
     let mut td = Tensor::zeros(steps, tl[0].fan_out());
     T::k_mish_with_grad(th.data_mut(), td.data_mut(), tz.data());
     let mut emb = Tensor::zeros(steps, TIME_DIM);
-    product(
+    product_in(
+        actor.time.mlp.precision,
         emb.as_mat_mut(),
         Accum::Replace,
         th.as_mat(),
@@ -200,14 +202,22 @@ fn forward_record<T: Float>(
         xk.data_mut().copy_from_slice(x.data());
         for l in 0..nh {
             if l == 0 {
-                product(z.as_mat_mut(), Accum::Replace, x.as_mat(), w0_x, Par::Seq);
+                product_in(
+                    actor.net.precision,
+                    z.as_mat_mut(),
+                    Accum::Replace,
+                    x.as_mat(),
+                    w0_x,
+                    Par::Seq,
+                );
                 T::k_add_assign(z.data_mut(), p.data());
                 for j in 0..width {
                     T::k_add_scalar(z.col_mut(j), c.get(k, j));
                 }
             } else {
                 let layer = &net.layers[l];
-                product(
+                product_in(
+                    actor.net.precision,
                     z.as_mat_mut(),
                     Accum::Replace,
                     hk[l - 1].as_mat(),
@@ -221,7 +231,8 @@ fn forward_record<T: Float>(
             T::k_mish_with_grad(hk[l].data_mut(), dk[l].data_mut(), z.data());
         }
         let last = &net.layers[nh];
-        product(
+        product_in(
+            actor.net.precision,
             e.as_mat_mut(),
             Accum::Replace,
             hk[nh - 1].as_mat(),
@@ -334,7 +345,8 @@ fn reverse<T: Float>(
             *gc = *gc * kt + g0 * ca;
         }
         // The output layer, then delta_{n-1} = (g_e W_n^T) ⊙ D_{n-1}.
-        product(
+        product_in(
+            actor.net.precision,
             gw[nh].as_mat_mut(),
             Accum::Add,
             hk[nh - 1].as_mat().transpose(),
@@ -342,7 +354,8 @@ fn reverse<T: Float>(
             Par::Seq,
         );
         add_col_sums(&mut gb[nh], &ge);
-        product(
+        product_in(
+            actor.net.precision,
             tmp.as_mat_mut(),
             Accum::Replace,
             ge.as_mat(),
@@ -354,14 +367,16 @@ fn reverse<T: Float>(
             let delta = &dk[l];
             add_col_sums(&mut gb[l], delta);
             if l > 0 {
-                product(
+                product_in(
+                    actor.net.precision,
                     gw[l].as_mat_mut(),
                     Accum::Add,
                     hk[l - 1].as_mat().transpose(),
                     delta.as_mat(),
                     Par::Seq,
                 );
-                product(
+                product_in(
+                    actor.net.precision,
                     tmp.as_mat_mut(),
                     Accum::Replace,
                     delta.as_mat(),
@@ -371,14 +386,16 @@ fn reverse<T: Float>(
             }
         }
         let delta0 = &dk[0];
-        product(
+        product_in(
+            actor.net.precision,
             gw[0].as_mat_mut().subrows_mut(obs, d),
             Accum::Add,
             xk.as_mat().transpose(),
             delta0.as_mat(),
             Par::Seq,
         );
-        product(
+        product_in(
+            actor.net.precision,
             gamma.as_mat_mut(),
             Accum::Add,
             delta0.as_mat(),
@@ -409,7 +426,8 @@ fn time_grads<T: Float>(
     let tl = &actor.time.mlp.layers;
     let steps = c_grad.rows();
     let mut g_emb = Tensor::zeros(steps, TIME_DIM);
-    product(
+    product_in(
+        actor.net.precision,
         g_emb.as_mat_mut(),
         Accum::Replace,
         c_grad.as_mat(),
@@ -417,7 +435,8 @@ fn time_grads<T: Float>(
         Par::Seq,
     );
     let mut gw_t1 = Tensor::zeros(tl[1].fan_in(), TIME_DIM);
-    product(
+    product_in(
+        actor.time.mlp.precision,
         gw_t1.as_mat_mut(),
         Accum::Replace,
         rows.th.as_mat().transpose(),
@@ -426,7 +445,8 @@ fn time_grads<T: Float>(
     );
     let gb_t1 = Tensor::from_col_major(1, TIME_DIM, col_sums(&g_emb, 0, steps));
     let mut du = Tensor::zeros(steps, tl[0].fan_out());
-    product(
+    product_in(
+        actor.time.mlp.precision,
         du.as_mat_mut(),
         Accum::Replace,
         g_emb.as_mat(),
@@ -436,7 +456,8 @@ fn time_grads<T: Float>(
     let du_data = du.data().to_vec();
     T::k_mul(du.data_mut(), &du_data, rows.td.data());
     let mut gw_t0 = Tensor::zeros(tl[0].fan_in(), tl[0].fan_out());
-    product(
+    product_in(
+        actor.time.mlp.precision,
         gw_t0.as_mat_mut(),
         Accum::Replace,
         rows.feats.as_mat().transpose(),
@@ -492,7 +513,8 @@ pub fn chain_value_and_grad<T: Float>(
     let rows = time_rows(actor, steps);
     // c[k] = emb(t) W_0^e + b_0.
     let mut c = Tensor::zeros(steps, width);
-    product(
+    product_in(
+        actor.net.precision,
         c.as_mat_mut(),
         Accum::Replace,
         rows.emb.as_mat(),
@@ -502,7 +524,14 @@ pub fn chain_value_and_grad<T: Float>(
     c.add_bias(&net.layers[0].b);
     // P = s W_0^s.
     let mut p = Tensor::zeros(b, width);
-    product(p.as_mat_mut(), Accum::Replace, s.as_mat(), w0_s, Par::Seq);
+    product_in(
+        actor.net.precision,
+        p.as_mat_mut(),
+        Accum::Replace,
+        s.as_mat(),
+        w0_s,
+        Par::Seq,
+    );
 
     // The kept blocks come from the workspace pool; every entry is written
     // before it is read.
@@ -532,14 +561,16 @@ pub fn chain_value_and_grad<T: Float>(
     ws.give(scratch);
 
     // The first layer's state and time-embedding rows.
-    product(
+    product_in(
+        actor.net.precision,
         gw[0].as_mat_mut().subrows_mut(0, obs),
         Accum::Replace,
         s.as_mat().transpose(),
         delta0_sum.as_mat(),
         Par::Seq,
     );
-    product(
+    product_in(
+        actor.net.precision,
         gw[0].as_mat_mut().subrows_mut(obs + d, TIME_DIM),
         Accum::Replace,
         rows.emb.as_mat().transpose(),

@@ -54,7 +54,7 @@ use super::nets::{TIME_DIM, fourier_features};
 use super::sampler::{ChainNoise, SAMPLE_BLOCK_ROWS, SamplerOpts, chain_step};
 use super::schedule::NoiseSchedule;
 use crate::nn::Mlp;
-use crate::tensor::{Float, Rng, Tensor};
+use crate::tensor::{Float, Precision, Rng, Tensor};
 
 /// Whether `mlp` can take the fused paths: Mish, no LayerNorm, at least one
 /// hidden layer, every hidden layer of the same width.
@@ -182,6 +182,7 @@ fn w_rows<T: Float>(mlp: &Mlp<T>, lo: usize, n: usize) -> MatRef<'_, T> {
 /// `dst = lhs rhs` (or `+=` with `accumulate`) with `dst` first resized to
 /// fit, sequential.
 fn product<T: Float>(
+    precision: Precision,
     dst: &mut Tensor<T>,
     lhs: MatRef<'_, T>,
     rhs: MatRef<'_, T>,
@@ -193,7 +194,7 @@ fn product<T: Float>(
         Accum::Replace
     };
     dst.resize(lhs.nrows(), rhs.ncols());
-    crate::tensor::product(dst.as_mat_mut(), acc, lhs, rhs, Par::Seq);
+    crate::tensor::product_in(precision, dst.as_mat_mut(), acc, lhs, rhs, Par::Seq);
 }
 
 /// `col[r] += p[(row0 + r) mod B]` for B = `p.len()`: the per-state share
@@ -220,6 +221,7 @@ fn add_wrapped<T: Float>(col: &mut [T], p: &[T], row0: usize) {
 /// column j, `z[r, j] += P[(row0 + r) mod B, j]` and `mish(z + c[j])` in
 /// place.
 fn first_layer<T: Float>(
+    precision: Precision,
     z: &mut Tensor<T>,
     x: &Tensor<T>,
     w_x: MatRef<'_, T>,
@@ -227,7 +229,7 @@ fn first_layer<T: Float>(
     row0: usize,
     c: &[T],
 ) {
-    product(z, x.as_mat(), w_x, false);
+    product(precision, z, x.as_mat(), w_x, false);
     if p.rows() == 1 {
         // One state (acting on a single observation): its share is a bias.
         for (j, &cj) in c.iter().enumerate() {
@@ -269,12 +271,12 @@ fn finish<T: Float>(mlp: &Mlp<T>, h: &mut Tensor<T>, tmp: &mut Tensor<T>, out: &
     let n = mlp.layers.len();
     let (mut cur, mut nxt) = (h, tmp);
     for layer in &mlp.layers[1..n - 1] {
-        product(nxt, cur.as_mat(), layer.w.as_mat(), false);
+        product(mlp.precision, nxt, cur.as_mat(), layer.w.as_mat(), false);
         bias_mish(nxt, Some(layer.b.data()));
         std::mem::swap(&mut cur, &mut nxt);
     }
     let last = &mlp.layers[n - 1];
-    product(out, cur.as_mat(), last.w.as_mat(), false);
+    product(mlp.precision, out, cur.as_mat(), last.w.as_mat(), false);
     out.add_bias(&last.b);
 }
 
@@ -325,10 +327,17 @@ pub fn sample_repeated_with<T: Float>(
 
     // Shared by every block and step: P = s W_1^s and c_t = emb(t) W_1^e + b_1.
     let mut shared = ws.take();
-    product(&mut shared.p, s.as_mat(), w_rows(net, 0, obs), false);
+    product(
+        net.precision,
+        &mut shared.p,
+        s.as_mat(),
+        w_rows(net, 0, obs),
+        false,
+    );
     let steps: Vec<f64> = (1..=sched.steps).map(|t| t as f64).collect();
     let emb = actor.time.mlp.forward(&fourier_features(&steps));
     product(
+        net.precision,
         &mut shared.out,
         emb.as_mat(),
         w_rows(net, obs + d, TIME_DIM),
@@ -350,7 +359,15 @@ pub fn sample_repeated_with<T: Float>(
             for (j, v) in ct.iter_mut().enumerate() {
                 *v = c.get(t - 1, j);
             }
-            first_layer(&mut sc.a, &sc.x, w_rows(net, obs, d), p, lo, &ct);
+            first_layer(
+                net.precision,
+                &mut sc.a,
+                &sc.x,
+                w_rows(net, obs, d),
+                p,
+                lo,
+                &ct,
+            );
             finish(net, &mut sc.a, &mut sc.b, &mut sc.out);
             let z = noise.z.get(sched.steps - t);
             for j in 0..d {
@@ -407,8 +424,9 @@ pub fn q_values_repeated<T: Float>(
         .par_iter()
         .map(|m| {
             let mut sc = ws.take();
-            product(&mut sc.p, s.as_mat(), w_rows(m, 0, obs), false);
+            product(m.precision, &mut sc.p, s.as_mat(), w_rows(m, 0, obs), false);
             first_layer(
+                m.precision,
                 &mut sc.a,
                 a,
                 w_rows(m, obs, d),
@@ -446,13 +464,19 @@ pub fn mean_q_input_grad<T: Float>(
             let n = m.layers.len();
             sc.d.resize_with(n - 1, || Tensor::zeros(0, 0));
             // Forward: a holds z_l, b holds y_l = mish(z_l), d[l] = mish'(z_l).
-            product(&mut sc.a, s.as_mat(), w_rows(m, 0, obs), false);
-            product(&mut sc.a, x.as_mat(), w_rows(m, obs, d), true);
+            product(m.precision, &mut sc.a, s.as_mat(), w_rows(m, 0, obs), false);
+            product(m.precision, &mut sc.a, x.as_mat(), w_rows(m, obs, d), true);
             sc.a.add_bias(&m.layers[0].b);
             for l in 0..n - 1 {
                 if l > 0 {
                     let layer = &m.layers[l];
-                    product(&mut sc.a, sc.b.as_mat(), layer.w.as_mat(), false);
+                    product(
+                        m.precision,
+                        &mut sc.a,
+                        sc.b.as_mat(),
+                        layer.w.as_mat(),
+                        false,
+                    );
                     sc.a.add_bias(&layer.b);
                 }
                 let (r, c) = sc.a.shape();
@@ -462,7 +486,7 @@ pub fn mean_q_input_grad<T: Float>(
             }
             let last = &m.layers[n - 1];
             let mut q = Tensor::zeros(rows, 1);
-            product(&mut q, sc.b.as_mat(), last.w.as_mat(), false);
+            product(m.precision, &mut q, sc.b.as_mat(), last.w.as_mat(), false);
             q.add_bias(&last.b);
 
             // Backward, input only: a holds delta_l.
@@ -474,6 +498,7 @@ pub fn mean_q_input_grad<T: Float>(
             for l in (1..n - 1).rev() {
                 let layer = &m.layers[l];
                 product(
+                    m.precision,
                     &mut sc.b,
                     sc.a.as_mat(),
                     layer.w.as_mat().transpose(),
@@ -482,7 +507,13 @@ pub fn mean_q_input_grad<T: Float>(
                 T::k_mul(sc.a.data_mut(), sc.b.data(), sc.d[l - 1].data());
             }
             let mut g = Tensor::zeros(rows, d);
-            product(&mut g, sc.a.as_mat(), w_rows(m, obs, d).transpose(), false);
+            product(
+                m.precision,
+                &mut g,
+                sc.a.as_mat(),
+                w_rows(m, obs, d).transpose(),
+                false,
+            );
             ws.give(sc);
             (g, q)
         })

@@ -29,7 +29,7 @@ impl<T: Float> Actor<T> {
     /// A fresh actor for `cfg`'s shapes.
     pub fn new(cfg: &DacConfig, rng: &mut Rng) -> Self {
         let time = TimeEmbedding::new(rng);
-        let net = Mlp::new(
+        let mut net = Mlp::new(
             &mlp_sizes(
                 cfg.obs_dim + cfg.act_dim + TIME_DIM,
                 cfg.hidden,
@@ -39,6 +39,7 @@ impl<T: Float> Actor<T> {
             false,
             rng,
         );
+        net.precision = cfg.precision;
         Actor { time, net }
     }
 
@@ -133,14 +134,16 @@ pub struct Critic<T> {
 impl<T: Float> Critic<T> {
     /// A fresh ensemble for `cfg`'s shapes.
     pub fn new(cfg: &DacConfig, rng: &mut Rng) -> Self {
-        Critic {
-            ens: EnsembleMlp::new(
-                cfg.ensemble,
-                &mlp_sizes(cfg.obs_dim + cfg.act_dim, cfg.hidden, cfg.layers, 1),
-                cfg.critic_layer_norm,
-                rng,
-            ),
+        let mut ens = EnsembleMlp::new(
+            cfg.ensemble,
+            &mlp_sizes(cfg.obs_dim + cfg.act_dim, cfg.hidden, cfg.layers, 1),
+            cfg.critic_layer_norm,
+            rng,
+        );
+        for m in &mut ens.members {
+            m.precision = cfg.precision;
         }
+        Critic { ens }
     }
 
     /// Ensemble size H.

@@ -17,7 +17,7 @@
 use faer::{Accum, Par};
 
 use super::Mlp;
-use crate::tensor::{Float, Tensor, product};
+use crate::tensor::{Float, Tensor, product_in};
 
 /// What [`Mlp::forward_cached`] keeps: the output and, per layer, its input
 /// and (hidden layers) Mish' of its pre-activation. Reusable across calls.
@@ -60,7 +60,8 @@ impl<T: Float> Mlp<T> {
         for (l, layer) in self.layers.iter().enumerate() {
             let z = &mut cache.tmp;
             z.resize(rows, layer.fan_out());
-            product(
+            product_in(
+                self.precision,
                 z.as_mat_mut(),
                 Accum::Replace,
                 cache.h[l].as_mat(),
@@ -99,7 +100,8 @@ impl<T: Float> Mlp<T> {
             let layer = &self.layers[l];
             let delta: &Tensor<T> = if l + 1 == n { g_out } else { &cache.d[l] };
             let mut gw = Tensor::zeros(layer.fan_in(), layer.fan_out());
-            product(
+            product_in(
+                self.precision,
                 gw.as_mat_mut(),
                 Accum::Replace,
                 cache.h[l].as_mat().transpose(),
@@ -116,7 +118,8 @@ impl<T: Float> Mlp<T> {
             if l > 0 || input_grad {
                 let back = &mut cache.tmp;
                 back.resize(rows, layer.fan_in());
-                product(
+                product_in(
+                    self.precision,
                     back.as_mat_mut(),
                     Accum::Replace,
                     delta.as_mat(),

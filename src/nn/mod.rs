@@ -20,7 +20,7 @@ pub use backprop::MlpCache;
 use serde::{Deserialize, Serialize};
 
 use crate::autograd::{Tape, Var};
-use crate::tensor::{Float, Rng, Tensor, product};
+use crate::tensor::{Float, Precision, Rng, Tensor, product_in};
 use faer::{Accum, Par};
 
 /// A set of parameter tensors in a fixed order.
@@ -144,6 +144,10 @@ pub struct Mlp<T> {
     /// The activation between layers.
     #[serde(default)]
     pub activation: Activation,
+    /// The number format of the layers' products (docs/ALGORITHM.md
+    /// section 9): every `x W`, its backward `dY W^T` and `X^T dY`.
+    #[serde(default)]
+    pub precision: Precision,
 }
 
 impl<T: Float> Mlp<T> {
@@ -175,6 +179,7 @@ impl<T: Float> Mlp<T> {
             layers,
             norms,
             activation,
+            precision: Precision::F32,
         }
     }
 
@@ -204,7 +209,7 @@ impl<T: Float> Mlp<T> {
         let per = if self.norms.is_some() { 4 } else { 2 };
         for l in 0..n {
             let k = l * per;
-            let xw = tape.matmul(h, vars[k]);
+            let xw = tape.matmul_in(self.precision, h, vars[k]);
             h = tape.bias_add(xw, vars[k + 1]);
             if l + 1 < n {
                 if self.norms.is_some() {
@@ -251,7 +256,8 @@ impl<T: Float> Mlp<T> {
         for (l, layer) in self.layers.iter().enumerate() {
             let input: &Tensor<T> = if l == 0 { x } else { cur };
             nxt.resize(input.rows(), layer.fan_out());
-            product(
+            product_in(
+                self.precision,
                 nxt.as_mat_mut(),
                 Accum::Replace,
                 input.as_mat(),

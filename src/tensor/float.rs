@@ -76,6 +76,16 @@ pub trait Float:
     /// Whether the value is neither NaN nor infinite.
     fn is_finite(self) -> bool;
 
+    /// `dst = lhs' rhs'` (or `+=`) with the operands rounded to bf16
+    /// ([`crate::tensor::bf16`]): f32 accumulates as the bf16 kernel does;
+    /// f64 (gradient checks) multiplies the rounded operands in f64.
+    fn product_bf16(
+        dst: faer::MatMut<'_, Self>,
+        acc: faer::Accum,
+        lhs: faer::MatRef<'_, Self>,
+        rhs: faer::MatRef<'_, Self>,
+    );
+
     /// `dst[i] = a[i] + b[i]`.
     fn k_add(dst: &mut [Self], a: &[Self], b: &[Self]);
     /// `dst[i] = a[i] - b[i]`.
@@ -135,11 +145,20 @@ pub fn mish_grad_scalar<T: Float>(x: T) -> T {
 }
 
 macro_rules! impl_float {
-    ($t:ident, $lanes:expr) => {
+    ($t:ident, $lanes:expr, $bf16_product:path) => {
         impl Float for $t {
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
             const NAME: &'static str = stringify!($t);
+
+            fn product_bf16(
+                dst: faer::MatMut<'_, Self>,
+                acc: faer::Accum,
+                lhs: faer::MatRef<'_, Self>,
+                rhs: faer::MatRef<'_, Self>,
+            ) {
+                $bf16_product(dst, acc, lhs, rhs)
+            }
 
             #[inline]
             fn from_f64(x: f64) -> Self {
@@ -406,13 +425,13 @@ mod simd_f64 {
 mod imp_f32 {
     use super::simd_f32::*;
     use super::*;
-    impl_float!(f32, 8);
+    impl_float!(f32, 8, crate::tensor::bf16::product);
 }
 
 mod imp_f64 {
     use super::simd_f64::*;
     use super::*;
-    impl_float!(f64, 4);
+    impl_float!(f64, 4, crate::tensor::bf16::product_rounded);
 }
 
 #[cfg(all(test, target_arch = "x86_64"))]

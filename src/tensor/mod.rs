@@ -10,10 +10,13 @@
 //!
 //! Products: [`product`] is faer's `dst (+)= lhs rhs` on views (a transpose
 //! is a view), always with `Par::Seq` unless told otherwise (the engine
-//! splits work across threads at a coarser grain).
+//! splits work across threads at a coarser grain). [`product_in`] takes a
+//! [`Precision`]: `Bf16` rounds the operands to bf16 and accumulates in
+//! f32 ([`bf16`]).
 
 #[cfg(target_arch = "x86_64")]
 mod avx512;
+pub mod bf16;
 mod float;
 mod rng;
 
@@ -393,6 +396,57 @@ pub fn product<T: Float>(
         dst.ncols()
     );
     faer::linalg::matmul::matmul(dst, acc, lhs, rhs, T::ONE, par);
+}
+
+/// The number format of a product's operands (docs/ALGORITHM.md section 9).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// The scalar type's own products: f32 (or f64 in gradient checks).
+    #[default]
+    F32,
+    /// Operands rounded to bf16, products accumulated in f32 ([`bf16`]).
+    Bf16,
+}
+
+impl Precision {
+    /// Every precision, in the order messages list them.
+    pub const ALL: [Precision; 2] = [Precision::F32, Precision::Bf16];
+
+    /// The name in configuration files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::F32 => "f32",
+            Precision::Bf16 => "bf16",
+        }
+    }
+
+    /// The precision of a name ([`Precision::name`]).
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|p| p.name() == s)
+    }
+}
+
+impl std::fmt::Display for Precision {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// [`product`] in a [`Precision`]: faer's for `F32`, the bf16 product of
+/// [`Float::product_bf16`] for `Bf16` (always sequential).
+pub fn product_in<T: Float>(
+    precision: Precision,
+    dst: MatMut<'_, T>,
+    acc: Accum,
+    lhs: MatRef<'_, T>,
+    rhs: MatRef<'_, T>,
+    par: Par,
+) {
+    match precision {
+        Precision::F32 => product(dst, acc, lhs, rhs, par),
+        Precision::Bf16 => T::product_bf16(dst, acc, lhs, rhs),
+    }
 }
 
 /// `lhs rhs` into a new tensor, sequentially.

@@ -1,0 +1,883 @@
+//! Matrix products with bf16 operands and f32 accumulation, the `bf16`
+//! precision of docs/ALGORITHM.md section 9:
+//!
+//! ```text
+//! dst  = P(lhs, rhs)          (Accum::Replace)
+//! dst += P(lhs, rhs)          (Accum::Add: one f32 addition per entry)
+//! P(a, b)[i, j] = acc_K,  acc_0 = 0,
+//! acc_{p+1} = ftz(ftz(acc_p + a'[i, 2p+1] b'[2p+1, j]) + a'[i, 2p] b'[2p, j])
+//! ```
+//!
+//! where `x' = bf16(x)` rounds an f32 to the nearest bf16 (8 significant
+//! bits; ties to even; zero and subnormal inputs become a zero of the same
+//! sign; NaN stays a quiet NaN), `K = ceil(k / 2)` pairs (an odd `k` pads
+//! with a zero), every sum is rounded to nearest f32 and `ftz` turns a
+//! result below f32's smallest normal into a zero of its sign. A product of
+//! two bf16 values is exact in f32, so each step has one rounding. This is
+//! the arithmetic of the AVX512_BF16 instructions (`VCVTNE2PS2BF16`,
+//! `VDPBF16PS`: a pair of products into each f32 lane), and both paths
+//! here compute it:
+//!
+//! - the kernel ([`kernel_available`]): operands packed into pair-
+//!   interleaved panels, a register tile of `MR x NR` outputs
+//!   (`MR = 32` rows as two 16-lane vectors, `NR = 12` columns broadcast),
+//!   `VDPBF16PS` per pair; chosen at run time on CPUs with AVX512_BF16;
+//! - the emulation: the same packed panels, the same formula in scalar f32
+//!   code, on every CPU. Tests pin the two to each other bit for bit and
+//!   the emulation to f32 products of rounded operands.
+//!
+//! Each entry's sum runs over the pairs in order from the first, whatever
+//! the tiling, so the result does not depend on the matrix sizes around it
+//! or on which path ran.
+
+use faer::{Accum, MatMut, MatRef};
+use std::cell::RefCell;
+
+/// Rows of a register tile (two 16-lane vectors).
+pub const MR: usize = 32;
+/// Columns of a register tile.
+pub const NR: usize = 12;
+
+/// `x` rounded to bf16, as its 16 bits (module docs: ties to even,
+/// subnormals to signed zero, NaN quiet).
+#[inline(always)]
+pub fn bf16_bits(x: f32) -> u16 {
+    let b = x.to_bits();
+    if b & 0x7f80_0000 == 0 {
+        return ((b >> 16) & 0x8000) as u16;
+    }
+    if b & 0x7fff_ffff > 0x7f80_0000 {
+        return ((b >> 16) | 0x0040) as u16;
+    }
+    ((b + 0x7fff + ((b >> 16) & 1)) >> 16) as u16
+}
+
+/// The f32 value of bf16 bits.
+#[inline(always)]
+pub fn bf16_value(h: u16) -> f32 {
+    f32::from_bits((h as u32) << 16)
+}
+
+/// `x` rounded to the nearest bf16, as an f32.
+#[inline(always)]
+pub fn round_bf16(x: f32) -> f32 {
+    bf16_value(bf16_bits(x))
+}
+
+#[inline(always)]
+fn ftz(x: f32) -> f32 {
+    if x.abs() < f32::MIN_POSITIVE {
+        f32::from_bits(x.to_bits() & 0x8000_0000)
+    } else {
+        x
+    }
+}
+
+/// Whether the AVX512_BF16 kernel runs: the CPU has AVX-512F and
+/// AVX512_BF16, and the environment variable `DAC_EMULATE_BF16` is unset
+/// or `0` (set it to time or test the emulation on such a CPU). Read once.
+pub fn kernel_available() -> bool {
+    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *ON.get_or_init(|| {
+        let emulate = std::env::var("DAC_EMULATE_BF16").is_ok_and(|v| v != "0");
+        !emulate && cpu_has_bf16()
+    })
+}
+
+/// Whether the CPU has AVX-512F and AVX512_BF16 (whatever the environment
+/// says).
+pub fn cpu_has_bf16() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512bf16")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Which bf16 product path runs: `"avx512bf16"` or `"emulated"`.
+pub fn bf16_path() -> &'static str {
+    if kernel_available() {
+        "avx512bf16"
+    } else {
+        "emulated"
+    }
+}
+
+/// Two bf16 values in one word, the pair layout of `VDPBF16PS`: the
+/// even-indexed element in the low half.
+#[inline(always)]
+fn pair(lo: f32, hi: f32) -> u32 {
+    bf16_bits(lo) as u32 | (bf16_bits(hi) as u32) << 16
+}
+
+/// Element `(i, j)` of a view through its strides (no bounds check: the
+/// callers stay inside the view).
+#[inline(always)]
+unsafe fn at(p: *const f32, rs: isize, cs: isize, i: usize, j: usize) -> f32 {
+    unsafe { *p.offset(i as isize * rs + j as isize * cs) }
+}
+
+/// The two ways pairs are made from contiguous f32 runs, on the
+/// conversion instruction or in scalar code (the same bits: tests).
+#[derive(Clone, Copy)]
+struct Pairs {
+    vector: bool,
+}
+
+impl Pairs {
+    /// `out[i] = pair(x[i], y[i])` (`y` absent: 0) for `i < out.len()`.
+    fn zip(self, x: &[f32], y: Option<&[f32]>, out: &mut [u32]) {
+        #[cfg(target_arch = "x86_64")]
+        if self.vector {
+            // SAFETY: `vector` is only set when the CPU has the features;
+            // the slices bound every access.
+            unsafe { avx::zip(x, y, out) };
+            return;
+        }
+        match y {
+            Some(y) => {
+                for ((d, &a), &b) in out.iter_mut().zip(x).zip(y) {
+                    *d = pair(a, b);
+                }
+            }
+            None => {
+                for (d, &a) in out.iter_mut().zip(x) {
+                    *d = pair(a, 0.0);
+                }
+            }
+        }
+    }
+
+    /// `out[p] = pair(x[2p], x[2p + 1])` (0 past the run) for
+    /// `p < out.len() = ceil(x.len() / 2)`.
+    fn run(self, x: &[f32], out: &mut [u32]) {
+        #[cfg(target_arch = "x86_64")]
+        if self.vector {
+            // SAFETY: as in `zip`.
+            unsafe { avx::run(x, out) };
+            return;
+        }
+        for (p, d) in out.iter_mut().enumerate() {
+            let hi = x.get(2 * p + 1).copied().unwrap_or(0.0);
+            *d = pair(x[2 * p], hi);
+        }
+    }
+}
+
+/// A column (`rs == 1`) or row (`cs == 1`) of a view as a slice.
+///
+/// # Safety
+/// The `len` entries from `(i, j)` along unit stride are inside the view.
+unsafe fn run_at<'a>(
+    p: *const f32,
+    rs: isize,
+    cs: isize,
+    i: usize,
+    j: usize,
+    len: usize,
+) -> &'a [f32] {
+    unsafe { std::slice::from_raw_parts(p.offset(i as isize * rs + j as isize * cs), len) }
+}
+
+/// Packs `a` (`m x k`) into panels of [`MR`] rows: panel `q`, pair `p`,
+/// row `r` at `(q K + p) MR + r` holds `pair(a[q MR + r, 2p], a[.., 2p+1])`,
+/// zero past the matrix.
+fn pack_lhs(a: MatRef<'_, f32>, pairs: Pairs, out: &mut Vec<u32>, run: &mut Vec<u32>) {
+    let (m, k) = (a.nrows(), a.ncols());
+    let kp = k.div_ceil(2);
+    let panels = m.div_ceil(MR);
+    out.clear();
+    out.resize(panels * kp * MR, 0);
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: `vector` only on CPUs with the features; `out` sized above.
+    if pairs.vector && unsafe { avx::pack_lhs(a, out, run) } {
+        return;
+    }
+    let (p0, rs, cs) = (a.as_ptr(), a.row_stride(), a.col_stride());
+    for q in 0..panels {
+        let rows = MR.min(m - q * MR);
+        let base = &mut out[q * kp * MR..(q + 1) * kp * MR];
+        if rs == 1 {
+            // Column-major: two column pieces zipped per pair.
+            for p in 0..kp {
+                let (k0, k1) = (2 * p, 2 * p + 1);
+                // SAFETY: rows q MR .. + rows of columns k0, k1 < k.
+                let x = unsafe { run_at(p0, rs, cs, q * MR, k0, rows) };
+                let y = (k1 < k).then(|| unsafe { run_at(p0, rs, cs, q * MR, k1, rows) });
+                pairs.zip(x, y, &mut base[p * MR..p * MR + rows]);
+            }
+        } else if cs == 1 {
+            // Row-major (a transposed view): each row's pairs, spread.
+            run.resize(kp, 0);
+            for r in 0..rows {
+                // SAFETY: row q MR + r < m, columns 0 .. k.
+                let x = unsafe { run_at(p0, rs, cs, q * MR + r, 0, k) };
+                pairs.run(x, run);
+                for (p, &w) in run.iter().enumerate() {
+                    base[p * MR + r] = w;
+                }
+            }
+        } else {
+            for p in 0..kp {
+                for (r, d) in base[p * MR..p * MR + rows].iter_mut().enumerate() {
+                    let (i, k0, k1) = (q * MR + r, 2 * p, 2 * p + 1);
+                    // SAFETY: i < m, k0 < k, and k1 only when < k.
+                    let x = unsafe { at(p0, rs, cs, i, k0) };
+                    let y = if k1 < k {
+                        unsafe { at(p0, rs, cs, i, k1) }
+                    } else {
+                        0.0
+                    };
+                    *d = pair(x, y);
+                }
+            }
+        }
+    }
+}
+
+/// Packs `b` (`k x n`) into panels of [`NR`] columns: panel `q`, pair `p`,
+/// column `c` at `(q K + p) NR + c` holds `pair(b[2p, q NR + c], b[2p+1, ..])`,
+/// zero past the matrix.
+fn pack_rhs(b: MatRef<'_, f32>, pairs: Pairs, out: &mut Vec<u32>, run: &mut Vec<u32>) {
+    let (k, n) = (b.nrows(), b.ncols());
+    let kp = k.div_ceil(2);
+    let panels = n.div_ceil(NR);
+    out.clear();
+    out.resize(panels * kp * NR, 0);
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: as in `pack_lhs`.
+    if pairs.vector && unsafe { avx::pack_rhs(b, out, run) } {
+        return;
+    }
+    let (p0, rs, cs) = (b.as_ptr(), b.row_stride(), b.col_stride());
+    for q in 0..panels {
+        let cols = NR.min(n - q * NR);
+        let base = &mut out[q * kp * NR..(q + 1) * kp * NR];
+        if rs == 1 {
+            // Column-major: each column's pairs, spread.
+            run.resize(kp, 0);
+            for c in 0..cols {
+                // SAFETY: column q NR + c < n, rows 0 .. k.
+                let x = unsafe { run_at(p0, rs, cs, 0, q * NR + c, k) };
+                pairs.run(x, run);
+                for (p, &w) in run.iter().enumerate() {
+                    base[p * NR + c] = w;
+                }
+            }
+        } else if cs == 1 {
+            // Row-major (a transposed view): two row pieces zipped per pair.
+            for p in 0..kp {
+                let (k0, k1) = (2 * p, 2 * p + 1);
+                // SAFETY: columns q NR .. + cols of rows k0, k1 < k.
+                let x = unsafe { run_at(p0, rs, cs, k0, q * NR, cols) };
+                let y = (k1 < k).then(|| unsafe { run_at(p0, rs, cs, k1, q * NR, cols) });
+                pairs.zip(x, y, &mut base[p * NR..p * NR + cols]);
+            }
+        } else {
+            for c in 0..cols {
+                for p in 0..kp {
+                    let (j, k0, k1) = (q * NR + c, 2 * p, 2 * p + 1);
+                    // SAFETY: k0 < k, j < n, and k1 only when < k.
+                    let x = unsafe { at(p0, rs, cs, k0, j) };
+                    let y = if k1 < k {
+                        unsafe { at(p0, rs, cs, k1, j) }
+                    } else {
+                        0.0
+                    };
+                    base[p * NR + c] = pair(x, y);
+                }
+            }
+        }
+    }
+}
+
+/// One `MR x NR` tile by the module's formula in scalar code: `a` is a
+/// packed lhs panel, `b` a packed rhs panel, both of `kp` pairs; writes
+/// `rows x cols` entries of the column-major `c` (column stride `ldc`).
+///
+/// # Safety
+/// `c` must be valid for `rows` entries in each of `cols` columns spaced
+/// `ldc` apart.
+unsafe fn tile_emulated(
+    kp: usize,
+    a: &[u32],
+    b: &[u32],
+    c: *mut f32,
+    ldc: usize,
+    rows: usize,
+    cols: usize,
+    add: bool,
+) {
+    for j in 0..cols {
+        let mut acc = [0f32; MR];
+        for p in 0..kp {
+            let y = b[p * NR + j];
+            let (y_lo, y_hi) = (f32::from_bits(y << 16), f32::from_bits(y & 0xffff_0000));
+            for (s, &x) in acc.iter_mut().zip(&a[p * MR..(p + 1) * MR]) {
+                let (x_lo, x_hi) = (f32::from_bits(x << 16), f32::from_bits(x & 0xffff_0000));
+                *s = ftz(ftz(*s + x_hi * y_hi) + x_lo * y_lo);
+            }
+        }
+        for (r, &s) in acc.iter().enumerate().take(rows) {
+            // SAFETY: r < rows, j < cols (the caller's contract).
+            let d = unsafe { &mut *c.add(j * ldc + r) };
+            *d = if add { *d + s } else { s };
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx {
+    use super::{MR, NR};
+    use std::arch::x86_64::*;
+
+    /// The tile of [`super::tile_emulated`] with `VDPBF16PS`: 2 x NR
+    /// accumulators in registers, one pair of rows-vectors loaded and NR
+    /// column pairs broadcast per pair index.
+    ///
+    /// # Safety
+    /// The CPU has AVX-512F and AVX512_BF16; `a` holds `kp MR` words, `b`
+    /// `kp NR`; `c` as in `tile_emulated`.
+    #[target_feature(enable = "avx512f,avx512bf16")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn tile(
+        kp: usize,
+        a: *const u32,
+        b: *const u32,
+        c: *mut f32,
+        ldc: usize,
+        rows: usize,
+        cols: usize,
+        add: bool,
+    ) {
+        let mut acc0 = [_mm512_setzero_ps(); NR];
+        let mut acc1 = [_mm512_setzero_ps(); NR];
+        for p in 0..kp {
+            // SAFETY: p < kp, so these reads are inside the panels.
+            let (x0, x1, bp) = unsafe {
+                let ap = a.add(p * MR);
+                (
+                    m512bh(_mm512_loadu_si512(ap.cast())),
+                    m512bh(_mm512_loadu_si512(ap.add(16).cast())),
+                    b.add(p * NR),
+                )
+            };
+            for j in 0..NR {
+                let y = m512bh(_mm512_set1_epi32(unsafe { *bp.add(j) } as i32));
+                acc0[j] = _mm512_dpbf16_ps(acc0[j], x0, y);
+                acc1[j] = _mm512_dpbf16_ps(acc1[j], x1, y);
+            }
+        }
+        let m0: __mmask16 = if rows >= 16 {
+            0xffff
+        } else {
+            (1u32 << rows) as u16 - 1
+        };
+        let m1: __mmask16 = if rows >= MR {
+            0xffff
+        } else if rows > 16 {
+            (1u32 << (rows - 16)) as u16 - 1
+        } else {
+            0
+        };
+        for j in 0..cols {
+            // SAFETY: masked to the `rows` entries of column j < cols.
+            unsafe {
+                let d0 = c.add(j * ldc);
+                let d1 = d0.add(16);
+                let (mut v0, mut v1) = (acc0[j], acc1[j]);
+                if add {
+                    v0 = _mm512_add_ps(v0, _mm512_maskz_loadu_ps(m0, d0));
+                    v1 = _mm512_add_ps(v1, _mm512_maskz_loadu_ps(m1, d1));
+                }
+                _mm512_mask_storeu_ps(d0, m0, v0);
+                _mm512_mask_storeu_ps(d1, m1, v1);
+            }
+        }
+    }
+
+    /// Lane mask of the first `n` (at most 16) lanes.
+    #[inline(always)]
+    fn first(n: usize) -> __mmask16 {
+        if n >= 16 {
+            0xffff
+        } else {
+            ((1u32 << n) - 1) as u16
+        }
+    }
+
+    /// [`super::Pairs::zip`] with `VCVTNE2PS2BF16` and a 16-bit interleave.
+    ///
+    /// # Safety
+    /// The CPU has AVX-512F/BW and AVX512_BF16.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
+    pub(super) unsafe fn zip(x: &[f32], y: Option<&[f32]>, out: &mut [u32]) {
+        let n = out.len();
+        assert!(x.len() >= n && y.is_none_or(|y| y.len() >= n));
+        // Word i of the result = (x_i, y_i): 16-bit lanes 2i <- i, 2i+1 <- 16 + i.
+        let idx = _mm512_set_epi16(
+            31, 15, 30, 14, 29, 13, 28, 12, 27, 11, 26, 10, 25, 9, 24, 8, 23, 7, 22, 6, 21, 5, 20,
+            4, 19, 3, 18, 2, 17, 1, 16, 0,
+        );
+        let mut i = 0;
+        while i < n {
+            let mask = first(n - i);
+            // SAFETY: masked to the n - i entries left in each slice.
+            unsafe {
+                let a = _mm512_maskz_loadu_ps(mask, x.as_ptr().add(i));
+                let b = match y {
+                    Some(y) => _mm512_maskz_loadu_ps(mask, y.as_ptr().add(i)),
+                    None => _mm512_setzero_ps(),
+                };
+                let h: __m512i = std::mem::transmute(_mm512_cvtne2ps_pbh(b, a));
+                let w = _mm512_permutexvar_epi16(idx, h);
+                _mm512_mask_storeu_epi32(out.as_mut_ptr().add(i).cast(), mask, w);
+            }
+            i += 16;
+        }
+    }
+
+    /// [`super::Pairs::run`] with `VCVTNE2PS2BF16`: 32 values in order are
+    /// 16 pairs in order.
+    ///
+    /// # Safety
+    /// The CPU has AVX-512F and AVX512_BF16.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
+    pub(super) unsafe fn run(x: &[f32], out: &mut [u32]) {
+        let n = x.len();
+        assert!(out.len() == n.div_ceil(2));
+        let mut i = 0;
+        while i < n {
+            let (m0, m1) = (first(n - i), first((n - i).saturating_sub(16)));
+            // SAFETY: masked to the entries left; out has ceil(n / 2) words.
+            unsafe {
+                let a = _mm512_maskz_loadu_ps(m0, x.as_ptr().add(i));
+                let b = _mm512_maskz_loadu_ps(m1, x.as_ptr().add(i + 16.min(n - i)));
+                let h: __m512i = std::mem::transmute(_mm512_cvtne2ps_pbh(b, a));
+                _mm512_mask_storeu_epi32(
+                    out.as_mut_ptr().add(i / 2).cast(),
+                    first((n - i).div_ceil(2)),
+                    h,
+                );
+            }
+            i += 32;
+        }
+    }
+
+    /// [`super::pack_lhs`]'s two unit-stride cases with the loops and the
+    /// conversions in one function (a call per piece costs more than the
+    /// piece). Returns false for other layouts.
+    ///
+    /// # Safety
+    /// The CPU has AVX-512F/BW and AVX512_BF16; `out` is sized as
+    /// `pack_lhs` sizes it and zeroed.
+    #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
+    pub(super) unsafe fn pack_lhs(
+        a: faer::MatRef<'_, f32>,
+        out: &mut [u32],
+        run: &mut Vec<u32>,
+    ) -> bool {
+        let (m, k) = (a.nrows(), a.ncols());
+        let kp = k.div_ceil(2);
+        let (p0, rs, cs) = (a.as_ptr(), a.row_stride(), a.col_stride());
+        if rs != 1 && cs != 1 {
+            return false;
+        }
+        run.resize(kp, 0);
+        let panels = m.div_ceil(MR);
+        if rs == 1 {
+            // Column pieces of GROUP panels at a time: 1 kB contiguous reads
+            // that the prefetcher follows, writes within 8 panels.
+            const GROUP: usize = 8;
+            for g in (0..panels).step_by(GROUP) {
+                for p in 0..kp {
+                    let (k0, k1) = (2 * p, 2 * p + 1);
+                    for q in g..panels.min(g + GROUP) {
+                        let rows = MR.min(m - q * MR);
+                        // SAFETY: rows q MR .. + rows of columns k0, k1 < k.
+                        let x = unsafe { super::run_at(p0, rs, cs, q * MR, k0, rows) };
+                        let y = (k1 < k)
+                            .then(|| unsafe { super::run_at(p0, rs, cs, q * MR, k1, rows) });
+                        let at = (q * kp + p) * MR;
+                        unsafe { zip(x, y, &mut out[at..at + rows]) };
+                    }
+                }
+            }
+            return true;
+        }
+        for q in 0..panels {
+            let rows = MR.min(m - q * MR);
+            let base = &mut out[q * kp * MR..(q + 1) * kp * MR];
+            // SAFETY: every slice is inside the view.
+            {
+                for r in 0..rows {
+                    let x = unsafe { super::run_at(p0, rs, cs, q * MR + r, 0, k) };
+                    unsafe { self::run(x, run) };
+                    for (p, &w) in run.iter().enumerate() {
+                        base[p * MR + r] = w;
+                    }
+                }
+            }
+        }
+        true
+    }
+
+    /// [`super::pack_rhs`]'s two unit-stride cases, as [`pack_lhs`].
+    ///
+    /// # Safety
+    /// As [`pack_lhs`].
+    #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
+    pub(super) unsafe fn pack_rhs(
+        b: faer::MatRef<'_, f32>,
+        out: &mut [u32],
+        run: &mut Vec<u32>,
+    ) -> bool {
+        let (k, n) = (b.nrows(), b.ncols());
+        let kp = k.div_ceil(2);
+        let (p0, rs, cs) = (b.as_ptr(), b.row_stride(), b.col_stride());
+        if rs != 1 && cs != 1 {
+            return false;
+        }
+        run.resize(kp, 0);
+        for q in 0..n.div_ceil(NR) {
+            let cols = NR.min(n - q * NR);
+            let base = &mut out[q * kp * NR..(q + 1) * kp * NR];
+            // SAFETY (both branches): every slice is inside the view.
+            if rs == 1 {
+                for c in 0..cols {
+                    let x = unsafe { super::run_at(p0, rs, cs, 0, q * NR + c, k) };
+                    unsafe { self::run(x, run) };
+                    for (p, &w) in run.iter().enumerate() {
+                        base[p * NR + c] = w;
+                    }
+                }
+            } else {
+                for p in 0..kp {
+                    let (k0, k1) = (2 * p, 2 * p + 1);
+                    let x = unsafe { super::run_at(p0, rs, cs, k0, q * NR, cols) };
+                    let y =
+                        (k1 < k).then(|| unsafe { super::run_at(p0, rs, cs, k1, q * NR, cols) });
+                    unsafe { zip(x, y, &mut base[p * NR..p * NR + cols]) };
+                }
+            }
+        }
+        true
+    }
+
+    #[inline(always)]
+    fn m512bh(x: __m512i) -> __m512bh {
+        // SAFETY: both are 512-bit plain vectors.
+        unsafe { std::mem::transmute(x) }
+    }
+}
+
+thread_local! {
+    static PACKED: RefCell<(Vec<u32>, Vec<u32>, Vec<u32>, Vec<f32>)> =
+        const { RefCell::new((Vec::new(), Vec::new(), Vec::new(), Vec::new())) };
+}
+
+/// `dst = P(lhs, rhs)` or `dst += P(lhs, rhs)` (module docs), on the kernel
+/// where the CPU has it. Panics when the shapes do not fit.
+pub fn product(dst: MatMut<'_, f32>, acc: Accum, lhs: MatRef<'_, f32>, rhs: MatRef<'_, f32>) {
+    product_on(kernel_available(), dst, acc, lhs, rhs)
+}
+
+/// `dst (+)= round(lhs) round(rhs)` in `T`'s own arithmetic (faer): the
+/// bf16 precision of an f64 network, where only the operands' rounding is
+/// defined.
+pub fn product_rounded<T: crate::tensor::Float>(
+    dst: MatMut<'_, T>,
+    acc: Accum,
+    lhs: MatRef<'_, T>,
+    rhs: MatRef<'_, T>,
+) {
+    let round = |m: MatRef<'_, T>| {
+        crate::tensor::Tensor::from_fn(m.nrows(), m.ncols(), |i, j| {
+            T::from_f64(round_bf16(m[(i, j)].to_f64() as f32) as f64)
+        })
+    };
+    let (l, r) = (round(lhs), round(rhs));
+    faer::linalg::matmul::matmul(dst, acc, l.as_mat(), r.as_mat(), T::ONE, faer::Par::Seq);
+}
+
+/// [`product`] on the emulation, whatever the CPU has (the tests' oracle).
+pub fn product_emulated(
+    dst: MatMut<'_, f32>,
+    acc: Accum,
+    lhs: MatRef<'_, f32>,
+    rhs: MatRef<'_, f32>,
+) {
+    product_on(false, dst, acc, lhs, rhs)
+}
+
+fn product_on(
+    kernel: bool,
+    mut dst: MatMut<'_, f32>,
+    acc: Accum,
+    lhs: MatRef<'_, f32>,
+    rhs: MatRef<'_, f32>,
+) {
+    let (m, k, n) = (lhs.nrows(), lhs.ncols(), rhs.ncols());
+    assert!(
+        rhs.nrows() == k && dst.nrows() == m && dst.ncols() == n,
+        "bf16 product: {m}x{k} times {}x{n} into {}x{}",
+        rhs.nrows(),
+        dst.nrows(),
+        dst.ncols()
+    );
+    if m == 0 || n == 0 {
+        return;
+    }
+    let add = matches!(acc, Accum::Add);
+    PACKED.with_borrow_mut(|(pa, pb, run, tmp)| {
+        let pairs = Pairs { vector: kernel };
+        pack_lhs(lhs, pairs, pa, run);
+        pack_rhs(rhs, pairs, pb, run);
+        let kp = k.div_ceil(2);
+        // The tiles write columns with unit row stride; any other layout
+        // goes through a column-major scratch matrix.
+        let direct = dst.row_stride() == 1 && dst.col_stride() >= 0;
+        let (c, ldc, add_tile) = if direct {
+            (dst.as_ptr_mut(), dst.col_stride() as usize, add)
+        } else {
+            tmp.clear();
+            tmp.resize(m * n, 0.0);
+            (tmp.as_mut_ptr(), m, false)
+        };
+        for qi in 0..m.div_ceil(MR) {
+            let rows = MR.min(m - qi * MR);
+            let a = &pa[qi * kp * MR..(qi + 1) * kp * MR];
+            for qj in 0..n.div_ceil(NR) {
+                let cols = NR.min(n - qj * NR);
+                let b = &pb[qj * kp * NR..(qj + 1) * kp * NR];
+                // SAFETY: the tile's rows qi MR .. + rows and columns
+                // qj NR .. + cols are inside the m x n output at `c`.
+                let cij = unsafe { c.add(qj * NR * ldc + qi * MR) };
+                #[cfg(target_arch = "x86_64")]
+                if kernel {
+                    // SAFETY: `kernel` is only true when the CPU has the
+                    // features (kernel_available) or a test checked them.
+                    unsafe {
+                        avx::tile(kp, a.as_ptr(), b.as_ptr(), cij, ldc, rows, cols, add_tile)
+                    };
+                    continue;
+                }
+                let _ = kernel;
+                // SAFETY: as above.
+                unsafe { tile_emulated(kp, a, b, cij, ldc, rows, cols, add_tile) };
+            }
+        }
+        if !direct {
+            for j in 0..n {
+                for i in 0..m {
+                    let v = tmp[j * m + i];
+                    let d = dst.as_mut().get_mut(i, j);
+                    *d = if add { *d + v } else { v };
+                }
+            }
+        }
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tensor::{Rng, Tensor};
+
+    fn random(rows: usize, cols: usize, rng: &mut Rng) -> Tensor<f32> {
+        Tensor::randn(rows, cols, rng)
+    }
+
+    /// The rounding against its definition: the nearest of the two bf16
+    /// neighbours, ties to the even one.
+    #[test]
+    fn rounding_is_nearest_even() {
+        let mut rng = Rng::new(3);
+        for _ in 0..20_000 {
+            let x = (rng.normal() * 10f64.powi((rng.uniform(-30.0, 30.0)) as i32)) as f32;
+            let lo = f32::from_bits(x.to_bits() & 0xffff_0000);
+            let hi = f32::from_bits((x.to_bits() & 0xffff_0000) + 0x1_0000);
+            let r = round_bf16(x);
+            let (dl, dh) = ((x - lo).abs(), (hi - x).abs());
+            let want = if dl < dh {
+                lo
+            } else if dh < dl {
+                hi
+            } else if (lo.to_bits() >> 16) & 1 == 0 {
+                lo
+            } else {
+                hi
+            };
+            assert_eq!(r.to_bits(), want.to_bits(), "x = {x:e}");
+        }
+        assert_eq!(round_bf16(1e-40).to_bits(), 0);
+        assert_eq!(round_bf16(-1e-40).to_bits(), 0x8000_0000);
+        assert!(round_bf16(f32::NAN).is_nan());
+        assert_eq!(round_bf16(f32::INFINITY), f32::INFINITY);
+        assert_eq!(round_bf16(f32::MAX), f32::INFINITY);
+    }
+
+    /// The emulation against f32 products of the rounded operands (faer),
+    /// within the size of f32 sums taken in another order.
+    #[test]
+    fn emulation_is_the_product_of_rounded_operands() {
+        let mut rng = Rng::new(5);
+        for &(m, k, n) in &[
+            (1, 1, 1),
+            (10, 256, 256),
+            (37, 19, 13),
+            (64, 7, 25),
+            (33, 300, 12),
+        ] {
+            let a = random(m, k, &mut rng);
+            let b = random(k, n, &mut rng);
+            let mut got = Tensor::<f32>::zeros(m, n);
+            product_emulated(got.as_mat_mut(), Accum::Replace, a.as_mat(), b.as_mat());
+            let ar = Tensor::from_fn(m, k, |i, j| round_bf16(a.get(i, j)) as f64);
+            let br = Tensor::from_fn(k, n, |i, j| round_bf16(b.get(i, j)) as f64);
+            let want = crate::tensor::product_new(ar.as_mat(), br.as_mat());
+            for i in 0..m {
+                for j in 0..n {
+                    let scale: f64 = (0..k).map(|l| (ar.get(i, l) * br.get(l, j)).abs()).sum();
+                    let err = (got.get(i, j) as f64 - want.get(i, j)).abs();
+                    assert!(
+                        err <= 1e-6 * scale.max(1e-30) * (k as f64).sqrt(),
+                        "{m}x{k}x{n} at ({i},{j}): {} against {}",
+                        got.get(i, j),
+                        want.get(i, j)
+                    );
+                }
+            }
+        }
+    }
+
+    /// Transposed views, accumulation and a non-unit destination all give
+    /// the entries of the plain product.
+    #[test]
+    fn views_and_accumulation_agree() {
+        let mut rng = Rng::new(7);
+        let (m, k, n) = (45, 33, 29);
+        let a = random(m, k, &mut rng);
+        let b = random(k, n, &mut rng);
+        let at = a.transpose();
+        let bt = b.transpose();
+        let mut plain = Tensor::<f32>::zeros(m, n);
+        product_emulated(plain.as_mat_mut(), Accum::Replace, a.as_mat(), b.as_mat());
+        let mut viewed = Tensor::<f32>::zeros(m, n);
+        product_emulated(
+            viewed.as_mat_mut(),
+            Accum::Replace,
+            at.as_mat().transpose(),
+            bt.as_mat().transpose(),
+        );
+        assert_eq!(plain, viewed);
+        let mut acc = Tensor::<f32>::full(m, n, 0.5);
+        product_emulated(acc.as_mat_mut(), Accum::Add, a.as_mat(), b.as_mat());
+        for (x, y) in acc.data().iter().zip(plain.data()) {
+            assert_eq!(*x, *y + 0.5);
+        }
+        let mut tr = Tensor::<f32>::zeros(n, m);
+        product_emulated(
+            tr.as_mat_mut().transpose_mut(),
+            Accum::Replace,
+            a.as_mat(),
+            b.as_mat(),
+        );
+        assert_eq!(tr.transpose(), plain);
+    }
+
+    /// The conversion instruction rounds as `bf16_bits` does, bit for bit,
+    /// over random bit patterns (NaNs, infinities, subnormals, ties) and
+    /// run lengths around the vector width.
+    #[test]
+    fn conversion_instruction_matches_scalar_rounding() {
+        if !cpu_has_bf16() {
+            eprintln!("skipped: this CPU has no AVX512_BF16");
+            return;
+        }
+        let mut rng = Rng::new(13);
+        let mut vals: Vec<f32> = (0..4096)
+            .map(|_| f32::from_bits(rng.uniform(0.0, 4294967296.0) as u64 as u32))
+            .collect();
+        vals.extend([
+            0.0,
+            -0.0,
+            1e-40,
+            -1e-40,
+            f32::MIN_POSITIVE,
+            f32::MAX,
+            f32::INFINITY,
+            f32::NAN,
+        ]);
+        // Exact ties: the dropped half is 0x8000, kept part odd and even.
+        vals.extend([f32::from_bits(0x3f80_8000), f32::from_bits(0x3f81_8000)]);
+        let (fast, slow) = (Pairs { vector: true }, Pairs { vector: false });
+        for len in [1usize, 2, 15, 16, 17, 31, 32, 33, 100, vals.len()] {
+            let x = &vals[..len];
+            let y = &vals[vals.len() - len..];
+            let (mut a, mut b) = (vec![0u32; len], vec![0u32; len]);
+            fast.zip(x, Some(y), &mut a);
+            slow.zip(x, Some(y), &mut b);
+            assert_eq!(a, b, "zip of {len}");
+            fast.zip(x, None, &mut a);
+            slow.zip(x, None, &mut b);
+            assert_eq!(a, b, "zip of {len} with zeros");
+            let (mut a, mut b) = (vec![0u32; len.div_ceil(2)], vec![0u32; len.div_ceil(2)]);
+            fast.run(x, &mut a);
+            slow.run(x, &mut b);
+            assert_eq!(a, b, "run of {len}");
+        }
+    }
+
+    /// The AVX512_BF16 kernel equals the emulation bit for bit, at odd
+    /// sizes, edge tiles, acting's m = 10 and the update's shapes.
+    #[test]
+    fn kernel_equals_emulation() {
+        if !cpu_has_bf16() {
+            eprintln!("skipped: this CPU has no AVX512_BF16 (the emulation runs everywhere)");
+            return;
+        }
+        let mut rng = Rng::new(11);
+        let shapes = [
+            (1, 1, 1),
+            (10, 20, 256),
+            (10, 256, 256),
+            (31, 17, 11),
+            (33, 2, 13),
+            (2560, 256, 256),
+            (256, 2560, 256),
+            (2560, 256, 3),
+            (65, 255, 25),
+        ];
+        for &(m, k, n) in &shapes {
+            let a = random(m, k, &mut rng);
+            let b = random(k, n, &mut rng);
+            for acc in [Accum::Replace, Accum::Add] {
+                let init = random(m, n, &mut rng);
+                let mut fast = init.clone();
+                let mut slow = init.clone();
+                product_on(true, fast.as_mat_mut(), acc, a.as_mat(), b.as_mat());
+                product_emulated(slow.as_mat_mut(), acc, a.as_mat(), b.as_mat());
+                let same = fast
+                    .data()
+                    .iter()
+                    .zip(slow.data())
+                    .filter(|(x, y)| x.to_bits() == y.to_bits())
+                    .count();
+                assert_eq!(
+                    same,
+                    m * n,
+                    "{m}x{k}x{n} {acc:?}: {} of {} entries differ",
+                    m * n - same,
+                    m * n
+                );
+            }
+        }
+    }
+}
