@@ -147,7 +147,7 @@ pub struct DacConfig {
     /// Gradient steps of the run (the cosine decay horizon).
     pub total_steps: u64,
     /// The number format of the actor's and the critics' matrix products
-    /// (docs/ALGORITHM.md section 9): `f32` (default) or `bf16` operands
+    /// (docs/ALGORITHM.md section 14): `f32` (default) or `bf16` operands
     /// with f32 accumulation.
     pub precision: Precision,
 }

@@ -145,7 +145,7 @@ pub struct Mlp<T> {
     #[serde(default)]
     pub activation: Activation,
     /// The number format of the layers' products (docs/ALGORITHM.md
-    /// section 9): every `x W`, its backward `dY W^T` and `X^T dY`.
+    /// section 14): every `x W`, its backward `dY W^T` and `X^T dY`.
     #[serde(default)]
     pub precision: Precision,
 }

@@ -1,5 +1,5 @@
 //! Matrix products with bf16 operands and f32 accumulation, the `bf16`
-//! precision of docs/ALGORITHM.md section 9:
+//! precision of docs/ALGORITHM.md section 14:
 //!
 //! ```text
 //! dst  = P(lhs, rhs)          (Accum::Replace)

@@ -398,7 +398,7 @@ pub fn product<T: Float>(
     faer::linalg::matmul::matmul(dst, acc, lhs, rhs, T::ONE, par);
 }
 
-/// The number format of a product's operands (docs/ALGORITHM.md section 9).
+/// The number format of a product's operands (docs/ALGORITHM.md section 14).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Precision {

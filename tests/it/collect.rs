@@ -101,6 +101,7 @@ fn stored_policy(path: &Path) -> GaussianPolicy<f32> {
             layers,
             norms: None,
             activation: Activation::Relu,
+            precision: Default::default(),
         },
     }
 }

@@ -13,6 +13,7 @@ mod antmaze_train;
 mod authors_parity;
 mod bandit_demo;
 mod bench_cli;
+mod bf16_precision;
 mod checkpoint_format;
 mod collect;
 mod dac_algorithm;

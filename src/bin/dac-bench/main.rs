@@ -33,9 +33,10 @@ use dac::dac::policy::Acting;
 use dac::dac::{Agent, DacConfig};
 use dac::data::{self, Batcher, RewardShaping, Sampling, Transitions};
 use dac::plot::{LineGrid, Panel, Series, line_plot_grid};
-use dac::tensor::{Rng, Tensor};
+use dac::tensor::{Precision, Rng, Tensor, product_in};
 
 mod envs;
+mod peaks;
 
 #[derive(Parser)]
 #[command(
@@ -56,6 +57,10 @@ pub(crate) struct Args {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// The products' number format: f32 (default) or bf16 (operands rounded
+    /// to bf16, f32 accumulation; emulated where the CPU lacks AVX512_BF16).
+    #[arg(long, default_value = "f32", value_parser = parse_precision)]
+    precision: Precision,
     /// Seconds of updates to time.
     #[arg(long, default_value_t = 20.0)]
     seconds: f64,
@@ -99,6 +104,10 @@ pub(crate) struct Args {
     /// --render without shadows (`dac record --no-shadows`).
     #[arg(long)]
     no_shadows: bool,
+}
+
+fn parse_precision(s: &str) -> Result<Precision, String> {
+    Precision::parse(s).ok_or_else(|| format!("unknown precision '{s}' (choose f32 or bf16)"))
 }
 
 /// The sweep's axes: name, values, and how a value changes the settings.
@@ -243,9 +252,16 @@ fn flops_per_update(c: &DacConfig) -> f64 {
     2.0 * macs
 }
 
-/// Aggregate f32 product throughput at the update's biggest shape
-/// (2560 x 256 by 256 x 256), one sequential product per thread at a time.
-fn gemm_gflops(pool: &rayon::ThreadPool, rows: usize, hidden: usize, seconds: f64) -> f64 {
+/// Aggregate product throughput in `precision` at the update's biggest
+/// shape (2560 x 256 by 256 x 256), one sequential product per thread at a
+/// time.
+fn gemm_gflops(
+    pool: &rayon::ThreadPool,
+    precision: Precision,
+    rows: usize,
+    hidden: usize,
+    seconds: f64,
+) -> f64 {
     let threads = pool.current_num_threads();
     let mut rng = Rng::new(3);
     let a = Tensor::<f32>::randn(rows, hidden, &mut rng);
@@ -258,12 +274,12 @@ fn gemm_gflops(pool: &rayon::ThreadPool, rows: usize, hidden: usize, seconds: f6
             (0..threads).into_par_iter().for_each(|_| {
                 let mut c = Tensor::<f32>::zeros(rows, hidden);
                 for _ in 0..4 {
-                    faer::linalg::matmul::matmul(
+                    product_in(
+                        precision,
                         c.as_mat_mut(),
                         Accum::Replace,
                         a.as_mat(),
                         b.as_mat(),
-                        1.0,
                         Par::Seq,
                     );
                 }
@@ -300,7 +316,7 @@ fn cpu_model() -> (String, Vec<String>) {
         .and_then(|l| l.split(':').nth(1))
         .map(|f| {
             f.split_whitespace()
-                .filter(|x| x.starts_with("avx") || *x == "fma")
+                .filter(|x| x.starts_with("avx") || x.starts_with("amx") || *x == "fma")
                 .map(String::from)
                 .collect()
         })
@@ -444,7 +460,14 @@ struct Measured {
     /// Sorted updates/s of the timed windows.
     rates: Vec<f64>,
     flops: f64,
+    /// f32 product GFLOP/s at the update's shape.
     gemm: f64,
+    /// bf16 product GFLOP/s at the same shape (the kernel or the emulation).
+    gemm_bf16: f64,
+    /// Register-resident f32 FMA peak, GFLOP/s, and its instruction.
+    fma_peak: (f64, &'static str),
+    /// Register-resident bf16 dot peak, GFLOP/s, with AVX512_BF16.
+    bf16_peak: Option<f64>,
     /// Sorted one-state acting latencies, ms.
     lat: Vec<f64>,
     states_per_s: f64,
@@ -460,6 +483,14 @@ impl Measured {
 
     fn gflops(&self) -> f64 {
         self.median() * self.flops / 1e9
+    }
+
+    /// The product throughput of the run's own precision.
+    fn product_rate(&self) -> f64 {
+        match self.cfg.precision {
+            Precision::F32 => self.gemm,
+            Precision::Bf16 => self.gemm_bf16,
+        }
     }
 
     fn paths(&self) -> &'static str {
@@ -484,9 +515,11 @@ impl Measured {
         );
         println!("cpu: {} [{}]", self.model, self.feats.join(" "));
         println!(
-            "paths: {}, Mish kernels: {}",
+            "paths: {}, Mish kernels: {}, precision: {} (bf16 products: {})",
             self.paths(),
-            dac::tensor::mish_kernels()
+            dac::tensor::mish_kernels(),
+            c.precision,
+            dac::tensor::bf16::bf16_path()
         );
         println!(
             "dataset: {} synthetic transitions, {:.1} MiB",
@@ -506,15 +539,45 @@ impl Measured {
             self.flops / 1e9
         );
         println!("{:<34} {:>12.1}", "GFLOP/s achieved", self.gflops());
+        let (peak, instr) = self.fma_peak;
+        println!(
+            "{:<34} {:>12.1}   ({instr}, registers only)",
+            "f32 FMA peak GFLOP/s", peak
+        );
+        match self.bf16_peak {
+            Some(p) => println!(
+                "{:<34} {:>12.1}   (vdpbf16ps zmm, registers only)",
+                "bf16 dot peak GFLOP/s", p
+            ),
+            None => println!("{:<34} {:>12}", "bf16 dot peak GFLOP/s", "absent"),
+        }
         println!(
             "{:<34} {:>12.1}",
             "GFLOP/s of f32 products (same threads)", self.gemm
         );
         println!(
+            "{:<34} {:>12.1}   ({})",
+            "GFLOP/s of bf16 products",
+            self.gemm_bf16,
+            dac::tensor::bf16::bf16_path()
+        );
+        println!(
             "{:<34} {:>12.3}",
             "fraction of product throughput",
-            self.gflops() / self.gemm
+            self.gflops() / self.product_rate()
         );
+        println!(
+            "{:<34} {:>12.3}",
+            "fraction of f32 FMA peak",
+            self.gflops() / peak
+        );
+        if let (Precision::Bf16, Some(p)) = (self.cfg.precision, self.bf16_peak) {
+            println!(
+                "{:<34} {:>12.3}",
+                "fraction of bf16 dot peak",
+                self.gflops() / p
+            );
+        }
         println!(
             "{:<34} {:>12.3} {:>10} {:>10}",
             "act one state, ms (median p10 p90)",
@@ -538,8 +601,16 @@ impl Measured {
             "updates_per_s": {"median": self.median(), "min": min, "max": max},
             "flops_per_update": self.flops,
             "gflops": self.gflops(),
+            "precision": self.cfg.precision.name(),
+            "bf16_path": dac::tensor::bf16::bf16_path(),
             "gemm_gflops": self.gemm,
-            "fraction_of_gemm": self.gflops() / self.gemm,
+            "gemm_bf16_gflops": self.gemm_bf16,
+            "fma_peak_gflops": self.fma_peak.0,
+            "fma_peak_instruction": self.fma_peak.1,
+            "bf16_peak_gflops": self.bf16_peak,
+            "fraction_of_gemm": self.gflops() / self.product_rate(),
+            "fraction_of_fma_peak": self.gflops() / self.fma_peak.0,
+            "fraction_of_bf16_peak": self.bf16_peak.map(|p| self.gflops() / p),
             "paths": self.paths(),
             "mish_kernels": dac::tensor::mish_kernels(),
             "act_ms": {"median": quantile(&self.lat, 0.5), "p10": quantile(&self.lat, 0.1), "p90": quantile(&self.lat, 0.9)},
@@ -566,6 +637,7 @@ fn measure(args: &Args, o: usize, d: usize, pool: &rayon::ThreadPool) -> Result<
     let cfg = DacConfig {
         obs_dim: o,
         act_dim: d,
+        precision: args.precision,
         ..DacConfig::default()
     };
     let mut rng = Rng::new(0);
@@ -576,12 +648,10 @@ fn measure(args: &Args, o: usize, d: usize, pool: &rayon::ThreadPool) -> Result<
     }
     let window = if args.quick { 2 } else { 5 };
     let rates = time_updates(&mut agent, &data, pool, window, seconds)?;
-    let gemm = gemm_gflops(
-        pool,
-        cfg.batch_size * cfg.n_q,
-        cfg.hidden,
-        if args.quick { 1.0 } else { 3.0 },
-    );
+    let gemm_seconds = if args.quick { 1.0 } else { 3.0 };
+    let gemm_at = |p| gemm_gflops(pool, p, cfg.batch_size * cfg.n_q, cfg.hidden, gemm_seconds);
+    let (gemm, gemm_bf16) = (gemm_at(Precision::F32), gemm_at(Precision::Bf16));
+    let (fma_peak, bf16_peak) = (peaks::fma_peak(pool), peaks::bf16_peak(pool));
     let acting = if args.reference_paths {
         Acting::agent_only(&agent)
     } else {
@@ -599,6 +669,9 @@ fn measure(args: &Args, o: usize, d: usize, pool: &rayon::ThreadPool) -> Result<
         reference: args.reference_paths,
         rates,
         gemm,
+        gemm_bf16,
+        fma_peak,
+        bf16_peak,
         lat,
         states_per_s,
         rss: peak_rss_mib(),
