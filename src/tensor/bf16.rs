@@ -302,6 +302,7 @@ fn pack_rhs(b: MatRef<'_, f32>, pairs: Pairs, out: &mut Vec<u32>, run: &mut Vec<
 /// # Safety
 /// `c` must be valid for `rows` entries in each of `cols` columns spaced
 /// `ldc` apart.
+#[allow(clippy::too_many_arguments)]
 unsafe fn tile_emulated(
     kp: usize,
     a: &[u32],
@@ -577,9 +578,18 @@ mod avx {
     }
 }
 
+/// Per-thread scratch of [`product`]: the packed lhs and rhs, one run of
+/// pairs, and the column-major output of a destination with other strides.
+#[derive(Default)]
+struct Scratch {
+    lhs: Vec<u32>,
+    rhs: Vec<u32>,
+    run: Vec<u32>,
+    out: Vec<f32>,
+}
+
 thread_local! {
-    static PACKED: RefCell<(Vec<u32>, Vec<u32>, Vec<u32>, Vec<f32>)> =
-        const { RefCell::new((Vec::new(), Vec::new(), Vec::new(), Vec::new())) };
+    static SCRATCH: RefCell<Scratch> = RefCell::new(Scratch::default());
 }
 
 /// `dst = P(lhs, rhs)` or `dst += P(lhs, rhs)` (module docs), on the kernel
@@ -635,7 +645,13 @@ fn product_on(
         return;
     }
     let add = matches!(acc, Accum::Add);
-    PACKED.with_borrow_mut(|(pa, pb, run, tmp)| {
+    SCRATCH.with_borrow_mut(|sc| {
+        let Scratch {
+            lhs: pa,
+            rhs: pb,
+            run,
+            out: tmp,
+        } = sc;
         let pairs = Pairs { vector: kernel };
         pack_lhs(lhs, pairs, pa, run);
         pack_rhs(rhs, pairs, pb, run);

@@ -78,7 +78,11 @@ fn twenty_steps_agree_with_the_authors_learner() {
     let o = Command::new(&python)
         .arg(repo().join("scripts/authors/step_compare.py"))
         .arg(&checkout)
-        .args(["--steps", "20", "--params-at", "1,10,20", "--json", "--out"])
+        // The target actor moving from step 6 and the cosine reaching 0 at
+        // step 20 put those paths in the comparison too (at the spec's
+        // 1000-step start they are untouched in 20 steps).
+        .args(["--steps", "20", "--ema-start", "5", "--horizon", "20"])
+        .args(["--params-at", "1,10,20", "--json", "--out"])
         .arg(&out)
         .output()
         .unwrap();
