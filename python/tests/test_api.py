@@ -51,6 +51,22 @@ def test_fit_writes_the_cli_run_folder_byte_for_byte(tmp_path, hopper_file, cli_
     assert model.step == 300 and model.config["hidden"] == 16
 
 
+def test_precision_bf16_reaches_the_cli_run_byte_for_byte(tmp_path, hopper_file, small_toml):
+    """`DAC(precision="bf16")` goes through the one settings path: the same
+    run folder as `dac train --config` with `precision = "bf16"`, and not
+    the f32 run's."""
+    cfg = tmp_path / "bf16.toml"
+    cfg.write_text(Path(small_toml).read_text() + 'precision = "bf16"\n')
+    cli_train(hopper_file, cfg, tmp_path / "cli16")
+    model = dac.DAC(seed=3, threads=1, precision="bf16", **SMALL)
+    model.fit(dac.Dataset.from_file(hopper_file), log_dir=tmp_path / "py16", **PROTOCOL)
+    same_run_files(tmp_path / "py16", tmp_path / "cli16")
+    assert model.config["precision"] == "bf16"
+    assert 'precision = "bf16"' in (tmp_path / "py16" / "config.toml").read_text()
+    with pytest.raises(ValueError, match="precision"):
+        dac.DAC(precision="fp8")
+
+
 def test_a_cli_run_loads_acts_and_evaluates(cli_run, hopper_file):
     m = dac.DAC.load(cli_run)
     assert m.step == 300

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::schedule::ScheduleKind;
-pub use crate::tensor::Precision;
+use crate::tensor::Precision;
 
 /// How the N_q target values of one next state are reduced (section 4, critic 2).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -304,13 +304,23 @@ impl DacConfig {
         &self,
         over: impl IntoIterator<Item = (&'a String, &'a toml::Value)>,
     ) -> Result<DacConfig, String> {
-        let mut t = toml::Table::try_from(self).map_err(|e| e.to_string())?;
-        for (k, v) in over {
-            t.insert(k.clone(), v.clone());
-        }
-        toml::Value::Table(t)
-            .try_into()
-            .map_err(|e: toml::de::Error| e.message().to_string())
+        let base = toml::Table::try_from(self).map_err(|e| e.to_string())?;
+        let over: Vec<(&String, &toml::Value)> = over.into_iter().collect();
+        let apply = |keys: &[(&String, &toml::Value)]| -> Result<DacConfig, toml::de::Error> {
+            let mut t = base.clone();
+            for (k, v) in keys {
+                t.insert((*k).clone(), (*v).clone());
+            }
+            toml::Value::Table(t).try_into()
+        };
+        apply(&over).map_err(|e| {
+            // Name the setting whose value does not fit (serde's message
+            // alone says only what was expected).
+            match over.iter().find(|kv| apply(std::slice::from_ref(kv)).is_err()) {
+                Some((k, _)) => format!("setting `{k}`: {}", e.message()),
+                None => e.message().to_string(),
+            }
+        })
     }
 
     /// A rough lower bound of the memory one update needs, in bytes: the

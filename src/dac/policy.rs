@@ -138,14 +138,13 @@ pub struct FrozenPolicy<T> {
 
 impl<T: Float> FrozenPolicy<T> {
     /// A frozen copy of `agent`'s online actor and target critic; `None`
-    /// when the settings need [`Agent::act`] itself (Q-guided sampling,
-    /// networks with LayerNorm, or bf16 products: this layout's products
-    /// are f32).
+    /// when the settings need [`Agent::act`] itself (Q-guided sampling, or
+    /// networks with LayerNorm). Its products are f32 whatever the agent's
+    /// precision: for a few states at a time they are faster than bf16's
+    /// (BENCHMARKS.md), so acting is the same function of the weights in
+    /// both precisions (docs/ALGORITHM.md section 14).
     pub fn new(agent: &Agent<T>) -> Option<Self> {
         let cfg = &agent.cfg;
-        if cfg.precision != crate::tensor::Precision::F32 {
-            return None;
-        }
         let members = &agent.critic_tar.ens.members;
         if cfg.guided_sampling || !fusable(&agent.actor.net) || !members.iter().all(fusable) {
             return None;

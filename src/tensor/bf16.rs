@@ -29,6 +29,10 @@
 //! Each entry's sum runs over the pairs in order from the first, whatever
 //! the tiling, so the result does not depend on the matrix sizes around it
 //! or on which path ran.
+//!
+//! Long file: the kernel, the emulation that is its oracle, the packing in
+//! both forms and the tests pinning them to each other belong together
+//! (the tests are about a third of it).
 
 use faer::{Accum, MatMut, MatRef};
 use std::cell::RefCell;
