@@ -316,7 +316,10 @@ impl DacConfig {
         apply(&over).map_err(|e| {
             // Name the setting whose value does not fit (serde's message
             // alone says only what was expected).
-            match over.iter().find(|kv| apply(std::slice::from_ref(kv)).is_err()) {
+            match over
+                .iter()
+                .find(|kv| apply(std::slice::from_ref(kv)).is_err())
+            {
                 Some((k, _)) => format!("setting `{k}`: {}", e.message()),
                 None => e.message().to_string(),
             }
