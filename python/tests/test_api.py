@@ -211,7 +211,9 @@ def test_the_gil_is_released_while_fit_trains(tmp_path, hopper_file):
     t.start()
     start = time.perf_counter()
     dac.DAC(seed=0, threads=1, hidden=64, n_q=4, batch_size=64).fit(
-        dac.Dataset.from_file(hopper_file), n_steps=300, eval_every=300, eval_episodes=1, log_dir=tmp_path / "r"
+        # 1000 steps: long enough (over 0.5 s) to show a starved ticker even
+        # on the fastest host seen (300 steps took 0.40 s there).
+        dac.Dataset.from_file(hopper_file), n_steps=1000, eval_every=1000, eval_episodes=1, log_dir=tmp_path / "r"
     )
     elapsed = time.perf_counter() - start
     stop.set()

@@ -1,5 +1,7 @@
 //! Matrix products with bf16 operands and f32 accumulation, the `bf16`
-//! precision of docs/ALGORITHM.md section 14:
+//! precision of docs/ALGORITHM.md section 14. (Long file: the kernel, the
+//! emulation that is its oracle, the packing in both forms and the tests
+//! pinning them to each other belong together; the tests are a third.)
 //!
 //! ```text
 //! dst  = P(lhs, rhs)          (Accum::Replace)
@@ -29,10 +31,7 @@
 //! Each entry's sum runs over the pairs in order from the first, whatever
 //! the tiling, so the result does not depend on the matrix sizes around it
 //! or on which path ran.
-//!
-//! Long file: the kernel, the emulation that is its oracle, the packing in
-//! both forms and the tests pinning them to each other belong together
-//! (the tests are about a third of it).
+
 
 use faer::{Accum, MatMut, MatRef};
 use std::cell::RefCell;
