@@ -32,7 +32,6 @@
 //! the tiling, so the result does not depend on the matrix sizes around it
 //! or on which path ran.
 
-
 use faer::{Accum, MatMut, MatRef};
 use std::cell::RefCell;
 
