@@ -15,7 +15,7 @@ use dac::nn::{Mlp, ParamSet};
 use dac::tensor::bf16::round_bf16;
 use dac::tensor::{Precision, Rng, Tensor};
 
-use crate::support::rel;
+use crate::support::{rel, stats_rel};
 
 fn cfg(precision: Precision) -> DacConfig {
     DacConfig {
@@ -57,14 +57,6 @@ fn steps(precision: Precision, threads: usize, n: u64) -> (Vec<StepStats>, Agent
         let st = (0..n).map(|k| agent.update(&batch(500 + k))).collect();
         (st, agent)
     })
-}
-
-fn stats_rel(a: &StepStats, b: &StepStats) -> f64 {
-    a.named()
-        .iter()
-        .zip(b.named())
-        .map(|((_, x), (_, y))| (x - y).abs() / y.abs().max(1e-2))
-        .fold(0.0, f64::max)
 }
 
 /// A single linear layer whose weights and inputs are bf16 values: the
@@ -156,7 +148,7 @@ fn bf16_steps_track_f32_steps_and_differ_from_them() {
     let (s32, a32) = steps(Precision::F32, 2, 4);
     let (s16, a16) = steps(Precision::Bf16, 2, 4);
     for (k, (a, b)) in s16.iter().zip(&s32).enumerate() {
-        let e = stats_rel(a, b);
+        let e = stats_rel(a, b, 1e-2);
         assert!(
             e <= 5e-2,
             "step {k}: bf16 statistics differ from f32 by {e:e}\n{a:?}\n{b:?}"
@@ -197,7 +189,7 @@ fn bf16_fused_paths_agree_with_the_reference_paths() {
     for k in 0..3 {
         let b = batch(700 + k);
         let (sf, ss) = (fast.update(&b), slow.update(&b));
-        let e = stats_rel(&sf, &ss);
+        let e = stats_rel(&sf, &ss, 1e-2);
         assert!(
             e <= 2e-2,
             "step {k}: fused and reference differ by {e:e}\n{sf:?}\n{ss:?}"

@@ -21,7 +21,7 @@ use dac::data::Batch;
 use dac::nn::ParamSet;
 use dac::tensor::{Float, Rng, Tensor};
 
-use crate::support::rel;
+use crate::support::{rel, stats_rel};
 
 fn cfg(obs: usize, act: usize, hidden: usize) -> DacConfig {
     DacConfig {
@@ -203,14 +203,6 @@ fn max_param_rel(a: &Agent<f32>, b: &Agent<f32>) -> f64 {
         .fold(0.0, f64::max)
 }
 
-fn stats_rel(a: &StepStats, b: &StepStats) -> f64 {
-    a.named()
-        .iter()
-        .zip(b.named())
-        .map(|((_, x), (_, y))| (x - y).abs() / y.abs().max(1e-3))
-        .fold(0.0, f64::max)
-}
-
 #[test]
 fn whole_training_steps_agree_with_the_reference_paths() {
     let c = cfg(17, 6, 64);
@@ -221,7 +213,7 @@ fn whole_training_steps_agree_with_the_reference_paths() {
         let b = batch(64, 17, 6, 100 + k);
         let sf = fast.update(&b);
         let ss = slow.update(&b);
-        let e = stats_rel(&sf, &ss);
+        let e = stats_rel(&sf, &ss, 1e-3);
         assert!(
             e <= 1e-4,
             "step {k}: statistics differ by {e:e}\n{sf:?}\n{ss:?}"

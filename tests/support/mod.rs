@@ -107,6 +107,16 @@ pub fn fails(o: &Output) -> String {
     lines[0].to_string()
 }
 
+/// The largest relative difference between two steps' statistics, each
+/// relative to at least `floor` (statistics that start near 0).
+pub fn stats_rel(a: &dac::dac::StepStats, b: &dac::dac::StepStats, floor: f64) -> f64 {
+    a.named()
+        .iter()
+        .zip(b.named())
+        .map(|((_, x), (_, y))| (x - y).abs() / y.abs().max(floor))
+        .fold(0.0, f64::max)
+}
+
 /// The run summary of a folder.
 pub fn summary(run: &Path) -> dac::train::Summary {
     serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap()
