@@ -127,6 +127,18 @@ pub fn identify(path: &Path, meta: Option<&MinariMetadata>) -> Result<DatasetIde
             m.eval_env_spec.as_ref().map_or("", |s| s.id.as_str())
         ));
     }
+    if let (Some(SimSpec::AntMaze(r)), Some(SimSpec::AntMaze(e))) = (&recorded, &eval_named)
+        && r.maze != e.maze
+    {
+        return Err(format!(
+            "{source}: env_spec is the {} maze ({}) but eval_env_spec the {} maze ({}): a \
+             dataset is evaluated in the maze it was recorded in",
+            r.maze,
+            m.env_spec.as_ref().map_or("", |s| s.id.as_str()),
+            e.maze,
+            m.eval_env_spec.as_ref().map_or("", |s| s.id.as_str())
+        ));
+    }
     let eval = eval_named.or_else(|| recorded.clone());
     let ref_scores = match (m.ref_min_score, m.ref_max_score) {
         (Some(min), Some(max)) => Some(RefScores { min, max }),

@@ -388,8 +388,30 @@ impl AntMazeSpec {
             ));
         }
         let (goals, resets) = map.gym_goal_and_reset_cells();
-        if !self.flavour.is_d4rl() && (goals.is_empty() || resets.is_empty()) {
-            return Err("the maze map has no goal or no start cell".into());
+        if !self.flavour.is_d4rl() {
+            if goals.is_empty() || resets.is_empty() {
+                return Err("the maze map has no goal or no start cell".into());
+            }
+            let (rows, cols) = map.shape();
+            if let Some((i, j)) = (0..rows)
+                .flat_map(|i| (0..cols).map(move |j| (i, j)))
+                .find(|&(i, j)| (i == 0 || j == 0 || i + 1 == rows || j + 1 == cols) && !map.is_wall(i, j))
+            {
+                return Err(format!(
+                    "the maze map's border is open at row {i}, column {j} (the ant could walk \
+                     out of the maze): the outer rows and columns must be walls"
+                ));
+            }
+            // The start is redrawn while it is the goal's cell: a goal
+            // cell with no other start cell starts every episode at its
+            // goal (gymnasium-robotics draws for ever).
+            if let Some(&(i, j)) = goals.iter().find(|g| resets.iter().all(|r| r == *g)) {
+                return Err(format!(
+                    "the maze map's goal cell ({i},{j}) is its only start cell: an episode \
+                     drawing that goal would start on it (a map needs a start cell apart from \
+                     every goal)"
+                ));
+            }
         }
         self.map = map;
         Ok(self)

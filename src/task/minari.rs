@@ -113,6 +113,31 @@ impl SimSpec {
             SimSpec::Kitchen(k) => k.describe(),
         }
     }
+
+    /// Checks a dataset's observation size against this environment's
+    /// (the kitchen's sizes depend on its flavour and its task list: 60
+    /// for D4RL's rules, 59 + 3 per task for gymnasium-robotics'). The one
+    /// check `dataset info` and `train` share.
+    pub fn check_obs_dim(&self, obs_dim: usize) -> Result<(), String> {
+        let want = self.obs_dim();
+        if obs_dim == want {
+            return Ok(());
+        }
+        let hint = match self {
+            SimSpec::Kitchen(k) if k.flavour == ManipFlavour::GymV1 && obs_dim == 60 => {
+                " (a D4RL-layout kitchen file: --flavour d4rl)"
+            }
+            SimSpec::Kitchen(k) if k.flavour == ManipFlavour::D4rl && obs_dim != 60 => {
+                " (Minari's flattened kitchen observations: --flavour gym-v1)"
+            }
+            _ => "",
+        };
+        Err(format!(
+            "the dataset's observations have {obs_dim} entries, the run's environment ({}) \
+             gives {want}{hint}",
+            self.describe()
+        ))
+    }
 }
 
 /// The environment ids `dac` simulates, for messages.
@@ -249,6 +274,19 @@ impl GymSpec {
             match k.as_str() {
                 "maze_map" => {
                     let map = parse_maze_map(v).map_err(|e| format!("{what}: maze_map: {e}"))?;
+                    // A built-in layout is the maze the id names: another
+                    // one's contradicts it (presets and time limits follow
+                    // the id). A layout of its own runs under the id's.
+                    if let Some(other) = Maze::ALL
+                        .into_iter()
+                        .find(|m| *m != maze && m.gym_map(false) == map.unmarked())
+                    {
+                        return Err(format!(
+                            "{what}: maze_map is the {other} maze's layout but {} names the {maze} \
+                             maze",
+                            self.id
+                        ));
+                    }
                     spec = spec.with_map(map).map_err(|e| format!("{what}: {e}"))?;
                 }
                 "continuing_task" => continuing = bool_kwarg(k, v, what)?,
@@ -346,6 +384,8 @@ impl GymSpec {
                                 KitchenTask::ALL.map(|t| t.name()).join(", ")
                             )
                         })?;
+                        // gymnasium-robotics keeps the tasks as a set: a
+                        // task named twice is one task.
                         if !tasks.contains(&t) {
                             tasks.push(t);
                         }

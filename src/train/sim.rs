@@ -81,28 +81,11 @@ pub fn resolve_manip(
     Ok((None, Some(KitchenSpec::new(flavour, tasks))))
 }
 
-/// Checks the data's observation size against the run's environment (the
-/// kitchen's two flavours differ: 60 against 81 or 83).
+/// Checks the data's observation size against the run's environment
+/// ([`SimSpec::check_obs_dim`]), naming the dataset.
 pub fn check_obs_dim(sim: &SimSpec, obs_dim: usize, dataset: &Path) -> Result<()> {
-    let want = sim.obs_dim();
-    if obs_dim != want {
-        let hint = match sim {
-            SimSpec::Kitchen(k) if k.flavour == ManipFlavour::GymV1 && obs_dim == 60 => {
-                " (a D4RL-layout kitchen file: --flavour d4rl)"
-            }
-            SimSpec::Kitchen(k) if k.flavour == ManipFlavour::D4rl && obs_dim != 60 => {
-                " (Minari's flattened kitchen observations: --flavour gym-v1)"
-            }
-            _ => "",
-        };
-        bail!(
-            "{}: the dataset's observations have {obs_dim} entries, the run's environment ({}) \
-             gives {want}{hint}",
-            dataset.display(),
-            sim.describe()
-        );
-    }
-    Ok(())
+    sim.check_obs_dim(obs_dim)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", dataset.display()))
 }
 
 /// The maze and flavour of an antmaze run. With metadata, the metadata's

@@ -649,3 +649,78 @@ fn sweep_plans_take_the_task_from_the_metadata() {
     let e = ok(&dac(&["eval", "--run", out2.to_str().unwrap()], &[]));
     assert!(e.contains("success (%)"), "{e}");
 }
+
+/// A copy of Minari's umaze test data whose metadata `edit` changes (the
+/// env_spec as a JSON value, and the whole metadata).
+fn edited_antmaze(name: &str, edit: impl Fn(&mut Value, &mut Value)) -> PathBuf {
+    let d = copy_as("test/antmaze-umaze-random-v0", &format!("contradictions-{name}"), "data");
+    let p = d.join("data/metadata.json");
+    let mut m: Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    let mut spec: Value = serde_json::from_str(m["env_spec"].as_str().unwrap()).unwrap();
+    edit(&mut spec, &mut m);
+    m["env_spec"] = Value::String(spec.to_string());
+    std::fs::write(&p, m.to_string()).unwrap();
+    d
+}
+
+/// AntMaze metadata that contradicts itself is refused by `dataset info`
+/// and `train` in one line naming both sides: an id naming one maze with
+/// another maze's layout, a recording maze other than the evaluation
+/// maze, a map whose only start cell is its goal, a map with an open
+/// border. A layout of its own under an id is accepted (the id's maze
+/// gives the preset and the time limit).
+#[test]
+fn self_contradicting_antmaze_metadata_is_refused() {
+    let umaze_map = |spec: &Value| spec["kwargs"]["maze_map"].clone();
+    let cases: Vec<(&str, PathBuf, &str)> = vec![
+        (
+            "medium-id",
+            edited_antmaze("medium-id", |s, _| s["id"] = "AntMaze_Medium-v4".into()),
+            "maze_map is the umaze maze's layout but AntMaze_Medium-v4 names the medium maze",
+        ),
+        (
+            "large-eval",
+            edited_antmaze("large-eval", |s, m| {
+                let mut e = s.clone();
+                e["id"] = "AntMaze_Large-v4".into();
+                e["kwargs"] = serde_json::json!({"reward_type": "sparse"});
+                m["eval_env_spec"] = Value::String(e.to_string());
+                assert!(umaze_map(s).is_array());
+            }),
+            "env_spec is the umaze maze (AntMaze_UMaze-v4) but eval_env_spec the large maze (AntMaze_Large-v4)",
+        ),
+        (
+            "one-cell",
+            edited_antmaze("one-cell", |s, _| {
+                s["kwargs"]["maze_map"] = serde_json::json!([[1, 1, 1], [1, 0, 1], [1, 1, 1]])
+            }),
+            "goal cell (1,1) is its only start cell",
+        ),
+        (
+            "open-border",
+            edited_antmaze("open-border", |s, _| {
+                s["kwargs"]["maze_map"] =
+                    serde_json::json!([[1, 1, 1, 1], [1, 0, 0, 0], [1, 1, 1, 1]])
+            }),
+            "border is open at row 1, column 3",
+        ),
+    ];
+    for (name, d, words) in &cases {
+        let e = fails(&dac(&["dataset", "info", d.to_str().unwrap()], &[]));
+        assert!(e.contains(words), "{name}: {e}");
+        let out = dir("minari_meta", "contradictions-runs").join(name);
+        let e = fails(&train(d, &out, &[]));
+        assert!(e.contains(words), "{name}: {e}");
+    }
+    // A layout of its own: accepted, the id's maze named.
+    let own = edited_antmaze("own-layout", |s, _| {
+        s["kwargs"]["maze_map"] =
+            serde_json::json!([[1, 1, 1, 1, 1, 1], [1, 0, 0, 0, 0, 1], [1, 1, 1, 1, 1, 1]])
+    });
+    let m = info(&own, &[]);
+    assert_eq!(m["antmaze"]["maze"], "umaze", "{m}");
+    assert_eq!(
+        m["antmaze"]["map"],
+        serde_json::json!(["######", "#....#", "######"])
+    );
+}

@@ -351,6 +351,70 @@ fn minari_pen_and_kitchen_folders_train_from_their_metadata() {
     assert!(t.contains("preset = \"pen-human\""), "{t}");
 }
 
+/// A copy of the Minari mixed kitchen whose metadata lists `tasks`.
+fn kitchen_with_tasks(d: &Path, name: &str, tasks: &[&str]) -> PathBuf {
+    let to = d.join(name);
+    std::fs::create_dir_all(to.join("data")).unwrap();
+    let from = minari_root().join("D4RL/kitchen/mixed-v2/data");
+    std::fs::copy(from.join("main_data.hdf5"), to.join("data/main_data.hdf5")).unwrap();
+    let text = std::fs::read_to_string(from.join("metadata.json")).unwrap();
+    let mut m: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let spec = m["env_spec"].as_str().unwrap();
+    let mut spec: serde_json::Value = serde_json::from_str(spec).unwrap();
+    spec["kwargs"]["tasks_to_complete"] = serde_json::json!(tasks);
+    m["env_spec"] = serde_json::Value::String(spec.to_string());
+    std::fs::write(to.join("data/metadata.json"), m.to_string()).unwrap();
+    to
+}
+
+/// `dataset info` and `train` judge a kitchen's task list with one check:
+/// a list whose observation size is not the file's is refused by both
+/// with the same words (info once said "sizes match" for it), and a task
+/// named twice is one task in both (gymnasium-robotics keeps a set).
+#[test]
+fn dataset_info_and_train_agree_on_a_kitchen_task_list() {
+    let d = dir("kitchen-tasks");
+    let cfg = small_config(&d);
+    let all = [
+        "microwave",
+        "kettle",
+        "bottom burner",
+        "top burner",
+        "light switch",
+        "slide cabinet",
+        "hinge cabinet",
+    ];
+    let seven = kitchen_with_tasks(&d, "seven", &all);
+    let info = fails(&dac(&["dataset", "info", seven.to_str().unwrap()], &[]));
+    let train = support::fails(&support::train_output(
+        &train_line(&seven, &cfg, &d.join("run-seven"), &[]),
+        &[],
+    ));
+    let words = "the dataset's observations have 83 entries, the run's environment";
+    assert!(info.contains(words) && info.contains("gives 93"), "{info}");
+    assert!(train.contains(words) && train.contains("gives 93"), "{train}");
+    assert!(!d.join("run-seven/config.toml").exists());
+
+    let twice = kitchen_with_tasks(
+        &d,
+        "twice",
+        &["microwave", "kettle", "kettle", "bottom burner", "light switch"],
+    );
+    let info = ok(&dac(&["dataset", "info", twice.to_str().unwrap()], &[]));
+    assert!(info.contains("sizes match"), "{info}");
+    let out = d.join("run-twice");
+    support::train_ok(&train_line(&twice, &cfg, &out, &[]));
+    let t = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(
+        t.contains(r#"tasks = ["microwave", "kettle", "bottom burner", "light switch"]"#),
+        "{t}"
+    );
+
+    let none = kitchen_with_tasks(&d, "none", &[]);
+    let info = fails(&dac(&["dataset", "info", none.to_str().unwrap()], &[]));
+    assert!(info.contains("tasks_to_complete is empty"), "{info}");
+}
+
 #[test]
 fn bad_pen_and_kitchen_input_fails_with_one_line() {
     let d = dir("bad");
