@@ -99,8 +99,11 @@ pub fn record(data: &[u8]) -> Vec<u8> {
 
 /// Checks the first `len` bytes of the event file `path` record by record
 /// (each record's length and data against their CRCs): an error naming the
-/// first damage, or the file being shorter than `len`.
-pub fn check_records(path: &Path, len: u64) -> Result<()> {
+/// first damage, or the file being shorter than `len`. Returns those
+/// bytes' [`crate::checksum::hex`], which a checkpoint records
+/// ([`prefix_hash`]) so a resumed run knows its own file from another
+/// run's intact one.
+pub fn check_records(path: &Path, len: u64) -> Result<String> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
     let len = usize::try_from(len).unwrap_or(usize::MAX);
     if bytes.len() < len {
@@ -131,7 +134,15 @@ pub fn check_records(path: &Path, len: u64) -> Result<()> {
         }
         at = end;
     }
-    Ok(())
+    Ok(crate::checksum::hex(&bytes[..len]))
+}
+
+/// The [`crate::checksum::hex`] of the first `len` bytes of `path` (the
+/// whole file when it is shorter).
+pub fn prefix_hash(path: &Path, len: u64) -> Result<String> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let len = usize::try_from(len).unwrap_or(usize::MAX).min(bytes.len());
+    Ok(crate::checksum::hex(&bytes[..len]))
 }
 
 /// How every event file's name starts.

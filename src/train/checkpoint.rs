@@ -82,8 +82,9 @@ pub struct EvalRow {
     pub tasks_completed: Option<f64>,
 }
 
-/// A float that JSON wrote as `null` (serde_json's NaN) reads back as NaN.
-fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+/// A float that JSON wrote as `null` (serde_json writes every non-finite
+/// float so) reads back as NaN.
+pub(crate) fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
     Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
@@ -177,6 +178,11 @@ pub struct LoopState {
     /// Bytes of the event file when the checkpoint was written.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub events_len: u64,
+    /// The hash of those bytes ([`crate::tboard::prefix_hash`]): a file of
+    /// the same name that another run wrote is not resumed (absent in
+    /// checkpoints written before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub events_hash: Option<String>,
 }
 
 /// The JSON side of a checkpoint.

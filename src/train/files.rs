@@ -22,9 +22,13 @@ use crate::task::Task;
 /// `summary.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
-    /// Mean normalised score of the last 5 evaluations (fewer if fewer).
+    /// Mean normalised score of the last 5 evaluations (fewer if fewer);
+    /// NaN (JSON `null`) for a task without scores.
+    #[serde(deserialize_with = "super::checkpoint::nan_if_null")]
     pub final_score: f64,
-    /// Best normalised score of any evaluation.
+    /// Best normalised score of any evaluation; NaN (JSON `null`) for a
+    /// task without scores or a run without evaluations.
+    #[serde(deserialize_with = "super::checkpoint::nan_if_null")]
     pub best_score: f64,
     /// Training steps done.
     pub steps: u64,
@@ -278,7 +282,9 @@ pub(crate) fn summary(
             .evals
             .iter()
             .map(|e| e.score)
-            .fold(f64::NEG_INFINITY, f64::max),
+            .filter(|s| !s.is_nan())
+            .reduce(f64::max)
+            .unwrap_or(f64::NAN),
         steps,
         wall_s: state.wall_s,
         updates_per_s: steps as f64 / state.wall_s.max(1e-9),
@@ -362,4 +368,32 @@ pub(crate) fn write_curve(
         ..CurvesFigure::default()
     };
     curves_figure(path, &fig)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A run without scores (NaN, which JSON writes as `null`) reads its
+    /// own `summary.json` back, as NaN.
+    #[test]
+    fn a_summary_without_scores_reads_back() {
+        let s = Summary {
+            final_score: f64::NAN,
+            best_score: f64::NAN,
+            steps: 10,
+            wall_s: 1.0,
+            updates_per_s: 10.0,
+            evaluations: 0,
+            env: Task::Bandit,
+            preset: "bandit".into(),
+            online: None,
+            datasets: vec![],
+        };
+        let text = serde_json::to_string(&s).unwrap();
+        assert!(text.contains(r#""final_score":null,"best_score":null"#), "{text}");
+        let back: Summary = serde_json::from_str(&text).unwrap();
+        assert!(back.final_score.is_nan() && back.best_score.is_nan());
+        assert_eq!(back.steps, 10);
+    }
 }

@@ -114,25 +114,43 @@ pub(super) fn resume_dataset(
 /// read), and a warning says what happened.
 pub(super) fn resume_events(out: &Path, state: &mut LoopState, quiet: bool) -> Result<EventFile> {
     let old = state.events_file.as_ref().map(|n| out.join(n));
+    // A file that cannot be resumed is kept aside under `<kind>-events.*`
+    // (a name TensorBoard does not read).
+    let set_aside = |p: &Path, kind: &str| -> Result<PathBuf> {
+        let name = p.file_name().map(|n| n.to_string_lossy().into_owned());
+        match name
+            .as_deref()
+            .and_then(|n| n.strip_prefix(crate::tboard::FILE_PREFIX))
+        {
+            Some(rest) => {
+                let aside = out.join(format!("{kind}-events.{rest}"));
+                std::fs::rename(p, &aside)
+                    .with_context(|| format!("moving {} aside", p.display()))?;
+                Ok(aside)
+            }
+            None => Ok(p.to_path_buf()),
+        }
+    };
     let problem = match &old {
         None => None,
         Some(p) if !p.exists() => Some(format!("{} is gone", p.display())),
         Some(p) => match crate::tboard::check_records(p, state.events_len) {
-            Ok(()) => return EventFile::resume(p.clone(), state.events_len),
-            Err(e) => {
-                let name = p.file_name().map(|n| n.to_string_lossy().into_owned());
-                let aside = name
-                    .as_deref()
-                    .and_then(|n| n.strip_prefix(crate::tboard::FILE_PREFIX))
-                    .map(|rest| out.join(format!("damaged-events.{rest}")));
-                if let Some(a) = &aside {
-                    std::fs::rename(p, a)
-                        .with_context(|| format!("moving {} aside", p.display()))?;
-                }
+            Ok(hash) if state.events_hash.as_ref().is_none_or(|h| *h == hash) => {
+                return EventFile::resume(p.clone(), state.events_len);
+            }
+            Ok(_) => {
+                let aside = set_aside(p, "foreign")?;
                 Some(format!(
-                    "{e:#} (kept as {})",
-                    aside.as_deref().unwrap_or(p).display()
+                    "{} is not the event file this run wrote (its first {} bytes differ from \
+                     the checkpoint's record of them; kept as {})",
+                    p.display(),
+                    state.events_len,
+                    aside.display()
                 ))
+            }
+            Err(e) => {
+                let aside = set_aside(p, "damaged")?;
+                Some(format!("{e:#} (kept as {})", aside.display()))
             }
         },
     };

@@ -495,6 +495,7 @@ fn evaluate_and_checkpoint(
     }
     if let Some(e) = &mut lp.events {
         lp.state.events_len = e.sync()?;
+        lp.state.events_hash = Some(crate::tboard::prefix_hash(e.path(), lp.state.events_len)?);
     }
     lp.state.online = lp.online.as_ref().map(Online::snapshot);
     let rows = lp.online.as_ref().map(|o| o.buffer.online_rows());

@@ -235,10 +235,11 @@ fn a_resume_without_its_event_file_rebuilds_it_from_the_csvs() {
     let d = support::dir("tensorboard", "lost");
     let data = support::hopper_dataset(&d, "hopper-medium-v2.hdf5");
     let cfg = small_config(&d);
-    // Gone, damaged in the middle, or never written (--no-tensorboard at
-    // the start): the resumed run's one event file holds the whole curve,
+    // Gone, damaged in the middle, replaced by another run's intact file
+    // of the same length, or never written (--no-tensorboard at the
+    // start): the resumed run's one event file holds the whole curve,
     // every scalar equal to its CSV row, and says why on stderr.
-    for case in ["gone", "damaged", "never"] {
+    for case in ["gone", "damaged", "foreign", "never"] {
         let out = d.join(case);
         let mut args = train_args(&data, &cfg, &out, 200, &[]);
         if case == "never" {
@@ -253,6 +254,14 @@ fn a_resume_without_its_event_file_rebuilds_it_from_the_csvs() {
                 let mid = b.len() / 2;
                 b[mid] ^= 0xff;
                 std::fs::write(&f, b).unwrap();
+            }
+            "foreign" => {
+                let other = d.join("other");
+                support::train_halted(&train_args(&data, &cfg, &other, 200, &["--seed", "1"]), 150);
+                let theirs = std::fs::read(event_file(&other)).unwrap();
+                let f = event_file(&out);
+                assert_eq!(theirs.len(), std::fs::read(&f).unwrap().len());
+                std::fs::write(&f, theirs).unwrap();
             }
             _ => {}
         }
@@ -280,6 +289,11 @@ fn a_resume_without_its_event_file_rebuilds_it_from_the_csvs() {
                     "{err}"
                 )
             }
+            "foreign" => assert!(
+                err.contains("is not the event file this run wrote")
+                    && err.contains("foreign-events."),
+                "{err}"
+            ),
             _ => assert!(!err.contains("warning"), "{err}"),
         }
         let ev = read(&event_file(&out), &d);
