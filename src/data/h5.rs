@@ -148,11 +148,17 @@ pub fn read_floats(ds: &hdf5::Dataset, what: &str) -> Result<Floats> {
     // The widest read (8 bytes) plus the f32 copy.
     check_declared(ds, what, 12)?;
     let shape = ds.shape();
-    let desc = ds
-        .dtype()
-        .and_then(|t| t.to_descriptor())
-        .map_err(|e| h5_error(what, e))?;
     let err = |e| h5_error(what, e);
+    let dtype = ds.dtype().map_err(err)?;
+    if is_float16(&dtype) {
+        // HDF5 converts half floats to f32 on reading (the descriptor
+        // has no 2-byte float).
+        return Ok(Floats {
+            shape,
+            data: ds.read_raw::<f32>().map_err(err)?,
+        });
+    }
+    let desc = dtype.to_descriptor().map_err(err)?;
     let data: Vec<f32> = match desc {
         TypeDescriptor::Float(FloatSize::U4) => ds.read_raw::<f32>().map_err(err)?,
         TypeDescriptor::Float(FloatSize::U8) => ds
@@ -236,6 +242,11 @@ pub fn read_matrix(group: &hdf5::Group, name: &str, what: &str) -> Result<(usize
     }
 }
 
+/// Whether `t` is a 2-byte float (numpy's float16, as h5py stores it).
+fn is_float16(t: &hdf5::Datatype) -> bool {
+    t.size() == 2 && t.to_descriptor().is_err() && t.conv_to::<f32>().is_some()
+}
+
 /// A short `dtype shape` description of a dataset for `dataset info`.
 pub fn describe(ds: &hdf5::Dataset) -> String {
     let dtype = match ds.dtype().and_then(|t| t.to_descriptor()) {
@@ -244,6 +255,7 @@ pub fn describe(ds: &hdf5::Dataset) -> String {
         Ok(TypeDescriptor::Boolean) => "bool".to_string(),
         Ok(TypeDescriptor::VarLenUnicode | TypeDescriptor::VarLenAscii) => "string".to_string(),
         Ok(d) => d.to_string(),
+        Err(_) if ds.dtype().is_ok_and(|t| is_float16(&t)) => "float16".to_string(),
         Err(_) => "?".to_string(),
     };
     format!("{dtype} {:?}", ds.shape())

@@ -145,6 +145,26 @@ pub const SIMULATED_IDS: &str = "Hopper-v4, Hopper-v5, Walker2d-v4, Walker2d-v5,
      HalfCheetah-v5, AntMaze_{UMaze,Medium,Large}[_Diverse_G|_Diverse_GR][Dense]-v4, \
      AdroitHandPen-v1, FrankaKitchen-v1";
 
+/// The message of metadata JSON that does not parse; Python's `json`
+/// writes non-finite floats as the bare words `NaN` and `Infinity`, which
+/// JSON does not have, so those are named.
+fn json_error(shown: &impl std::fmt::Display, text: &str, e: &serde_json::Error) -> String {
+    let line = text.lines().nth(e.line().saturating_sub(1)).unwrap_or("");
+    let at = line
+        .char_indices()
+        .nth(e.column().saturating_sub(1))
+        .map_or("", |(i, _)| &line[i..]);
+    let at = at.trim_start_matches('-');
+    match ["NaN", "Infinity"].into_iter().find(|w| at.starts_with(w)) {
+        Some(w) => format!(
+            "{shown}: line {}: {w} is not JSON (Python's json writes non-finite floats so); \
+             write a number, or null where the value may be absent",
+            e.line()
+        ),
+        None => format!("{shown}: not valid JSON ({e})"),
+    }
+}
+
 impl GymSpec {
     /// Reads an `EnvSpec` value: a JSON string (what Minari writes) or an
     /// object.
@@ -160,7 +180,13 @@ impl GymSpec {
         };
         let id = match o.get("id") {
             Some(Value::String(s)) if !s.is_empty() => s.clone(),
-            _ => return Err(format!("{what} has no environment id")),
+            None => return Err(format!("{what} has no environment id")),
+            Some(other) => {
+                return Err(format!(
+                    "{what}'s id is {other}, not an environment id (a string such as \
+                     \"Hopper-v5\")"
+                ));
+            }
         };
         let kwargs = match o.get("kwargs") {
             None | Some(Value::Null) => Map::new(),
@@ -566,8 +592,9 @@ impl MinariMetadata {
         let shown = file.display();
         let text =
             std::fs::read_to_string(file).map_err(|e| format!("{shown}: cannot read: {e}"))?;
-        let v: Value =
-            serde_json::from_str(&text).map_err(|e| format!("{shown}: not valid JSON ({e})"))?;
+        // A byte-order mark (some editors write one) is not JSON's.
+        let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
+        let v: Value = serde_json::from_str(text).map_err(|e| json_error(&shown, text, &e))?;
         let Value::Object(o) = v else {
             return Err(format!("{shown}: not a JSON object"));
         };

@@ -610,3 +610,37 @@ fn flags_are_zero_or_one_in_every_reader() {
         );
     }
 }
+
+/// float16 observations (numpy's half floats, as h5py stores them) are
+/// read as the f32 values they hold, and `dataset info` names the dtype
+/// (they were "Invalid size of float datatype").
+#[test]
+fn float16_observations_are_read() {
+    let mut raw = hopper_like();
+    raw.observations.iter_mut().for_each(|x| *x = *x * 0.013 + 0.001);
+    let p = write("f32.hdf5", &raw);
+    let half = tmp("f16.hdf5");
+    let py = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+    let script = "import h5py, numpy as np, sys\n\
+        src = h5py.File(sys.argv[1], 'r')\n\
+        with h5py.File(sys.argv[2], 'w') as f:\n\
+        \x20   for k in src:\n\
+        \x20       v = src[k][...]\n\
+        \x20       f[k] = v.astype(np.float16) if k == 'observations' else v\n";
+    let o = Command::new(py)
+        .args(["-c", script, p.to_str().unwrap(), half.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (ok, out, err) = info(&[half.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(out.contains("observations: float16 [12, 11]"), "{out}");
+    let a = data::load(&p).unwrap();
+    let b = data::load(&half).unwrap();
+    assert_eq!(a.observations.len(), b.observations.len());
+    for (x, y) in a.observations.iter().zip(&b.observations) {
+        // float16 holds 11 significant bits.
+        assert!((x - y).abs() <= x.abs() * 1e-3, "{x} {y}");
+    }
+    assert_ne!(a.observations, b.observations, "float16 rounds some value");
+}

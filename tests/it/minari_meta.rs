@@ -724,3 +724,44 @@ fn self_contradicting_antmaze_metadata_is_refused() {
         serde_json::json!(["######", "#....#", "######"])
     );
 }
+
+/// Metadata a hand or another tool wrote: a UTF-8 byte-order mark is
+/// read past; Python's bare `NaN` / `-Infinity` and an id that is not a
+/// string are one line each saying so.
+#[test]
+fn hand_written_metadata_gets_plain_answers() {
+    let write = |name: &str, text: &dyn Fn(&str) -> String| {
+        let d = copy_as("test/antmaze-umaze-random-v0", &format!("hand-{name}"), "data");
+        let p = d.join("data/metadata.json");
+        let t = std::fs::read_to_string(&p).unwrap();
+        std::fs::write(&p, text(&t)).unwrap();
+        d
+    };
+    let bom = write("bom", &|t| format!("\u{feff}{t}"));
+    assert_eq!(info(&bom, &[])["identity"]["env_id"], "AntMaze_UMaze-v4");
+    for (name, key, word) in [
+        ("nan", "ref_min_score", "NaN"),
+        ("inf", "ref_max_score", "-Infinity"),
+    ] {
+        let d = write(name, &|t: &str| {
+            let mut m: Value = serde_json::from_str(t).unwrap();
+            m[key] = Value::from(0.5);
+            serde_json::to_string_pretty(&m).unwrap().replace("0.5", word)
+        });
+        let e = fails(&dac(&["dataset", "info", d.to_str().unwrap()], &[]));
+        let bare = word.trim_start_matches('-');
+        assert!(
+            e.contains(&format!("{bare} is not JSON")) && e.contains("line "),
+            "{name}: {e}"
+        );
+    }
+    let id7 = write("id7", &|t| {
+        let mut m: Value = serde_json::from_str(t).unwrap();
+        let mut s: Value = serde_json::from_str(m["env_spec"].as_str().unwrap()).unwrap();
+        s["id"] = Value::from(7);
+        m["env_spec"] = Value::String(s.to_string());
+        m.to_string()
+    });
+    let e = fails(&dac(&["dataset", "info", id7.to_str().unwrap()], &[]));
+    assert!(e.contains("env_spec's id is 7, not an environment id"), "{e}");
+}
