@@ -14,6 +14,13 @@
 //! `dac train` children too. A cell whose folder is locked by a live
 //! process ([`crate::runlock`], e.g. an orphan of a sweep started before
 //! this rule) is not touched and is listed as failed, naming the pid.
+//!
+//! Two sweeps of one plan share the work: a worker claims a cell before
+//! touching it (a `flock` on `OUT/.sweep-claims/<cell>`, held while its
+//! child runs), so the second sweep never writes to a cell the first is
+//! running, not even its log. A cell claimed elsewhere is left for last;
+//! then the worker waits for the claim, and counts the cell as finished
+//! if the other sweep finished it (else runs it itself).
 
 use std::io::Write as _;
 use std::os::unix::process::CommandExt as _;
@@ -73,30 +80,49 @@ pub fn run(plan: &Plan, workers: usize) -> Result<()> {
     );
     let next = AtomicUsize::new(0);
     let failures: Mutex<Vec<String>> = Mutex::new(Vec::new());
+    // Cells another sweep had claimed, run (or found finished) last.
+    let elsewhere: Mutex<Vec<(usize, &Cell)>> = Mutex::new(Vec::new());
     let total = todo.len();
+    let claims = plan.out.join(CLAIMS);
+    std::fs::create_dir_all(&claims).with_context(|| format!("creating {}", claims.display()))?;
     std::thread::scope(|scope| {
         for _ in 0..workers.min(total) {
             scope.spawn(|| {
+                let report = |i: usize, cell: &Cell, outcome: Result<String>| match outcome {
+                    Ok(msg) => println!("[{}/{total}] {}: {msg}", i + 1, cell.name),
+                    Err(e) => {
+                        println!("[{}/{total}] {}: FAILED", i + 1, cell.name);
+                        failures
+                            .lock()
+                            .expect("no worker panics")
+                            .push(format!("{}: {e:#}", cell.name));
+                    }
+                };
                 loop {
                     let i = next.fetch_add(1, Ordering::SeqCst);
-                    let Some(&(cell, status)) = todo.get(i) else {
+                    let Some(&(cell, _)) = todo.get(i) else {
                         break;
                     };
-                    let what = match status {
-                        Status::Resume(s) => format!("resuming from step {s}"),
-                        _ => "starting".to_string(),
-                    };
-                    println!("[{}/{total}] {}: {what}", i + 1, cell.name);
-                    match run_cell(&exe, plan, cell, status) {
-                        Ok(msg) => println!("[{}/{total}] {}: {msg}", i + 1, cell.name),
-                        Err(e) => {
-                            println!("[{}/{total}] {}: FAILED", i + 1, cell.name);
-                            failures
-                                .lock()
-                                .expect("no worker panics")
-                                .push(format!("{}: {e:#}", cell.name));
+                    match Claim::try_take(&claims, cell) {
+                        Ok(Some(claim)) => report(i, cell, claimed(&exe, plan, cell, i, total, &claim)),
+                        Ok(None) => {
+                            println!(
+                                "[{}/{total}] {}: run by another sweep; left for last",
+                                i + 1,
+                                cell.name
+                            );
+                            elsewhere.lock().expect("no worker panics").push((i, cell));
                         }
+                        Err(e) => report(i, cell, Err(e)),
                     }
+                }
+                loop {
+                    let Some((i, cell)) = elsewhere.lock().expect("no worker panics").pop() else {
+                        break;
+                    };
+                    let outcome = Claim::wait(&claims, cell)
+                        .and_then(|claim| claimed(&exe, plan, cell, i, total, &claim));
+                    report(i, cell, outcome);
                 }
             });
         }
@@ -120,6 +146,62 @@ pub fn run(plan: &Plan, workers: usize) -> Result<()> {
         plan.out.display()
     );
     Ok(())
+}
+
+/// The folder of the claims, under the plan's output root.
+const CLAIMS: &str = ".sweep-claims";
+
+/// A sweep worker's claim on a cell: a `flock` on `OUT/.sweep-claims/<cell>`
+/// (the kernel's, so it goes with its process), holding the claimer's pid.
+struct Claim {
+    _file: std::fs::File,
+}
+
+impl Claim {
+    fn open(claims: &Path, cell: &Cell) -> Result<std::fs::File> {
+        let p = claims.join(&cell.name);
+        std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&p)
+            .with_context(|| format!("opening {}", p.display()))
+    }
+
+    /// The claim, or `None` when another sweep holds it.
+    fn try_take(claims: &Path, cell: &Cell) -> Result<Option<Claim>> {
+        let file = Claim::open(claims, cell)?;
+        match file.try_lock() {
+            Ok(()) => Ok(Some(Claim { _file: file })),
+            Err(std::fs::TryLockError::WouldBlock) => Ok(None),
+            Err(std::fs::TryLockError::Error(e)) => {
+                Err(e).with_context(|| format!("claiming {}", cell.name))
+            }
+        }
+    }
+
+    /// The claim, waiting for another sweep to let it go.
+    fn wait(claims: &Path, cell: &Cell) -> Result<Claim> {
+        let file = Claim::open(claims, cell)?;
+        file.lock()
+            .with_context(|| format!("waiting for the claim on {}", cell.name))?;
+        Ok(Claim { _file: file })
+    }
+}
+
+/// Runs a claimed cell from where it stands now (another sweep may have
+/// advanced or finished it since the plan was read).
+fn claimed(exe: &Path, plan: &Plan, cell: &Cell, i: usize, total: usize, _claim: &Claim) -> Result<String> {
+    let status = cell.status()?;
+    if status == Status::Finished {
+        return Ok("finished (by another sweep)".to_string());
+    }
+    let what = match status {
+        Status::Resume(s) => format!("resuming from step {s}"),
+        _ => "starting".to_string(),
+    };
+    println!("[{}/{total}] {}: {what}", i + 1, cell.name);
+    run_cell(exe, plan, cell, status)
 }
 
 /// Runs one cell to its end; the message says how it ended.

@@ -312,6 +312,7 @@ impl Plan {
             seeds: &seeds,
         };
         grid.check_size(files.len())?;
+        grid.check_distinct()?;
         let mut cells = Vec::new();
         for file in &files {
             grid.cells_of(file, &mut cells)?;
@@ -521,6 +522,30 @@ impl Grid<'_> {
                 if axes.is_empty() { "" } else { " x " },
                 axes.join(" x ")
             );
+        }
+        Ok(())
+    }
+
+    /// Fails when a list names one value twice (`rho = [1, 1.0]`, a preset
+    /// listed twice): its cells would be one run folder.
+    fn check_distinct(&self) -> Result<()> {
+        for (k, vals) in self.axes {
+            for (i, a) in vals.iter().enumerate() {
+                if let Some(b) = vals[..i].iter().find(|b| value_text(b) == value_text(a)) {
+                    bail!(
+                        "plan: `[dac] {k}` lists {} twice ({b} and {a}): each value of a list \
+                         is its own cells",
+                        value_text(a)
+                    );
+                }
+            }
+        }
+        for (i, p) in self.presets.iter().enumerate() {
+            if let Some(p) = p
+                && self.presets[..i].contains(&Some(p.clone()))
+            {
+                bail!("plan: `preset` lists {p} twice");
+            }
         }
         Ok(())
     }

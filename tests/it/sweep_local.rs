@@ -7,7 +7,7 @@
 use crate::support;
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Stdio};
 
 use dac::sweep::{Plan, Status, slurm};
 use dac::train::settings::{RunConfig, read_config};
@@ -250,6 +250,15 @@ fn bad_plans_fail_with_one_line_naming_the_problem() {
             "`seeds` lists a seed twice",
         ),
         (
+            format!("{base}[dac]\nrho = [1, 1.5, 1.0]\n"),
+            "`[dac] rho` lists 1 twice (1 and 1.0)",
+        ),
+        (
+            format!("{base}preset = [\"hopper-medium\", \"hopper-medium\"]\n"),
+            "`preset` lists hopper-medium twice",
+        ),
+
+        (
             base.replace("seeds = 2", "seeds = [1, -1]"),
             "`seeds` must be a list of non-negative",
         ),
@@ -403,9 +412,11 @@ fn local_sweep_skips_finished_resumes_checkpointed_and_restarts_the_rest() {
         out.contains("0 finished (skipped), 0 to resume, 4 to start; 2 workers"),
         "{out}"
     );
+    // The run folders, and the sweep's claims on them.
     let mut got: Vec<String> = std::fs::read_dir(d.join("runs"))
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n != ".sweep-claims")
         .collect();
     got.sort();
     assert_eq!(
@@ -796,4 +807,42 @@ fn the_shipped_antmaze_plan_is_the_papers_protocol() {
         48
     );
     assert!(out.contains("--env antmaze"), "{out}");
+}
+
+/// Two sweeps of one plan started together share the work: every cell is
+/// trained once (its log holds one `dac sweep` line), neither writes to a
+/// cell the other runs, and both exit 0 once every cell is finished.
+#[test]
+fn two_sweeps_of_one_plan_share_the_cells() {
+    let d = dir("sweep_local", "twice");
+    let data = hopper_dataset(&d, "hopper-medium-replay-v2.hdf5");
+    let plan_path = tiny_plan(&d, &[&data], "[1, 2]", "");
+    let plan = Plan::from_file(&plan_path).unwrap();
+    let p = plan_path.to_str().unwrap();
+    let start = || {
+        Command::new(env!("CARGO_BIN_EXE_dac"))
+            .args(["sweep", p, "--local", "1"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let (a, b) = (start(), start());
+    let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+    let (oa, ob) = (ok(&a), ok(&b));
+    for c in &plan.cells {
+        assert_eq!(c.status().unwrap(), Status::Finished, "{oa}\n{ob}");
+        let log = read(&c.log_file());
+        assert_eq!(
+            log.matches("== dac sweep --local: ").count(),
+            1,
+            "{}: {log}",
+            c.name
+        );
+        assert!(!log.contains("being written by"), "{log}");
+        // One sweep trained it; the other left it alone or found it done.
+        let trained = |o: &str| o.contains(&format!("{}: finished: final score", c.name));
+        assert!(trained(&oa) != trained(&ob), "{}:\n{oa}\n{ob}", c.name);
+    }
+    assert!(oa.contains("all 4 cells finished") && ob.contains("all 4 cells finished"));
 }
