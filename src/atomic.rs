@@ -194,8 +194,9 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 pub fn write_atomic_or_abort(path: &Path, bytes: &[u8], abort_midway: bool) -> Result<()> {
     use std::io::Write;
     write_atomic_with(path, |tmp| {
-        let mut f =
-            std::fs::File::create(tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        // Errors name the file being written, not its temporary.
+        let mut f = std::fs::File::create(tmp)
+            .with_context(|| format!("creating {} (as {})", path.display(), tmp.display()))?;
         if abort_midway {
             f.write_all(&bytes[..bytes.len() / 2])?;
             f.sync_all()?;
@@ -203,6 +204,6 @@ pub fn write_atomic_or_abort(path: &Path, bytes: &[u8], abort_midway: bool) -> R
             std::process::abort();
         }
         f.write_all(bytes)
-            .with_context(|| format!("writing {}", tmp.display()))
+            .with_context(|| format!("writing {}", path.display()))
     })
 }

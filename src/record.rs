@@ -207,6 +207,10 @@ struct Request {
     format: VideoFormat,
 }
 
+/// The fastest frame rate a GIF plays at everywhere: a delay of 2
+/// hundredths of a second (browsers play shorter delays as 10).
+pub const MAX_GIF_FPS: u32 = 50;
+
 /// Checks the options that need no run: size, episodes, fps, and the
 /// format against `--out`'s extension.
 fn check_request(args: &RecordArgs) -> Result<Request> {
@@ -248,6 +252,14 @@ fn check_request(args: &RecordArgs) -> Result<Request> {
             out.display(),
             named.extension(),
             format.extension()
+        );
+    }
+    if format == VideoFormat::Gif && args.fps > MAX_GIF_FPS {
+        bail!(
+            "--fps {}: a GIF plays at most {MAX_GIF_FPS} frames per second (its frame delays are \
+             hundredths of a second, and viewers slow delays under 0.02 s down to 0.1 s): \
+             --fps {MAX_GIF_FPS} or less, or an mp4",
+            args.fps
         );
     }
     if format == VideoFormat::Mp4 && (width % 2 == 1 || height % 2 == 1) {
@@ -424,6 +436,14 @@ pub fn record(args: &RecordArgs) -> Result<Recording> {
         remove_dead_temporaries(&p)?;
     }
     println!("{estimate}");
+    let played = req.format.played_fps(args.fps);
+    if played != f64::from(args.fps) {
+        println!(
+            "note: a GIF's frame delays are hundredths of a second, so --fps {} plays at {played:.2} \
+             frames per second (exactly: 1, 2, 4, 5, 10, 20, 25 or 50)",
+            args.fps
+        );
+    }
     let film = Film {
         label: run_label(&cfg.run.dataset, task),
         step,
@@ -439,7 +459,7 @@ pub fn record(args: &RecordArgs) -> Result<Recording> {
     let acting = Acting::of(&ck.agent);
     let mut episodes = Vec::with_capacity(seeds.len());
     let mut frames = 0usize;
-    let write_video = |tmp: &Path| -> Result<()> {
+    let mut write_video = |tmp: &Path| -> Result<()> {
         let mut video = VideoWriter::create(tmp, req.format, req.width, req.height, args.fps)?;
         for (k, &seed) in seeds.iter().enumerate() {
             episodes.push(film.episode(
@@ -454,10 +474,16 @@ pub fn record(args: &RecordArgs) -> Result<Recording> {
         frames = video.finish()?;
         Ok(())
     };
+    // Errors name the video, not its temporary file.
+    let shown = out.display().to_string();
+    let named = |tmp: &Path| {
+        let t = tmp.display().to_string();
+        write_video(tmp).map_err(|e| anyhow::anyhow!("{}", format!("{e:#}").replace(&t, &shown)))
+    };
     if replace {
-        write_atomic_keeping_extension(&out, write_video)?;
+        write_atomic_keeping_extension(&out, named)?;
     } else {
-        write_new_keeping_extension(&out, write_video)?;
+        write_new_keeping_extension(&out, named)?;
     }
     let rec = Recording {
         run: dir.clone(),

@@ -225,8 +225,9 @@ impl EventFile {
 
     /// Flushes to disk and returns the length.
     pub fn sync(&mut self) -> Result<u64> {
-        self.file.sync_data()?;
-        Ok(self.file.metadata()?.len())
+        let what = || format!("writing {}", self.path.display());
+        self.file.sync_data().with_context(what)?;
+        Ok(self.file.metadata().with_context(what)?.len())
     }
 }
 

@@ -185,7 +185,11 @@ pub fn summarize(
         check_task(&view, t).map_err(|e| anyhow!("{p}: {e}"))?;
         // The metadata's environment fixes the size exactly (a kitchen's
         // depends on its task list): the check `train` makes.
-        if let Some(sim) = id.eval.as_ref().filter(|s| id.from_metadata && s.task() == t) {
+        if let Some(sim) = id
+            .eval
+            .as_ref()
+            .filter(|s| id.from_metadata && s.task() == t)
+        {
             sim.check_obs_dim(view.obs_dim)
                 .map_err(|e| anyhow!("{p}: {e}"))?;
         }

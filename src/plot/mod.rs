@@ -182,9 +182,23 @@ fn atomic_figure(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<
         std::fs::create_dir_all(dir)
             .with_context(|| format!("creating directory {} for a figure", dir.display()))?;
     }
-    crate::atomic::write_atomic_keeping_extension(path, draw).map_err(|e| {
-        // The temporary name means nothing to the user: name the figure.
-        anyhow!("{}: {e:#}", path.display())
+    // The temporary name means nothing to the user: name the figure.
+    let shown = path.display().to_string();
+    let named = |tmp: &Path| {
+        draw(tmp).map_err(|e| {
+            anyhow!(
+                "{}",
+                format!("{e:#}").replace(&tmp.display().to_string(), &shown)
+            )
+        })
+    };
+    crate::atomic::write_atomic_keeping_extension(path, named).map_err(|e| {
+        let text = format!("{e:#}");
+        if text.contains(&shown) {
+            anyhow!(text)
+        } else {
+            anyhow!("{shown}: {text}")
+        }
     })
 }
 
@@ -211,7 +225,15 @@ fn canvas(path: &Path, size: (u32, u32)) -> Result<DrawingArea<BitMapBackend<'_>
 
 /// Turns a plotters error into a one-line error naming the figure.
 fn draw_err(path: &Path, e: impl std::fmt::Display) -> anyhow::Error {
-    anyhow!("drawing figure {}: {e}", path.display())
+    let text = e.to_string();
+    // plotters shows a failed write of the PNG as the Debug form of the
+    // image crate's I/O error; its message is the quoted text in it.
+    if let Some(io) = text.split_once("IoError(").map(|(_, rest)| rest)
+        && let Some(msg) = io.split('"').nth(1)
+    {
+        return anyhow!("writing figure {}: {msg}", path.display());
+    }
+    anyhow!("drawing figure {}: {text}", path.display())
 }
 
 /// Compact tick label: `0`, `0.25`, `1500`, `20k`, `1.5M`, `1e-4`.

@@ -72,6 +72,15 @@ fn gif_delay(fps: u32) -> u16 {
     (100.0 / f64::from(fps.max(1))).round().clamp(1.0, 65535.0) as u16
 }
 
+/// A GIF encoder's error: its I/O error itself (whose message the
+/// encoder's would repeat), else the encoder's message.
+fn gif_error(e: gif::EncodingError) -> anyhow::Error {
+    match e {
+        gif::EncodingError::Io(io) => anyhow::Error::new(io),
+        other => anyhow!("{other}"),
+    }
+}
+
 /// The message when `--format mp4` finds no ffmpeg.
 pub const NO_FFMPEG_HINT: &str = "an mp4 needs ffmpeg on PATH (Debian's package ffmpeg; \
      `bash scripts/setup.sh --tests` installs it); a GIF needs nothing";
@@ -84,6 +93,8 @@ enum Sink {
     Mp4 {
         child: Child,
         stdin: Option<ChildStdin>,
+        /// The file ffmpeg writes, for messages.
+        path: String,
     },
 }
 
@@ -129,9 +140,13 @@ impl VideoWriter {
                         let mut frame = gif::Frame::from_rgb_speed(w, h, &rgb, 10);
                         frame.delay = delay;
                         enc.write_frame(&frame)
+                            .map_err(gif_error)
                             .with_context(|| format!("writing a frame of {what}"))?;
                     }
-                    let mut out = enc.into_inner().context("finishing the GIF")?;
+                    let mut out = enc
+                        .into_inner()
+                        .map_err(anyhow::Error::new)
+                        .with_context(|| format!("finishing {what}"))?;
                     out.flush().with_context(|| format!("writing {what}"))?;
                     Ok(())
                 });
@@ -163,7 +178,11 @@ impl VideoWriter {
                         _ => anyhow!("starting ffmpeg: {e}"),
                     })?;
                 let stdin = child.stdin.take();
-                Sink::Mp4 { child, stdin }
+                Sink::Mp4 {
+                    child,
+                    stdin,
+                    path: path.display().to_string(),
+                }
             }
         };
         Ok(VideoWriter {
@@ -199,12 +218,12 @@ impl VideoWriter {
                     bail!("the GIF encoder stopped");
                 }
             }
-            Sink::Mp4 { child, stdin } => {
+            Sink::Mp4 { child, stdin, path } => {
                 let pipe = stdin.as_mut().expect("ffmpeg's input");
                 if pipe.write_all(rgb).is_err() {
                     drop(stdin.take());
                     let out = child.wait_with_output_stderr();
-                    bail!("ffmpeg stopped: {out}");
+                    bail!("ffmpeg stopped writing {path}: {out}");
                 }
             }
         }
@@ -226,12 +245,12 @@ impl VideoWriter {
                     w.join().map_err(|_| anyhow!("the GIF encoder stopped"))??;
                 }
             }
-            Sink::Mp4 { child, stdin } => {
+            Sink::Mp4 { child, stdin, path } => {
                 drop(stdin.take());
                 let status = child.wait().context("waiting for ffmpeg")?;
                 if !status.success() {
                     let err = child.wait_with_output_stderr();
-                    bail!("ffmpeg failed ({status}): {err}");
+                    bail!("ffmpeg failed writing {path} ({status}): {err}");
                 }
             }
         }
@@ -250,7 +269,7 @@ impl Drop for VideoWriter {
                     let _ = w.join();
                 }
             }
-            Sink::Mp4 { child, stdin } => {
+            Sink::Mp4 { child, stdin, .. } => {
                 if stdin.take().is_some() {
                     let _ = child.kill();
                 }

@@ -104,7 +104,9 @@ pub fn run(plan: &Plan, workers: usize) -> Result<()> {
                         break;
                     };
                     match Claim::try_take(&claims, cell) {
-                        Ok(Some(claim)) => report(i, cell, claimed(&exe, plan, cell, i, total, &claim)),
+                        Ok(Some(claim)) => {
+                            report(i, cell, claimed(&exe, plan, cell, i, total, &claim))
+                        }
                         Ok(None) => {
                             println!(
                                 "[{}/{total}] {}: run by another sweep; left for last",
@@ -191,7 +193,14 @@ impl Claim {
 
 /// Runs a claimed cell from where it stands now (another sweep may have
 /// advanced or finished it since the plan was read).
-fn claimed(exe: &Path, plan: &Plan, cell: &Cell, i: usize, total: usize, _claim: &Claim) -> Result<String> {
+fn claimed(
+    exe: &Path,
+    plan: &Plan,
+    cell: &Cell,
+    i: usize,
+    total: usize,
+    _claim: &Claim,
+) -> Result<String> {
     let status = cell.status()?;
     if status == Status::Finished {
         return Ok("finished (by another sweep)".to_string());

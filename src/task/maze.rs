@@ -393,9 +393,12 @@ impl AntMazeSpec {
                 return Err("the maze map has no goal or no start cell".into());
             }
             let (rows, cols) = map.shape();
-            if let Some((i, j)) = (0..rows)
-                .flat_map(|i| (0..cols).map(move |j| (i, j)))
-                .find(|&(i, j)| (i == 0 || j == 0 || i + 1 == rows || j + 1 == cols) && !map.is_wall(i, j))
+            if let Some((i, j)) =
+                (0..rows)
+                    .flat_map(|i| (0..cols).map(move |j| (i, j)))
+                    .find(|&(i, j)| {
+                        (i == 0 || j == 0 || i + 1 == rows || j + 1 == cols) && !map.is_wall(i, j)
+                    })
             {
                 return Err(format!(
                     "the maze map's border is open at row {i}, column {j} (the ant could walk \

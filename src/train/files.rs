@@ -218,7 +218,8 @@ impl Csv {
     pub(crate) fn create(path: PathBuf, header: &str) -> Result<Csv> {
         let mut file =
             std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
-        file.write_all(header.as_bytes())?;
+        file.write_all(header.as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?;
         Ok(Csv { file, path })
     }
 
@@ -237,8 +238,9 @@ impl Csv {
 
     /// Flushes to disk and returns the length.
     pub(crate) fn sync(&mut self) -> Result<u64> {
-        self.file.sync_data()?;
-        Ok(self.file.metadata()?.len())
+        let what = || format!("writing {}", self.path.display());
+        self.file.sync_data().with_context(what)?;
+        Ok(self.file.metadata().with_context(what)?.len())
     }
 }
 
@@ -391,7 +393,10 @@ mod tests {
             datasets: vec![],
         };
         let text = serde_json::to_string(&s).unwrap();
-        assert!(text.contains(r#""final_score":null,"best_score":null"#), "{text}");
+        assert!(
+            text.contains(r#""final_score":null,"best_score":null"#),
+            "{text}"
+        );
         let back: Summary = serde_json::from_str(&text).unwrap();
         assert!(back.final_score.is_nan() && back.best_score.is_nan());
         assert_eq!(back.steps, 10);

@@ -617,7 +617,9 @@ fn flags_are_zero_or_one_in_every_reader() {
 #[test]
 fn float16_observations_are_read() {
     let mut raw = hopper_like();
-    raw.observations.iter_mut().for_each(|x| *x = *x * 0.013 + 0.001);
+    raw.observations
+        .iter_mut()
+        .for_each(|x| *x = *x * 0.013 + 0.001);
     let p = write("f32.hdf5", &raw);
     let half = tmp("f16.hdf5");
     let py = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");

@@ -22,6 +22,7 @@ mod data_cli;
 mod data_parity;
 mod data_view;
 mod denoised_chain;
+mod disk_full;
 mod env_bandit;
 mod env_mujoco;
 mod env_parity;

@@ -653,7 +653,11 @@ fn sweep_plans_take_the_task_from_the_metadata() {
 /// A copy of Minari's umaze test data whose metadata `edit` changes (the
 /// env_spec as a JSON value, and the whole metadata).
 fn edited_antmaze(name: &str, edit: impl Fn(&mut Value, &mut Value)) -> PathBuf {
-    let d = copy_as("test/antmaze-umaze-random-v0", &format!("contradictions-{name}"), "data");
+    let d = copy_as(
+        "test/antmaze-umaze-random-v0",
+        &format!("contradictions-{name}"),
+        "data",
+    );
     let p = d.join("data/metadata.json");
     let mut m: Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
     let mut spec: Value = serde_json::from_str(m["env_spec"].as_str().unwrap()).unwrap();
@@ -731,7 +735,11 @@ fn self_contradicting_antmaze_metadata_is_refused() {
 #[test]
 fn hand_written_metadata_gets_plain_answers() {
     let write = |name: &str, text: &dyn Fn(&str) -> String| {
-        let d = copy_as("test/antmaze-umaze-random-v0", &format!("hand-{name}"), "data");
+        let d = copy_as(
+            "test/antmaze-umaze-random-v0",
+            &format!("hand-{name}"),
+            "data",
+        );
         let p = d.join("data/metadata.json");
         let t = std::fs::read_to_string(&p).unwrap();
         std::fs::write(&p, text(&t)).unwrap();
@@ -746,7 +754,9 @@ fn hand_written_metadata_gets_plain_answers() {
         let d = write(name, &|t: &str| {
             let mut m: Value = serde_json::from_str(t).unwrap();
             m[key] = Value::from(0.5);
-            serde_json::to_string_pretty(&m).unwrap().replace("0.5", word)
+            serde_json::to_string_pretty(&m)
+                .unwrap()
+                .replace("0.5", word)
         });
         let e = fails(&dac(&["dataset", "info", d.to_str().unwrap()], &[]));
         let bare = word.trim_start_matches('-');
@@ -763,5 +773,8 @@ fn hand_written_metadata_gets_plain_answers() {
         m.to_string()
     });
     let e = fails(&dac(&["dataset", "info", id7.to_str().unwrap()], &[]));
-    assert!(e.contains("env_spec's id is 7, not an environment id"), "{e}");
+    assert!(
+        e.contains("env_spec's id is 7, not an environment id"),
+        "{e}"
+    );
 }

@@ -392,13 +392,22 @@ fn dataset_info_and_train_agree_on_a_kitchen_task_list() {
     ));
     let words = "the dataset's observations have 83 entries, the run's environment";
     assert!(info.contains(words) && info.contains("gives 93"), "{info}");
-    assert!(train.contains(words) && train.contains("gives 93"), "{train}");
+    assert!(
+        train.contains(words) && train.contains("gives 93"),
+        "{train}"
+    );
     assert!(!d.join("run-seven/config.toml").exists());
 
     let twice = kitchen_with_tasks(
         &d,
         "twice",
-        &["microwave", "kettle", "kettle", "bottom burner", "light switch"],
+        &[
+            "microwave",
+            "kettle",
+            "kettle",
+            "bottom burner",
+            "light switch",
+        ],
     );
     let info = ok(&dac(&["dataset", "info", twice.to_str().unwrap()], &[]));
     assert!(info.contains("sizes match"), "{info}");

@@ -641,6 +641,10 @@ fn record_bounds_its_work_and_stops_cleanly_on_sigterm() {
             vec!["--episodes", "20", "--size", "4096x4096"],
             "fewer --episodes or a smaller --size",
         ),
+        (
+            vec!["--fps", "60"],
+            "--fps 60: a GIF plays at most 50 frames per second",
+        ),
     ] {
         let mut a = vec!["--run", s, "--out", o];
         a.extend_from_slice(&args);
@@ -681,4 +685,36 @@ fn record_bounds_its_work_and_stops_cleanly_on_sigterm() {
     assert!(!out.exists());
     assert!(!d.join("v.json").exists());
     assert!(temporaries(&d).is_empty(), "{:?}", temporaries(&d));
+}
+
+/// A GIF asked for a rate its hundredths of a second cannot hold says the
+/// rate it plays at, and records that rate in its sidecar.
+#[test]
+fn a_gif_says_the_rate_it_plays_at() {
+    let run = hopper_run();
+    let out = support::dir("record", "rate").join("v.gif");
+    let stdout = support::ok(&record(
+        &[
+            "--run",
+            run.to_str().unwrap(),
+            "--size",
+            "64x48",
+            "--episodes",
+            "1",
+            "--fps",
+            "30",
+            "--threads",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &[],
+    ));
+    assert!(
+        stdout.contains("--fps 30 plays at 33.33 frames per second"),
+        "{stdout}"
+    );
+    let rec: Recording =
+        serde_json::from_slice(&std::fs::read(out.with_extension("json")).unwrap()).unwrap();
+    assert_eq!((rec.fps, rec.played_fps), (30, 100.0 / 3.0));
 }

@@ -257,7 +257,6 @@ fn bad_plans_fail_with_one_line_naming_the_problem() {
             format!("{base}preset = [\"hopper-medium\", \"hopper-medium\"]\n"),
             "`preset` lists hopper-medium twice",
         ),
-
         (
             base.replace("seeds = 2", "seeds = [1, -1]"),
             "`seeds` must be a list of non-negative",
