@@ -298,6 +298,7 @@ class DAC:
         eval_env: Any = None,
         finetune_at: Optional[int] = None,
         buffer_size: Optional[int] = None,
+        reward_shaping: Optional[str] = None,
     ) -> dict:
         """`dac train` on `dataset` for `n_steps` updates, evaluating (and
         checkpointing) every `eval_every` steps (default: n_steps // 10)
@@ -309,13 +310,18 @@ class DAC:
         a dataset of another task (`env="custom"`) needs. `finetune_at=K`
         fine-tunes online from update K on (docs/ALGORITHM.md section 9,
         `dac train --finetune-at`) in that environment, with a buffer of
-        `buffer_size` rows. `callback(step)` runs after each evaluation.
+        `buffer_size` rows. `reward_shaping` is the rule of the dataset's
+        rewards (`iql_locomotion`, the task's default, `antmaze_minus_one`,
+        `antmaze_scaled`, `antmaze_minus_quarter`, `antmaze_x100` or
+        `none`; `dac train --reward-shaping`). `callback(step)` runs after
+        each evaluation.
         Returns the history: {"metrics": metrics.csv rows, "eval": eval.csv
         rows, "online": online.csv rows}. Ctrl-C stops the run at its next
         step and raises KeyboardInterrupt; every checkpoint on disk is
         whole."""
         for step in self.fitter(
-            dataset, n_steps, eval_every, eval_episodes, log_every, log_dir, eval_env, finetune_at, buffer_size
+            dataset, n_steps, eval_every, eval_episodes, log_every, log_dir, eval_env, finetune_at, buffer_size,
+            reward_shaping,
         ):
             if callback is not None:
                 callback(step)
@@ -332,6 +338,7 @@ class DAC:
         eval_env: Any = None,
         finetune_at: Optional[int] = None,
         buffer_size: Optional[int] = None,
+        reward_shaping: Optional[str] = None,
     ):
         """`fit` as a generator: yields the step after every evaluation (the
         model then holds that step's checkpoint: predict, evaluate or stop
@@ -352,7 +359,7 @@ class DAC:
         envs = None if eval_env is None else _env_factory(eval_env)
         self._inner.fit_begin(
             dataset._inner, int(n_steps), Path(log_dir), int(eval_every), int(eval_episodes), int(log_every),
-            finetune_at, buffer_size, envs,
+            finetune_at, buffer_size, envs, reward_shaping,
         )
         finished = False
         while not finished:

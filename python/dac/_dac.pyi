@@ -65,6 +65,7 @@ class Learner:
         finetune_at: Optional[int] = None,
         buffer_size: Optional[int] = None,
         envs: Optional[Callable[[int], list[Any]]] = None,
+        reward_shaping: Optional[str] = None,
     ) -> None: ...
     def fit_next(self) -> tuple[int, bool]: ...
     @staticmethod

@@ -42,9 +42,31 @@ create_exception!(
     "An error of dac's Rust core (the CLI's message)."
 );
 
-/// The CLI's one-line message of an error.
+/// The CLI's one-line message of an error, in the Python API's words
+/// ([`python_words`]).
 fn line(e: &anyhow::Error) -> String {
-    format!("{e:#}")
+    python_words(&format!("{e:#}"))
+}
+
+/// A core message with the command line's flags named as the Python API
+/// names them: `--env X` is `env="X"`, `--preset` `preset=`, `--out`
+/// `log_dir`, `--reward-shaping` `reward_shaping=`; advice to `--resume`
+/// points to `DAC.load`.
+fn python_words(msg: &str) -> String {
+    let mut s = msg.replace(
+        "pass --resume to continue it, or choose another --out",
+        "choose another log_dir (DAC.load(log_dir) reads the run there)",
+    );
+    for (flag, key) in [
+        ("--reward-shaping", "reward_shaping"),
+        ("--preset ", "preset="),
+        ("--env ", "env="),
+        ("--out DIR", "log_dir"),
+        ("--out", "log_dir"),
+    ] {
+        s = s.replace(flag, key);
+    }
+    s
 }
 
 fn dac_err(e: anyhow::Error) -> PyErr {
@@ -55,17 +77,47 @@ fn value_err(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
-/// A fresh folder under the system's temporary directory.
-fn temp_folder(kind: &str) -> PyResult<PathBuf> {
-    static N: AtomicU64 = AtomicU64::new(0);
-    let d = std::env::temp_dir().join(format!(
-        "dac-{kind}-{}-{}",
-        std::process::id(),
-        N.fetch_add(1, Ordering::Relaxed)
-    ));
-    std::fs::create_dir_all(&d)
-        .map_err(|e| DacError::new_err(format!("creating {}: {e}", d.display())))?;
-    Ok(d)
+/// A fresh folder `dac-<kind>-<pid>-<n>` under the system's temporary
+/// directory, removed when dropped. Folders of processes that are gone
+/// (killed before they could remove theirs) are removed when a new one is
+/// made.
+struct TempFolder(PathBuf);
+
+impl TempFolder {
+    fn new(kind: &str) -> PyResult<TempFolder> {
+        static N: AtomicU64 = AtomicU64::new(0);
+        let root = std::env::temp_dir();
+        let prefix = format!("dac-{kind}-");
+        if let Ok(entries) = std::fs::read_dir(&root) {
+            for e in entries.flatten() {
+                let name = e.file_name().to_string_lossy().into_owned();
+                let pid = name
+                    .strip_prefix(&prefix)
+                    .and_then(|rest| rest.split('-').next())
+                    .and_then(|p| p.parse::<u32>().ok());
+                if let Some(pid) = pid
+                    && pid != std::process::id()
+                    && !Path::new(&format!("/proc/{pid}")).exists()
+                {
+                    let _ = std::fs::remove_dir_all(e.path());
+                }
+            }
+        }
+        let d = root.join(format!(
+            "{prefix}{}-{}",
+            std::process::id(),
+            N.fetch_add(1, Ordering::Relaxed)
+        ));
+        std::fs::create_dir_all(&d)
+            .map_err(|e| DacError::new_err(format!("creating {}: {e}", d.display())))?;
+        Ok(TempFolder(d))
+    }
+}
+
+impl Drop for TempFolder {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }
 
 /// A Python environment as a [`dac::env::Env`]: `adapter` is the package's
@@ -277,6 +329,9 @@ fn env_maker(make: Py<PyAny>, task: Task) -> EnvMaker {
 #[pyclass(module = "dac._dac", frozen)]
 struct Dataset {
     path: PathBuf,
+    /// The temporary folder `from_arrays` wrote the file into, removed
+    /// when the last dataset and model using it are gone.
+    temp: Option<Arc<TempFolder>>,
     env: Option<String>,
     /// The pen's or kitchen's rules (`d4rl`, `gym-v1`), when given.
     flavour: Option<String>,
@@ -303,6 +358,7 @@ impl Dataset {
             obs_dim: raw.obs_dim,
             act_dim: raw.act_dim,
             path,
+            temp: None,
             env,
             flavour: None,
         })
@@ -384,13 +440,22 @@ impl Dataset {
                 )));
             }
         }
-        let dir = match folder {
+        if name.is_empty() || name == "." || name == ".." || name.contains(['/', '\\', '\0']) {
+            return Err(value_err(format!(
+                "name: {name:?} must be a plain file name (no '/' or '..'): the file is \
+                 folder/<name>.hdf5"
+            )));
+        }
+        let (dir, temp) = match folder {
             Some(d) => {
                 std::fs::create_dir_all(&d)
                     .map_err(|e| DacError::new_err(format!("creating {}: {e}", d.display())))?;
-                d
+                (d, None)
             }
-            None => temp_folder("arrays")?,
+            None => {
+                let t = TempFolder::new("arrays")?;
+                (t.0.clone(), Some(Arc::new(t)))
+            }
         };
         let path = dir.join(format!("{name}.hdf5"));
         let extras = Extras {
@@ -401,6 +466,7 @@ impl Dataset {
             .map_err(dac_err)?;
         Ok(Dataset {
             path,
+            temp,
             env,
             flavour: None,
             rows: n,
@@ -419,6 +485,7 @@ impl Dataset {
         }
         Ok(Dataset {
             path: self.path.clone(),
+            temp: self.temp.clone(),
             env: self.env.clone(),
             flavour: Some(flavour),
             rows: self.rows,
@@ -544,6 +611,9 @@ struct Learner {
     rng: Rng,
     /// The worker threads acting runs on (`threads`, as a run's pool).
     pool: Arc<rayon::ThreadPool>,
+    /// The temporary folder of the arrays the model trains on, kept while
+    /// the model lives ([`TempFolder`]).
+    data_folder: Option<Arc<TempFolder>>,
 }
 
 /// The acting threads: `threads` workers (default: all cores), the calling
@@ -666,6 +736,7 @@ impl Learner {
             fitting: None,
             rng: Rng::new(seed ^ 0x9e37_79b9),
             pool: pool(threads)?,
+            data_folder: None,
         })
     }
 
@@ -673,7 +744,7 @@ impl Learner {
     /// [`Learner::fit_next`] trains to the next evaluation). `envs`, a
     /// callable `make(n) -> [adapter, ...]`, replaces dac's simulators for
     /// the evaluations and the fine-tuning.
-    #[pyo3(signature = (dataset, n_steps, out, eval_every, eval_episodes, log_every, finetune_at=None, buffer_size=None, envs=None))]
+    #[pyo3(signature = (dataset, n_steps, out, eval_every, eval_episodes, log_every, finetune_at=None, buffer_size=None, envs=None, reward_shaping=None))]
     #[allow(clippy::too_many_arguments)]
     fn fit_begin(
         &mut self,
@@ -686,7 +757,14 @@ impl Learner {
         finetune_at: Option<u64>,
         buffer_size: Option<usize>,
         envs: Option<Py<PyAny>>,
+        reward_shaping: Option<String>,
     ) -> PyResult<()> {
+        let reward_shaping = reward_shaping
+            .map(|r| {
+                r.parse::<dac::data::RewardShaping>()
+                    .map_err(|e| value_err(format!("reward_shaping: {}", line(&e))))
+            })
+            .transpose()?;
         let protocol = ProtocolArgs {
             steps: Some(n_steps),
             eval_every: Some(eval_every),
@@ -705,6 +783,7 @@ impl Learner {
             .and_then(Task::parse)
             .unwrap_or(Task::Custom);
         self.fitting = None; // an earlier one, abandoned, stops here
+        self.data_folder = dataset.temp.clone();
         let cancel = Arc::new(AtomicBool::new(false));
         let (tx, rx) = std::sync::mpsc::channel();
         let (go_tx, go_rx) = std::sync::mpsc::sync_channel::<()>(0);
@@ -734,6 +813,7 @@ impl Learner {
             overrides: (!self.overrides.is_empty()).then(|| self.overrides.clone()),
             quiet: true,
             envs: envs.map(|m| env_maker(m, task)),
+            reward_shaping,
             on_eval: Some(hook),
             cancel: Some(cancel.clone()),
             ..TrainArgs::default()
@@ -890,6 +970,7 @@ impl Learner {
             fitting: None,
             rng: Rng::new(seed ^ 0x9e37_79b9),
             pool: pool(None)?,
+            data_folder: None,
         })
     }
 

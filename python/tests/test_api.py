@@ -268,3 +268,55 @@ def test_a_kitchen_dataset_in_the_gym_flavour(tmp_path):
     assert 'flavour = "gym-v1"' in cfg and "obs_dim = 81" in cfg
     with pytest.raises(ValueError, match="unknown flavour 'gym-v9'"):
         dac.Dataset.from_arrays(**cols, env="kitchen", name="x", folder=tmp_path, flavour="gym-v9")
+
+
+def test_python_errors_and_files_speak_python(tmp_path, hopper_file, cli_run, monkeypatch):
+    import gc
+    import os
+    import tempfile
+
+    cols = rollouts(60, seed=3)
+    # A name is a file name in `folder`, never a path out of it.
+    for bad in ("../../x", "a/b", ".."):
+        with pytest.raises(ValueError, match="must be a plain file name"):
+            dac.Dataset.from_arrays(**cols, env="hopper", name=bad, folder=tmp_path / "in")
+    assert not (tmp_path / "x.hdf5").exists() and not (tmp_path.parent / "x.hdf5").exists()
+
+    # The temporary folder of arrays lives as long as the dataset and the
+    # model trained on it, and one a killed process left is cleaned up.
+    root = tmp_path / "tmp"
+    root.mkdir()
+    monkeypatch.setenv("TMPDIR", str(root))
+    tempfile.tempdir = None
+    dead = root / "dac-arrays-999999999-0"
+    dead.mkdir()
+    ds = dac.Dataset.from_arrays(**cols, env="hopper")
+    assert not dead.exists()
+    folder = Path(ds.path).parent
+    assert folder.parent == root and folder.is_dir()
+    m = dac.DAC(seed=0, threads=1, **SMALL)
+    m.fit(ds, n_steps=20, eval_every=20, eval_episodes=1, log_every=10, log_dir=tmp_path / "run")
+    del ds
+    gc.collect()
+    assert folder.is_dir(), "the model still trains on it"
+    del m
+    gc.collect()
+    assert not folder.exists()
+    tempfile.tempdir = None
+
+    # The rule of the rewards, and the CLI's flags in Python's words.
+    m = dac.DAC(seed=0, threads=1, **SMALL)
+    m.fit(dac.Dataset.from_file(hopper_file), n_steps=20, eval_every=20, eval_episodes=1, log_every=10,
+          log_dir=tmp_path / "none", reward_shaping="none")
+    assert 'reward_shaping = "none"' in (tmp_path / "none" / "config.toml").read_text()
+    with pytest.raises(ValueError, match="reward_shaping: unknown"):
+        dac.DAC(**SMALL).fit(dac.Dataset.from_file(hopper_file), n_steps=20, reward_shaping="scaled")
+    with pytest.raises(dac.DacError) as e:
+        dac.DAC(seed=0, threads=1, **SMALL).fit(dac.Dataset.from_file(hopper_file), n_steps=20,
+                                                log_dir=cli_run)
+    assert "choose another log_dir" in str(e.value) and "--" not in str(e.value)
+    with pytest.raises(dac.DacError) as e:
+        dac.DAC(preset="walker2d-medium", **SMALL).fit(dac.Dataset.from_file(hopper_file, env="hopper"),
+                                                       n_steps=20, log_dir=tmp_path / "w")
+    assert "preset=walker2d-medium is for another task than env=hopper" in str(e.value), str(e.value)
+    assert os.path.isdir(cli_run)
