@@ -65,19 +65,7 @@ def main():
     args = ap.parse_args()
     if args.checkpoint and args.checkpoint_every % args.log_every:
         ap.error("--checkpoint-every must be a multiple of --log-every")
-    import jax
-
-    jax.config.update("jax_platforms", "cpu")
-    np.random.seed(args.seed)
-    ds, tune = their_dataset(args.checkout, args.file)
-    ds.rewards = tune(ds.rewards)
-    DACLearner, _ = load_learner(args.checkout)
-    learner = DACLearner(
-        ds.observations[:1], ds.actions[:1], seed=args.seed, lr_decay_steps=args.steps,
-        num_qs=10, num_q_samples=10, num_action_samples=10, T=5, Q_guidance="soft", q_tar="lcb",
-        actor_lr=3e-4, critic_lr=3e-4, hidden_dims=(256, 256, 256), clip_grad_norm=1.0, discount=0.99,
-        ema_tau=0.005, update_ema_every=5, step_start_ema=1000, **PRESETS[args.preset],
-    )
+    learner, ds = build_learner(args)
     start, wall0 = 0, 0.0
     if args.checkpoint and os.path.exists(args.checkpoint):
         start, wall0 = restore(args.checkpoint, learner, ds, args)
@@ -98,6 +86,26 @@ def main():
             window = {k: [] for k in NAMES}
         if args.checkpoint and (i % args.checkpoint_every == 0 or i == args.steps):
             save(args.checkpoint, learner, ds, args, i, time.time() - t0)
+
+
+def build_learner(args):
+    """Their dataset of `args.file` (rewards shaped, numpy seeded with
+    `args.seed` first, as their main.py does) and their learner with the
+    preset's settings: the state of a fresh run."""
+    import jax
+
+    jax.config.update("jax_platforms", "cpu")
+    np.random.seed(args.seed)
+    ds, tune = their_dataset(args.checkout, args.file)
+    ds.rewards = tune(ds.rewards)
+    DACLearner, _ = load_learner(args.checkout)
+    learner = DACLearner(
+        ds.observations[:1], ds.actions[:1], seed=args.seed, lr_decay_steps=args.steps,
+        num_qs=10, num_q_samples=10, num_action_samples=10, T=5, Q_guidance="soft", q_tar="lcb",
+        actor_lr=3e-4, critic_lr=3e-4, hidden_dims=(256, 256, 256), clip_grad_norm=1.0, discount=0.99,
+        ema_tau=0.005, update_ema_every=5, step_start_ema=1000, **PRESETS[args.preset],
+    )
+    return learner, ds
 
 
 # The learner's attributes that its update changes; the rest is fixed by
