@@ -185,6 +185,21 @@ unsafe fn run_at<'a>(
     unsafe { std::slice::from_raw_parts(p.offset(i as isize * rs + j as isize * cs), len) }
 }
 
+/// Sizes a packing buffer to `len` words of panels `width` wide with `kp`
+/// pairs each, without clearing it: the packers write every entry of the
+/// matrix, so only the last panel's `width - last` entries past the matrix
+/// (`last` > 0 when the last panel is partial) are zeroed here. (Zeroing
+/// the whole buffer first cost as much memory traffic as the packing.)
+fn size_for_packing(out: &mut Vec<u32>, len: usize, kp: usize, width: usize, last: usize) {
+    out.resize(len, 0);
+    if last > 0 {
+        let start = len - kp * width;
+        for p in 0..kp {
+            out[start + p * width + last..start + (p + 1) * width].fill(0);
+        }
+    }
+}
+
 /// Packs `a` (`m x k`) into panels of [`MR`] rows: panel `q`, pair `p`,
 /// row `r` at `(q K + p) MR + r` holds `pair(a[q MR + r, 2p], a[.., 2p+1])`,
 /// zero past the matrix.
@@ -192,8 +207,7 @@ fn pack_lhs(a: MatRef<'_, f32>, pairs: Pairs, out: &mut Vec<u32>, run: &mut Vec<
     let (m, k) = (a.nrows(), a.ncols());
     let kp = k.div_ceil(2);
     let panels = m.div_ceil(MR);
-    out.clear();
-    out.resize(panels * kp * MR, 0);
+    size_for_packing(out, panels * kp * MR, kp, MR, m % MR);
     #[cfg(target_arch = "x86_64")]
     // SAFETY: `vector` only on CPUs with the features; `out` sized above.
     if pairs.vector && unsafe { avx::pack_lhs(a, out, run) } {
@@ -248,8 +262,7 @@ fn pack_rhs(b: MatRef<'_, f32>, pairs: Pairs, out: &mut Vec<u32>, run: &mut Vec<
     let (k, n) = (b.nrows(), b.ncols());
     let kp = k.div_ceil(2);
     let panels = n.div_ceil(NR);
-    out.clear();
-    out.resize(panels * kp * NR, 0);
+    size_for_packing(out, panels * kp * NR, kp, NR, n % NR);
     #[cfg(target_arch = "x86_64")]
     // SAFETY: as in `pack_lhs`.
     if pairs.vector && unsafe { avx::pack_rhs(b, out, run) } {
@@ -479,7 +492,7 @@ mod avx {
     ///
     /// # Safety
     /// The CPU has AVX-512F/BW and AVX512_BF16; `out` is sized as
-    /// `pack_lhs` sizes it and zeroed.
+    /// `pack_lhs` sizes it, its padding zeroed.
     #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
     pub(super) unsafe fn pack_lhs(
         a: faer::MatRef<'_, f32>,
