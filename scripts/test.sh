@@ -9,5 +9,7 @@ bash scripts/setup.sh --tests
 # the suite still runs; that test then fails under CI=true and skips otherwise.
 bash scripts/slurm-up.sh || echo "test.sh: scripts/slurm-up.sh failed (see above)" >&2
 cargo test --release --all-targets
+# The examples in the docs (cargo test --all-targets does not run them).
+cargo test --release --doc
 # The Python API's tests (python/tests), against the binary just built.
 .venv/bin/python -m pytest -q python/tests

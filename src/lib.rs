@@ -25,6 +25,9 @@
 //!
 //! Floor 2:
 //! - [`data`]: D4RL and Minari files, the Q-learning view, batches (section 6).
+//! - [`env`]: environments: the bandit, the MuJoCo locomotion tasks, AntMaze in
+//!   its D4RL and gymnasium-robotics flavours (section 10), the scripted navigator,
+//!   Adroit pen and Franka Kitchen (section 12).
 //! - [`nn`]: layers, MLPs, tape-free backprop, Adam and friends.
 //!
 //! Floor 3:
@@ -36,20 +39,16 @@
 //! - [`sac`]: online SAC on the same engine.
 //!
 //! Floor 5:
-//! - [`env`]: environments: the bandit, the MuJoCo locomotion tasks, AntMaze in
-//!   its D4RL and gymnasium-robotics flavours (section 10), the scripted navigator,
-//!   Adroit pen and Franka Kitchen (section 12).
-//!
-//! Floor 6:
 //! - [`train`]: `dac train` and `dac eval`: the protocol of section 7, checkpoints,
 //!   online fine-tuning (section 9).
 //!
-//! Floor 7:
+//! Floor 6:
 //! - [`collect`]: `dac collect`: D4RL-style datasets from SAC runs and the antmaze navigator.
 //! - [`record`]: `dac record`: videos of a run's policy in its MuJoCo task.
+//! - [`replay`]: `dac dataset replay`: a dataset's transitions against the simulator.
 //! - [`sweep`]: `dac sweep`: grids of runs, locally or on Slurm.
 //!
-//! Floor 8:
+//! Floor 7:
 //! - [`report`]: `dac report`: the results table of run folders.
 
 // Floor 0.
@@ -68,6 +67,7 @@ pub mod tboard;
 
 // Floor 2.
 pub mod data;
+pub mod env;
 pub mod nn;
 
 // Floor 3.
@@ -79,15 +79,13 @@ pub mod bandit;
 pub mod sac;
 
 // Floor 5.
-pub mod env;
-
-// Floor 6.
 pub mod train;
 
-// Floor 7.
+// Floor 6.
 pub mod collect;
 pub mod record;
+pub mod replay;
 pub mod sweep;
 
-// Floor 8.
+// Floor 7.
 pub mod report;

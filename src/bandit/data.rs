@@ -15,17 +15,8 @@
 //! [0, 1.1] and shifted by (-0.8, -0.2). Every point is clipped to [-1, 1].
 //! A batch is 128 distinct rows drawn uniformly.
 
+use crate::env::bandit::{REWARD_NOISE, true_reward};
 use crate::tensor::Rng;
-
-/// The point the reward is centred on.
-pub const REWARD_CENTRE: [f64; 2] = [0.4, -0.4];
-/// Standard deviation of the reward noise.
-pub const REWARD_NOISE: f64 = 0.5;
-
-/// The noise-free reward -||a - (0.4, -0.4)||.
-pub fn true_reward(a: [f64; 2]) -> f64 {
-    -((a[0] - REWARD_CENTRE[0]).powi(2) + (a[1] - REWARD_CENTRE[1]).powi(2)).sqrt()
-}
 
 /// `n` evenly spaced points from `lo` to `hi`, `hi` included or not
 /// (numpy's `linspace` with `endpoint`).

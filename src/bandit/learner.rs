@@ -6,11 +6,12 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::data::{BanditData, DistinctRows, true_reward};
+use super::data::{BanditData, DistinctRows};
 use crate::dac::Agent;
 use crate::dac::bc::DiffusionBc;
 use crate::dac::config::{DacConfig, Guidance};
 use crate::data::Batch;
+use crate::env::bandit::true_reward;
 use crate::plot::Grid;
 use crate::tensor::{Rng, Tensor};
 

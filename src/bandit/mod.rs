@@ -13,5 +13,5 @@ pub mod data;
 pub mod learner;
 
 pub use command::{BANDIT_SAMPLES, BanditOpts, BanditReport, FigureLayout, bandit};
-pub use data::{BanditData, REWARD_CENTRE, REWARD_NOISE, true_reward};
+pub use data::BanditData;
 pub use learner::{LEARNERS, Learner, LearnerResult, train_learner};

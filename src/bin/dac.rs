@@ -49,7 +49,7 @@ enum DatasetCmd {
     Data(dac::data::cli::DatasetCommand),
     /// Replay a file's recorded states in dac's simulator (each version) and
     /// report how closely its next observations and rewards are reproduced.
-    Replay(dac::env::replay::ReplayArgs),
+    Replay(dac::replay::ReplayArgs),
 }
 
 #[derive(clap::Args)]
@@ -138,7 +138,7 @@ fn main() -> ExitCode {
         } => dac::data::cli::run(&cmd),
         Cmd::Dataset {
             cmd: DatasetCmd::Replay(a),
-        } => dac::env::replay::run(&a),
+        } => dac::replay::run(&a),
         Cmd::Train(a) => dac::train::train(&dac::train::TrainArgs {
             progress: true,
             ..a

@@ -11,8 +11,17 @@
 use anyhow::{Result, bail};
 
 use super::{Env, EnvSnapshot, Step, Task, check_action};
-use crate::bandit::data::{REWARD_NOISE, true_reward};
 use crate::tensor::Rng;
+
+/// The point the reward is centred on.
+pub const REWARD_CENTRE: [f64; 2] = [0.4, -0.4];
+/// Standard deviation of the reward noise.
+pub const REWARD_NOISE: f64 = 0.5;
+
+/// The noise-free reward -||a - (0.4, -0.4)||.
+pub fn true_reward(a: [f64; 2]) -> f64 {
+    -((a[0] - REWARD_CENTRE[0]).powi(2) + (a[1] - REWARD_CENTRE[1]).powi(2)).sqrt()
+}
 
 /// The 2-D bandit environment.
 #[derive(Clone, Debug)]

@@ -21,7 +21,8 @@
 //! thread or several:
 //!
 //! ```no_run
-//! use dac::env::{Task, make_envs};
+//! use dac::env::make_envs;
+//! use dac::task::Task;
 //! # fn main() -> anyhow::Result<()> {
 //! let mut envs = make_envs(Task::Hopper, 10)?;
 //! let mut obs: Vec<Vec<f64>> = envs.iter_mut().zip(0u64..).map(|(e, s)| e.reset(s)).collect();
@@ -48,13 +49,12 @@ pub mod mujoco;
 pub mod navigator;
 pub mod pen;
 pub mod render;
-pub mod replay;
 
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
 use crate::task::manipulation::{KITCHEN_COMPLETE_TASKS, KitchenSpec, ManipFlavour, PenSpec};
-use crate::task::{EnvVersion, SimSpec, Task};
+use crate::task::{SimSpec, Task};
 use crate::tensor::Rng;
 pub use antmaze::AntMaze;
 pub use bandit::Bandit;

@@ -193,8 +193,6 @@ pub fn train_until(args: &TrainArgs) -> Result<Trained> {
     finish(&out, &cfg, &lp, args.quiet).map(Trained::Finished)
 }
 
-/// The run folder, its settings (new or from `config.toml` on `--resume`)
-/// and the dataset's Q-learning view, with the sizes set from the data.
 /// The files a start writes before its first checkpoint; a folder holding
 /// only these (and no checkpoint) is a start that failed or was killed,
 /// and a new start clears them and begins again.

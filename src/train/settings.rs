@@ -449,7 +449,14 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
         Some(Task::Custom) => Task::Custom,
         _ => resolve_task(&dataset, &id, args.env.as_deref())?,
     };
-    let antmaze = resolve_antmaze_run(&dataset, &id, env, args)?;
+    let antmaze = resolve_antmaze_run(
+        &dataset,
+        &id,
+        env,
+        args.maze.as_deref(),
+        args.antmaze_flavour.as_deref(),
+        args.preset.as_deref(),
+    )?;
     let (pen, kitchen) = resolve_manip(
         &dataset,
         &id,

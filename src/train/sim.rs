@@ -11,7 +11,6 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 
-use super::settings::TrainArgs;
 use crate::task::manipulation::{KITCHEN_COMPLETE_TASKS, KitchenSpec, ManipFlavour, PenSpec};
 use crate::task::names::{identify_manipulation, preset_key};
 use crate::task::{AntMazeSpec, DatasetIdentity, EnvVersion, Flavour, Maze, SimSpec, Task};
@@ -176,21 +175,18 @@ pub(crate) fn resolve_antmaze_run(
     dataset: &Path,
     id: &DatasetIdentity,
     env: Task,
-    args: &TrainArgs,
+    maze: Option<&str>,
+    flavour: Option<&str>,
+    preset: Option<&str>,
 ) -> Result<Option<AntMazeSpec>> {
     if env != Task::Antmaze {
-        if args.maze.is_some() || args.antmaze_flavour.is_some() {
+        if maze.is_some() || flavour.is_some() {
             bail!("--maze and --antmaze-flavour are for --env antmaze");
         }
         return Ok(None);
     }
-    let spec = resolve_antmaze(
-        dataset,
-        id,
-        args.maze.as_deref(),
-        args.antmaze_flavour.as_deref(),
-    )?;
-    if let Some(p) = args.preset.as_deref().and_then(preset_key)
+    let spec = resolve_antmaze(dataset, id, maze, flavour)?;
+    if let Some(p) = preset.and_then(preset_key)
         && p.starts_with("antmaze-")
         && !p.starts_with(&format!("antmaze-{}", spec.maze))
     {

@@ -14,7 +14,8 @@ use std::path::PathBuf;
 use std::process::Command;
 
 use dac::bandit::data::{DistinctRows, centres};
-use dac::bandit::{BanditData, BanditOpts, FigureLayout, bandit, true_reward};
+use dac::bandit::{BanditData, BanditOpts, FigureLayout, bandit};
+use dac::env::bandit::true_reward;
 use dac::dac::bc::DiffusionBc;
 use dac::dac::config::{DacConfig, Guidance};
 use dac::nn::optim::Schedule;

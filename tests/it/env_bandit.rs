@@ -1,6 +1,6 @@
 //! The 2-D bandit of docs/ALGORITHM.md section 8: reward, noise, one-step episodes.
 
-use dac::bandit::data::{REWARD_CENTRE, true_reward};
+use dac::env::bandit::{REWARD_CENTRE, true_reward};
 use dac::env::make_env;
 use dac::task::Task;
 

@@ -1,7 +1,8 @@
 //! The house rules `src/lib.rs` states, checked on the source: a module
 //! imports only modules on lower floors; nothing is re-exported from
-//! another module or under another name; no source file grows past about
-//! 700 lines without saying why at its top.
+//! another module or under another name; no source file grows past 720
+//! lines without saying why at its top (the Rust core's `src/` and the
+//! Python face's `python/src/`); `env` stands below the algorithm.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -126,6 +127,9 @@ fn the_floor_check_sees_a_wrong_import() {
     );
     assert_eq!(named, ["tensor", "train"]);
     assert!(floors["train"] > floors["data"]);
+    // The environments use no part of the algorithm: they stand below it,
+    // beside the data (the bandit's reward is the environment's own).
+    assert!(floors["env"] < floors["dac"] && floors["env"] <= floors["data"]);
     assert_eq!(
         named_modules("    let x = crate::dac::Agent::new();", &floors),
         ["dac"]
@@ -158,7 +162,9 @@ fn nothing_is_re_exported_from_elsewhere_or_renamed() {
 
 #[test]
 fn long_source_files_say_why() {
-    let mut stack = vec![src()];
+    let python = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/src");
+    assert!(python.join("lib.rs").is_file());
+    let mut stack = vec![src(), python];
     let mut bad = Vec::new();
     while let Some(d) = stack.pop() {
         for e in std::fs::read_dir(&d).unwrap().flatten() {

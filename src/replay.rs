@@ -29,9 +29,10 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
-use super::{Env, EnvVersion, SimSpec, Task, make_sim_envs};
 use crate::data::d4rl::{RawDataset, read_states};
 use crate::data::{self, Format};
+use crate::env::{Env, make_sim_envs};
+use crate::task::{EnvVersion, SimSpec, Task};
 use crate::tensor::Rng;
 
 /// Arguments of `dac dataset replay`.
