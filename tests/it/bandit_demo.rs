@@ -15,9 +15,9 @@ use std::process::Command;
 
 use dac::bandit::data::{DistinctRows, centres};
 use dac::bandit::{BanditData, BanditOpts, FigureLayout, bandit};
-use dac::env::bandit::true_reward;
 use dac::dac::bc::DiffusionBc;
 use dac::dac::config::{DacConfig, Guidance};
+use dac::env::bandit::true_reward;
 use dac::nn::optim::Schedule;
 use dac::tensor::{Rng, Tensor};
 use serde_json::Value;

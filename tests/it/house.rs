@@ -183,3 +183,44 @@ fn long_source_files_say_why() {
     }
     assert!(bad.is_empty(), "{}", bad.join("\n"));
 }
+
+/// Every relative link and image of the Markdown files (README, the
+/// guide, BENCHMARKS, ALGORITHM, the scripts' READMEs) names a file that
+/// exists, relative to the file it is in.
+#[test]
+fn every_relative_link_in_the_docs_resolves() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut files = vec![root.join("README.md"), root.join("BENCHMARKS.md")];
+    let mut stack = vec![root.join("docs"), root.join("scripts")];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.extension().is_some_and(|x| x == "md") {
+                files.push(p);
+            }
+        }
+    }
+    assert!(files.len() > 10, "{files:?}");
+    let mut bad = Vec::new();
+    for f in &files {
+        let text = std::fs::read_to_string(f).unwrap();
+        for (n, line) in text.lines().enumerate() {
+            let mut rest = line;
+            while let Some(i) = rest.find("](") {
+                let after = &rest[i + 2..];
+                let Some(j) = after.find(')') else { break };
+                let target = after[..j].split('#').next().unwrap_or("");
+                rest = &after[j..];
+                if target.is_empty() || target.contains("://") || target.starts_with("mailto:") {
+                    continue;
+                }
+                if !f.parent().unwrap().join(target).exists() {
+                    bad.push(format!("{}:{}: {target}", f.display(), n + 1));
+                }
+            }
+        }
+    }
+    assert!(bad.is_empty(), "{}", bad.join("\n"));
+}
