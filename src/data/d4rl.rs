@@ -132,7 +132,12 @@ pub const STORED_NEXT_KEY: &str = "next_observations_stored";
 
 /// Reads a D4RL-layout file.
 pub fn load(path: &Path) -> Result<RawDataset> {
-    let file = h5::open(path)?;
+    read(&h5::open(path)?, path)
+}
+
+/// Reads the D4RL-layout file `file`, opened from `path` (named in
+/// errors).
+pub fn read(file: &hdf5::File, path: &Path) -> Result<RawDataset> {
     let p = path.display();
     let key = |k: &str| format!("{p}: key '{k}'");
 

@@ -96,7 +96,12 @@ pub fn is_minari(file: &hdf5::File) -> bool {
 /// Reads a Minari dataset (folder or `main_data.hdf5`).
 pub fn load(path: &Path) -> Result<RawDataset> {
     let path = data_file(path);
-    let file = h5::open(&path)?;
+    read(&h5::open(&path)?, &path)
+}
+
+/// Reads the Minari data file `file`, opened from `path` (its
+/// `main_data.hdf5`, named in errors).
+pub fn read(file: &hdf5::File, path: &Path) -> Result<RawDataset> {
     let p = path.display().to_string();
     let names = file.member_names().map_err(|e| h5::h5_error(&p, e))?;
     let mut episodes: Vec<(u64, String)> = names

@@ -71,11 +71,15 @@ pub fn identify(path: &Path) -> Result<crate::task::DatasetIdentity> {
     crate::task::identify(path, meta.as_ref()).map_err(|e| anyhow::anyhow!(e))
 }
 
-/// Reads a D4RL file or a Minari dataset, whichever `path` is.
+/// Reads a D4RL file or a Minari dataset, whichever `path` is, opening
+/// the HDF5 file once.
 pub fn load(path: &Path) -> Result<RawDataset> {
-    match detect_format(path)? {
-        Format::D4rl => d4rl::load(path),
-        Format::Minari => minari::load(path),
+    let data = minari::data_file(path);
+    let f = h5::open(&data)?;
+    if minari::is_minari(&f) {
+        minari::read(&f, &data)
+    } else {
+        d4rl::read(&f, path)
     }
 }
 

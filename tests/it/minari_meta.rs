@@ -442,7 +442,20 @@ fn recorded_file(path: &Path, sim: &SimSpec, rows: usize, f64_states: bool) {
     };
     data::d4rl::write(path, &raw, &extras).unwrap();
     if f64_states {
-        let f = hdf5::File::open_rw(path).unwrap();
+        // A `dac` child another test spawns while this file was open
+        // inherits its descriptor and HDF5 lock until it exits: wait.
+        let mut tries = 0;
+        let f = loop {
+            match hdf5::File::open_rw(path) {
+                Ok(f) => break f,
+                Err(e) if tries < 100 => {
+                    tries += 1;
+                    let _ = e;
+                    std::thread::sleep(std::time::Duration::from_millis(100));
+                }
+                Err(e) => panic!("{}: {e}", path.display()),
+            }
+        };
         let infos = f.group("infos").unwrap();
         for (name, v, c) in [("qpos", &qpos, nq), ("qvel", &qvel, nv)] {
             infos.unlink(name).unwrap();
