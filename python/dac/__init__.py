@@ -27,7 +27,8 @@ import numpy as np
 from . import _dac
 from ._dac import DEFAULT_MAX_EPISODE_STEPS, MAX_EPISODE_STEPS, DacError
 
-__all__ = ["DAC", "Dataset", "DacError", "eval_seeds"]
+__all__ = ["DAC", "Dataset", "DacError", "eval_seeds", "__version__"]
+__version__: str = _dac.__version__
 
 eval_seeds = _dac.eval_seeds
 
@@ -269,6 +270,8 @@ class DAC:
     `DacConfig` key (`hidden=64`, `rho=1.5`, ...): unknown keys and bad
     values raise ValueError naming the key."""
 
+    __slots__ = ("_inner",)
+
     def __init__(
         self,
         preset: Optional[str] = None,
@@ -277,6 +280,15 @@ class DAC:
         **settings: Any,
     ) -> None:
         self._inner = _dac.Learner(preset, seed, threads, settings)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        # A setting set as an attribute would change nothing: say so.
+        if name != "_inner":
+            raise AttributeError(
+                f"DAC.{name} cannot be set: settings are given when the model is made "
+                f"(DAC({name}=...)); a trained model's settings are its own"
+            )
+        object.__setattr__(self, name, value)
 
     @staticmethod
     def load(path: "str | os.PathLike[str]") -> "DAC":

@@ -10,6 +10,8 @@ import numpy.typing as npt
 MAX_EPISODE_STEPS: int
 DEFAULT_MAX_EPISODE_STEPS: int
 
+__version__: str
+
 class DacError(Exception):
     """An error of dac's Rust core, with the CLI's one-line message."""
 

@@ -7,8 +7,9 @@ use pyo3::create_exception;
 use pyo3::exceptions::{PyException, PyKeyboardInterrupt, PyValueError};
 use pyo3::prelude::*;
 
+// Shown as `dac.DacError`, where users catch it.
 create_exception!(
-    _dac,
+    dac,
     DacError,
     PyException,
     "An error of dac's Rust core (the CLI's message)."

@@ -40,6 +40,8 @@ fn _dac(m: &Bound<'_, PyModule>) -> PyResult<()> {
     // (no page faults and zeroing on every update's activations).
     dac::runtime::keep_freed_memory();
     m.add("DacError", m.py().get_type::<DacError>())?;
+    // The crate's version: `dac --version` prints the same.
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("MAX_EPISODE_STEPS", dac::task::MAX_EPISODE_STEPS)?;
     m.add(
         "DEFAULT_MAX_EPISODE_STEPS",

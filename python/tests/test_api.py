@@ -320,3 +320,14 @@ def test_python_errors_and_files_speak_python(tmp_path, hopper_file, cli_run, mo
                                                        n_steps=20, log_dir=tmp_path / "w")
     assert "preset=walker2d-medium is for another task than env=hopper" in str(e.value), str(e.value)
     assert os.path.isdir(cli_run)
+
+
+def test_version_attributes_and_the_error_name(hopper_file):
+    assert dac.__version__ == run_dac("--version").stdout.split()[-1]
+    m = dac.DAC(hidden=16)
+    with pytest.raises(AttributeError, match=r"DAC\(hidden=...\)"):
+        m.hidden = 32
+    assert dac.DacError.__module__ == "dac" and dac.DacError.__name__ == "DacError"
+    with pytest.raises(dac.DacError) as e:
+        dac.DAC().predict(np.zeros((1, 11), np.float32))
+    assert type(e.value).__module__ + "." + type(e.value).__name__ == "dac.DacError"
