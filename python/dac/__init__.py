@@ -413,11 +413,19 @@ class DAC:
         and .json, latest) that `DAC.load` and `dac train --resume` read."""
         self._inner.save(Path(path))
 
-    def predict(self, observations: Any) -> np.ndarray:
-        """Actions (B, act_dim) for states (B, obs_dim) by the acting rule:
-        N_a candidates from the diffusion policy, the argmax of the target
-        critics' mean Q; clipped to [-1, 1]."""
-        return self._inner.predict(_float_rows("observations", _as_batch(observations), 2))
+    def predict(self, observations: Any, deterministic: bool = True, seed: Optional[int] = None) -> np.ndarray:
+        """Actions (B, act_dim) for states (B, obs_dim) by DAC's acting
+        rule: N_a candidates from the diffusion policy, the one with the
+        highest mean Q of the target critics; clipped to [-1, 1].
+
+        Deterministic by default: each state's candidates are drawn from a
+        generator seeded by `seed` (default 0) and the state itself, so a
+        state gets the same action in every call, batch, thread count and
+        reload of the model. `deterministic=False` is the rule as the
+        evaluation runs it, drawing from the model's own generator (or one
+        seeded `seed`), so repeated calls differ."""
+        rows = _float_rows("observations", _as_batch(observations), 2)
+        return self._inner.predict(rows, bool(deterministic), None if seed is None else int(seed))
 
     def sample(self, observations: Any, n: int = 1) -> np.ndarray:
         """`n` raw diffusion samples per state: (B, n, act_dim)."""

@@ -459,18 +459,32 @@ impl Learner {
 
     /// Actions for a batch of states: the acting rule (N_a candidates, the
     /// argmax of the target ensemble's mean Q), clipped to [-1, 1].
+    #[pyo3(signature = (obs, deterministic=true, seed=None))]
     fn predict<'py>(
         &mut self,
         py: Python<'py>,
         obs: PyReadonlyArray2<'py, f32>,
+        deterministic: bool,
+        seed: Option<u64>,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let m = self.model.as_ref().ok_or_else(|| {
             DacError::new_err("the model is not trained: call fit() or DAC.load(dir) first")
         })?;
         let s = tensor(&obs, "observations", m.cfg.dac.obs_dim)?;
-        let rng = &mut self.rng;
         let pool = &self.pool;
-        let a = py.detach(|| pool.install(|| m.act(&s, rng)));
+        let a = match (deterministic, seed) {
+            (true, seed) => {
+                py.detach(|| pool.install(|| m.act_deterministic(&s, seed.unwrap_or(0))))
+            }
+            (false, Some(seed)) => {
+                let mut rng = Rng::new(seed);
+                py.detach(|| pool.install(|| m.act(&s, &mut rng)))
+            }
+            (false, None) => {
+                let rng = &mut self.rng;
+                py.detach(|| pool.install(|| m.act(&s, rng)))
+            }
+        };
         Ok(clipped_actions(py, &a))
     }
 

@@ -26,6 +26,25 @@ impl Model {
     pub(crate) fn act(&self, s: &Tensor<f32>, rng: &mut Rng) -> Tensor<f32> {
         act_with(&self.ck.agent, self.policy.as_ref(), s, rng)
     }
+
+    /// The acting rule made a function of the state: each state's
+    /// candidates come from a generator seeded by `seed` and the state's
+    /// own bytes, so a state gets the same action in any batch, call,
+    /// thread count or load of the same checkpoint (docs/ALGORITHM.md
+    /// section 5, "deterministic acting").
+    pub(crate) fn act_deterministic(&self, s: &Tensor<f32>, seed: u64) -> Tensor<f32> {
+        use rayon::prelude::*;
+        let rows: Vec<Tensor<f32>> = (0..s.rows())
+            .into_par_iter()
+            .map(|i| {
+                let row = s.rows_range(i, i + 1);
+                let bytes: Vec<u8> = row.data().iter().flat_map(|x| x.to_le_bytes()).collect();
+                let mut rng = Rng::new(seed ^ dac::checksum::hash(&bytes));
+                act_with(&self.ck.agent, self.policy.as_ref(), &row, &mut rng)
+            })
+            .collect();
+        Tensor::from_fn(s.rows(), self.cfg.dac.act_dim, |i, j| rows[i].get(0, j))
+    }
 }
 
 /// Observations as a tensor of the model's width, every value finite.

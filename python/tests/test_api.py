@@ -331,3 +331,20 @@ def test_version_attributes_and_the_error_name(hopper_file):
     with pytest.raises(dac.DacError) as e:
         dac.DAC().predict(np.zeros((1, 11), np.float32))
     assert type(e.value).__module__ + "." + type(e.value).__name__ == "dac.DacError"
+
+
+def test_predict_is_a_function_of_the_state_unless_asked_otherwise(cli_run):
+    obs = rollouts(12, seed=6)["observations"]
+    m = dac.DAC.load(cli_run)
+    a = m.predict(obs)
+    # The same state gets the same action alone, in another batch order,
+    # in a second call and after another load.
+    assert np.array_equal(m.predict(obs[3:4]), a[3:4])
+    assert np.array_equal(m.predict(obs[::-1]), a[::-1])
+    assert np.array_equal(m.predict(obs), a)
+    assert np.array_equal(dac.DAC.load(cli_run).predict(obs), a)
+    assert not np.array_equal(m.predict(obs, seed=1), a), "another seed, other candidates"
+    # The stochastic rule: calls differ; a seed makes one reproducible.
+    s1, s2 = m.predict(obs, deterministic=False), m.predict(obs, deterministic=False)
+    assert not np.array_equal(s1, s2)
+    assert np.array_equal(m.predict(obs, deterministic=False, seed=4), m.predict(obs, deterministic=False, seed=4))
