@@ -123,50 +123,30 @@ unsafe fn at(p: *const f32, rs: isize, cs: isize, i: usize, j: usize) -> f32 {
     unsafe { *p.offset(i as isize * rs + j as isize * cs) }
 }
 
-/// The two ways pairs are made from contiguous f32 runs, on the
-/// conversion instruction or in scalar code (the same bits: tests).
-#[derive(Clone, Copy)]
-struct Pairs {
-    vector: bool,
-}
-
-impl Pairs {
-    /// `out[i] = pair(x[i], y[i])` (`y` absent: 0) for `i < out.len()`.
-    fn zip(self, x: &[f32], y: Option<&[f32]>, out: &mut [u32]) {
-        #[cfg(target_arch = "x86_64")]
-        if self.vector {
-            // SAFETY: `vector` is only set when the CPU has the features;
-            // the slices bound every access.
-            unsafe { avx::zip(x, y, out) };
-            return;
-        }
-        match y {
-            Some(y) => {
-                for ((d, &a), &b) in out.iter_mut().zip(x).zip(y) {
-                    *d = pair(a, b);
-                }
+/// `out[i] = pair(x[i], y[i])` (`y` absent: 0) for `i < out.len()`, in
+/// scalar code: the emulation's packing, and the oracle of [`avx::zip`].
+fn zip_pairs(x: &[f32], y: Option<&[f32]>, out: &mut [u32]) {
+    match y {
+        Some(y) => {
+            for ((d, &a), &b) in out.iter_mut().zip(x).zip(y) {
+                *d = pair(a, b);
             }
-            None => {
-                for (d, &a) in out.iter_mut().zip(x) {
-                    *d = pair(a, 0.0);
-                }
+        }
+        None => {
+            for (d, &a) in out.iter_mut().zip(x) {
+                *d = pair(a, 0.0);
             }
         }
     }
+}
 
-    /// `out[p] = pair(x[2p], x[2p + 1])` (0 past the run) for
-    /// `p < out.len() = ceil(x.len() / 2)`.
-    fn run(self, x: &[f32], out: &mut [u32]) {
-        #[cfg(target_arch = "x86_64")]
-        if self.vector {
-            // SAFETY: as in `zip`.
-            unsafe { avx::run(x, out) };
-            return;
-        }
-        for (p, d) in out.iter_mut().enumerate() {
-            let hi = x.get(2 * p + 1).copied().unwrap_or(0.0);
-            *d = pair(x[2 * p], hi);
-        }
+/// `out[p] = pair(x[2p], x[2p + 1])` (0 past the run) for
+/// `p < out.len() = ceil(x.len() / 2)`, in scalar code (the oracle of
+/// [`avx::run`]).
+fn run_pairs(x: &[f32], out: &mut [u32]) {
+    for (p, d) in out.iter_mut().enumerate() {
+        let hi = x.get(2 * p + 1).copied().unwrap_or(0.0);
+        *d = pair(x[2 * p], hi);
     }
 }
 
@@ -203,14 +183,14 @@ fn size_for_packing(out: &mut Vec<u32>, len: usize, kp: usize, width: usize, las
 /// Packs `a` (`m x k`) into panels of [`MR`] rows: panel `q`, pair `p`,
 /// row `r` at `(q K + p) MR + r` holds `pair(a[q MR + r, 2p], a[.., 2p+1])`,
 /// zero past the matrix.
-fn pack_lhs(a: MatRef<'_, f32>, pairs: Pairs, out: &mut Vec<u32>, run: &mut Vec<u32>) {
+fn pack_lhs(a: MatRef<'_, f32>, vector: bool, out: &mut Vec<u32>, run: &mut Vec<u32>) {
     let (m, k) = (a.nrows(), a.ncols());
     let kp = k.div_ceil(2);
     let panels = m.div_ceil(MR);
     size_for_packing(out, panels * kp * MR, kp, MR, m % MR);
     #[cfg(target_arch = "x86_64")]
     // SAFETY: `vector` only on CPUs with the features; `out` sized above.
-    if pairs.vector && unsafe { avx::pack_lhs(a, out, run) } {
+    if vector && unsafe { avx::pack_lhs(a, out, run) } {
         return;
     }
     let (p0, rs, cs) = (a.as_ptr(), a.row_stride(), a.col_stride());
@@ -224,7 +204,7 @@ fn pack_lhs(a: MatRef<'_, f32>, pairs: Pairs, out: &mut Vec<u32>, run: &mut Vec<
                 // SAFETY: rows q MR .. + rows of columns k0, k1 < k.
                 let x = unsafe { run_at(p0, rs, cs, q * MR, k0, rows) };
                 let y = (k1 < k).then(|| unsafe { run_at(p0, rs, cs, q * MR, k1, rows) });
-                pairs.zip(x, y, &mut base[p * MR..p * MR + rows]);
+                zip_pairs(x, y, &mut base[p * MR..p * MR + rows]);
             }
         } else if cs == 1 {
             // Row-major (a transposed view): each row's pairs, spread.
@@ -232,7 +212,7 @@ fn pack_lhs(a: MatRef<'_, f32>, pairs: Pairs, out: &mut Vec<u32>, run: &mut Vec<
             for r in 0..rows {
                 // SAFETY: row q MR + r < m, columns 0 .. k.
                 let x = unsafe { run_at(p0, rs, cs, q * MR + r, 0, k) };
-                pairs.run(x, run);
+                run_pairs(x, run);
                 for (p, &w) in run.iter().enumerate() {
                     base[p * MR + r] = w;
                 }
@@ -258,14 +238,14 @@ fn pack_lhs(a: MatRef<'_, f32>, pairs: Pairs, out: &mut Vec<u32>, run: &mut Vec<
 /// Packs `b` (`k x n`) into panels of [`NR`] columns: panel `q`, pair `p`,
 /// column `c` at `(q K + p) NR + c` holds `pair(b[2p, q NR + c], b[2p+1, ..])`,
 /// zero past the matrix.
-fn pack_rhs(b: MatRef<'_, f32>, pairs: Pairs, out: &mut Vec<u32>, run: &mut Vec<u32>) {
+fn pack_rhs(b: MatRef<'_, f32>, vector: bool, out: &mut Vec<u32>, run: &mut Vec<u32>) {
     let (k, n) = (b.nrows(), b.ncols());
     let kp = k.div_ceil(2);
     let panels = n.div_ceil(NR);
     size_for_packing(out, panels * kp * NR, kp, NR, n % NR);
     #[cfg(target_arch = "x86_64")]
     // SAFETY: as in `pack_lhs`.
-    if pairs.vector && unsafe { avx::pack_rhs(b, out, run) } {
+    if vector && unsafe { avx::pack_rhs(b, out, run) } {
         return;
     }
     let (p0, rs, cs) = (b.as_ptr(), b.row_stride(), b.col_stride());
@@ -278,7 +258,7 @@ fn pack_rhs(b: MatRef<'_, f32>, pairs: Pairs, out: &mut Vec<u32>, run: &mut Vec<
             for c in 0..cols {
                 // SAFETY: column q NR + c < n, rows 0 .. k.
                 let x = unsafe { run_at(p0, rs, cs, 0, q * NR + c, k) };
-                pairs.run(x, run);
+                run_pairs(x, run);
                 for (p, &w) in run.iter().enumerate() {
                     base[p * NR + c] = w;
                 }
@@ -290,7 +270,7 @@ fn pack_rhs(b: MatRef<'_, f32>, pairs: Pairs, out: &mut Vec<u32>, run: &mut Vec<
                 // SAFETY: columns q NR .. + cols of rows k0, k1 < k.
                 let x = unsafe { run_at(p0, rs, cs, k0, q * NR, cols) };
                 let y = (k1 < k).then(|| unsafe { run_at(p0, rs, cs, k1, q * NR, cols) });
-                pairs.zip(x, y, &mut base[p * NR..p * NR + cols]);
+                zip_pairs(x, y, &mut base[p * NR..p * NR + cols]);
             }
         } else {
             for c in 0..cols {
@@ -426,7 +406,7 @@ mod avx {
         }
     }
 
-    /// [`super::Pairs::zip`] with `VCVTNE2PS2BF16` and a 16-bit interleave.
+    /// [`super::zip_pairs`] with `VCVTNE2PS2BF16` and a 16-bit interleave.
     ///
     /// # Safety
     /// The CPU has AVX-512F/BW and AVX512_BF16.
@@ -458,7 +438,7 @@ mod avx {
         }
     }
 
-    /// [`super::Pairs::run`] with `VCVTNE2PS2BF16`: 32 values in order are
+    /// [`super::run_pairs`] with `VCVTNE2PS2BF16`: 32 values in order are
     /// 16 pairs in order.
     ///
     /// # Safety
@@ -667,9 +647,8 @@ fn product_on(
             run,
             out: tmp,
         } = sc;
-        let pairs = Pairs { vector: kernel };
-        pack_lhs(lhs, pairs, pa, run);
-        pack_rhs(rhs, pairs, pb, run);
+        pack_lhs(lhs, kernel, pa, run);
+        pack_rhs(rhs, kernel, pb, run);
         let kp = k.div_ceil(2);
         // The tiles write columns with unit row stride; any other layout
         // goes through a column-major scratch matrix.
@@ -848,20 +827,20 @@ mod tests {
         ]);
         // Exact ties: the dropped half is 0x8000, kept part odd and even.
         vals.extend([f32::from_bits(0x3f80_8000), f32::from_bits(0x3f81_8000)]);
-        let (fast, slow) = (Pairs { vector: true }, Pairs { vector: false });
         for len in [1usize, 2, 15, 16, 17, 31, 32, 33, 100, vals.len()] {
             let x = &vals[..len];
             let y = &vals[vals.len() - len..];
             let (mut a, mut b) = (vec![0u32; len], vec![0u32; len]);
-            fast.zip(x, Some(y), &mut a);
-            slow.zip(x, Some(y), &mut b);
+            // SAFETY: the CPU has the features (checked above).
+            unsafe { avx::zip(x, Some(y), &mut a) };
+            zip_pairs(x, Some(y), &mut b);
             assert_eq!(a, b, "zip of {len}");
-            fast.zip(x, None, &mut a);
-            slow.zip(x, None, &mut b);
+            unsafe { avx::zip(x, None, &mut a) };
+            zip_pairs(x, None, &mut b);
             assert_eq!(a, b, "zip of {len} with zeros");
             let (mut a, mut b) = (vec![0u32; len.div_ceil(2)], vec![0u32; len.div_ceil(2)]);
-            fast.run(x, &mut a);
-            slow.run(x, &mut b);
+            unsafe { avx::run(x, &mut a) };
+            run_pairs(x, &mut b);
             assert_eq!(a, b, "run of {len}");
         }
     }
