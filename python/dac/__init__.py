@@ -311,6 +311,7 @@ class DAC:
         finetune_at: Optional[int] = None,
         buffer_size: Optional[int] = None,
         reward_shaping: Optional[str] = None,
+        verbose: bool = True,
     ) -> dict:
         """`dac train` on `dataset` for `n_steps` updates, evaluating (and
         checkpointing) every `eval_every` steps (default: n_steps // 10)
@@ -326,14 +327,17 @@ class DAC:
         rewards (`iql_locomotion`, the task's default, `antmaze_minus_one`,
         `antmaze_scaled`, `antmaze_minus_quarter`, `antmaze_x100` or
         `none`; `dac train --reward-shaping`). `callback(step)` runs after
-        each evaluation.
+        each evaluation. With `verbose` (the default) a progress line on
+        stderr shows the step, updates/s, the time left and the latest
+        losses and score: rewritten in place in a terminal or notebook, one
+        line per evaluation in a log.
         Returns the history: {"metrics": metrics.csv rows, "eval": eval.csv
         rows, "online": online.csv rows}. Ctrl-C stops the run at its next
         step and raises KeyboardInterrupt; every checkpoint on disk is
         whole."""
         for step in self.fitter(
             dataset, n_steps, eval_every, eval_episodes, log_every, log_dir, eval_env, finetune_at, buffer_size,
-            reward_shaping,
+            reward_shaping, verbose,
         ):
             if callback is not None:
                 callback(step)
@@ -351,6 +355,7 @@ class DAC:
         finetune_at: Optional[int] = None,
         buffer_size: Optional[int] = None,
         reward_shaping: Optional[str] = None,
+        verbose: bool = True,
     ):
         """`fit` as a generator: yields the step after every evaluation (the
         model then holds that step's checkpoint: predict, evaluate or stop
@@ -373,9 +378,12 @@ class DAC:
             dataset._inner, int(n_steps), Path(log_dir), int(eval_every), int(eval_episodes), int(log_every),
             finetune_at, buffer_size, envs, reward_shaping,
         )
+        progress = _Progress(Path(log_dir), int(n_steps)) if verbose else None
         finished = False
         while not finished:
-            step, finished = self._inner.fit_next()
+            step, finished = self._inner.fit_next(None if progress is None else progress.show)
+            if progress is not None:
+                progress.show(evaluated=True, done=finished)
             yield step
 
     def fit_online(
@@ -526,6 +534,67 @@ class DAC:
     def config(self) -> dict:
         """The learner's settings (config.toml's [dac])."""
         return json.loads(self._inner.config_json())
+
+
+class _Progress:
+    """The progress line of a `fit`: the step, updates/s, the time left and
+    the latest metrics.csv and eval.csv rows of the run folder, on stderr.
+    In a terminal or a notebook it is rewritten in place (every half
+    second of training); in a log (a pipe or a file) it is one line per
+    evaluation."""
+
+    def __init__(self, run: Path, total: int) -> None:
+        import sys
+        import time
+
+        self.run, self.total, self.time = run, total, time
+        self.out = sys.stderr
+        isatty = getattr(self.out, "isatty", None)
+        self.live = bool(isatty and isatty()) or "ipykernel" in sys.modules
+        self.t0 = time.monotonic()
+
+    @staticmethod
+    def _last_row(path: Path) -> Optional[dict]:
+        try:
+            with open(path, "rb") as f:
+                head = f.readline().decode().strip().split(",")
+                f.seek(0, os.SEEK_END)
+                f.seek(max(0, f.tell() - 4096))
+                lines = f.read().decode(errors="replace").strip().split("\n")
+        except OSError:
+            return None
+        last = lines[-1].split(",") if lines else []
+        if len(last) != len(head) or last == head:
+            return None
+        try:
+            return {k: float(v) for k, v in zip(head, last) if v != ""}
+        except ValueError:
+            return None
+
+    def line(self) -> str:
+        m = self._last_row(self.run / "metrics.csv")
+        e = self._last_row(self.run / "eval.csv")
+        step = int(m["step"]) if m else 0
+        elapsed = self.time.monotonic() - self.t0
+        rate = step / elapsed if elapsed > 0 and step > 0 else 0.0
+        left = (self.total - step) / rate if rate > 0 else float("nan")
+        parts = [f"step {step:,}/{self.total:,}", f"{rate:.1f} updates/s"]
+        if left == left:
+            parts.append(f"{int(left) // 60}:{int(left) % 60:02d} left")
+        if m:
+            parts.append(f"critic loss {m.get('critic_loss', float('nan')):.4g}, Q {m.get('q_mean', float('nan')):.4g}")
+        if e:
+            score = e.get("normalized_score", e.get("success_percent"))
+            if score is not None:
+                parts.append(f"score {score:.1f} at {int(e['step']):,}")
+        return "dac fit: " + " | ".join(parts)
+
+    def show(self, evaluated: bool = False, done: bool = False) -> None:
+        if self.live:
+            end = "\n" if done else ""
+            print("\r" + self.line().ljust(100), end=end, file=self.out, flush=True)
+        elif evaluated:
+            print(self.line(), file=self.out, flush=True)
 
 
 def _as_batch(x: Any) -> np.ndarray:

@@ -278,7 +278,8 @@ impl Learner {
     /// (steps done, finished); the model is then that step's checkpoint.
     /// Ctrl-C stops the run at its next step and raises KeyboardInterrupt;
     /// the checkpoints on disk are whole.
-    fn fit_next(&mut self, py: Python<'_>) -> PyResult<(u64, bool)> {
+    #[pyo3(signature = (on_wait=None))]
+    fn fit_next(&mut self, py: Python<'_>, on_wait: Option<Py<PyAny>>) -> PyResult<(u64, bool)> {
         let f = self
             .fitting
             .as_mut()
@@ -291,6 +292,7 @@ impl Learner {
         } else if let Some(go) = &f.go {
             let _ = go.send(());
         }
+        let mut waits = 0u32;
         loop {
             let rx = std::mem::replace(
                 f.rx.get_mut().expect("one user"),
@@ -361,7 +363,13 @@ impl Learner {
                     ));
                 }
                 Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
-                    if let Err(e) = py.check_signals() {
+                    // The progress display, every half second of training.
+                    waits += 1;
+                    let shown = match &on_wait {
+                        Some(cb) if waits % 10 == 0 => cb.call0(py).map(|_| ()),
+                        _ => Ok(()),
+                    };
+                    if let Err(e) = shown.and_then(|()| py.check_signals()) {
                         // Stop at the next step; wait for the run to end.
                         f.cancel.store(true, Ordering::SeqCst);
                         let rx = std::mem::replace(

@@ -348,3 +348,24 @@ def test_predict_is_a_function_of_the_state_unless_asked_otherwise(cli_run):
     s1, s2 = m.predict(obs, deterministic=False), m.predict(obs, deterministic=False)
     assert not np.array_equal(s1, s2)
     assert np.array_equal(m.predict(obs, deterministic=False, seed=4), m.predict(obs, deterministic=False, seed=4))
+
+
+def test_fit_shows_its_progress_unless_told_not_to(tmp_path, hopper_file, capsys, monkeypatch):
+    ds = dac.Dataset.from_file(hopper_file)
+    kw = dict(n_steps=60, eval_every=30, eval_episodes=1, log_every=10)
+    dac.DAC(seed=0, threads=1, **SMALL).fit(ds, log_dir=tmp_path / "log", **kw)
+    err = capsys.readouterr().err
+    # In a log: one line per evaluation, with the step, the rate and the score.
+    lines = [l for l in err.splitlines() if l.startswith("dac fit: ")]
+    assert [l.split(" | ")[0] for l in lines] == ["dac fit: step 30/60", "dac fit: step 60/60"], err
+    assert "updates/s" in lines[-1] and "score" in lines[-1] and "critic loss" in lines[-1]
+    dac.DAC(seed=0, threads=1, **SMALL).fit(ds, log_dir=tmp_path / "quiet", verbose=False, **kw)
+    assert "dac fit" not in capsys.readouterr().err
+    # In a notebook (its kernel loaded): one line rewritten in place.
+    import sys
+    import types
+
+    monkeypatch.setitem(sys.modules, "ipykernel", types.ModuleType("ipykernel"))
+    dac.DAC(seed=0, threads=1, **SMALL).fit(ds, log_dir=tmp_path / "nb", **kw)
+    err = capsys.readouterr().err
+    assert err.count("\r") >= 2 and err.endswith("\n") and "step 60/60" in err
