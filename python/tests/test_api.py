@@ -237,8 +237,29 @@ def test_ctrl_c_stops_fit_within_a_second_and_the_newest_checkpoint_loads(tmp_pa
         )
     late = time.perf_counter() - t0 - 1.5
     assert late < 1.0, late
+    # The steps since the last evaluation are kept: a checkpoint at the
+    # step it stopped at.
     m = dac.DAC.load(out)
-    assert m.step > 0 and m.step % 500 == 0
+    assert m.step > 0
+
+
+def test_ctrl_c_before_the_first_evaluation_leaves_a_run_that_resumes_exactly(tmp_path, hopper_file, small_toml):
+    protocol = ["--steps", 100000, "--eval-every", 50000, "--eval-episodes", 1, "--log-every", 50, "--seed", 3]
+    whole = tmp_path / "whole"
+    run_dac("train", "--dataset", hopper_file, "--config", small_toml, *protocol, "--threads", 1, "--out", whole)
+    out = tmp_path / "stopped"
+    timer = threading.Timer(1.0, _thread.interrupt_main)
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        dac.DAC(seed=3, threads=1, **SMALL).fit(
+            dac.Dataset.from_file(hopper_file), n_steps=100000, eval_every=50000, eval_episodes=1,
+            log_every=50, log_dir=out, verbose=False,
+        )
+    m = dac.DAC.load(out)
+    assert 0 < m.step < 50000, m.step
+    run_dac("train", "--resume", "--out", out, "--threads", 1)
+    for f in ["metrics.csv", "eval.csv", "checkpoints/step-0000050000.safetensors", "checkpoints/step-0000100000.safetensors"]:
+        assert (out / f).read_bytes() == (whole / f).read_bytes(), f
 
 
 def test_a_kitchen_dataset_in_the_gym_flavour(tmp_path):

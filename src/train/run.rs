@@ -49,8 +49,9 @@ pub fn evaluate_run(agent: &Agent<f32>, run: &RunSettings, episodes: usize) -> R
 /// How a call of [`train_until`] ended.
 #[derive(Clone, Debug)]
 pub enum Trained {
-    /// Stopped before a step because [`TrainArgs::cancel`] was set; the
-    /// newest checkpoint is the run's state to resume from.
+    /// Stopped before a step because [`TrainArgs::cancel`] was set, with
+    /// a checkpoint at that step (written then when the last one was
+    /// older): the run's state to resume from.
     Cancelled {
         /// Steps done.
         step: u64,
@@ -108,6 +109,8 @@ pub fn train_until(args: &TrainArgs) -> Result<Trained> {
     let wall0 = lp.state.wall_s;
     let bsz = cfg.dac.batch_size;
     let mut batch = Batch::zeros(bsz, data.obs_dim, data.act_dim);
+    // The step of the newest checkpoint (the one resumed from, if any).
+    let mut saved_at = lp.agent.step;
     let stop = pool.install(|| -> Result<Option<Trained>> {
         while lp.agent.step < run.protocol.steps {
             if args
@@ -115,6 +118,11 @@ pub fn train_until(args: &TrainArgs) -> Result<Trained> {
                 .as_ref()
                 .is_some_and(|c| c.load(std::sync::atomic::Ordering::SeqCst))
             {
+                // The steps since the last checkpoint are kept: a stopped
+                // run resumes (or loads) from where it stopped.
+                if lp.agent.step > saved_at {
+                    save_checkpoint(&mut lp, &out, wall0 + start.elapsed().as_secs_f64())?;
+                }
                 return Ok(Some(Trained::Cancelled {
                     step: lp.agent.step,
                 }));
@@ -173,6 +181,7 @@ pub fn train_until(args: &TrainArgs) -> Result<Trained> {
                 let score = evaluate_and_checkpoint(&mut lp, &mut envs, &out, &cfg, || {
                     wall0 + start.elapsed().as_secs_f64()
                 })?;
+                saved_at = step;
                 pb.set_message(format!("{score:.1}"));
                 if let Some(hook) = &args.on_eval {
                     (hook.0)(step)?;
@@ -486,6 +495,14 @@ fn evaluate_and_checkpoint(
     lp.log_scalars(step, &eval_scalars(&row, score_column(run)))?;
     lp.state.evals.push(row);
     write_curve(&out.join("curve.png"), cfg, &lp.state, lp.online.as_ref())?;
+    save_checkpoint(lp, out, wall())?;
+    Ok(ev.score.unwrap_or(f64::NAN))
+}
+
+/// The checkpoint of the loop's state at its step, `wall` seconds into
+/// the run: the CSV and event files synced and their lengths recorded,
+/// then the tensors and the JSON (atomically).
+fn save_checkpoint(lp: &mut Loop, out: &Path, wall: f64) -> Result<()> {
     lp.state.metrics_len = lp.metrics.sync()?;
     lp.state.eval_len = lp.evalf.sync()?;
     if let Some(c) = &mut lp.online_csv {
@@ -497,9 +514,8 @@ fn evaluate_and_checkpoint(
     }
     lp.state.online = lp.online.as_ref().map(Online::snapshot);
     let rows = lp.online.as_ref().map(|o| o.buffer.online_rows());
-    lp.state.wall_s = wall();
-    checkpoint::save(out, &lp.agent, &lp.batcher, &lp.state, rows.as_ref())?;
-    Ok(ev.score.unwrap_or(f64::NAN))
+    lp.state.wall_s = wall;
+    checkpoint::save(out, &lp.agent, &lp.batcher, &lp.state, rows.as_ref())
 }
 
 /// `summary.json` and the closing lines.
