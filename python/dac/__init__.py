@@ -27,7 +27,7 @@ import numpy as np
 from . import _dac
 from ._dac import DEFAULT_MAX_EPISODE_STEPS, MAX_EPISODE_STEPS, DacError
 
-__all__ = ["DAC", "Dataset", "DacError", "eval_seeds", "__version__"]
+__all__ = ["DAC", "Dataset", "DacError", "eval_seeds", "start_like_dac", "__version__"]
 __version__: str = _dac.__version__
 
 eval_seeds = _dac.eval_seeds
@@ -135,7 +135,11 @@ def _env_factory(env: Any, max_episode_steps: Optional[int] = None) -> Callable[
 
 
 class Dataset:
-    """An offline dataset, as `dac train` reads it."""
+    """An offline dataset, as `dac train` reads it. Make one with
+    `Dataset.from_file(path)` (a D4RL HDF5 file or a Minari folder),
+    `Dataset.from_arrays(observations, actions, rewards,
+    next_observations, terminals)` or `Dataset.from_minari(dataset)`; its
+    `info()` is `dac dataset info`'s summary."""
 
     def __init__(self, inner: "_dac.Dataset") -> None:
         self._inner = inner
@@ -312,6 +316,7 @@ class DAC:
         buffer_size: Optional[int] = None,
         reward_shaping: Optional[str] = None,
         verbose: bool = True,
+        tensorboard: bool = True,
     ) -> dict:
         """`dac train` on `dataset` for `n_steps` updates, evaluating (and
         checkpointing) every `eval_every` steps (default: n_steps // 10)
@@ -330,14 +335,15 @@ class DAC:
         each evaluation. With `verbose` (the default) a progress line on
         stderr shows the step, updates/s, the time left and the latest
         losses and score: rewritten in place in a terminal or notebook, one
-        line per evaluation in a log.
+        line per evaluation in a log. `tensorboard=False` writes no
+        TensorBoard event file (`dac train --no-tensorboard`).
         Returns the history: {"metrics": metrics.csv rows, "eval": eval.csv
         rows, "online": online.csv rows}. Ctrl-C stops the run at its next
         step and raises KeyboardInterrupt; every checkpoint on disk is
         whole."""
         for step in self.fitter(
             dataset, n_steps, eval_every, eval_episodes, log_every, log_dir, eval_env, finetune_at, buffer_size,
-            reward_shaping, verbose,
+            reward_shaping, verbose, tensorboard,
         ):
             if callback is not None:
                 callback(step)
@@ -356,6 +362,7 @@ class DAC:
         buffer_size: Optional[int] = None,
         reward_shaping: Optional[str] = None,
         verbose: bool = True,
+        tensorboard: bool = True,
     ):
         """`fit` as a generator: yields the step after every evaluation (the
         model then holds that step's checkpoint: predict, evaluate or stop
@@ -376,7 +383,7 @@ class DAC:
         envs = None if eval_env is None else _env_factory(eval_env)
         self._inner.fit_begin(
             dataset._inner, int(n_steps), Path(log_dir), int(eval_every), int(eval_episodes), int(log_every),
-            finetune_at, buffer_size, envs, reward_shaping,
+            finetune_at, buffer_size, envs, reward_shaping, bool(tensorboard),
         )
         progress = _Progress(Path(log_dir), int(n_steps)) if verbose else None
         finished = False
@@ -534,6 +541,39 @@ class DAC:
     def config(self) -> dict:
         """The learner's settings (config.toml's [dac])."""
         return json.loads(self._inner.config_json())
+
+
+_LOCOMOTION_IDS = {"Hopper": "hopper", "Walker2d": "walker2d", "HalfCheetah": "halfcheetah"}
+
+
+def start_like_dac(env: Any) -> Any:
+    """`env`, Gymnasium's Hopper, Walker2d or HalfCheetah (v4 or v5),
+    wrapped so that `reset(seed=k)` starts where dac's own simulator starts
+    episode k: dac draws its reset noise from its own generator, so an
+    unwrapped env starts elsewhere for the same seed (the same task law,
+    other episodes). `model.evaluate(lambda: start_like_dac(gym.make(
+    "Hopper-v4")))` then runs the episodes `model.evaluate()` runs."""
+    import gymnasium as gym
+
+    spec_id = getattr(getattr(env, "spec", None), "id", None) or ""
+    name, _, version = spec_id.partition("-")
+    task = _LOCOMOTION_IDS.get(name)
+    if task is None or version not in ("v4", "v5"):
+        raise ValueError(
+            f"start_like_dac: {spec_id or 'an env without a spec'} is not one of dac's locomotion "
+            "tasks (Hopper, Walker2d, HalfCheetah; v4 or v5)"
+        )
+
+    class StartLikeDac(gym.Wrapper):
+        def reset(self, *, seed: Optional[int] = None, options: Any = None):
+            if seed is None:
+                raise ValueError("start_like_dac: reset needs a seed (dac's starts are per seed)")
+            super().reset(seed=seed, options=options)
+            qpos, qvel = _dac.reset_state(task, version, int(seed))
+            self.unwrapped.set_state(np.array(qpos), np.array(qvel))
+            return self.unwrapped._get_obs(), {}
+
+    return StartLikeDac(env)
 
 
 class _Progress:

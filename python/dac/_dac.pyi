@@ -68,6 +68,7 @@ class Learner:
         buffer_size: Optional[int] = None,
         envs: Optional[Callable[[int], list[Any]]] = None,
         reward_shaping: Optional[str] = None,
+        tensorboard: bool = True,
     ) -> None: ...
     def fit_next(self, on_wait: Optional[Callable[[], Any]] = None) -> tuple[int, bool]: ...
     @staticmethod

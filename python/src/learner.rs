@@ -188,7 +188,7 @@ impl Learner {
     /// [`Learner::fit_next`] trains to the next evaluation). `envs`, a
     /// callable `make(n) -> [adapter, ...]`, replaces dac's simulators for
     /// the evaluations and the fine-tuning.
-    #[pyo3(signature = (dataset, n_steps, out, eval_every, eval_episodes, log_every, finetune_at=None, buffer_size=None, envs=None, reward_shaping=None))]
+    #[pyo3(signature = (dataset, n_steps, out, eval_every, eval_episodes, log_every, finetune_at=None, buffer_size=None, envs=None, reward_shaping=None, tensorboard=true))]
     #[allow(clippy::too_many_arguments)]
     fn fit_begin(
         &mut self,
@@ -202,6 +202,7 @@ impl Learner {
         buffer_size: Option<usize>,
         envs: Option<Py<PyAny>>,
         reward_shaping: Option<String>,
+        tensorboard: bool,
     ) -> PyResult<()> {
         let reward_shaping = reward_shaping
             .map(|r| {
@@ -258,6 +259,7 @@ impl Learner {
             quiet: true,
             envs: envs.map(|m| env_maker(m, task)),
             reward_shaping,
+            no_tensorboard: !tensorboard,
             on_eval: Some(hook),
             cancel: Some(cancel.clone()),
             ..TrainArgs::default()

@@ -390,3 +390,14 @@ def test_fit_shows_its_progress_unless_told_not_to(tmp_path, hopper_file, capsys
     dac.DAC(seed=0, threads=1, **SMALL).fit(ds, log_dir=tmp_path / "nb", **kw)
     err = capsys.readouterr().err
     assert err.count("\r") >= 2 and err.endswith("\n") and "step 60/60" in err
+
+
+def test_tensorboard_false_writes_no_event_file_and_help_names_the_makers(tmp_path, hopper_file):
+    kw = dict(n_steps=20, eval_every=20, eval_episodes=1, log_every=10, verbose=False)
+    dac.DAC(seed=0, threads=1, **SMALL).fit(dac.Dataset.from_file(hopper_file), log_dir=tmp_path / "on", **kw)
+    dac.DAC(seed=0, threads=1, **SMALL).fit(dac.Dataset.from_file(hopper_file), log_dir=tmp_path / "off",
+                                            tensorboard=False, **kw)
+    assert list((tmp_path / "on").glob("events.out.tfevents.*"))
+    assert not list((tmp_path / "off").glob("events.out.tfevents.*"))
+    assert (tmp_path / "on" / "metrics.csv").read_bytes() == (tmp_path / "off" / "metrics.csv").read_bytes()
+    assert "Dataset.from_file(path)" in dac.Dataset.__doc__.split("\n\n")[0]

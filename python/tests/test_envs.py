@@ -80,27 +80,21 @@ def test_fine_tuning_online_in_a_gymnasium_env(tmp_path, pendulum_run):
     assert [r["step"] for r in h2["online"]] == [200]
 
 
-class SameStart(gym.Wrapper):
-    """Gymnasium's Hopper-v4 started where dac's Hopper starts for the seed
-    (dac draws its reset noise from its own generator)."""
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed, options=options)
-        qpos, qvel = dac._dac.reset_state("hopper", "v4", int(seed))
-        self.unwrapped.set_state(np.array(qpos), np.array(qvel))
-        return self.unwrapped._get_obs(), {}
-
-
 def test_a_known_task_evaluates_in_gymnasium_as_in_dacs_simulator(tmp_path, hopper_file):
     m = dac.DAC(seed=3, threads=1, **SMALL)
     m.fit(dac.Dataset.from_file(hopper_file), n_steps=100, eval_every=100, eval_episodes=2, log_dir=tmp_path / "h")
     native = m.evaluate(n_episodes=4)
-    gymnasium = m.evaluate(lambda: SameStart(gym.make("Hopper-v4")), n_episodes=4)
+    gymnasium = m.evaluate(lambda: dac.start_like_dac(gym.make("Hopper-v4")), n_episodes=4)
     # Same policy, seeds and starts, the same MuJoCo: the same episodes.
     for a, b in zip(native["episodes"], gymnasium["episodes"]):
         assert a["seed"] == b["seed"] and a["length"] == b["length"], (a, b)
         assert a["ret"] == pytest.approx(b["ret"], rel=1e-6, abs=1e-6)
     assert gymnasium["score"] == pytest.approx(native["score"], rel=1e-6)
+    # Unwrapped, the same seeds start elsewhere.
+    plain = m.evaluate(lambda: gym.make("Hopper-v4"), n_episodes=4)
+    assert any(a["ret"] != b["ret"] for a, b in zip(native["episodes"], plain["episodes"]))
+    with pytest.raises(ValueError, match="not one of dac's locomotion tasks"):
+        dac.start_like_dac(gym.make("Pendulum-v1"))
 
 
 def test_bad_environments_are_one_line_errors(pendulum_run):
