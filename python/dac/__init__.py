@@ -317,6 +317,7 @@ class DAC:
         reward_shaping: Optional[str] = None,
         verbose: bool = True,
         tensorboard: bool = True,
+        new_run: bool = False,
     ) -> dict:
         """`dac train` on `dataset` for `n_steps` updates, evaluating (and
         checkpointing) every `eval_every` steps (default: n_steps // 10)
@@ -337,13 +338,19 @@ class DAC:
         losses and score: rewritten in place in a terminal or notebook, one
         line per evaluation in a log. `tensorboard=False` writes no
         TensorBoard event file (`dac train --no-tensorboard`).
+
+        A model that has trained (here or loaded) is not trained again from
+        step 0 by accident: `new_run=True` starts a new run with the
+        model's own settings (its preset and every setting), in a new
+        `log_dir`; its run folder continues with `dac train --resume --out
+        DIR`.
         Returns the history: {"metrics": metrics.csv rows, "eval": eval.csv
         rows, "online": online.csv rows}. Ctrl-C stops the run at its next
         step and raises KeyboardInterrupt; every checkpoint on disk is
         whole."""
         for step in self.fitter(
             dataset, n_steps, eval_every, eval_episodes, log_every, log_dir, eval_env, finetune_at, buffer_size,
-            reward_shaping, verbose, tensorboard,
+            reward_shaping, verbose, tensorboard, new_run,
         ):
             if callback is not None:
                 callback(step)
@@ -363,12 +370,21 @@ class DAC:
         reward_shaping: Optional[str] = None,
         verbose: bool = True,
         tensorboard: bool = True,
+        new_run: bool = False,
     ):
         """`fit` as a generator: yields the step after every evaluation (the
         model then holds that step's checkpoint: predict, evaluate or stop
         there; a stopped run continues with `dac train --resume`)."""
         if not isinstance(dataset, Dataset):
             raise ValueError("dataset: a dac.Dataset expected (Dataset.from_file / from_arrays)")
+        if self.run_dir is not None:
+            if not new_run:
+                raise DacError(
+                    f"this model has trained ({self.step} steps in {self.run_dir}): fit(..., new_run=True) "
+                    "trains a new run with its settings; its own run continues with "
+                    f"`dac train --resume --out {self.run_dir}`"
+                )
+            self._inner.adopt_model_settings()
         if eval_every is None:
             eval_every = max(1, n_steps // 10)
         if log_dir is None:

@@ -188,6 +188,20 @@ impl Learner {
     /// [`Learner::fit_next`] trains to the next evaluation). `envs`, a
     /// callable `make(n) -> [adapter, ...]`, replaces dac's simulators for
     /// the evaluations and the fine-tuning.
+    /// Takes the trained model's own settings (its preset and every
+    /// `DacConfig` key but the sizes and the horizon) for a new run.
+    fn adopt_model_settings(&mut self) -> PyResult<()> {
+        let m = self.model()?;
+        let mut t =
+            toml::Table::try_from(&m.cfg.dac).map_err(|e| DacError::new_err(e.to_string()))?;
+        for k in ["obs_dim", "act_dim", "total_steps"] {
+            t.remove(k);
+        }
+        self.preset = Some(m.cfg.run.preset.clone()).filter(|p| p != "default");
+        self.overrides = t;
+        Ok(())
+    }
+
     #[pyo3(signature = (dataset, n_steps, out, eval_every, eval_episodes, log_every, finetune_at=None, buffer_size=None, envs=None, reward_shaping=None, tensorboard=true))]
     #[allow(clippy::too_many_arguments)]
     fn fit_begin(

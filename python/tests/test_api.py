@@ -401,3 +401,21 @@ def test_tensorboard_false_writes_no_event_file_and_help_names_the_makers(tmp_pa
     assert not list((tmp_path / "off").glob("events.out.tfevents.*"))
     assert (tmp_path / "on" / "metrics.csv").read_bytes() == (tmp_path / "off" / "metrics.csv").read_bytes()
     assert "Dataset.from_file(path)" in dac.Dataset.__doc__.split("\n\n")[0]
+
+
+def test_a_trained_model_is_not_retrained_from_zero_by_accident(tmp_path, hopper_file, cli_run):
+    ds = dac.Dataset.from_file(hopper_file)
+    kw = dict(n_steps=20, eval_every=20, eval_episodes=1, log_every=10, verbose=False)
+    m = dac.DAC(seed=0, threads=1, **SMALL)
+    m.fit(ds, log_dir=tmp_path / "first", **kw)
+    with pytest.raises(dac.DacError, match=r"new_run=True"):
+        m.fit(ds, log_dir=tmp_path / "second", **kw)
+    assert not (tmp_path / "second").exists()
+    # A loaded model's new run keeps its own settings (hidden = 16 here,
+    # not the preset's 256).
+    loaded = dac.DAC.load(cli_run)
+    with pytest.raises(dac.DacError, match="dac train --resume"):
+        loaded.fit(ds, log_dir=tmp_path / "third", **kw)
+    loaded.fit(ds, log_dir=tmp_path / "fresh", new_run=True, **kw)
+    text = (tmp_path / "fresh" / "config.toml").read_text()
+    assert "hidden = 16" in text and "ensemble = 2" in text, text
