@@ -310,7 +310,7 @@ class DAC:
         eval_episodes: int = 10,
         log_every: int = 1000,
         log_dir: "Optional[str | os.PathLike[str]]" = None,
-        callback: Optional[Callable[[int], Any]] = None,
+        callback: Optional[Callable[..., Any]] = None,
         eval_env: Any = None,
         finetune_at: Optional[int] = None,
         buffer_size: Optional[int] = None,
@@ -332,8 +332,10 @@ class DAC:
         `buffer_size` rows. `reward_shaping` is the rule of the dataset's
         rewards (`iql_locomotion`, the task's default, `antmaze_minus_one`,
         `antmaze_scaled`, `antmaze_minus_quarter`, `antmaze_x100` or
-        `none`; `dac train --reward-shaping`). `callback(step)` runs after
-        each evaluation. With `verbose` (the default) a progress line on
+        `none`; `dac train --reward-shaping`). `callback(model, step,
+        metrics)` runs after each evaluation (d3rlpy's form; `metrics` the
+        latest metrics.csv and eval.csv rows as one dict), or
+        `callback(step)` for a function of one argument. With `verbose` (the default) a progress line on
         stderr shows the step, updates/s, the time left and the latest
         losses and score: rewritten in place in a terminal or notebook, one
         line per evaluation in a log. `tensorboard=False` writes no
@@ -353,7 +355,7 @@ class DAC:
             reward_shaping, verbose, tensorboard, new_run,
         ):
             if callback is not None:
-                callback(step)
+                _call_back(callback, self, step)
         return self.history()
 
     def fitter(
@@ -557,6 +559,31 @@ class DAC:
     def config(self) -> dict:
         """The learner's settings (config.toml's [dac])."""
         return json.loads(self._inner.config_json())
+
+
+def _call_back(callback: Callable[..., Any], model: "DAC", step: int) -> None:
+    """`callback(model, step, metrics)`, or `callback(step)` when it takes
+    one argument."""
+    import inspect
+
+    try:
+        params = inspect.signature(callback).parameters.values()
+        positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+        varargs = any(p.kind == p.VAR_POSITIONAL for p in params)
+    except (TypeError, ValueError):
+        positional, varargs = [None, None, None], False
+    if len(positional) == 1 and not varargs:
+        callback(step)
+        return
+    if len(positional) < 3 and not varargs:
+        raise TypeError("callback: a function of (model, step, metrics) or of (step) expected")
+    run = model.run_dir
+    metrics: dict = {}
+    for name in ("metrics.csv", "eval.csv"):
+        row = _Progress._last_row(run / name) if run is not None else None
+        if row:
+            metrics.update({("eval_" + k if name == "eval.csv" and k != "step" else k): v for k, v in row.items()})
+    callback(model, step, metrics)
 
 
 _LOCOMOTION_IDS = {"Hopper": "hopper", "Walker2d": "walker2d", "HalfCheetah": "halfcheetah"}

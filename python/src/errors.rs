@@ -4,7 +4,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use pyo3::create_exception;
-use pyo3::exceptions::{PyException, PyKeyboardInterrupt, PyValueError};
+use pyo3::exceptions::{PyException, PyFileExistsError, PyKeyboardInterrupt, PyValueError};
 use pyo3::prelude::*;
 
 // Shown as `dac.DacError`, where users catch it.
@@ -42,8 +42,19 @@ pub(crate) fn python_words(msg: &str) -> String {
     s
 }
 
+/// The core's error as Python's exception of its kind: a folder that
+/// already holds a run is `FileExistsError`, the rest `dac.DacError`.
 pub(crate) fn dac_err(e: anyhow::Error) -> PyErr {
-    DacError::new_err(line(&e))
+    error_of(line(&e))
+}
+
+/// [`dac_err`] of a message already in Python's words.
+pub(crate) fn error_of(msg: String) -> PyErr {
+    if msg.contains("already holds a run") {
+        PyFileExistsError::new_err(msg)
+    } else {
+        DacError::new_err(msg)
+    }
 }
 
 pub(crate) fn value_err(e: impl std::fmt::Display) -> PyErr {

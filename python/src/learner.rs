@@ -22,7 +22,7 @@ use dac::train::run::{Trained, train_until};
 use dac::train::settings::{EvalHook, TrainArgs, config_text};
 
 use crate::dataset::{Dataset, TempFolder};
-use crate::errors::{DacError, dac_err, eval_err, line, value_err};
+use crate::errors::{DacError, dac_err, error_of, eval_err, line, value_err};
 use crate::gym_env::{PyEnv, env_maker};
 use crate::model::{Model, clipped_actions, load_model, tensor};
 use crate::policy::EpisodePolicy;
@@ -352,7 +352,7 @@ impl Learner {
                         {
                             value_err(msg)
                         } else {
-                            DacError::new_err(msg)
+                            error_of(msg)
                         }
                     });
                     if out.join("checkpoints").exists() {

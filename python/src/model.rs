@@ -8,7 +8,7 @@ use dac::tensor::{Rng, Tensor};
 use dac::train::checkpoint;
 use dac::train::settings::{RunConfig, read_config};
 use numpy::{PyArray2, PyReadonlyArray2};
-use pyo3::exceptions::PyFileNotFoundError;
+use pyo3::exceptions::{PyFileNotFoundError, PyNotADirectoryError};
 use pyo3::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -84,6 +84,12 @@ pub(crate) fn load_model(py: Python<'_>, dir: &Path) -> PyResult<Model> {
     if !dir.exists() {
         return Err(PyFileNotFoundError::new_err(format!(
             "{}: no such directory",
+            dir.display()
+        )));
+    }
+    if !dir.is_dir() {
+        return Err(PyNotADirectoryError::new_err(format!(
+            "{}: not a run folder (a file; DAC.load reads the folder dac train wrote)",
             dir.display()
         )));
     }

@@ -332,10 +332,12 @@ def test_python_errors_and_files_speak_python(tmp_path, hopper_file, cli_run, mo
     assert 'reward_shaping = "none"' in (tmp_path / "none" / "config.toml").read_text()
     with pytest.raises(ValueError, match="reward_shaping: unknown"):
         dac.DAC(**SMALL).fit(dac.Dataset.from_file(hopper_file), n_steps=20, reward_shaping="scaled")
-    with pytest.raises(dac.DacError) as e:
+    with pytest.raises(FileExistsError) as e:
         dac.DAC(seed=0, threads=1, **SMALL).fit(dac.Dataset.from_file(hopper_file), n_steps=20,
                                                 log_dir=cli_run)
     assert "choose another log_dir" in str(e.value) and "--" not in str(e.value)
+    with pytest.raises(NotADirectoryError, match="not a run folder"):
+        dac.DAC.load(hopper_file)
     with pytest.raises(dac.DacError) as e:
         dac.DAC(preset="walker2d-medium", **SMALL).fit(dac.Dataset.from_file(hopper_file, env="hopper"),
                                                        n_steps=20, log_dir=tmp_path / "w")
@@ -419,3 +421,18 @@ def test_a_trained_model_is_not_retrained_from_zero_by_accident(tmp_path, hopper
     loaded.fit(ds, log_dir=tmp_path / "fresh", new_run=True, **kw)
     text = (tmp_path / "fresh" / "config.toml").read_text()
     assert "hidden = 16" in text and "ensemble = 2" in text, text
+
+
+def test_callbacks_of_d3rlpys_form(tmp_path, hopper_file):
+    seen = []
+    dac.DAC(seed=0, threads=1, **SMALL).fit(
+        dac.Dataset.from_file(hopper_file), n_steps=40, eval_every=20, eval_episodes=1, log_every=10,
+        log_dir=tmp_path / "cb", verbose=False, callback=lambda model, step, metrics: seen.append(
+            (model.step, step, metrics["step"], "critic_loss" in metrics, "eval_normalized_score" in metrics)),
+    )
+    assert seen == [(20, 20, 20, True, True), (40, 40, 40, True, True)], seen
+    with pytest.raises(TypeError, match="callback"):
+        dac.DAC(seed=0, threads=1, **SMALL).fit(
+            dac.Dataset.from_file(hopper_file), n_steps=20, eval_every=20, eval_episodes=1,
+            log_dir=tmp_path / "bad", verbose=False, callback=lambda a, b: None,
+        )
