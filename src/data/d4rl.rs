@@ -141,7 +141,7 @@ pub fn read(file: &hdf5::File, path: &Path) -> Result<RawDataset> {
     let p = path.display();
     let key = |k: &str| format!("{p}: key '{k}'");
 
-    let (obs_dim, observations) = h5::read_matrix(&file, "observations", &key("observations"))?;
+    let (obs_dim, observations) = h5::read_matrix(file, "observations", &key("observations"))?;
     if obs_dim == 0 {
         bail!("{}: has zero columns", key("observations"));
     }
@@ -149,21 +149,21 @@ pub fn read(file: &hdf5::File, path: &Path) -> Result<RawDataset> {
     if len == 0 {
         bail!("{p}: the dataset is empty (key 'observations' has 0 rows)");
     }
-    let (act_dim, actions) = h5::read_matrix(&file, "actions", &key("actions"))?;
+    let (act_dim, actions) = h5::read_matrix(file, "actions", &key("actions"))?;
     check_rows(&key("actions"), actions.len(), act_dim, len)?;
-    let rewards = h5::read_column(&file, "rewards", &key("rewards"))?;
+    let rewards = h5::read_column(file, "rewards", &key("rewards"))?;
     check_rows(&key("rewards"), rewards.len(), 1, len)?;
-    let terminals = h5::read_flag_column(&file, "terminals", &key("terminals"))?;
+    let terminals = h5::read_flag_column(file, "terminals", &key("terminals"))?;
     check_rows(&key("terminals"), terminals.len(), 1, len)?;
-    let timeouts = if h5::has(&file, "timeouts") {
-        let t = h5::read_flag_column(&file, "timeouts", &key("timeouts"))?;
+    let timeouts = if h5::has(file, "timeouts") {
+        let t = h5::read_flag_column(file, "timeouts", &key("timeouts"))?;
         check_rows(&key("timeouts"), t.len(), 1, len)?;
         t
     } else {
         vec![false; len]
     };
-    let next_observations = if h5::has(&file, "next_observations") {
-        let (c, v) = h5::read_matrix(&file, "next_observations", &key("next_observations"))?;
+    let next_observations = if h5::has(file, "next_observations") {
+        let (c, v) = h5::read_matrix(file, "next_observations", &key("next_observations"))?;
         if c != obs_dim {
             bail!(
                 "{}: {c} columns, but observations have {obs_dim}",
@@ -185,7 +185,7 @@ pub fn read(file: &hdf5::File, path: &Path) -> Result<RawDataset> {
         terminals,
         timeouts,
         next_obs_source: if next_observations.is_some()
-            && h5::has(&file, &format!("metadata/{STORED_NEXT_KEY}"))
+            && h5::has(file, &format!("metadata/{STORED_NEXT_KEY}"))
         {
             NextObsSource::Stored
         } else {
