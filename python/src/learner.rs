@@ -382,7 +382,7 @@ impl Learner {
                     // The progress display, every half second of training.
                     waits += 1;
                     let shown = match &on_wait {
-                        Some(cb) if waits % 10 == 0 => cb.call0(py).map(|_| ()),
+                        Some(cb) if waits.is_multiple_of(10) => cb.call0(py).map(|_| ()),
                         _ => Ok(()),
                     };
                     if let Err(e) = shown.and_then(|()| py.check_signals()) {
