@@ -321,6 +321,51 @@ impl Loop {
     }
 }
 
+/// `--resume --steps N` other than the run's length: the run goes on to
+/// step N, its cosine horizon N from the checkpoint's step on
+/// (docs/ALGORITHM.md section 7, "changing a run's length"). N must be past
+/// the checkpoint; the change is recorded in config.toml, and a finished
+/// run's `summary.json` goes until it finishes again.
+fn change_length(
+    out: &Path,
+    cfg: &mut RunConfig,
+    agent: &mut crate::dac::Agent<f32>,
+    n: u64,
+    quiet: bool,
+) -> Result<()> {
+    let at = agent.step;
+    if n <= at {
+        bail!(
+            "--resume --steps {n}: the run in {} is at step {at}; its length can change only to \
+             a step past that",
+            out.display()
+        );
+    }
+    let from = cfg.run.protocol.steps;
+    cfg.run.length_history.push(super::settings::LengthChange {
+        at_step: at,
+        from_steps: from,
+        to_steps: n,
+    });
+    cfg.run.protocol.steps = n;
+    cfg.dac.total_steps = n;
+    agent.cfg.total_steps = n;
+    write_atomic(&out.join("config.toml"), config_text(cfg)?.as_bytes())?;
+    let summary = out.join("summary.json");
+    if summary.exists() {
+        std::fs::remove_file(&summary)
+            .with_context(|| format!("removing {}", summary.display()))?;
+    }
+    if !quiet {
+        println!(
+            "{}: length {from} -> {n} steps from step {at} (the cosine horizon too; recorded in \
+             config.toml)",
+            out.display()
+        );
+    }
+    Ok(())
+}
+
 /// A fresh run (folder, `config.toml`, agent, sampler, CSV headers) or,
 /// with `--resume`, the newest checkpoint, checked against the settings
 /// and the dataset.
@@ -331,7 +376,12 @@ fn start_or_resume(
     data: &Transitions,
 ) -> Result<Loop> {
     if args.resume {
-        let ck = checkpoint::load_latest(out)?;
+        let mut ck = checkpoint::load_latest(out)?;
+        if let Some(n) = args.protocol.steps
+            && n != cfg.run.protocol.steps
+        {
+            change_length(out, cfg, &mut ck.agent, n, args.quiet)?;
+        }
         if ck.agent.cfg != cfg.dac {
             bail!(
                 "{}: the checkpoint's settings differ from config.toml",

@@ -69,6 +69,22 @@ pub struct RunSettings {
     pub protocol: Protocol,
     /// Reward shaping of the dataset view.
     pub reward_shaping: RewardShaping,
+    /// Every change of the run's length by `--resume --steps N`, oldest
+    /// first (empty: the length it was started with).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub length_history: Vec<LengthChange>,
+}
+
+/// A change of a run's length (and cosine horizon) by `dac train --resume
+/// --steps N`, in `config.toml`'s `[[run.length_history]]`.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LengthChange {
+    /// The step the run continued from.
+    pub at_step: u64,
+    /// Its length before.
+    pub from_steps: u64,
+    /// Its length after.
+    pub to_steps: u64,
 }
 
 /// One dataset a run trained on, in `config.toml`'s
@@ -117,7 +133,7 @@ impl RunSettings {
 /// [`Protocol`], which serde's `deny_unknown_fields` does not support, so
 /// [`read_config`] checks the keys against this list (a unit test keeps it
 /// equal to the fields).
-pub const RUN_KEYS: [&str; 19] = [
+pub const RUN_KEYS: [&str; 20] = [
     "dataset",
     "env",
     "antmaze",
@@ -137,6 +153,7 @@ pub const RUN_KEYS: [&str; 19] = [
     "finetune_at",
     "buffer_size",
     "reward_shaping",
+    "length_history",
 ];
 
 impl RunSettings {
@@ -491,6 +508,7 @@ pub fn resolve_new(args: &TrainArgs) -> Result<RunConfig> {
             reward_shaping: args
                 .reward_shaping
                 .unwrap_or(RewardShaping::default_for(env)),
+            length_history: Vec::new(),
         },
         dac,
     })
@@ -628,11 +646,14 @@ pub(crate) fn resolve_resume(args: &TrainArgs, out: &Path) -> Result<RunConfig> 
     {
         return Err(differs("--env-version"));
     }
+    // A longer (or shorter) `--steps` changes the run's length: checked
+    // against the checkpoint's step and recorded when it is loaded.
     if let Some(d) = args
         .protocol
         .over(&r.protocol)
         .differences(&r.protocol)
-        .first()
+        .iter()
+        .find(|d| d.key != "steps")
     {
         return Err(differs(&Spelling::Flag.name(d.key)));
     }
@@ -691,6 +712,11 @@ mod tests {
                 ..Protocol::default()
             },
             reward_shaping: RewardShaping::None,
+            length_history: vec![LengthChange {
+                at_step: 7,
+                from_steps: 9,
+                to_steps: 20,
+            }],
         };
         let t = toml::Table::try_from(&run).unwrap();
         let mut have: Vec<&str> = t.keys().map(String::as_str).collect();

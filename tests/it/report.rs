@@ -55,6 +55,7 @@ fn fake(dir: &Path, f: &Fake) -> PathBuf {
                 buffer_size: 1_000_000,
             },
             reward_shaping: RewardShaping::IqlLocomotion,
+            length_history: Vec::new(),
         },
         dac,
     };

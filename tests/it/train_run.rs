@@ -562,3 +562,71 @@ fn walker2d_and_halfcheetah_train_end_to_end() {
         assert_eq!(rows.rewards.len(), 40, "{name}");
     }
 }
+
+/// `--resume --steps N` changes a run's length: a finished run goes on to
+/// N (evaluations continue, config.toml records the change, summary.json
+/// returns at the end), its cosine horizon N from there. With a constant
+/// learning rate the extended run is the run started with N steps, byte
+/// for byte; a length at or before the checkpoint is refused.
+#[test]
+fn resume_with_more_steps_extends_a_run() {
+    let d = support::dir("train_run", "extend");
+    let data = support::hopper_dataset(&d, "hopper-medium-v2.hdf5");
+    let cfg = small_config(&d);
+    let mut text_cfg = std::fs::read_to_string(&cfg).unwrap();
+    text_cfg.push_str("cosine_decay = false\n");
+    let flat = d.join("flat.toml");
+    std::fs::write(&flat, text_cfg).unwrap();
+    let resume = |out: &Path, steps: &str| {
+        dac(
+            &[
+                "train",
+                "--resume",
+                "--out",
+                out.to_str().unwrap(),
+                "--steps",
+                steps,
+                "--threads",
+                "1",
+            ],
+            &[],
+        )
+    };
+    for (name, c) in [("cosine", &cfg), ("flat", &flat)] {
+        let short = d.join(format!("{name}-short"));
+        support::train_ok(&support::train_args(&data, c, &short, 200, &[]));
+        assert!(short.join("summary.json").exists());
+        // Its own length: nothing to do.
+        assert!(ok(&resume(&short, "200")).contains("already trained for 200 steps"));
+        let e = support::fails(&resume(&short, "150"));
+        assert!(e.contains("--resume --steps 150: the run") && e.contains("at step 200"), "{e}");
+        ok(&resume(&short, "300"));
+        let s: Summary = support::summary(&short);
+        assert_eq!(s.steps, 300);
+        let cfg_text = std::fs::read_to_string(short.join("config.toml")).unwrap();
+        assert!(
+            cfg_text.contains("[[run.length_history]]")
+                && cfg_text.contains("at_step = 200")
+                && cfg_text.contains("to_steps = 300"),
+            "{cfg_text}"
+        );
+        let evals = std::fs::read_to_string(short.join("eval.csv")).unwrap();
+        let steps: Vec<&str> = evals.lines().skip(1).map(|l| l.split(',').next().unwrap()).collect();
+        assert_eq!(steps, ["100", "200", "300"]);
+        if name == "flat" {
+            let long = d.join("flat-long");
+            support::train_ok(&support::train_args(&data, c, &long, 300, &[]));
+            for f in ["metrics.csv", "eval.csv"] {
+                assert_eq!(
+                    std::fs::read(short.join(f)).unwrap(),
+                    std::fs::read(long.join(f)).unwrap(),
+                    "{f}"
+                );
+            }
+            let ck = |r: &Path| checkpoint::load_latest(r).unwrap().agent;
+            let (a, b) = (ck(&short), ck(&long));
+            assert_eq!(a.actor, b.actor);
+            assert_eq!(a.critic, b.critic);
+        }
+    }
+}
