@@ -307,8 +307,8 @@ class DAC:
         dataset: Dataset,
         n_steps: int,
         eval_every: Optional[int] = None,
-        eval_episodes: int = 10,
-        log_every: int = 1000,
+        eval_episodes: Optional[int] = None,
+        log_every: Optional[int] = None,
         log_dir: "Optional[str | os.PathLike[str]]" = None,
         callback: Optional[Callable[..., Any]] = None,
         eval_env: Any = None,
@@ -341,11 +341,15 @@ class DAC:
         line per evaluation in a log. `tensorboard=False` writes no
         TensorBoard event file (`dac train --no-tensorboard`).
 
-        A model that has trained (here or loaded) is not trained again from
-        step 0 by accident: `new_run=True` starts a new run with the
-        model's own settings (its preset and every setting), in a new
-        `log_dir`; its run folder continues with `dac train --resume --out
-        DIR`.
+        A model that has trained (here or loaded) keeps training: `fit`
+        continues its run in its own folder for `n_steps` more updates,
+        with its settings and protocol (eval_every, eval_episodes,
+        log_every as the run has them), the cosine horizon of its learning
+        rates stretched to the new end (`dac train --resume --steps N`;
+        the steps before keep their rates). `new_run=True` starts a new
+        run instead, with the model's own settings, in a new `log_dir`.
+        Defaults of a new run: `eval_every` n_steps // 10, `eval_episodes`
+        10, `log_every` 1000.
         Returns the history: {"metrics": metrics.csv rows, "eval": eval.csv
         rows, "online": online.csv rows}. Ctrl-C stops the run at its next
         step and raises KeyboardInterrupt; every checkpoint on disk is
@@ -363,8 +367,8 @@ class DAC:
         dataset: Dataset,
         n_steps: int,
         eval_every: Optional[int] = None,
-        eval_episodes: int = 10,
-        log_every: int = 1000,
+        eval_episodes: Optional[int] = None,
+        log_every: Optional[int] = None,
         log_dir: "Optional[str | os.PathLike[str]]" = None,
         eval_env: Any = None,
         finetune_at: Optional[int] = None,
@@ -379,14 +383,16 @@ class DAC:
         there; a stopped run continues with `dac train --resume`)."""
         if not isinstance(dataset, Dataset):
             raise ValueError("dataset: a dac.Dataset expected (Dataset.from_file / from_arrays)")
+        if self.run_dir is not None and not new_run:
+            yield from self._continue(
+                dataset, n_steps, eval_every, eval_episodes, log_every, log_dir, eval_env, finetune_at,
+                buffer_size, reward_shaping, verbose,
+            )
+            return
         if self.run_dir is not None:
-            if not new_run:
-                raise DacError(
-                    f"this model has trained ({self.step} steps in {self.run_dir}): fit(..., new_run=True) "
-                    "trains a new run with its settings; its own run continues with "
-                    f"`dac train --resume --out {self.run_dir}`"
-                )
             self._inner.adopt_model_settings()
+        eval_episodes = 10 if eval_episodes is None else eval_episodes
+        log_every = 1000 if log_every is None else log_every
         if eval_every is None:
             eval_every = max(1, n_steps // 10)
         if log_dir is None:
@@ -404,6 +410,33 @@ class DAC:
             finetune_at, buffer_size, envs, reward_shaping, bool(tensorboard),
         )
         progress = _Progress(Path(log_dir), int(n_steps)) if verbose else None
+        finished = False
+        while not finished:
+            step, finished = self._inner.fit_next(None if progress is None else progress.show)
+            if progress is not None:
+                progress.show(evaluated=True, done=finished)
+            yield step
+
+    def _continue(self, dataset, n_steps, eval_every, eval_episodes, log_every, log_dir, eval_env, finetune_at,
+                  buffer_size, reward_shaping, verbose):
+        """`fitter` on a model that has trained: its own run, longer."""
+        run = Path(self.run_dir)
+        if log_dir is not None and Path(log_dir).resolve() != run.resolve():
+            raise ValueError(
+                f"log_dir: this model has trained and continues in its own folder {run}; "
+                "fit(..., new_run=True) trains a new run elsewhere"
+            )
+        given = [k for k, v in [("eval_every", eval_every), ("eval_episodes", eval_episodes),
+                                ("log_every", log_every), ("finetune_at", finetune_at),
+                                ("buffer_size", buffer_size), ("reward_shaping", reward_shaping)] if v is not None]
+        if given:
+            raise ValueError(
+                f"{', '.join(given)}: a continuing fit keeps its run's protocol ({run / 'config.toml'}); "
+                "fit(..., new_run=True) trains a new run with other values"
+            )
+        envs = None if eval_env is None else _env_factory(eval_env)
+        total = self._inner.fit_continue(dataset._inner, int(n_steps), envs)
+        progress = _Progress(run, int(total), start=self.step) if verbose else None
         finished = False
         while not finished:
             step, finished = self._inner.fit_next(None if progress is None else progress.show)
@@ -626,11 +659,11 @@ class _Progress:
     second of training); in a log (a pipe or a file) it is one line per
     evaluation."""
 
-    def __init__(self, run: Path, total: int) -> None:
+    def __init__(self, run: Path, total: int, start: int = 0) -> None:
         import sys
         import time
 
-        self.run, self.total, self.time = run, total, time
+        self.run, self.total, self.start, self.time = run, total, start, time
         self.out = sys.stderr
         isatty = getattr(self.out, "isatty", None)
         self.live = bool(isatty and isatty()) or "ipykernel" in sys.modules
@@ -659,7 +692,8 @@ class _Progress:
         e = self._last_row(self.run / "eval.csv")
         step = int(m["step"]) if m else 0
         elapsed = self.time.monotonic() - self.t0
-        rate = step / elapsed if elapsed > 0 and step > 0 else 0.0
+        done = step - self.start
+        rate = done / elapsed if elapsed > 0 and done > 0 else 0.0
         left = (self.total - step) / rate if rate > 0 else float("nan")
         parts = [f"step {step:,}/{self.total:,}", f"{rate:.1f} updates/s"]
         if left == left:

@@ -117,6 +117,41 @@ pub(crate) fn toml_value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Valu
 }
 
 impl Learner {
+    /// The fit of `args` (a run of `total` steps into `out`), set up to
+    /// run in [`Learner::fit_next`]'s chunks: a hook stops it after each
+    /// evaluation before `total` until the caller goes on, and a flag
+    /// stops it at its next step on Ctrl-C.
+    fn start_fitting(&mut self, mut args: TrainArgs, total: u64, out: PathBuf) {
+        let cancel = Arc::new(AtomicBool::new(false));
+        let (tx, rx) = std::sync::mpsc::channel();
+        let (go_tx, go_rx) = std::sync::mpsc::sync_channel::<()>(0);
+        let go_rx = std::sync::Mutex::new(go_rx);
+        let to_main = tx.clone();
+        args.on_eval = Some(EvalHook(Arc::new(move |step: u64| {
+            if step >= total {
+                return Ok(());
+            }
+            to_main
+                .send(Msg::Eval(step))
+                .map_err(|_| anyhow::anyhow!("the fit was abandoned"))?;
+            go_rx
+                .lock()
+                .map_err(|_| anyhow::anyhow!("the fit was abandoned"))?
+                .recv()
+                .map_err(|_| anyhow::anyhow!("the fit was abandoned"))
+        })));
+        args.cancel = Some(cancel.clone());
+        self.fitting = Some(Fitting {
+            out,
+            cancel,
+            tx,
+            rx: std::sync::Mutex::new(rx),
+            go: Some(go_tx),
+            handle: None,
+            args: Some(args),
+        });
+    }
+
     pub(crate) fn model(&self) -> PyResult<&Model> {
         self.model.as_ref().ok_or_else(|| {
             DacError::new_err("the model is not trained: call fit() or DAC.load(dir) first")
@@ -243,24 +278,6 @@ impl Learner {
             .unwrap_or(Task::Custom);
         self.fitting = None; // an earlier one, abandoned, stops here
         self.data_folder = dataset.temp.clone();
-        let cancel = Arc::new(AtomicBool::new(false));
-        let (tx, rx) = std::sync::mpsc::channel();
-        let (go_tx, go_rx) = std::sync::mpsc::sync_channel::<()>(0);
-        let go_rx = std::sync::Mutex::new(go_rx);
-        let to_main = tx.clone();
-        let hook = EvalHook(Arc::new(move |step: u64| {
-            if step >= n_steps {
-                return Ok(());
-            }
-            to_main
-                .send(Msg::Eval(step))
-                .map_err(|_| anyhow::anyhow!("the fit was abandoned"))?;
-            go_rx
-                .lock()
-                .map_err(|_| anyhow::anyhow!("the fit was abandoned"))?
-                .recv()
-                .map_err(|_| anyhow::anyhow!("the fit was abandoned"))
-        }));
         let args = TrainArgs {
             dataset: Some(dataset.path.clone()),
             env: dataset.env.clone(),
@@ -274,20 +291,48 @@ impl Learner {
             envs: envs.map(|m| env_maker(m, task)),
             reward_shaping,
             no_tensorboard: !tensorboard,
-            on_eval: Some(hook),
-            cancel: Some(cancel.clone()),
             ..TrainArgs::default()
         };
-        self.fitting = Some(Fitting {
-            out,
-            cancel,
-            tx,
-            rx: std::sync::Mutex::new(rx),
-            go: Some(go_tx),
-            handle: None,
-            args: Some(args),
-        });
+        self.start_fitting(args, n_steps, out);
         Ok(())
+    }
+
+    /// Sets up the trained model's own run to go on for `n_steps` more
+    /// updates (`dac train --resume --steps STEP+n`: its settings, folder
+    /// and protocol; docs/ALGORITHM.md section 7 on the cosine horizon),
+    /// on `dataset` (the recorded one, or the same data moved). Returns
+    /// the run's new length.
+    #[pyo3(signature = (dataset, n_steps, envs=None))]
+    fn fit_continue(
+        &mut self,
+        dataset: &Dataset,
+        n_steps: u64,
+        envs: Option<Py<PyAny>>,
+    ) -> PyResult<u64> {
+        if n_steps == 0 {
+            return Err(value_err("n_steps must be at least 1"));
+        }
+        let m = self.model()?;
+        let total = m.ck.agent.step + n_steps;
+        let out = m.dir.clone();
+        let task = m.cfg.run.env;
+        self.fitting = None;
+        self.data_folder = dataset.temp.clone().or(self.data_folder.take());
+        let args = TrainArgs {
+            dataset: Some(dataset.path.clone()),
+            protocol: ProtocolArgs {
+                steps: Some(total),
+                ..ProtocolArgs::default()
+            },
+            threads: self.threads,
+            out: Some(out.clone()),
+            resume: true,
+            quiet: true,
+            envs: envs.map(|m| env_maker(m, task)),
+            ..TrainArgs::default()
+        };
+        self.start_fitting(args, total, out);
+        Ok(total)
     }
 
     /// Trains the set-up run to its next evaluation (or its end): returns

@@ -405,22 +405,39 @@ def test_tensorboard_false_writes_no_event_file_and_help_names_the_makers(tmp_pa
     assert "Dataset.from_file(path)" in dac.Dataset.__doc__.split("\n\n")[0]
 
 
-def test_a_trained_model_is_not_retrained_from_zero_by_accident(tmp_path, hopper_file, cli_run):
+def test_a_trained_model_keeps_training(tmp_path, hopper_file, cli_run):
+    import shutil
+
     ds = dac.Dataset.from_file(hopper_file)
-    kw = dict(n_steps=20, eval_every=20, eval_episodes=1, log_every=10, verbose=False)
-    m = dac.DAC(seed=0, threads=1, **SMALL)
-    m.fit(ds, log_dir=tmp_path / "first", **kw)
-    with pytest.raises(dac.DacError, match=r"new_run=True"):
-        m.fit(ds, log_dir=tmp_path / "second", **kw)
-    assert not (tmp_path / "second").exists()
-    # A loaded model's new run keeps its own settings (hidden = 16 here,
-    # not the preset's 256).
-    loaded = dac.DAC.load(cli_run)
-    with pytest.raises(dac.DacError, match="dac train --resume"):
-        loaded.fit(ds, log_dir=tmp_path / "third", **kw)
-    loaded.fit(ds, log_dir=tmp_path / "fresh", new_run=True, **kw)
+    kw = dict(eval_every=20, eval_episodes=1, log_every=10, verbose=False)
+    # With a constant learning rate, 20 + 20 steps are the 40-step run.
+    m = dac.DAC(seed=0, threads=1, cosine_decay=False, **SMALL)
+    m.fit(ds, n_steps=20, log_dir=tmp_path / "twice", **kw)
+    h = m.fit(ds, n_steps=20, verbose=False)
+    assert m.step == 40 and [r["step"] for r in h["eval"]] == [20, 40]
+    once = dac.DAC(seed=0, threads=1, cosine_decay=False, **SMALL)
+    once.fit(ds, n_steps=40, log_dir=tmp_path / "once", **kw)
+    for f in ["metrics.csv", "eval.csv"]:
+        assert (tmp_path / "twice" / f).read_bytes() == (tmp_path / "once" / f).read_bytes(), f
+    assert "[[run.length_history]]" in (tmp_path / "twice" / "config.toml").read_text()
+    # A continuing fit keeps its run's protocol and folder.
+    with pytest.raises(ValueError, match="eval_every: a continuing fit keeps its run's protocol"):
+        m.fit(ds, n_steps=20, eval_every=5)
+    with pytest.raises(ValueError, match="continues in its own folder"):
+        m.fit(ds, n_steps=20, log_dir=tmp_path / "elsewhere")
+    # A loaded model continues with its own settings (hidden = 16 here, not
+    # the preset's 256); new_run=True starts a new run with them.
+    copy = tmp_path / "copy"
+    shutil.copytree(cli_run, copy)
+    loaded = dac.DAC.load(copy)
+    before = loaded.step
+    loaded.fit(ds, n_steps=50, verbose=False)
+    assert loaded.step == before + 50 and dac.DAC.load(copy).step == before + 50
+    text = (copy / "config.toml").read_text()
+    assert "hidden = 16" in text and f"to_steps = {before + 50}" in text, text
+    loaded.fit(ds, n_steps=20, log_dir=tmp_path / "fresh", new_run=True, **kw)
     text = (tmp_path / "fresh" / "config.toml").read_text()
-    assert "hidden = 16" in text and "ensemble = 2" in text, text
+    assert "hidden = 16" in text and "ensemble = 2" in text and loaded.step == 20, text
 
 
 def test_callbacks_of_d3rlpys_form(tmp_path, hopper_file):

@@ -599,7 +599,10 @@ fn resume_with_more_steps_extends_a_run() {
         // Its own length: nothing to do.
         assert!(ok(&resume(&short, "200")).contains("already trained for 200 steps"));
         let e = support::fails(&resume(&short, "150"));
-        assert!(e.contains("--resume --steps 150: the run") && e.contains("at step 200"), "{e}");
+        assert!(
+            e.contains("--resume --steps 150: the run") && e.contains("at step 200"),
+            "{e}"
+        );
         ok(&resume(&short, "300"));
         let s: Summary = support::summary(&short);
         assert_eq!(s.steps, 300);
@@ -611,7 +614,11 @@ fn resume_with_more_steps_extends_a_run() {
             "{cfg_text}"
         );
         let evals = std::fs::read_to_string(short.join("eval.csv")).unwrap();
-        let steps: Vec<&str> = evals.lines().skip(1).map(|l| l.split(',').next().unwrap()).collect();
+        let steps: Vec<&str> = evals
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').next().unwrap())
+            .collect();
         assert_eq!(steps, ["100", "200", "300"]);
         if name == "flat" {
             let long = d.join("flat-long");
