@@ -2,7 +2,7 @@
 public API is `dac.DAC` and `dac.Dataset` in dac/__init__.py."""
 
 from os import PathLike
-from typing import Any, Callable, Optional
+from typing import Any, Callable, Optional, final
 
 import numpy as np
 import numpy.typing as npt
@@ -12,14 +12,29 @@ DEFAULT_MAX_EPISODE_STEPS: int
 
 __version__: str
 
+__all__ = [
+    "DacError",
+    "__version__",
+    "MAX_EPISODE_STEPS",
+    "DEFAULT_MAX_EPISODE_STEPS",
+    "Dataset",
+    "Learner",
+    "read_csv",
+    "eval_seeds",
+    "reset_state",
+    "record",
+    "EpisodePolicy",
+]
+
 class DacError(Exception):
     """An error of dac's Rust core, with the CLI's one-line message."""
 
+@final
 class Dataset:
     """A dataset file on disk (arrays are written to one)."""
 
     @staticmethod
-    def from_file(path: PathLike[str], env: Optional[str]) -> Dataset: ...
+    def from_file(path: PathLike[str], env: Optional[str] = None) -> Dataset: ...
     @staticmethod
     def from_arrays(
         observations: npt.NDArray[np.float32],
@@ -46,16 +61,17 @@ class Dataset:
     def act_dim(self) -> int: ...
     def __len__(self) -> int: ...
 
+@final
 class Learner:
     """The learner behind `dac.DAC`."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         preset: Optional[str] = None,
         seed: int = 0,
         threads: Optional[int] = None,
         settings: Optional[dict[str, Any]] = None,
-    ) -> None: ...
+    ) -> Learner: ...
     def fit_begin(
         self,
         dataset: Dataset,
@@ -98,6 +114,7 @@ class Learner:
     def run_dir(self) -> Optional[str]: ...
     def config_json(self) -> str: ...
 
+@final
 class EpisodePolicy:
     """One evaluation episode's policy: the acting rule with that episode's generator."""
 

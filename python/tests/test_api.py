@@ -2,6 +2,7 @@
 folders both ways; bad input; the GIL and Ctrl-C."""
 
 import _thread
+import os
 import threading
 import time
 from pathlib import Path
@@ -453,3 +454,13 @@ def test_callbacks_of_d3rlpys_form(tmp_path, hopper_file):
             dac.Dataset.from_file(hopper_file), n_steps=20, eval_every=20, eval_episodes=1,
             log_dir=tmp_path / "bad", verbose=False, callback=lambda a, b: None,
         )
+
+
+def test_the_stubs_are_the_extension(tmp_path):
+    import subprocess
+    import sys
+
+    env = dict(os.environ, MYPY_CACHE_DIR=str(tmp_path / "cache"))
+    r = subprocess.run([sys.executable, "-m", "mypy.stubtest", "dac._dac"],
+                       capture_output=True, text=True, cwd=tmp_path, env=env)
+    assert r.returncode == 0 and "Success" in r.stdout, r.stdout + r.stderr
