@@ -160,8 +160,8 @@ class Dataset:
         observations: Any,
         actions: Any,
         rewards: Any,
-        next_observations: Any,
-        terminals: Any,
+        next_observations: Any = None,
+        terminals: Any = None,
         timeouts: Any = None,
         env: Optional[str] = None,
         name: Optional[str] = None,
@@ -171,7 +171,10 @@ class Dataset:
         """Transitions as arrays: observations and next_observations (N,
         obs_dim), actions (N, act_dim), rewards (N,), terminals and timeouts
         (N,) flags (timeouts: the episode was cut after this step; default
-        none). Each row's next state is its own next_observations row.
+        none). Each row's next state is its own next_observations row; with
+        `next_observations=None` (an episode stream, as d3rlpy's
+        MDPDataset takes it) it is the following row of its episode, and
+        the stream's last row, which has none, is left out of training.
 
         The arrays are written to `folder/<name>.hdf5` (a D4RL-layout file;
         default: a new folder under the system's temporary directory), the
@@ -181,8 +184,10 @@ class Dataset:
         obs = _float_rows("observations", observations, 2)
         act = _float_rows("actions", actions, 2)
         rew = _float_rows("rewards", rewards, 1)
-        nxt = _float_rows("next_observations", next_observations, 2)
+        nxt = None if next_observations is None else _float_rows("next_observations", next_observations, 2)
         n = obs.shape[0]
+        if terminals is None:
+            raise ValueError("terminals: the (N,) flags of the episodes' ends are required")
         term = _flags("terminals", terminals, n)
         tout = np.zeros(n, bool) if timeouts is None else _flags("timeouts", timeouts, n)
         name = name or (f"{env}-arrays" if env else "arrays")

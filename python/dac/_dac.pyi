@@ -40,7 +40,7 @@ class Dataset:
         observations: npt.NDArray[np.float32],
         actions: npt.NDArray[np.float32],
         rewards: npt.NDArray[np.float32],
-        next_observations: npt.NDArray[np.float32],
+        next_observations: Optional[npt.NDArray[np.float32]],
         terminals: npt.NDArray[np.bool_],
         timeouts: npt.NDArray[np.bool_],
         env: Optional[str],

@@ -105,7 +105,7 @@ impl Dataset {
         observations: PyReadonlyArray2<'_, f32>,
         actions: PyReadonlyArray2<'_, f32>,
         rewards: PyReadonlyArray1<'_, f32>,
-        next_observations: PyReadonlyArray2<'_, f32>,
+        next_observations: Option<PyReadonlyArray2<'_, f32>>,
         terminals: PyReadonlyArray1<'_, bool>,
         timeouts: PyReadonlyArray1<'_, bool>,
         env: Option<String>,
@@ -114,7 +114,11 @@ impl Dataset {
     ) -> PyResult<Dataset> {
         let (n, obs_dim) = observations.as_array().dim();
         let (na, act_dim) = actions.as_array().dim();
-        let (nn, no) = next_observations.as_array().dim();
+        // Without next states each row's is the following row in its
+        // episode (D4RL's rule; the stream's last row is then dropped).
+        let (nn, no) = next_observations
+            .as_ref()
+            .map_or((n, obs_dim), |a| a.as_array().dim());
         if n == 0 {
             return Err(value_err("observations: the dataset is empty (0 rows)"));
         }
@@ -152,16 +156,21 @@ impl Dataset {
             rewards: rewards.as_array().iter().copied().collect(),
             terminals: terminals.as_array().iter().copied().collect(),
             timeouts: timeouts.as_array().iter().copied().collect(),
-            next_observations: Some(rows(&next_observations)),
-            next_obs_source: NextObsSource::Stored,
+            next_observations: next_observations.as_ref().map(&rows),
+            next_obs_source: if next_observations.is_some() {
+                NextObsSource::Stored
+            } else {
+                NextObsSource::FollowingRow
+            },
         };
+        let empty = Vec::new();
         for (what, v) in [
             ("observations", &raw.observations),
             ("actions", &raw.actions),
             ("rewards", &raw.rewards),
             (
                 "next_observations",
-                raw.next_observations.as_ref().expect("set"),
+                raw.next_observations.as_ref().unwrap_or(&empty),
             ),
         ] {
             if let Some(i) = v.iter().position(|x| !x.is_finite()) {
@@ -190,7 +199,11 @@ impl Dataset {
         };
         let path = dir.join(format!("{name}.hdf5"));
         let extras = Extras {
-            metadata: vec![(STORED_NEXT_KEY.to_string(), MetaValue::I64(1))],
+            metadata: if raw.next_observations.is_some() {
+                vec![(STORED_NEXT_KEY.to_string(), MetaValue::I64(1))]
+            } else {
+                Vec::new()
+            },
             ..Extras::default()
         };
         py.detach(|| d4rl::write(&path, &raw, &extras))

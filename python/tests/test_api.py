@@ -464,3 +464,28 @@ def test_the_stubs_are_the_extension(tmp_path):
     r = subprocess.run([sys.executable, "-m", "mypy.stubtest", "dac._dac"],
                        capture_output=True, text=True, cwd=tmp_path, env=env)
     assert r.returncode == 0 and "Success" in r.stdout, r.stdout + r.stderr
+
+
+def test_arrays_without_next_states_are_an_episode_stream(tmp_path):
+    import h5py
+
+    cols = rollouts(300, seed=8)
+    del cols["next_observations"]
+    ds = dac.Dataset.from_arrays(**cols, env="hopper", folder=tmp_path / "a")
+    # The same arrays as a D4RL file (no next_observations key): one view.
+    f = tmp_path / "b" / "hopper-arrays.hdf5"
+    f.parent.mkdir()
+    with h5py.File(f, "w") as h:
+        for k, v in cols.items():
+            h[k] = v
+    d4rl = dac.Dataset.from_file(f, env="hopper")
+    a, b = ds.info(), d4rl.info()
+    for k in ("rows", "transitions", "episodes", "terminals", "timeouts"):
+        assert a[k] == b[k], (k, a[k], b[k])
+    # A row's next state is the following row: the view has fewer
+    # transitions than rows (each timeout row and the stream's end).
+    assert a["transitions"] == 300 - int(cols["timeouts"].sum())
+    kw = dict(n_steps=20, eval_every=20, eval_episodes=1, log_every=10, verbose=False)
+    dac.DAC(seed=0, threads=1, **SMALL).fit(ds, log_dir=tmp_path / "ra", **kw)
+    dac.DAC(seed=0, threads=1, **SMALL).fit(d4rl, log_dir=tmp_path / "rb", **kw)
+    assert (tmp_path / "ra" / "metrics.csv").read_bytes() == (tmp_path / "rb" / "metrics.csv").read_bytes()
