@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray2};
@@ -19,45 +19,14 @@ use dac::tensor::{Rng, Tensor};
 use dac::train::checkpoint;
 use dac::train::protocol::ProtocolArgs;
 use dac::train::run::{Trained, train_until};
-use dac::train::settings::{EvalHook, TrainArgs, config_text};
+use dac::train::settings::{TrainArgs, config_text};
 
 use crate::dataset::{Dataset, TempFolder};
 use crate::errors::{DacError, dac_err, error_of, eval_err, line, value_err};
+use crate::fitting::{Fitting, Msg};
 use crate::gym_env::{PyEnv, env_maker};
 use crate::model::{Model, clipped_actions, load_model, tensor};
 use crate::policy::EpisodePolicy;
-
-/// What the training thread of a `fit` tells the caller.
-pub(crate) enum Msg {
-    /// An evaluation and its checkpoint are done; the run waits for `go`.
-    Eval(u64),
-    /// The run ended.
-    Done(anyhow::Result<Trained>),
-}
-
-/// A `fit` under way: the run's options until it starts, then its thread,
-/// which pauses after every evaluation until the caller asks for more.
-pub(crate) struct Fitting {
-    out: PathBuf,
-    cancel: Arc<AtomicBool>,
-    tx: std::sync::mpsc::Sender<Msg>,
-    rx: std::sync::Mutex<std::sync::mpsc::Receiver<Msg>>,
-    go: Option<std::sync::mpsc::SyncSender<()>>,
-    handle: Option<std::thread::JoinHandle<()>>,
-    args: Option<TrainArgs>,
-}
-
-impl Drop for Fitting {
-    /// An abandoned fit (a generator dropped half-way) stops at its next
-    /// step; its thread ends.
-    fn drop(&mut self) {
-        self.cancel.store(true, Ordering::SeqCst);
-        self.go = None; // a run waiting after an evaluation gets an error and stops
-        if let Some(h) = self.handle.take() {
-            let _ = h.join();
-        }
-    }
-}
 
 /// The learner: settings before `fit`, a run folder and its newest
 /// checkpoint after.
@@ -117,41 +86,6 @@ pub(crate) fn toml_value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Valu
 }
 
 impl Learner {
-    /// The fit of `args` (a run of `total` steps into `out`), set up to
-    /// run in [`Learner::fit_next`]'s chunks: a hook stops it after each
-    /// evaluation before `total` until the caller goes on, and a flag
-    /// stops it at its next step on Ctrl-C.
-    fn start_fitting(&mut self, mut args: TrainArgs, total: u64, out: PathBuf) {
-        let cancel = Arc::new(AtomicBool::new(false));
-        let (tx, rx) = std::sync::mpsc::channel();
-        let (go_tx, go_rx) = std::sync::mpsc::sync_channel::<()>(0);
-        let go_rx = std::sync::Mutex::new(go_rx);
-        let to_main = tx.clone();
-        args.on_eval = Some(EvalHook(Arc::new(move |step: u64| {
-            if step >= total {
-                return Ok(());
-            }
-            to_main
-                .send(Msg::Eval(step))
-                .map_err(|_| anyhow::anyhow!("the fit was abandoned"))?;
-            go_rx
-                .lock()
-                .map_err(|_| anyhow::anyhow!("the fit was abandoned"))?
-                .recv()
-                .map_err(|_| anyhow::anyhow!("the fit was abandoned"))
-        })));
-        args.cancel = Some(cancel.clone());
-        self.fitting = Some(Fitting {
-            out,
-            cancel,
-            tx,
-            rx: std::sync::Mutex::new(rx),
-            go: Some(go_tx),
-            handle: None,
-            args: Some(args),
-        });
-    }
-
     pub(crate) fn model(&self) -> PyResult<&Model> {
         self.model.as_ref().ok_or_else(|| {
             DacError::new_err("the model is not trained: call fit() or DAC.load(dir) first")

@@ -14,12 +14,14 @@
 //!
 //! The rooms: [`errors`] (messages and exception types), [`gym_env`] (a
 //! Gymnasium environment as the core's `Env`), [`dataset`], [`learner`]
-//! (`fit`, acting, evaluation, files), [`model`] (a trained model, loaded
+//! (`fit`, acting, evaluation, files), [`fitting`] (a fit's training
+//! thread), [`model`] (a trained model, loaded
 //! from a run folder), [`policy`] (one episode's acting rule) and
 //! [`functions`] (the free functions).
 
 mod dataset;
 mod errors;
+mod fitting;
 mod functions;
 mod gym_env;
 mod learner;

@@ -10,10 +10,13 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 
 use super::checkpoint::{self, LoopState};
+use super::protocol::Spelling;
 use super::run::START_FILES;
-use super::settings::{RunConfig, TrainArgs, config_text};
+use super::settings::{RunConfig, TrainArgs, config_text, given_task, read_config};
+use super::sim::parse_flavour;
 use crate::atomic::write_atomic;
 use crate::data::Transitions;
+use crate::task::{EnvVersion, Task};
 use crate::tboard::EventFile;
 
 /// Fails if a directory stands where the run writes one of its files (its
@@ -204,4 +207,70 @@ fn rebuild_events(out: &Path, state: &LoopState, ev: &mut EventFile) -> Result<(
         }
     }
     Ok(())
+}
+
+/// With `--resume`: the saved settings, checked against any option given.
+pub(crate) fn resolve_resume(args: &TrainArgs, out: &Path) -> Result<RunConfig> {
+    let cfg = read_config(out)?;
+    let r = &cfg.run;
+    let differs = |name: &str| {
+        anyhow::anyhow!(
+            "--resume: {name} differs from the run's {} (leave it out to use the saved value)",
+            out.join("config.toml").display()
+        )
+    };
+    if let Some(e) = &args.env
+        && given_task(e)? != r.env
+    {
+        return Err(differs("--env"));
+    }
+    if let Some(m) = &args.maze
+        && r.antmaze
+            .as_ref()
+            .is_none_or(|a| a.maze.name() != m.as_str())
+    {
+        return Err(differs("--maze"));
+    }
+    if let Some(f) = &args.antmaze_flavour
+        && r.antmaze
+            .as_ref()
+            .is_none_or(|a| a.flavour.name() != f.as_str())
+    {
+        return Err(differs("--antmaze-flavour"));
+    }
+    if let Some(f) = &args.flavour {
+        let saved = r
+            .pen
+            .map(|p| p.flavour)
+            .or(r.kitchen.as_ref().map(|k| k.flavour));
+        if saved != Some(parse_flavour(f)?) {
+            return Err(differs("--flavour"));
+        }
+    }
+    if let Some(v) = &args.env_version
+        && (r.env == Task::Antmaze
+            || EnvVersion::parse(v) != Some(r.env_version.unwrap_or_default()))
+    {
+        return Err(differs("--env-version"));
+    }
+    // A longer (or shorter) `--steps` changes the run's length: checked
+    // against the checkpoint's step and recorded when it is loaded.
+    if let Some(d) = args
+        .protocol
+        .over(&r.protocol)
+        .differences(&r.protocol)
+        .iter()
+        .find(|d| d.key != "steps")
+    {
+        return Err(differs(&Spelling::Flag.name(d.key)));
+    }
+    if args.reward_shaping.is_some_and(|s| s != r.reward_shaping) {
+        return Err(differs("--reward-shaping"));
+    }
+    if args.preset.is_some() || args.config.is_some() || args.overrides.is_some() {
+        bail!(
+            "--resume takes the settings from the run's config.toml: leave out --preset and --config"
+        );
+    }
+    Ok(cfg)
 }

@@ -19,10 +19,12 @@ use super::files::{
     write_curve,
 };
 use super::online::Online;
-use super::resume::{refuse_directories_at_file_paths, resume_dataset, resume_events};
+use super::resume::{
+    refuse_directories_at_file_paths, resolve_resume, resume_dataset, resume_events,
+};
 use super::settings::{
     RunConfig, RunSettings, TrainArgs, config_text, load_data, make_run_envs, out_dir, read_config,
-    resolve_new, resolve_resume, run_envs,
+    resolve_new, run_envs,
 };
 use crate::atomic::write_atomic;
 use crate::dac::{Agent, StepStats};

@@ -10,9 +10,7 @@ use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
 use super::protocol::{Protocol, ProtocolArgs, Spelling};
-use super::sim::{
-    check_obs_dim, parse_flavour, resolve_antmaze_run, resolve_manip, resolve_version,
-};
+use super::sim::{check_obs_dim, resolve_antmaze_run, resolve_manip, resolve_version};
 use crate::dac::DacConfig;
 use crate::data::{self, RewardShaping, Transitions, ViewOptions};
 use crate::env::{Env, make_sim_envs};
@@ -357,7 +355,7 @@ const ENV_NAMES: &str = "hopper, walker2d, halfcheetah, antmaze, pen or kitchen"
 
 /// The task a run's `env` names: [`parse_env`]'s, or `custom` (a task dac
 /// does not simulate, run only with [`TrainArgs::envs`]).
-fn given_task(name: &str) -> Result<Task> {
+pub(super) fn given_task(name: &str) -> Result<Task> {
     if name == "custom" {
         Ok(Task::Custom)
     } else {
@@ -600,72 +598,6 @@ pub fn read_config(run: &Path) -> Result<RunConfig> {
     toml::Value::Table(table)
         .try_into()
         .map_err(|e: toml::de::Error| anyhow::anyhow!("{}: {}", p.display(), e.message()))
-}
-
-/// With `--resume`: the saved settings, checked against any option given.
-pub(crate) fn resolve_resume(args: &TrainArgs, out: &Path) -> Result<RunConfig> {
-    let cfg = read_config(out)?;
-    let r = &cfg.run;
-    let differs = |name: &str| {
-        anyhow::anyhow!(
-            "--resume: {name} differs from the run's {} (leave it out to use the saved value)",
-            out.join("config.toml").display()
-        )
-    };
-    if let Some(e) = &args.env
-        && given_task(e)? != r.env
-    {
-        return Err(differs("--env"));
-    }
-    if let Some(m) = &args.maze
-        && r.antmaze
-            .as_ref()
-            .is_none_or(|a| a.maze.name() != m.as_str())
-    {
-        return Err(differs("--maze"));
-    }
-    if let Some(f) = &args.antmaze_flavour
-        && r.antmaze
-            .as_ref()
-            .is_none_or(|a| a.flavour.name() != f.as_str())
-    {
-        return Err(differs("--antmaze-flavour"));
-    }
-    if let Some(f) = &args.flavour {
-        let saved = r
-            .pen
-            .map(|p| p.flavour)
-            .or(r.kitchen.as_ref().map(|k| k.flavour));
-        if saved != Some(parse_flavour(f)?) {
-            return Err(differs("--flavour"));
-        }
-    }
-    if let Some(v) = &args.env_version
-        && (r.env == Task::Antmaze
-            || EnvVersion::parse(v) != Some(r.env_version.unwrap_or_default()))
-    {
-        return Err(differs("--env-version"));
-    }
-    // A longer (or shorter) `--steps` changes the run's length: checked
-    // against the checkpoint's step and recorded when it is loaded.
-    if let Some(d) = args
-        .protocol
-        .over(&r.protocol)
-        .differences(&r.protocol)
-        .iter()
-        .find(|d| d.key != "steps")
-    {
-        return Err(differs(&Spelling::Flag.name(d.key)));
-    }
-    if args.reward_shaping.is_some_and(|s| s != r.reward_shaping) {
-        return Err(differs("--reward-shaping"));
-    }
-    if args.preset.is_some() || args.config.is_some() || args.overrides.is_some() {
-        bail!(
-            "--resume takes the settings from the run's config.toml: leave out --preset and --config"
-        );
-    }
-    Ok(cfg)
 }
 
 /// Loads the dataset's Q-learning view, checked against the task.
