@@ -300,11 +300,12 @@ class DAC:
         object.__setattr__(self, name, value)
 
     @staticmethod
-    def load(path: "str | os.PathLike[str]") -> "DAC":
+    def load(path: "str | os.PathLike[str]", threads: Optional[int] = None) -> "DAC":
         """Any `dac train` run folder (or one `save` wrote): its settings
-        and newest checkpoint."""
+        and newest checkpoint; `threads` workers act and keep training
+        (default: all cores)."""
         m = DAC.__new__(DAC)
-        m._inner = _dac.Learner.load(Path(path))
+        m._inner = _dac.Learner.load(Path(path), threads)
         return m
 
     def fit(

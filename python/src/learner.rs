@@ -403,20 +403,24 @@ impl Learner {
     }
 
     /// Reads a run folder (any `dac train` run): its settings and newest
-    /// checkpoint.
+    /// checkpoint; `threads` workers act and train (default: all cores).
     #[staticmethod]
-    fn load(py: Python<'_>, dir: PathBuf) -> PyResult<Learner> {
+    #[pyo3(signature = (dir, threads=None))]
+    fn load(py: Python<'_>, dir: PathBuf, threads: Option<usize>) -> PyResult<Learner> {
+        if threads == Some(0) {
+            return Err(value_err("threads must be at least 1"));
+        }
         let m = load_model(py, &dir)?;
         let seed = m.cfg.run.protocol.seed;
         Ok(Learner {
             preset: Some(m.cfg.run.preset.clone()).filter(|p| p != "default"),
             seed,
-            threads: None,
+            threads,
             overrides: toml::Table::new(),
             model: Some(m),
             fitting: None,
             rng: Rng::new(seed ^ 0x9e37_79b9),
-            pool: pool(None)?,
+            pool: pool(threads)?,
             data_folder: None,
         })
     }

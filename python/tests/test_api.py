@@ -367,6 +367,9 @@ def test_predict_is_a_function_of_the_state_unless_asked_otherwise(cli_run):
     assert np.array_equal(m.predict(obs[::-1]), a[::-1])
     assert np.array_equal(m.predict(obs), a)
     assert np.array_equal(dac.DAC.load(cli_run).predict(obs), a)
+    # ... and with one worker thread or two.
+    assert np.array_equal(dac.DAC.load(cli_run, threads=1).predict(obs), a)
+    assert np.array_equal(dac.DAC.load(cli_run, threads=2).predict(obs), a)
     assert not np.array_equal(m.predict(obs, seed=1), a), "another seed, other candidates"
     # The stochastic rule: calls differ; a seed makes one reproducible.
     s1, s2 = m.predict(obs, deterministic=False), m.predict(obs, deterministic=False)
