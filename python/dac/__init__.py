@@ -10,9 +10,11 @@ or your own arrays, act, evaluate, and read or write the run folders
     history = model.fit(data, n_steps=2000, eval_every=500, log_dir="runs/py")
     actions = model.predict(observations)          # (B, act_dim), in [-1, 1]
 
-The algorithm and the protocol are those of docs/ALGORITHM.md in the
-repository; `fit` is `dac train` (section 7), `predict` its acting rule
-(section 5).
+`fit` is `dac train`: the paper's protocol (2M updates by default,
+evaluations of 10 episodes every 10k, the score the mean normalised return
+of the last 5), its folder the CLI's run folder. `predict` is DAC's acting
+rule: N_a candidates from the diffusion policy, the one the target critics
+score highest. (The equations, in the repository: docs/ALGORITHM.md.)
 """
 
 from __future__ import annotations
@@ -274,8 +276,10 @@ class DAC:
     """The DAC learner: a diffusion policy with soft Q-guidance and an
     ensemble of critics with LCB targets.
 
-    `preset` is one of docs/ALGORITHM.md section 7's (`hopper-medium-replay`,
-    ...; default: the dataset's, else the spec's defaults), `settings` any
+    `preset` is a task's settings from the paper (`hopper-medium-replay`,
+    `antmaze-large-play`, `pen-human`, ...: eta, rho, the guidance
+    threshold b and the rest per dataset; default: the dataset's, else the
+    paper's defaults), `settings` any
     `DacConfig` key (`hidden=64`, `rho=1.5`, ...): unknown keys and bad
     values raise ValueError naming the key."""
 
@@ -333,8 +337,9 @@ class DAC:
         Gymnasium env, copied per episode with `gymnasium.make(env.spec)`,
         a factory returning a new env, or a list of envs) when given, which
         a dataset of another task (`env="custom"`) needs. `finetune_at=K`
-        fine-tunes online from update K on (docs/ALGORITHM.md section 9,
-        `dac train --finetune-at`) in that environment, with a buffer of
+        fine-tunes online from update K on (`dac train --finetune-at`: one
+        environment step per update, batches from a ring buffer that starts
+        with the dataset) in that environment, with a buffer of
         `buffer_size` rows. `reward_shaping` is the rule of the dataset's
         rewards (`iql_locomotion`, the task's default, `antmaze_minus_one`,
         `antmaze_scaled`, `antmaze_minus_quarter`, `antmaze_x100` or
@@ -463,7 +468,7 @@ class DAC:
     ) -> dict:
         """Online from the first update (`dac train --finetune-at 0`): one
         step of `env` before each of `n_steps` updates, batches from a ring
-        buffer that starts with `dataset` (docs/ALGORITHM.md section 9);
+        buffer that starts with `dataset` and takes the online steps;
         evaluations in copies of `env`. Returns the history as `fit`."""
         return self.fit(
             dataset, n_steps, eval_every, eval_episodes, 1000, log_dir, callback,
@@ -560,7 +565,7 @@ class DAC:
         dac's simulator of the run's task, offscreen: the run's own
         evaluation episodes at that step (or those seeded `seed`, `seed +
         1`, ...), Gymnasium's camera, the step, return and success written
-        on each frame (docs/ALGORITHM.md section 13). `path` defaults to
+        on each frame. `path` defaults to
         `run_dir/videos/step-STEP.gif`. Returns what was recorded (per
         episode: seed, return, length, success, frames), as the JSON file
         written beside the video. A file already at `path` is replaced
