@@ -420,13 +420,7 @@ class DAC:
             dataset._inner, int(n_steps), Path(log_dir), int(eval_every), int(eval_episodes), int(log_every),
             finetune_at, buffer_size, envs, reward_shaping, bool(tensorboard),
         )
-        progress = _Progress(Path(log_dir), int(n_steps)) if verbose else None
-        finished = False
-        while not finished:
-            step, finished = self._inner.fit_next(None if progress is None else progress.show)
-            if progress is not None:
-                progress.show(evaluated=True, done=finished)
-            yield step
+        yield from self._chunks(_Progress(Path(log_dir), int(n_steps)) if verbose else None)
 
     def _continue(self, dataset, n_steps, eval_every, eval_episodes, log_every, log_dir, eval_env, finetune_at,
                   buffer_size, reward_shaping, verbose):
@@ -447,7 +441,11 @@ class DAC:
             )
         envs = None if eval_env is None else _env_factory(eval_env)
         total = self._inner.fit_continue(dataset._inner, int(n_steps), envs)
-        progress = _Progress(run, int(total), start=self.step) if verbose else None
+        yield from self._chunks(_Progress(run, int(total), start=self.step) if verbose else None)
+
+    def _chunks(self, progress: "Optional[_Progress]"):
+        """The set-up fit, evaluation by evaluation: yields each step,
+        `progress` shown while it trains and after each evaluation."""
         finished = False
         while not finished:
             step, finished = self._inner.fit_next(None if progress is None else progress.show)

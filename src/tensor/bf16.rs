@@ -193,6 +193,8 @@ fn pack_lhs(a: MatRef<'_, f32>, vector: bool, out: &mut Vec<u32>, run: &mut Vec<
     if vector && unsafe { avx::pack_lhs(a, out, run) } {
         return;
     }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = vector; // the scalar packers are the only ones here
     let (p0, rs, cs) = (a.as_ptr(), a.row_stride(), a.col_stride());
     for q in 0..panels {
         let rows = MR.min(m - q * MR);
@@ -248,6 +250,8 @@ fn pack_rhs(b: MatRef<'_, f32>, vector: bool, out: &mut Vec<u32>, run: &mut Vec<
     if vector && unsafe { avx::pack_rhs(b, out, run) } {
         return;
     }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = vector; // the scalar packers are the only ones here
     let (p0, rs, cs) = (b.as_ptr(), b.row_stride(), b.col_stride());
     for q in 0..panels {
         let cols = NR.min(n - q * NR);

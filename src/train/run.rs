@@ -331,7 +331,7 @@ impl Loop {
 fn change_length(
     out: &Path,
     cfg: &mut RunConfig,
-    agent: &mut crate::dac::Agent<f32>,
+    agent: &mut Agent<f32>,
     n: u64,
     quiet: bool,
 ) -> Result<()> {
