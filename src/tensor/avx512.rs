@@ -74,6 +74,18 @@ fn e_w_q(x: __m512) -> (__m512, __m512, __m512) {
     (e, _mm512_mul_ps(n, q), q)
 }
 
+/// `mish(x) = x w` on 16 lanes: the formula of every f32 Mish kernel here,
+/// also applied by the bf16 tiles to their registers
+/// (`bf16::avx::tile_mish_packed`).
+///
+/// # Safety
+/// The CPU must have AVX-512F ([`available`]).
+#[inline]
+#[target_feature(enable = "avx512f")]
+pub(crate) fn mish(x: __m512) -> __m512 {
+    _mm512_mul_ps(x, e_w_q(x).1)
+}
+
 /// The lane mask of the first `n` (< 16) lanes.
 #[inline]
 fn tail_mask(n: usize) -> __mmask16 {
@@ -93,7 +105,7 @@ pub unsafe fn bias_mish(x: &mut [f32], c: f32) {
         // SAFETY: `ch` holds exactly 16 floats.
         unsafe {
             let v = _mm512_add_ps(_mm512_loadu_ps(p), vc);
-            _mm512_storeu_ps(p, _mm512_mul_ps(v, e_w_q(v).1));
+            _mm512_storeu_ps(p, mish(v));
         }
     }
     let rest = chunks.into_remainder();
@@ -103,7 +115,7 @@ pub unsafe fn bias_mish(x: &mut [f32], c: f32) {
         // SAFETY: the mask covers only the `rest.len()` floats of `rest`.
         unsafe {
             let v = _mm512_add_ps(_mm512_maskz_loadu_ps(m, p), vc);
-            _mm512_mask_storeu_ps(p, m, _mm512_mul_ps(v, e_w_q(v).1));
+            _mm512_mask_storeu_ps(p, m, mish(v));
         }
     }
 }

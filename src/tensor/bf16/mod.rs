@@ -35,6 +35,8 @@
 use faer::{Accum, MatMut, MatRef};
 use std::cell::RefCell;
 
+pub mod chain;
+
 /// Rows of a register tile (two 16-lane vectors).
 pub const MR: usize = 32;
 /// Columns of a register tile.
@@ -190,7 +192,7 @@ fn pack_lhs(a: MatRef<'_, f32>, vector: bool, out: &mut Vec<u32>, run: &mut Vec<
     size_for_packing(out, panels * kp * MR, kp, MR, m % MR);
     #[cfg(target_arch = "x86_64")]
     // SAFETY: `vector` only on CPUs with the features; `out` sized above.
-    if vector && unsafe { avx::pack_lhs(a, out, run) } {
+    if vector && unsafe { avx::pack_lhs(a, out) } {
         return;
     }
     #[cfg(not(target_arch = "x86_64"))]
@@ -247,7 +249,7 @@ fn pack_rhs(b: MatRef<'_, f32>, vector: bool, out: &mut Vec<u32>, run: &mut Vec<
     size_for_packing(out, panels * kp * NR, kp, NR, n % NR);
     #[cfg(target_arch = "x86_64")]
     // SAFETY: as in `pack_lhs`.
-    if vector && unsafe { avx::pack_rhs(b, out, run) } {
+    if vector && unsafe { avx::pack_rhs(b, out) } {
         return;
     }
     #[cfg(not(target_arch = "x86_64"))]
@@ -333,18 +335,58 @@ unsafe fn tile_emulated(
 #[cfg(target_arch = "x86_64")]
 mod avx {
     use super::{MR, NR};
+    use crate::tensor::avx512;
+
+    /// Columns of the narrow tile (see [`tile`]).
+    pub(super) const NARROW: usize = 4;
     use std::arch::x86_64::*;
 
-    /// The tile of [`super::tile_emulated`] with `VDPBF16PS`: 2 x NR
-    /// accumulators in registers, one pair of rows-vectors loaded and NR
-    /// column pairs broadcast per pair index.
+    /// The `MR x NR` accumulators of one tile: `(acc0[j], acc1[j])` hold
+    /// rows 0..16 and 16..32 of column j (the first `nc` columns only, when
+    /// given), after `kp` pairs of `VDPBF16PS`
+    /// (one pair of row vectors loaded and NR column pairs broadcast per
+    /// pair index). A macro so that every tile function keeps the 24
+    /// accumulators in registers under its own target features.
+    macro_rules! accumulate {
+        ($kp:expr, $a:expr, $b:expr) => {
+            accumulate!($kp, $a, $b, NR)
+        };
+        ($kp:expr, $a:expr, $b:expr, $nc:expr) => {{
+            let (kp, a, b): (usize, *const u32, *const u32) = ($kp, $a, $b);
+            let mut acc0 = [_mm512_setzero_ps(); NR];
+            let mut acc1 = [_mm512_setzero_ps(); NR];
+            for p in 0..kp {
+                // SAFETY: p < kp, so these reads are inside the panels.
+                let (x0, x1, bp) = unsafe {
+                    let ap = a.add(p * MR);
+                    (
+                        m512bh(_mm512_loadu_si512(ap.cast())),
+                        m512bh(_mm512_loadu_si512(ap.add(16).cast())),
+                        b.add(p * NR),
+                    )
+                };
+                for j in 0..$nc {
+                    let y = m512bh(_mm512_set1_epi32(unsafe { *bp.add(j) } as i32));
+                    acc0[j] = _mm512_dpbf16_ps(acc0[j], x0, y);
+                    acc1[j] = _mm512_dpbf16_ps(acc1[j], x1, y);
+                }
+            }
+            (acc0, acc1)
+        }};
+    }
+    /// The tile of [`super::tile_emulated`] with `VDPBF16PS`: 2 x NC
+    /// accumulators in registers, one pair of rows-vectors loaded and NC
+    /// column pairs broadcast per pair index; NC = [`NR`], or [`NARROW`]
+    /// for a tile of at most that many columns (the last layers: one Q
+    /// value, a few action entries), which skips the columns past the
+    /// matrix instead of computing them.
     ///
     /// # Safety
     /// The CPU has AVX-512F and AVX512_BF16; `a` holds `kp MR` words, `b`
-    /// `kp NR`; `c` as in `tile_emulated`.
+    /// `kp NR`; `c` as in `tile_emulated`; `cols <= NC <= NR`.
     #[target_feature(enable = "avx512f,avx512bf16")]
     #[allow(clippy::too_many_arguments)]
-    pub(super) unsafe fn tile(
+    pub(super) unsafe fn tile<const NC: usize>(
         kp: usize,
         a: *const u32,
         b: *const u32,
@@ -354,37 +396,10 @@ mod avx {
         cols: usize,
         add: bool,
     ) {
-        let mut acc0 = [_mm512_setzero_ps(); NR];
-        let mut acc1 = [_mm512_setzero_ps(); NR];
-        for p in 0..kp {
-            // SAFETY: p < kp, so these reads are inside the panels.
-            let (x0, x1, bp) = unsafe {
-                let ap = a.add(p * MR);
-                (
-                    m512bh(_mm512_loadu_si512(ap.cast())),
-                    m512bh(_mm512_loadu_si512(ap.add(16).cast())),
-                    b.add(p * NR),
-                )
-            };
-            for j in 0..NR {
-                let y = m512bh(_mm512_set1_epi32(unsafe { *bp.add(j) } as i32));
-                acc0[j] = _mm512_dpbf16_ps(acc0[j], x0, y);
-                acc1[j] = _mm512_dpbf16_ps(acc1[j], x1, y);
-            }
-        }
-        let m0: __mmask16 = if rows >= 16 {
-            0xffff
-        } else {
-            (1u32 << rows) as u16 - 1
-        };
-        let m1: __mmask16 = if rows >= MR {
-            0xffff
-        } else if rows > 16 {
-            (1u32 << (rows - 16)) as u16 - 1
-        } else {
-            0
-        };
-        for j in 0..cols {
+        debug_assert!(cols <= NC && NC <= NR);
+        let (acc0, acc1) = accumulate!(kp, a, b, NC);
+        let (m0, m1) = (first(rows), first(rows.saturating_sub(16)));
+        for j in 0..cols.min(NC) {
             // SAFETY: masked to the `rows` entries of column j < cols.
             unsafe {
                 let d0 = c.add(j * ldc);
@@ -396,6 +411,56 @@ mod avx {
                 }
                 _mm512_mask_storeu_ps(d0, m0, v0);
                 _mm512_mask_storeu_ps(d1, m1, v1);
+            }
+        }
+    }
+
+    /// One tile of a hidden layer written as the next layer's left
+    /// operand: with `v = acc + bias[j]` per column (f32), `y = mish(v)`
+    /// by the AVX-512 Mish kernel ([`crate::tensor::avx512::mish`]), rows
+    /// past `rows` set to zero, and columns `2c, 2c + 1` (a zero column
+    /// past `cols`) converted and interleaved into the `ceil(cols / 2)`
+    /// pairs of `MR` words each at `out` (the layout of
+    /// [`super::pack_lhs`]: pair after pair, `MR` rows each).
+    ///
+    /// # Safety
+    /// The CPU has AVX-512F/BW and AVX512_BF16; `a`, `b` as in [`tile`];
+    /// `bias` holds `cols` values; `out` has room for
+    /// `ceil(cols / 2) MR` words.
+    #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn tile_mish_packed(
+        kp: usize,
+        a: *const u32,
+        b: *const u32,
+        bias: *const f32,
+        out: *mut u32,
+        rows: usize,
+        cols: usize,
+    ) {
+        let (acc0, acc1) = accumulate!(kp, a, b);
+        let (m0, m1) = (first(rows), first(rows.saturating_sub(16)));
+        // Word i of a converted pair = (lo_i, hi_i), as in `zip`.
+        let idx = _mm512_set_epi16(
+            31, 15, 30, 14, 29, 13, 28, 12, 27, 11, 26, 10, 25, 9, 24, 8, 23, 7, 22, 6, 21, 5, 20,
+            4, 19, 3, 18, 2, 17, 1, 16, 0,
+        );
+        let mut y0 = [_mm512_setzero_ps(); NR];
+        let mut y1 = [_mm512_setzero_ps(); NR];
+        for j in 0..cols {
+            // SAFETY: j < cols entries of `bias`.
+            let c = _mm512_set1_ps(unsafe { *bias.add(j) });
+            let (v0, v1) = (_mm512_add_ps(acc0[j], c), _mm512_add_ps(acc1[j], c));
+            y0[j] = _mm512_maskz_mov_ps(m0, avx512::mish(v0));
+            y1[j] = _mm512_maskz_mov_ps(m1, avx512::mish(v1));
+        }
+        for q in 0..cols.div_ceil(2) {
+            let (lo, hi) = (2 * q, 2 * q + 1);
+            for (half, y) in [&y0, &y1].into_iter().enumerate() {
+                let h: __m512i = unsafe { std::mem::transmute(_mm512_cvtne2ps_pbh(y[hi], y[lo])) };
+                let w = _mm512_permutexvar_epi16(idx, h);
+                // SAFETY: pair q < ceil(cols / 2), 16 words of its MR.
+                unsafe { _mm512_storeu_si512(out.add(q * MR + 16 * half).cast(), w) };
             }
         }
     }
@@ -442,31 +507,40 @@ mod avx {
         }
     }
 
-    /// [`super::run_pairs`] with `VCVTNE2PS2BF16`: 32 values in order are
-    /// 16 pairs in order.
+    /// The 16 pairs of `x[o .. o + 32]` (zeros past the run) with
+    /// `VCVTNE2PS2BF16`: 32 values in order are 16 pairs in order.
+    ///
+    /// # Safety
+    /// The CPU has AVX-512F and AVX512_BF16; `o <= x.len()`.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
+    unsafe fn pairs16(x: &[f32], o: usize) -> __m512i {
+        let n = x.len() - o;
+        let (m0, m1) = (first(n), first(n.saturating_sub(16)));
+        // SAFETY: masked to the n entries left.
+        unsafe {
+            let a = _mm512_maskz_loadu_ps(m0, x.as_ptr().add(o));
+            let b = _mm512_maskz_loadu_ps(m1, x.as_ptr().add(o + 16.min(n)));
+            std::mem::transmute(_mm512_cvtne2ps_pbh(b, a))
+        }
+    }
+
+    /// [`super::run_pairs`] by [`pairs16`] (the conversion's test).
     ///
     /// # Safety
     /// The CPU has AVX-512F and AVX512_BF16.
-    #[inline]
+    #[cfg(test)]
     #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
     pub(super) unsafe fn run(x: &[f32], out: &mut [u32]) {
         let n = x.len();
         assert!(out.len() == n.div_ceil(2));
-        let mut i = 0;
-        while i < n {
-            let (m0, m1) = (first(n - i), first((n - i).saturating_sub(16)));
-            // SAFETY: masked to the entries left; out has ceil(n / 2) words.
+        for i in (0..n).step_by(32) {
+            // SAFETY: i < n; out has ceil(n / 2) words, masked to those left.
             unsafe {
-                let a = _mm512_maskz_loadu_ps(m0, x.as_ptr().add(i));
-                let b = _mm512_maskz_loadu_ps(m1, x.as_ptr().add(i + 16.min(n - i)));
-                let h: __m512i = std::mem::transmute(_mm512_cvtne2ps_pbh(b, a));
-                _mm512_mask_storeu_epi32(
-                    out.as_mut_ptr().add(i / 2).cast(),
-                    first((n - i).div_ceil(2)),
-                    h,
-                );
+                let h = pairs16(x, i);
+                let m = first((n - i).div_ceil(2));
+                _mm512_mask_storeu_epi32(out.as_mut_ptr().add(i / 2).cast(), m, h);
             }
-            i += 32;
         }
     }
 
@@ -478,18 +552,13 @@ mod avx {
     /// The CPU has AVX-512F/BW and AVX512_BF16; `out` is sized as
     /// `pack_lhs` sizes it, its padding zeroed.
     #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
-    pub(super) unsafe fn pack_lhs(
-        a: faer::MatRef<'_, f32>,
-        out: &mut [u32],
-        run: &mut Vec<u32>,
-    ) -> bool {
+    pub(super) unsafe fn pack_lhs(a: faer::MatRef<'_, f32>, out: &mut [u32]) -> bool {
         let (m, k) = (a.nrows(), a.ncols());
         let kp = k.div_ceil(2);
         let (p0, rs, cs) = (a.as_ptr(), a.row_stride(), a.col_stride());
         if rs != 1 && cs != 1 {
             return false;
         }
-        run.resize(kp, 0);
         let panels = m.div_ceil(MR);
         if rs == 1 {
             // Column pieces of GROUP panels at a time: 1 kB contiguous reads
@@ -514,18 +583,49 @@ mod avx {
         for q in 0..panels {
             let rows = MR.min(m - q * MR);
             let base = &mut out[q * kp * MR..(q + 1) * kp * MR];
-            // SAFETY: every slice is inside the view.
-            {
-                for r in 0..rows {
-                    let x = unsafe { super::run_at(p0, rs, cs, q * MR + r, 0, k) };
-                    unsafe { self::run(x, run) };
-                    for (p, &w) in run.iter().enumerate() {
-                        base[p * MR + r] = w;
-                    }
+            let mut xs: [&[f32]; MR] = [&[]; MR];
+            for (r, x) in xs.iter_mut().enumerate().take(rows) {
+                // SAFETY: row q MR + r < m, columns 0 .. k.
+                *x = unsafe { super::run_at(p0, rs, cs, q * MR + r, 0, k) };
+            }
+            unsafe { spread(&xs[..rows], k, MR, base) };
+        }
+        true
+    }
+
+    /// `out[p width + i] = pair(x_i[2p], x_i[2p + 1])` (0 past `k`) for the
+    /// runs `x_i` (`k` floats each, at most `width` of them) and every pair
+    /// `p`: a panel of [`super::pack_lhs`] (`width = MR`, runs = rows) or
+    /// [`super::pack_rhs`] (`width = NR`, runs = columns) from runs along
+    /// `k`. Blocks of 16 pairs: each run's 16 pairs converted at once into a
+    /// small buffer, then the block's `16 width` words written in order, so
+    /// the writes stay within a few cache lines instead of striding across
+    /// the whole panel once per run.
+    ///
+    /// # Safety
+    /// The CPU has AVX-512F/BW and AVX512_BF16; every run holds `k` floats;
+    /// `out` holds `ceil(k / 2) width` words.
+    #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
+    unsafe fn spread(xs: &[&[f32]], k: usize, width: usize, out: &mut [u32]) {
+        let kp = k.div_ceil(2);
+        assert!(xs.len() <= width && out.len() >= kp * width);
+        let mut tmp = [0u32; 16 * MR];
+        for p0 in (0..kp).step_by(16) {
+            for (i, x) in xs.iter().enumerate() {
+                // SAFETY: 2 p0 < k = x.len(); tmp has room for 16 words at
+                // 16 i (i < width <= MR).
+                unsafe {
+                    let h = pairs16(x, 2 * p0);
+                    _mm512_storeu_si512(tmp.as_mut_ptr().add(16 * i).cast(), h);
+                }
+            }
+            for pl in 0..16.min(kp - p0) {
+                let row = &mut out[(p0 + pl) * width..(p0 + pl) * width + xs.len()];
+                for (i, d) in row.iter_mut().enumerate() {
+                    *d = tmp[16 * i + pl];
                 }
             }
         }
-        true
     }
 
     /// [`super::pack_rhs`]'s two unit-stride cases, as [`pack_lhs`].
@@ -533,30 +633,23 @@ mod avx {
     /// # Safety
     /// As [`pack_lhs`].
     #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
-    pub(super) unsafe fn pack_rhs(
-        b: faer::MatRef<'_, f32>,
-        out: &mut [u32],
-        run: &mut Vec<u32>,
-    ) -> bool {
+    pub(super) unsafe fn pack_rhs(b: faer::MatRef<'_, f32>, out: &mut [u32]) -> bool {
         let (k, n) = (b.nrows(), b.ncols());
         let kp = k.div_ceil(2);
         let (p0, rs, cs) = (b.as_ptr(), b.row_stride(), b.col_stride());
         if rs != 1 && cs != 1 {
             return false;
         }
-        run.resize(kp, 0);
         for q in 0..n.div_ceil(NR) {
             let cols = NR.min(n - q * NR);
             let base = &mut out[q * kp * NR..(q + 1) * kp * NR];
             // SAFETY (both branches): every slice is inside the view.
             if rs == 1 {
-                for c in 0..cols {
-                    let x = unsafe { super::run_at(p0, rs, cs, 0, q * NR + c, k) };
-                    unsafe { self::run(x, run) };
-                    for (p, &w) in run.iter().enumerate() {
-                        base[p * NR + c] = w;
-                    }
+                let mut xs: [&[f32]; NR] = [&[]; NR];
+                for (c, x) in xs.iter_mut().enumerate().take(cols) {
+                    *x = unsafe { super::run_at(p0, rs, cs, 0, q * NR + c, k) };
                 }
+                unsafe { spread(&xs[..cols], k, NR, base) };
             } else {
                 for p in 0..kp {
                     let (k0, k1) = (2 * p, 2 * p + 1);
@@ -625,6 +718,53 @@ pub fn product_emulated(
     product_on(false, dst, acc, lhs, rhs)
 }
 
+/// Every tile of `P(a, b)` for packed `a` (`m x k`) and `b` (`k x n`),
+/// stored into (or, with `add`, added to) the column-major `c`, on the
+/// kernel or the emulation.
+///
+/// # Safety
+/// `c` is valid for `m` entries in each of `n` columns spaced `ldc` apart;
+/// `kernel` only where the CPU has the features; the panels were packed
+/// for these sizes.
+unsafe fn tiles(
+    kernel: bool,
+    pa: &[u32],
+    pb: &[u32],
+    (m, k, n): (usize, usize, usize),
+    c: *mut f32,
+    ldc: usize,
+    add: bool,
+) {
+    let kp = k.div_ceil(2);
+    for qi in 0..m.div_ceil(MR) {
+        let rows = MR.min(m - qi * MR);
+        let a = &pa[qi * kp * MR..(qi + 1) * kp * MR];
+        for qj in 0..n.div_ceil(NR) {
+            let cols = NR.min(n - qj * NR);
+            let b = &pb[qj * kp * NR..(qj + 1) * kp * NR];
+            // SAFETY: the tile's rows qi MR .. + rows and columns
+            // qj NR .. + cols are inside the m x n output at `c`.
+            let cij = unsafe { c.add(qj * NR * ldc + qi * MR) };
+            #[cfg(target_arch = "x86_64")]
+            if kernel {
+                let (a, b) = (a.as_ptr(), b.as_ptr());
+                // SAFETY: the caller's contract on `kernel`; cols <= NC.
+                unsafe {
+                    if cols <= avx::NARROW {
+                        avx::tile::<{ avx::NARROW }>(kp, a, b, cij, ldc, rows, cols, add)
+                    } else {
+                        avx::tile::<NR>(kp, a, b, cij, ldc, rows, cols, add)
+                    }
+                };
+                continue;
+            }
+            let _ = kernel;
+            // SAFETY: as above.
+            unsafe { tile_emulated(kp, a, b, cij, ldc, rows, cols, add) };
+        }
+    }
+}
+
 fn product_on(
     kernel: bool,
     mut dst: MatMut<'_, f32>,
@@ -653,7 +793,6 @@ fn product_on(
         } = sc;
         pack_lhs(lhs, kernel, pa, run);
         pack_rhs(rhs, kernel, pb, run);
-        let kp = k.div_ceil(2);
         // The tiles write columns with unit row stride; any other layout
         // goes through a column-major scratch matrix.
         let direct = dst.row_stride() == 1 && dst.col_stride() >= 0;
@@ -664,29 +803,8 @@ fn product_on(
             tmp.resize(m * n, 0.0);
             (tmp.as_mut_ptr(), m, false)
         };
-        for qi in 0..m.div_ceil(MR) {
-            let rows = MR.min(m - qi * MR);
-            let a = &pa[qi * kp * MR..(qi + 1) * kp * MR];
-            for qj in 0..n.div_ceil(NR) {
-                let cols = NR.min(n - qj * NR);
-                let b = &pb[qj * kp * NR..(qj + 1) * kp * NR];
-                // SAFETY: the tile's rows qi MR .. + rows and columns
-                // qj NR .. + cols are inside the m x n output at `c`.
-                let cij = unsafe { c.add(qj * NR * ldc + qi * MR) };
-                #[cfg(target_arch = "x86_64")]
-                if kernel {
-                    // SAFETY: `kernel` is only true when the CPU has the
-                    // features (kernel_available) or a test checked them.
-                    unsafe {
-                        avx::tile(kp, a.as_ptr(), b.as_ptr(), cij, ldc, rows, cols, add_tile)
-                    };
-                    continue;
-                }
-                let _ = kernel;
-                // SAFETY: as above.
-                unsafe { tile_emulated(kp, a, b, cij, ldc, rows, cols, add_tile) };
-            }
-        }
+        // SAFETY: `c` holds the m x n output with column stride `ldc`.
+        unsafe { tiles(kernel, pa, pb, (m, k, n), c, ldc, add_tile) };
         if !direct {
             for j in 0..n {
                 for i in 0..m {
@@ -872,12 +990,22 @@ mod tests {
         for &(m, k, n) in &shapes {
             let a = random(m, k, &mut rng);
             let b = random(k, n, &mut rng);
-            for acc in [Accum::Replace, Accum::Add] {
+            // Row-major views too (X^T and W^T in the backward products):
+            // the packers' other branches.
+            let (at, bt) = (a.transpose(), b.transpose());
+            let views = [
+                (a.as_mat(), b.as_mat()),
+                (at.as_mat().transpose(), bt.as_mat().transpose()),
+            ];
+            for ((lhs, rhs), acc) in views
+                .into_iter()
+                .flat_map(|v| [(v, Accum::Replace), (v, Accum::Add)])
+            {
                 let init = random(m, n, &mut rng);
                 let mut fast = init.clone();
                 let mut slow = init.clone();
-                product_on(true, fast.as_mat_mut(), acc, a.as_mat(), b.as_mat());
-                product_emulated(slow.as_mat_mut(), acc, a.as_mat(), b.as_mat());
+                product_on(true, fast.as_mat_mut(), acc, lhs, rhs);
+                product_emulated(slow.as_mat_mut(), acc, lhs, rhs);
                 let same = fast
                     .data()
                     .iter()
