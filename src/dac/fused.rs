@@ -44,6 +44,7 @@
 //!
 //! Networks with LayerNorm take the reference paths ([`fusable`]).
 
+use std::any::Any;
 use std::sync::Mutex;
 
 use faer::{Accum, MatRef, Par};
@@ -54,6 +55,7 @@ use super::nets::{TIME_DIM, fourier_features};
 use super::sampler::{ChainNoise, SAMPLE_BLOCK_ROWS, SamplerOpts, chain_step};
 use super::schedule::NoiseSchedule;
 use crate::nn::Mlp;
+use crate::tensor::bf16::chain::{PackedLhs, PackedRhs, mish_layer_packed, product_packed};
 use crate::tensor::{Float, Precision, Rng, Tensor};
 
 /// Whether `mlp` can take the fused paths: Mish, no LayerNorm, at least one
@@ -78,8 +80,18 @@ pub struct Scratch<T> {
     x: Tensor<T>,
     x0: Tensor<T>,
     d: Vec<Tensor<T>>,
+    packs: Packs,
     /// Buffers of other passes (the tape-free denoised chain).
     pub(crate) extra: Vec<Tensor<T>>,
+}
+
+/// The packed activations of a bf16 chain ([`finish`]): the current and
+/// the next layer's left operand, and the stored epilogue's scratch.
+#[derive(Debug, Default)]
+struct Packs {
+    a: PackedLhs,
+    b: PackedLhs,
+    tmp: Vec<f32>,
 }
 
 impl<T: Float> Default for Scratch<T> {
@@ -93,6 +105,7 @@ impl<T: Float> Default for Scratch<T> {
             x: e(),
             x0: e(),
             d: Vec::new(),
+            packs: Packs::default(),
             extra: Vec::new(),
         }
     }
@@ -265,10 +278,63 @@ fn bias_mish<T: Float>(h: &mut Tensor<T>, c: Option<&[T]>) {
     }
 }
 
+/// The weights of layers 2..L of a bf16 network in f32, packed once for a
+/// pass that runs [`finish`] on many blocks or steps (`bf16::chain`).
+struct PackedLayers {
+    w: Vec<PackedRhs>,
+}
+
+/// [`PackedLayers`] of `mlp`, or `None` where [`finish`] runs layer by
+/// layer: f32 products, and f64 networks (whose bf16 precision only rounds
+/// the operands).
+fn packed_layers<T: Float>(mlp: &Mlp<T>) -> Option<PackedLayers> {
+    if mlp.precision != Precision::Bf16 {
+        return None;
+    }
+    let m = (mlp as &dyn Any).downcast_ref::<Mlp<f32>>()?;
+    let w = m.layers[1..]
+        .iter()
+        .map(|l| PackedRhs::new(l.w.as_mat()))
+        .collect();
+    Some(PackedLayers { w })
+}
+
 /// Layers 2..L of a fusable MLP from its first hidden activation in `h`
-/// (`tmp` is scratch); the output lands in `out`.
-fn finish<T: Float>(mlp: &Mlp<T>, h: &mut Tensor<T>, tmp: &mut Tensor<T>, out: &mut Tensor<T>) {
+/// (`tmp` is scratch); the output lands in `out`. With `packed` (a bf16
+/// network in f32) the hidden activations stay packed from layer to layer
+/// (`bf16::chain`): the same values as the products one by one.
+fn finish<T: Float>(
+    mlp: &Mlp<T>,
+    packed: Option<&PackedLayers>,
+    h: &mut Tensor<T>,
+    tmp: &mut Tensor<T>,
+    out: &mut Tensor<T>,
+    packs: &mut Packs,
+) {
     let n = mlp.layers.len();
+    if let Some(w) = packed {
+        let m = (mlp as &dyn Any).downcast_ref::<Mlp<f32>>();
+        let h = (h as &dyn Any).downcast_ref::<Tensor<f32>>();
+        let out = (out as &mut dyn Any).downcast_mut::<Tensor<f32>>();
+        if let (Some(m), Some(h), Some(out)) = (m, h, out) {
+            packs.a.pack(h.as_mat());
+            for (l, layer) in m.layers[1..n - 1].iter().enumerate() {
+                mish_layer_packed(
+                    &packs.a,
+                    &w.w[l],
+                    layer.b.data(),
+                    &mut packs.b,
+                    &mut packs.tmp,
+                );
+                std::mem::swap(&mut packs.a, &mut packs.b);
+            }
+            let last = &m.layers[n - 1];
+            out.resize(h.rows(), last.fan_out());
+            product_packed(out.as_mat_mut(), &packs.a, &w.w[n - 2]);
+            out.add_bias(&last.b);
+            return;
+        }
+    }
     let (mut cur, mut nxt) = (h, tmp);
     for layer in &mlp.layers[1..n - 1] {
         product(mlp.precision, nxt, cur.as_mat(), layer.w.as_mat(), false);
@@ -345,6 +411,7 @@ pub fn sample_repeated_with<T: Float>(
     );
     shared.out.add_bias(&net.layers[0].b);
     let (p, c) = (&shared.p, &shared.out);
+    let packed = packed_layers(net);
 
     let blocks: Vec<(usize, usize)> = (0..rows)
         .step_by(SAMPLE_BLOCK_ROWS)
@@ -368,7 +435,14 @@ pub fn sample_repeated_with<T: Float>(
                 lo,
                 &ct,
             );
-            finish(net, &mut sc.a, &mut sc.b, &mut sc.out);
+            finish(
+                net,
+                packed.as_ref(),
+                &mut sc.a,
+                &mut sc.b,
+                &mut sc.out,
+                &mut sc.packs,
+            );
             let z = noise.z.get(sched.steps - t);
             for j in 0..d {
                 let zj = z.map(|z| &z.col(j)[lo..hi]);
@@ -434,7 +508,15 @@ pub fn q_values_repeated<T: Float>(
                 0,
                 m.layers[0].b.data(),
             );
-            finish(m, &mut sc.a, &mut sc.b, &mut sc.out);
+            let packed = packed_layers(m);
+            finish(
+                m,
+                packed.as_ref(),
+                &mut sc.a,
+                &mut sc.b,
+                &mut sc.out,
+                &mut sc.packs,
+            );
             let q = sc.out.clone();
             ws.give(sc);
             q
@@ -523,4 +605,43 @@ pub fn mean_q_input_grad<T: Float>(
         T::k_add_assign(grad.data_mut(), g.data());
     }
     (grad, per.into_iter().map(|(_, q)| q).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `finish` with the weights packed once and the activations kept
+    /// packed equals `finish` layer by layer, for a bf16 network in f32,
+    /// on row counts below and above [`SHORT_COLUMNS`] and an odd width.
+    #[test]
+    fn packed_chain_equals_the_layer_by_layer_chain() {
+        let mut rng = Rng::new(4);
+        for &(rows, hidden, out_dim) in &[(10, 256, 3), (300, 64, 1), (97, 33, 6)] {
+            let mut mlp = Mlp::<f32>::new(&[5, hidden, hidden, hidden, out_dim], false, &mut rng);
+            mlp.precision = Precision::Bf16;
+            for l in &mut mlp.layers {
+                l.b = Tensor::randn(1, l.fan_out(), &mut rng); // zero at start
+            }
+            let h0 = Tensor::<f32>::randn(rows, hidden, &mut rng);
+            let run = |packed: Option<&PackedLayers>| {
+                let (mut h, mut tmp, mut out) =
+                    (h0.clone(), Tensor::zeros(0, 0), Tensor::zeros(0, 0));
+                finish(
+                    &mlp,
+                    packed,
+                    &mut h,
+                    &mut tmp,
+                    &mut out,
+                    &mut Packs::default(),
+                );
+                out
+            };
+            let packed = packed_layers(&mlp);
+            assert!(packed.is_some());
+            let (want, got) = (run(None), run(packed.as_ref()));
+            assert_eq!(got.shape(), (rows, out_dim));
+            assert_eq!(got, want, "{rows} rows, width {hidden}");
+        }
+    }
 }
