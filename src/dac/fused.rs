@@ -55,7 +55,7 @@ use super::nets::{TIME_DIM, fourier_features};
 use super::sampler::{ChainNoise, SAMPLE_BLOCK_ROWS, SamplerOpts, chain_step};
 use super::schedule::NoiseSchedule;
 use crate::nn::Mlp;
-use crate::tensor::bf16::chain::{PackedLhs, PackedRhs, mish_layer_packed, product_packed};
+use crate::tensor::bf16::chain::{PackedLhs, PackedRhs, Shared, mish_layer_packed, product_packed};
 use crate::tensor::{Float, Precision, Rng, Tensor};
 
 /// Whether `mlp` can take the fused paths: Mish, no LayerNorm, at least one
@@ -278,16 +278,18 @@ fn bias_mish<T: Float>(h: &mut Tensor<T>, c: Option<&[T]>) {
     }
 }
 
-/// The weights of layers 2..L of a bf16 network in f32, packed once for a
-/// pass that runs [`finish`] on many blocks or steps (`bf16::chain`).
+/// The weights of a bf16 network in f32 packed once for a pass that runs
+/// it on many blocks or steps (`bf16::chain`): the first layer's rows for
+/// the per-row input `x`, and layers 2..L.
 struct PackedLayers {
+    w_x: PackedRhs,
     w: Vec<PackedRhs>,
 }
 
-/// [`PackedLayers`] of `mlp`, or `None` where [`finish`] runs layer by
-/// layer: f32 products, and f64 networks (whose bf16 precision only rounds
-/// the operands).
-fn packed_layers<T: Float>(mlp: &Mlp<T>) -> Option<PackedLayers> {
+/// [`PackedLayers`] of `mlp` with `x` its inputs `lo .. lo + d`, or `None`
+/// where the network runs layer by layer: f32 products, and f64 networks
+/// (whose bf16 precision only rounds the operands).
+fn packed_layers<T: Float>(mlp: &Mlp<T>, lo: usize, d: usize) -> Option<PackedLayers> {
     if mlp.precision != Precision::Bf16 {
         return None;
     }
@@ -296,45 +298,77 @@ fn packed_layers<T: Float>(mlp: &Mlp<T>) -> Option<PackedLayers> {
         .iter()
         .map(|l| PackedRhs::new(l.w.as_mat()))
         .collect();
-    Some(PackedLayers { w })
+    let w_x = PackedRhs::new(w_rows(m, lo, d));
+    Some(PackedLayers { w_x, w })
 }
 
-/// Layers 2..L of a fusable MLP from its first hidden activation in `h`
-/// (`tmp` is scratch); the output lands in `out`. With `packed` (a bf16
-/// network in f32) the hidden activations stay packed from layer to layer
-/// (`bf16::chain`): the same values as the products one by one.
-fn finish<T: Float>(
+/// A fusable MLP on a block of a repeated batch into `sc.out`: the first
+/// layer of `x` with the shared `p` from row `row0` and `c`
+/// ([`first_layer`]), then layers 2..L ([`finish`]). With `packed` (a bf16
+/// network in f32, more than one state) the activations stay packed from
+/// the first layer to the last (`bf16::chain`): the same values.
+#[allow(clippy::too_many_arguments)]
+fn forward_block<T: Float>(
     mlp: &Mlp<T>,
     packed: Option<&PackedLayers>,
-    h: &mut Tensor<T>,
-    tmp: &mut Tensor<T>,
-    out: &mut Tensor<T>,
-    packs: &mut Packs,
+    x: &Tensor<T>,
+    w_x: MatRef<'_, T>,
+    p: &Tensor<T>,
+    row0: usize,
+    c: &[T],
+    (a, b, out, packs): (&mut Tensor<T>, &mut Tensor<T>, &mut Tensor<T>, &mut Packs),
 ) {
-    let n = mlp.layers.len();
-    if let Some(w) = packed {
+    if let Some(w) = packed
+        && p.rows() > 1
+        && std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>()
+    {
         let m = (mlp as &dyn Any).downcast_ref::<Mlp<f32>>();
-        let h = (h as &dyn Any).downcast_ref::<Tensor<f32>>();
-        let out = (out as &mut dyn Any).downcast_mut::<Tensor<f32>>();
-        if let (Some(m), Some(h), Some(out)) = (m, h, out) {
-            packs.a.pack(h.as_mat());
-            for (l, layer) in m.layers[1..n - 1].iter().enumerate() {
-                mish_layer_packed(
-                    &packs.a,
-                    &w.w[l],
-                    layer.b.data(),
-                    &mut packs.b,
-                    &mut packs.tmp,
-                );
-                std::mem::swap(&mut packs.a, &mut packs.b);
-            }
-            let last = &m.layers[n - 1];
-            out.resize(h.rows(), last.fan_out());
-            product_packed(out.as_mat_mut(), &packs.a, &w.w[n - 2]);
-            out.add_bias(&last.b);
+        let x = (x as &dyn Any).downcast_ref::<Tensor<f32>>();
+        let p = (p as &dyn Any).downcast_ref::<Tensor<f32>>();
+        let out = (&mut *out as &mut dyn Any).downcast_mut::<Tensor<f32>>();
+        if let (Some(m), Some(x), Some(p), Some(out)) = (m, x, p, out) {
+            let c: &[f32] = bytemuck::cast_slice(c);
+            packs.b.pack(x.as_mat());
+            let shared = Shared {
+                p: p.data(),
+                states: p.rows(),
+                row0,
+            };
+            mish_layer_packed(
+                &packs.b,
+                &w.w_x,
+                Some(shared),
+                c,
+                &mut packs.a,
+                &mut packs.tmp,
+            );
+            finish_packed(m, w, out, packs);
             return;
         }
     }
+    first_layer(mlp.precision, a, x, w_x, p, row0, c);
+    finish(mlp, a, b, out);
+}
+
+/// Layers 2..L of a bf16 network from the packed first hidden activation
+/// in `packs.a`; the output lands in `out`.
+fn finish_packed(m: &Mlp<f32>, w: &PackedLayers, out: &mut Tensor<f32>, packs: &mut Packs) {
+    let n = m.layers.len();
+    for (l, layer) in m.layers[1..n - 1].iter().enumerate() {
+        let (a, b) = (&packs.a, &mut packs.b);
+        mish_layer_packed(a, &w.w[l], None, layer.b.data(), b, &mut packs.tmp);
+        std::mem::swap(&mut packs.a, &mut packs.b);
+    }
+    let last = &m.layers[n - 1];
+    out.resize(packs.a.shape().0, last.fan_out());
+    product_packed(out.as_mat_mut(), &packs.a, &w.w[n - 2]);
+    out.add_bias(&last.b);
+}
+
+/// Layers 2..L of a fusable MLP from its first hidden activation in `h`
+/// (`tmp` is scratch); the output lands in `out`.
+fn finish<T: Float>(mlp: &Mlp<T>, h: &mut Tensor<T>, tmp: &mut Tensor<T>, out: &mut Tensor<T>) {
+    let n = mlp.layers.len();
     let (mut cur, mut nxt) = (h, tmp);
     for layer in &mlp.layers[1..n - 1] {
         product(mlp.precision, nxt, cur.as_mat(), layer.w.as_mat(), false);
@@ -411,7 +445,7 @@ pub fn sample_repeated_with<T: Float>(
     );
     shared.out.add_bias(&net.layers[0].b);
     let (p, c) = (&shared.p, &shared.out);
-    let packed = packed_layers(net);
+    let packed = packed_layers(net, obs, d);
 
     let blocks: Vec<(usize, usize)> = (0..rows)
         .step_by(SAMPLE_BLOCK_ROWS)
@@ -426,23 +460,9 @@ pub fn sample_repeated_with<T: Float>(
             for (j, v) in ct.iter_mut().enumerate() {
                 *v = c.get(t - 1, j);
             }
-            first_layer(
-                net.precision,
-                &mut sc.a,
-                &sc.x,
-                w_rows(net, obs, d),
-                p,
-                lo,
-                &ct,
-            );
-            finish(
-                net,
-                packed.as_ref(),
-                &mut sc.a,
-                &mut sc.b,
-                &mut sc.out,
-                &mut sc.packs,
-            );
+            let bufs = (&mut sc.a, &mut sc.b, &mut sc.out, &mut sc.packs);
+            let w_x = w_rows(net, obs, d);
+            forward_block(net, packed.as_ref(), &sc.x, w_x, p, lo, &ct, bufs);
             let z = noise.z.get(sched.steps - t);
             for j in 0..d {
                 let zj = z.map(|z| &z.col(j)[lo..hi]);
@@ -499,24 +519,10 @@ pub fn q_values_repeated<T: Float>(
         .map(|m| {
             let mut sc = ws.take();
             product(m.precision, &mut sc.p, s.as_mat(), w_rows(m, 0, obs), false);
-            first_layer(
-                m.precision,
-                &mut sc.a,
-                a,
-                w_rows(m, obs, d),
-                &sc.p,
-                0,
-                m.layers[0].b.data(),
-            );
-            let packed = packed_layers(m);
-            finish(
-                m,
-                packed.as_ref(),
-                &mut sc.a,
-                &mut sc.b,
-                &mut sc.out,
-                &mut sc.packs,
-            );
+            let packed = packed_layers(m, obs, d);
+            let bufs = (&mut sc.a, &mut sc.b, &mut sc.out, &mut sc.packs);
+            let (w_x, c) = (w_rows(m, obs, d), m.layers[0].b.data());
+            forward_block(m, packed.as_ref(), a, w_x, &sc.p, 0, c, bufs);
             let q = sc.out.clone();
             ws.give(sc);
             q
@@ -611,37 +617,45 @@ pub fn mean_q_input_grad<T: Float>(
 mod tests {
     use super::*;
 
-    /// `finish` with the weights packed once and the activations kept
-    /// packed equals `finish` layer by layer, for a bf16 network in f32,
-    /// on row counts below and above [`SHORT_COLUMNS`] and an odd width.
+    /// A block of a repeated batch through the packed chain (weights packed
+    /// once, activations packed from the first layer to the last) equals
+    /// the layer-by-layer path, for a bf16 network in f32: row counts below
+    /// and above [`SHORT_COLUMNS`], an odd width, states that wrap inside
+    /// a tile, a block starting past row 0, one state (the unpacked path).
     #[test]
     fn packed_chain_equals_the_layer_by_layer_chain() {
         let mut rng = Rng::new(4);
-        for &(rows, hidden, out_dim) in &[(10, 256, 3), (300, 64, 1), (97, 33, 6)] {
-            let mut mlp = Mlp::<f32>::new(&[5, hidden, hidden, hidden, out_dim], false, &mut rng);
+        let (obs, d) = (5, 3);
+        for &(rows, states, row0, hidden, out_dim) in &[
+            (10, 10, 0, 256, 3),
+            (300, 7, 40, 64, 1),
+            (97, 97, 0, 33, 6),
+            (64, 1, 0, 32, 1),
+        ] {
+            let sizes = [obs + d, hidden, hidden, hidden, out_dim];
+            let mut mlp = Mlp::<f32>::new(&sizes, false, &mut rng);
             mlp.precision = Precision::Bf16;
             for l in &mut mlp.layers {
                 l.b = Tensor::randn(1, l.fan_out(), &mut rng); // zero at start
             }
-            let h0 = Tensor::<f32>::randn(rows, hidden, &mut rng);
+            let x = Tensor::<f32>::randn(rows, d, &mut rng);
+            let p = Tensor::<f32>::randn(states, hidden, &mut rng);
+            let c: Vec<f32> = (0..hidden).map(|_| rng.normal() as f32).collect();
             let run = |packed: Option<&PackedLayers>| {
-                let (mut h, mut tmp, mut out) =
-                    (h0.clone(), Tensor::zeros(0, 0), Tensor::zeros(0, 0));
-                finish(
-                    &mlp,
-                    packed,
-                    &mut h,
-                    &mut tmp,
-                    &mut out,
-                    &mut Packs::default(),
+                let (mut a, mut b, mut out) = (
+                    Tensor::zeros(0, 0),
+                    Tensor::zeros(0, 0),
+                    Tensor::zeros(0, 0),
                 );
+                let bufs = (&mut a, &mut b, &mut out, &mut Packs::default());
+                forward_block(&mlp, packed, &x, w_rows(&mlp, obs, d), &p, row0, &c, bufs);
                 out
             };
-            let packed = packed_layers(&mlp);
+            let packed = packed_layers(&mlp, obs, d);
             assert!(packed.is_some());
             let (want, got) = (run(None), run(packed.as_ref()));
             assert_eq!(got.shape(), (rows, out_dim));
-            assert_eq!(got, want, "{rows} rows, width {hidden}");
+            assert_eq!(got, want, "{rows} rows of {states} states, width {hidden}");
         }
     }
 }

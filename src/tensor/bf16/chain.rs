@@ -2,9 +2,14 @@
 //! passes that need no gradient (docs/ALGORITHM.md section 14):
 //!
 //! ```text
+//! h_1'     = bf16(mish((x' W_x' + P[(row0 + r) mod B]) + c))   the first layer
 //! h_{l+1}' = bf16(mish(h_l' W_l' + b_l))     hidden layers, l = 1 .. L-1
 //! out      = h_L' W_L' + b_L                 the last layer, in f32
 //! ```
+//!
+//! where the first layer's per-state share `P = s W_s` (B rows, one per
+//! distinct state) and `c` (its bias, with the actor's time embedding) are
+//! those of `dac::fused`'s repeated states.
 //!
 //! with `'` the bf16 rounding and each product the pair-ordered sum of the
 //! module above. Two things differ from calling [`super::product`] layer
@@ -70,6 +75,26 @@ impl PackedLhs {
     }
 }
 
+/// The first layer's per-state share ([`mish_layer_packed`]): `p` is
+/// `P`, `states x n` column-major, and row `r` of the layer adds row
+/// `(row0 + r) mod states` of it.
+#[derive(Clone, Copy, Debug)]
+pub struct Shared<'a> {
+    /// `P`, column-major.
+    pub p: &'a [f32],
+    /// Its rows B.
+    pub states: usize,
+    /// The first row's index in the repeated batch.
+    pub row0: usize,
+}
+
+impl Shared<'_> {
+    /// `P[(row0 + r) mod B, j]`.
+    fn at(&self, r: usize, j: usize) -> f32 {
+        self.p[j * self.states + (self.row0 + r) % self.states]
+    }
+}
+
 /// Whether hidden layers take the in-register epilogue: the bf16 kernel
 /// and the AVX-512 Mish kernel both run.
 fn epilogue_in_registers() -> bool {
@@ -125,29 +150,42 @@ pub fn product_packed(dst: MatMut<'_, f32>, lhs: &PackedLhs, rhs: &PackedRhs) {
     };
 }
 
-/// `out = bf16(mish(lhs' rhs' + bias))` packed as the next layer's left
-/// operand, `bias` one value per column; `tmp` is scratch for the path
-/// without the in-register epilogue.
+/// `out = bf16(mish((lhs' rhs' + P) + bias))` packed as the next layer's
+/// left operand, `bias` one value per column, the term `P` only with
+/// `shared` (the first layer); `tmp` is scratch for the path without the
+/// in-register epilogue.
 pub fn mish_layer_packed(
     lhs: &PackedLhs,
     rhs: &PackedRhs,
+    shared: Option<Shared<'_>>,
     bias: &[f32],
     out: &mut PackedLhs,
     tmp: &mut Vec<f32>,
 ) {
     let registers = epilogue_in_registers();
-    mish_layer_on(kernel_available(), registers, lhs, rhs, bias, out, tmp)
+    mish_layer_on(
+        kernel_available(),
+        registers,
+        lhs,
+        rhs,
+        shared,
+        bias,
+        out,
+        tmp,
+    )
 }
 
 /// [`mish_layer_packed`] on a chosen path: the tiles on the kernel or the
 /// emulation (`kernel`), the in-register epilogue or the stored one
 /// (`registers`, only with `kernel`). The packing of the inputs does not
 /// depend on the path (the packers are pinned to each other).
+#[allow(clippy::too_many_arguments)]
 fn mish_layer_on(
     kernel: bool,
     registers: bool,
     lhs: &PackedLhs,
     rhs: &PackedRhs,
+    shared: Option<Shared<'_>>,
     bias: &[f32],
     out: &mut PackedLhs,
     tmp: &mut Vec<f32>,
@@ -160,6 +198,14 @@ fn mish_layer_on(
         "bf16 layer: {n} columns, {} biases",
         bias.len()
     );
+    if let Some(sh) = shared {
+        assert!(
+            sh.states > 0 && sh.p.len() == sh.states * n,
+            "bf16 layer: a shared term of {} values for {} states and {n} columns",
+            sh.p.len(),
+            sh.states
+        );
+    }
     if !(kernel && registers) || m == 0 || n == 0 {
         tmp.clear();
         tmp.resize(m * n, 0.0);
@@ -176,7 +222,13 @@ fn mish_layer_on(
             )
         };
         for (j, &c) in bias.iter().enumerate() {
-            <f32 as Float>::k_bias_mish(&mut tmp[j * m..(j + 1) * m], c);
+            let col = &mut tmp[j * m..(j + 1) * m];
+            if let Some(sh) = shared {
+                for (r, v) in col.iter_mut().enumerate() {
+                    *v += sh.at(r, j);
+                }
+            }
+            <f32 as Float>::k_bias_mish(col, c);
         }
         let h = MatRef::from_column_major_slice(&tmp[..], m, n);
         out.pack(h);
@@ -191,6 +243,8 @@ fn mish_layer_on(
         // an odd last column with a zero.
         out.words.resize(panels * np * MR, 0);
         (out.m, out.k) = (m, n);
+        // A tile's rows of the shared term when they wrap around B.
+        let mut wrapped = [0f32; MR * NR];
         for qi in 0..panels {
             let rows = MR.min(m - qi * MR);
             let a = &lhs.words[qi * kp * MR..(qi + 1) * kp * MR];
@@ -198,6 +252,22 @@ fn mish_layer_on(
                 let cols = NR.min(n - qj * NR);
                 let b = &rhs.words[qj * kp * NR..(qj + 1) * kp * NR];
                 let at = (qi * np + qj * NR / 2) * MR;
+                let extra = match shared {
+                    None => (std::ptr::null(), 0),
+                    Some(sh) => {
+                        let start = (sh.row0 + qi * MR) % sh.states;
+                        if start + rows <= sh.states {
+                            (sh.p[qj * NR * sh.states + start..].as_ptr(), sh.states)
+                        } else {
+                            for j in 0..cols {
+                                for r in 0..rows {
+                                    wrapped[j * MR + r] = sh.at(qi * MR + r, qj * NR + j);
+                                }
+                            }
+                            (wrapped.as_ptr(), MR)
+                        }
+                    }
+                };
                 // SAFETY: the CPU has the features (the caller's `registers`);
                 // `bias` has cols values from qj NR; `out` has the
                 // ceil(cols / 2) MR words of these pairs from `at`.
@@ -206,6 +276,7 @@ fn mish_layer_on(
                         kp,
                         a.as_ptr(),
                         b.as_ptr(),
+                        extra,
                         bias.as_ptr().add(qj * NR),
                         out.words.as_mut_ptr().add(at),
                         rows,
@@ -231,13 +302,19 @@ mod tests {
     #[test]
     fn chain_equals_product_then_mish() {
         let mut rng = Rng::new(11);
-        for &(m, k, n) in &[
-            (1, 1, 1),
-            (10, 256, 256),
-            (37, 19, 13),
-            (33, 256, 7),
-            (64, 30, 24),
-            (2560, 256, 256),
+        // (m, k, n, B, row0): B = 0 without the shared term; B = 1 (one
+        // state), B inside a tile (rows wrap there), B a multiple of the
+        // panel height, and the sampler's first layer (k = 3, 2,560 rows of
+        // 256 states, its second block).
+        for &(m, k, n, b, row0) in &[
+            (1, 1, 1, 0, 0),
+            (10, 256, 256, 1, 0),
+            (37, 19, 13, 7, 5),
+            (33, 256, 7, 0, 0),
+            (64, 30, 24, 64, 0),
+            (300, 6, 256, 100, 3),
+            (2560, 256, 256, 0, 0),
+            (2560, 3, 256, 256, 1280),
         ] {
             let a = Tensor::<f32>::randn(m, k, &mut rng);
             let w = Tensor::<f32>::randn(k, n, &mut rng);
@@ -256,7 +333,18 @@ mod tests {
                     .all(|(x, y)| x.to_bits() == y.to_bits()),
                 "product {m}x{k}x{n}"
             );
+            let p: Vec<f32> = (0..b * n).map(|_| rng.normal() as f32).collect();
+            let shared = (b > 0).then_some(Shared {
+                p: &p,
+                states: b,
+                row0,
+            });
             for j in 0..n {
+                if let Some(sh) = shared {
+                    for (r, v) in want.col_mut(j).iter_mut().enumerate() {
+                        *v += sh.at(r, j);
+                    }
+                }
                 <f32 as Float>::k_bias_mish(want.col_mut(j), bias[j]);
             }
             let mut want_packed = PackedLhs::default();
@@ -268,7 +356,9 @@ mod tests {
                 (kernel, epilogue_in_registers()),
             ] {
                 let (mut out, mut tmp) = (PackedLhs::default(), Vec::new());
-                mish_layer_on(kernel, registers, &lhs, &rhs, &bias, &mut out, &mut tmp);
+                mish_layer_on(
+                    kernel, registers, &lhs, &rhs, shared, &bias, &mut out, &mut tmp,
+                );
                 assert_eq!(out.shape(), (m, n));
                 assert_eq!(out.words.len(), want_packed.words.len(), "{m}x{k}x{n}");
                 for (i, (x, y)) in out.words.iter().zip(&want_packed.words).enumerate() {

@@ -416,7 +416,9 @@ mod avx {
     }
 
     /// One tile of a hidden layer written as the next layer's left
-    /// operand: with `v = acc + bias[j]` per column (f32), `y = mish(v)`
+    /// operand: with `v = (acc + e[r, j]) + bias[j]` per column (f32; the
+    /// term `e` only where `extra` is not null: `e[r, j] = extra[j ld + r]`,
+    /// the first layer's per-state share), `y = mish(v)`
     /// by the AVX-512 Mish kernel ([`crate::tensor::avx512::mish`]), rows
     /// past `rows` set to zero, and columns `2c, 2c + 1` (a zero column
     /// past `cols`) converted and interleaved into the `ceil(cols / 2)`
@@ -425,7 +427,8 @@ mod avx {
     ///
     /// # Safety
     /// The CPU has AVX-512F/BW and AVX512_BF16; `a`, `b` as in [`tile`];
-    /// `bias` holds `cols` values; `out` has room for
+    /// `bias` holds `cols` values; `extra`, when not null, `rows` values
+    /// in each of `cols` columns `ld` apart; `out` has room for
     /// `ceil(cols / 2) MR` words.
     #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
     #[allow(clippy::too_many_arguments)]
@@ -433,12 +436,13 @@ mod avx {
         kp: usize,
         a: *const u32,
         b: *const u32,
+        (extra, ld): (*const f32, usize),
         bias: *const f32,
         out: *mut u32,
         rows: usize,
         cols: usize,
     ) {
-        let (acc0, acc1) = accumulate!(kp, a, b);
+        let (mut acc0, mut acc1) = accumulate!(kp, a, b);
         let (m0, m1) = (first(rows), first(rows.saturating_sub(16)));
         // Word i of a converted pair = (lo_i, hi_i), as in `zip`.
         let idx = _mm512_set_epi16(
@@ -448,6 +452,14 @@ mod avx {
         let mut y0 = [_mm512_setzero_ps(); NR];
         let mut y1 = [_mm512_setzero_ps(); NR];
         for j in 0..cols {
+            if !extra.is_null() {
+                // SAFETY: masked to the `rows` entries of column j < cols.
+                unsafe {
+                    let e = extra.add(j * ld);
+                    acc0[j] = _mm512_add_ps(acc0[j], _mm512_maskz_loadu_ps(m0, e));
+                    acc1[j] = _mm512_add_ps(acc1[j], _mm512_maskz_loadu_ps(m1, e.add(16)));
+                }
+            }
             // SAFETY: j < cols entries of `bias`.
             let c = _mm512_set1_ps(unsafe { *bias.add(j) });
             let (v0, v1) = (_mm512_add_ps(acc0[j], c), _mm512_add_ps(acc1[j], c));
