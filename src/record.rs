@@ -39,7 +39,6 @@ use crate::atomic::{
 use crate::dac::policy::Acting;
 use crate::env::render::Canvas;
 use crate::plot::{VideoFormat, VideoWriter, caption};
-use crate::runtime::thread_pool;
 use crate::task::Task;
 use crate::train::checkpoint;
 use crate::train::eval::{Moment, eval_seeds, has_success, policy_actor, run_episodes_watched};
@@ -83,9 +82,8 @@ pub struct RecordArgs {
     /// other file).
     #[arg(long)]
     pub force: bool,
-    /// Worker threads of the policy (default: all cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
+    #[command(flatten)]
+    pub threads: crate::runtime::ThreadArgs,
 }
 
 /// The most episodes one recording takes.
@@ -450,7 +448,7 @@ pub fn record(args: &RecordArgs) -> Result<Recording> {
         task,
         caption: !args.no_caption,
         scoring: cfg.run.scoring(),
-        pool: thread_pool(args.threads)?,
+        pool: args.threads.pool()?,
     };
     let mut canvas = Canvas::new(req.width, req.height)?;
     if args.no_shadows {

@@ -3,6 +3,27 @@
 
 use anyhow::{Context, Result};
 
+/// The `--threads` flag of every command that computes (flattened into
+/// each command's arguments).
+#[derive(clap::Args, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ThreadArgs {
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+impl ThreadArgs {
+    /// `n` workers (all cores with `None`).
+    pub fn new(n: Option<usize>) -> Self {
+        ThreadArgs { threads: n }
+    }
+
+    /// The pool these arguments ask for ([`thread_pool`]).
+    pub fn pool(&self) -> Result<rayon::ThreadPool> {
+        thread_pool(self.threads)
+    }
+}
+
 /// A thread pool of `threads` workers (all cores when `None`).
 pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());

@@ -402,10 +402,6 @@ class DAC:
             return
         if self.run_dir is not None:
             self._inner.adopt_model_settings()
-        eval_episodes = 10 if eval_episodes is None else eval_episodes
-        log_every = 1000 if log_every is None else log_every
-        if eval_every is None:
-            eval_every = max(1, n_steps // 10)
         if log_dir is None:
             import tempfile
 
@@ -417,7 +413,7 @@ class DAC:
             )
         envs = None if eval_env is None else _env_factory(eval_env)
         self._inner.fit_begin(
-            dataset._inner, int(n_steps), Path(log_dir), int(eval_every), int(eval_episodes), int(log_every),
+            dataset._inner, int(n_steps), Path(log_dir), eval_every, eval_episodes, log_every,
             finetune_at, buffer_size, envs, reward_shaping, bool(tensorboard),
         )
         yield from self._chunks(_Progress(Path(log_dir), int(n_steps)) if verbose else None)
@@ -460,7 +456,7 @@ class DAC:
         dataset: Dataset,
         buffer_size: Optional[int] = None,
         eval_every: Optional[int] = None,
-        eval_episodes: int = 10,
+        eval_episodes: Optional[int] = None,
         log_dir: "Optional[str | os.PathLike[str]]" = None,
         callback: Optional[Callable[[int], Any]] = None,
     ) -> dict:
@@ -469,7 +465,7 @@ class DAC:
         buffer that starts with `dataset` and takes the online steps;
         evaluations in copies of `env`. Returns the history as `fit`."""
         return self.fit(
-            dataset, n_steps, eval_every, eval_episodes, 1000, log_dir, callback,
+            dataset, n_steps, eval_every, eval_episodes, None, log_dir, callback,
             eval_env=env, finetune_at=0, buffer_size=buffer_size,
         )
 

@@ -77,7 +77,7 @@ pub(crate) fn record(
         no_caption: !caption,
         no_shadows: !shadows,
         force,
-        threads,
+        threads: dac::runtime::ThreadArgs::new(threads),
     };
     let rec = py.detach(|| dac::record::record(&args)).map_err(dac_err)?;
     serde_json::to_string(&rec).map_err(|e| DacError::new_err(e.to_string()))

@@ -171,16 +171,19 @@ impl Learner {
         Ok(())
     }
 
-    #[pyo3(signature = (dataset, n_steps, out, eval_every, eval_episodes, log_every, finetune_at=None, buffer_size=None, envs=None, reward_shaping=None, tensorboard=true))]
+    /// Starts a new run. The protocol's values not given (`None`) are
+    /// `dac train`'s defaults, except `eval_every`: a tenth of `n_steps`
+    /// (at least 1), so that a short fit evaluates.
+    #[pyo3(signature = (dataset, n_steps, out, eval_every=None, eval_episodes=None, log_every=None, finetune_at=None, buffer_size=None, envs=None, reward_shaping=None, tensorboard=true))]
     #[allow(clippy::too_many_arguments)]
     fn fit_begin(
         &mut self,
         dataset: &Dataset,
         n_steps: u64,
         out: PathBuf,
-        eval_every: u64,
-        eval_episodes: usize,
-        log_every: u64,
+        eval_every: Option<u64>,
+        eval_episodes: Option<usize>,
+        log_every: Option<u64>,
         finetune_at: Option<u64>,
         buffer_size: Option<usize>,
         envs: Option<Py<PyAny>>,
@@ -195,9 +198,9 @@ impl Learner {
             .transpose()?;
         let protocol = ProtocolArgs {
             steps: Some(n_steps),
-            eval_every: Some(eval_every),
-            eval_episodes: Some(eval_episodes),
-            log_every: Some(log_every),
+            eval_every: Some(eval_every.unwrap_or((n_steps / 10).max(1))),
+            eval_episodes,
+            log_every,
             seed: Some(self.seed),
             finetune_at,
             buffer_size,
@@ -218,7 +221,7 @@ impl Learner {
             flavour: dataset.flavour.clone(),
             preset: self.preset.clone(),
             protocol,
-            threads: self.threads,
+            threads: dac::runtime::ThreadArgs::new(self.threads),
             out: Some(out.clone()),
             overrides: (!self.overrides.is_empty()).then(|| self.overrides.clone()),
             quiet: true,
@@ -258,7 +261,7 @@ impl Learner {
                 steps: Some(total),
                 ..ProtocolArgs::default()
             },
-            threads: self.threads,
+            threads: dac::runtime::ThreadArgs::new(self.threads),
             out: Some(out.clone()),
             resume: true,
             quiet: true,

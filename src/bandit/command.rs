@@ -31,7 +31,7 @@ use crate::runtime::thread_pool;
 use crate::tensor::Rng;
 
 /// Which picture `dac bandit` draws.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
 pub enum FigureLayout {
     /// One panel per learner on the chosen dataset (the default).
     #[default]
@@ -40,6 +40,58 @@ pub enum FigureLayout {
     /// hard, denoised and soft samples on the behaviour data and the soft
     /// critic's contours (and the per-learner picture of every dataset).
     Paper,
+}
+
+/// `dac bandit`'s flags, resolved by [`BanditArgs::opts`].
+#[derive(clap::Args, Clone, Debug)]
+pub struct BanditArgs {
+    /// Which behaviour dataset: 0 (two clusters), 1 (three), 2 (moons), 3 (circles).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=3))]
+    pub dataset: u8,
+    /// Training steps per learner (the spec's 20,000 by default).
+    #[arg(long, default_value_t = 20_000)]
+    pub steps: u64,
+    /// Random seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output directory.
+    #[arg(long, default_value = "runs/bandit")]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub threads: crate::runtime::ThreadArgs,
+    /// Train only these learners (comma-separated: bc,hard,denoised,soft).
+    #[arg(long, value_delimiter = ',')]
+    pub learners: Vec<String>,
+    /// The picture: `learners` (one panel per learner on --dataset) or
+    /// `paper` (the paper's Figure 2: datasets 0-3, one panel each, hard,
+    /// denoised and soft samples overlaid; trains on all four datasets).
+    #[arg(long, value_enum, default_value_t = FigureLayout::Learners)]
+    pub figure: FigureLayout,
+    /// Also write bandit.gif: each learner's samples as it trains, a frame
+    /// every --frame-every steps.
+    #[arg(long)]
+    pub animate: bool,
+    /// Steps between the animation's frames [default: a twentieth of --steps].
+    #[arg(long, requires = "animate")]
+    pub frame_every: Option<u64>,
+}
+
+impl BanditArgs {
+    /// The options these flags give.
+    pub fn opts(self) -> BanditOpts {
+        BanditOpts {
+            dataset: self.dataset as usize,
+            steps: self.steps,
+            seed: self.seed,
+            out: self.out,
+            threads: self.threads.threads,
+            learners: self.learners,
+            figure: self.figure,
+            animate: self
+                .animate
+                .then(|| self.frame_every.unwrap_or((self.steps / 20).max(1))),
+        }
+    }
 }
 
 /// Options of `dac bandit`.

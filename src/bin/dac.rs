@@ -20,7 +20,7 @@ struct Cli {
 enum Cmd {
     /// The paper's 2-D bandit: four learners (bc, hard, denoised, soft
     /// guidance) on the same data; writes bandit.png and bandit.json.
-    Bandit(BanditArgs),
+    Bandit(dac::bandit::command::BanditArgs),
     /// Inspect offline datasets (D4RL HDF5 files, Minari datasets).
     Dataset {
         #[command(subcommand)]
@@ -60,52 +60,11 @@ struct EvalCli {
     /// Episodes (default: the run's --eval-episodes).
     #[arg(long)]
     episodes: Option<usize>,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    threads: dac::runtime::ThreadArgs,
     /// Print the result as JSON.
     #[arg(long)]
     json: bool,
-}
-
-#[derive(clap::Args)]
-struct BanditArgs {
-    /// Which behaviour dataset: 0 (two clusters), 1 (three), 2 (moons), 3 (circles).
-    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=3))]
-    dataset: u8,
-    /// Training steps per learner (the spec's 20,000 by default).
-    #[arg(long, default_value_t = 20_000)]
-    steps: u64,
-    /// Random seed.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// Output directory.
-    #[arg(long, default_value = "runs/bandit")]
-    out: PathBuf,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
-    /// Train only these learners (comma-separated: bc,hard,denoised,soft).
-    #[arg(long, value_delimiter = ',')]
-    learners: Vec<String>,
-    /// The picture: `learners` (one panel per learner on --dataset) or
-    /// `paper` (the paper's Figure 2: datasets 0-3, one panel each, hard,
-    /// denoised and soft samples overlaid; trains on all four datasets).
-    #[arg(long, value_enum, default_value_t = FigureArg::Learners)]
-    figure: FigureArg,
-    /// Also write bandit.gif: each learner's samples as it trains, a frame
-    /// every --frame-every steps.
-    #[arg(long)]
-    animate: bool,
-    /// Steps between the animation's frames [default: a twentieth of --steps].
-    #[arg(long, requires = "animate")]
-    frame_every: Option<u64>,
-}
-
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum FigureArg {
-    Learners,
-    Paper,
 }
 
 fn main() -> ExitCode {
@@ -118,21 +77,7 @@ fn main() -> ExitCode {
             .expect("bandit parses")
     });
     let res = match cmd {
-        Cmd::Bandit(a) => dac::bandit::bandit(dac::bandit::BanditOpts {
-            dataset: a.dataset as usize,
-            steps: a.steps,
-            seed: a.seed,
-            out: a.out,
-            threads: a.threads,
-            learners: a.learners,
-            figure: match a.figure {
-                FigureArg::Learners => dac::bandit::FigureLayout::Learners,
-                FigureArg::Paper => dac::bandit::FigureLayout::Paper,
-            },
-            animate: a
-                .animate
-                .then(|| a.frame_every.unwrap_or((a.steps / 20).max(1))),
-        }),
+        Cmd::Bandit(a) => dac::bandit::bandit(a.opts()),
         Cmd::Dataset {
             cmd: DatasetCmd::Data(cmd),
         } => dac::data::cli::run(&cmd),
@@ -144,7 +89,7 @@ fn main() -> ExitCode {
             ..a
         })
         .map(|_| ()),
-        Cmd::Eval(a) => dac::train::eval_run(&a.run, a.episodes, a.threads).and_then(|r| {
+        Cmd::Eval(a) => dac::train::eval_run(&a.run, a.episodes, a.threads.threads).and_then(|r| {
             if a.json {
                 println!("{}", serde_json::to_string_pretty(&r)?);
             } else {

@@ -76,7 +76,6 @@ use crate::atomic::{write_atomic, write_atomic_with};
 use crate::data::summary::{DatasetSummary, summarize};
 use crate::data::{MetaValue, d4rl};
 use crate::env::{make_env, make_envs};
-use crate::runtime::thread_pool;
 use crate::sac::agent::{Sac, SacConfig, SacStats};
 use crate::sac::nets::GaussianPolicy;
 use crate::sac::replay::Replay;
@@ -189,7 +188,7 @@ pub fn collect(args: &CollectArgs, progress: bool) -> Result<Outcome> {
             settings,
         }
     };
-    let pool = thread_pool(args.threads)?;
+    let pool = args.threads.pool()?;
     pool.install(|| -> Result<Outcome> {
         if let Some(h) = train(&mut run, &out, args.halt_at, progress, !args.no_tensorboard)? {
             return Ok(Outcome::Halted(h));

@@ -29,9 +29,8 @@ pub struct CollectArgs {
     /// Output directory [default: runs/collect-<env>-s<seed>].
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
+    #[command(flatten)]
+    pub threads: crate::runtime::ThreadArgs,
     /// Continue the run in --out from its checkpoint.
     #[arg(long)]
     pub resume: bool,

@@ -13,7 +13,7 @@ use super::{Cell, Plan, SlurmOptions};
 use crate::dac::DacConfig;
 use crate::task::Task;
 use crate::task::names::{PRESETS, preset_key};
-use crate::train::protocol::{Protocol, ProtocolArgs, Spelling};
+use crate::train::protocol::{KEYS, Key, ProtocolArgs, Spelling};
 use crate::train::settings::parse_env;
 
 /// `[dac]` keys a plan may not set: the dataset and `steps` decide them.
@@ -202,12 +202,6 @@ struct PlanKeys {
     seeds: Option<toml::Value>,
     preset: Option<toml::Value>,
     env: Option<toml::Value>,
-    steps: Option<toml::Value>,
-    eval_every: Option<toml::Value>,
-    eval_episodes: Option<toml::Value>,
-    log_every: Option<toml::Value>,
-    finetune_at: Option<toml::Value>,
-    buffer_size: Option<toml::Value>,
     threads: Option<toml::Value>,
     cpus_per_task: Option<toml::Value>,
     dac: Option<toml::Value>,
@@ -234,9 +228,14 @@ fn unknown_key(e: toml::de::Error, place: &str, known_dac: &toml::Table) -> anyh
         return anyhow::anyhow!("plan: {place}{msg}");
     };
     let key = rest.split('`').next().unwrap_or("");
-    let keys = rest
+    let mut keys = rest
         .split_once("expected one of ")
         .map_or(String::new(), |(_, l)| l.replace('`', ""));
+    if place.is_empty() {
+        // The protocol's keys are taken out before serde sees the table.
+        let protocol: Vec<&str> = plan_protocol_keys().map(|k| k.name).collect();
+        keys = keys.replacen(", env,", &format!(", env, {},", protocol.join(", ")), 1);
+    }
     let hint = if place.is_empty() && known_dac.contains_key(key) {
         " (DacConfig settings go in the [dac] table)"
     } else {
@@ -282,7 +281,20 @@ impl Plan {
     /// grid of cells and the check that no two share a folder.
     pub fn parse(text: &str, name: &str) -> Result<Plan> {
         let known = dac_keys();
-        let keys: PlanKeys = toml::Value::Table(parse_toml(text)?)
+        let mut table = parse_toml(text)?;
+        let mut given = ProtocolArgs::default();
+        for k in plan_protocol_keys() {
+            let v = table.remove(k.name);
+            let v = if k.positive {
+                get_pos(&v, k.name)?
+            } else {
+                get_count(&v, k.name)?
+            };
+            if let Some(v) = v {
+                given.give(k.name, v);
+            }
+        }
+        let keys: PlanKeys = toml::Value::Table(table)
             .try_into()
             .map_err(|e| unknown_key(e, "", &known))?;
         let out =
@@ -295,7 +307,9 @@ impl Plan {
         let env = get_str(&keys.env, "env", "")?
             .map(|e| parse_env(&e).map_err(|err| anyhow::anyhow!("plan: `env`: {err}")))
             .transpose()?;
-        let protocol = parse_protocol(&keys)?;
+        let protocol = given
+            .resolve(Spelling::Key)
+            .map_err(|e| anyhow::anyhow!("plan: {e}"))?;
         let threads = get_pos(&keys.threads, "threads")?;
         let cpus = get_pos(&keys.cpus_per_task, "cpus_per_task")?;
         let threads = threads.or(cpus).unwrap_or(1) as usize;
@@ -378,20 +392,11 @@ fn parse_seeds(v: &Option<toml::Value>) -> Result<Vec<u64>> {
     })
 }
 
-/// The protocol keys, typed here and resolved (defaults, checks) by
-/// [`ProtocolArgs::resolve`]; the seed is each cell's.
-fn parse_protocol(keys: &PlanKeys) -> Result<Protocol> {
-    ProtocolArgs {
-        steps: get_pos(&keys.steps, "steps")?,
-        eval_every: get_pos(&keys.eval_every, "eval_every")?,
-        eval_episodes: get_pos(&keys.eval_episodes, "eval_episodes")?.map(|v| v as usize),
-        log_every: get_pos(&keys.log_every, "log_every")?,
-        seed: None,
-        finetune_at: get_count(&keys.finetune_at, "finetune_at")?,
-        buffer_size: get_pos(&keys.buffer_size, "buffer_size")?.map(|v| v as usize),
-    }
-    .resolve(Spelling::Key)
-    .map_err(|e| anyhow::anyhow!("plan: {e}"))
+/// A plan's protocol keys: every protocol key but the seed (each cell's),
+/// typed by [`Plan::parse`] and resolved (defaults, checks) by
+/// [`ProtocolArgs::resolve`].
+fn plan_protocol_keys() -> impl Iterator<Item = &'static Key> {
+    KEYS.iter().filter(|k| k.name != "seed")
 }
 
 /// The `[slurm]` table.

@@ -103,39 +103,11 @@ fn show(v: Option<u64>) -> String {
 }
 
 impl Protocol {
-    /// The ways `self` (asked for) differs from `started`, in field order.
+    /// The ways `self` (asked for) differs from `started`, in [`KEYS`]
+    /// order.
     pub fn differences(&self, started: &Protocol) -> Vec<Difference> {
-        let pairs = [
-            ("steps", started.steps.to_string(), self.steps.to_string()),
-            (
-                "eval_every",
-                started.eval_every.to_string(),
-                self.eval_every.to_string(),
-            ),
-            (
-                "eval_episodes",
-                started.eval_episodes.to_string(),
-                self.eval_episodes.to_string(),
-            ),
-            (
-                "log_every",
-                started.log_every.to_string(),
-                self.log_every.to_string(),
-            ),
-            ("seed", started.seed.to_string(), self.seed.to_string()),
-            (
-                "finetune_at",
-                show(started.finetune_at),
-                show(self.finetune_at),
-            ),
-            (
-                "buffer_size",
-                started.buffer_size.to_string(),
-                self.buffer_size.to_string(),
-            ),
-        ];
-        pairs
-            .into_iter()
+        KEYS.iter()
+            .map(|k| (k.name, show((k.get)(started)), show((k.get)(self))))
             .filter(|(_, s, w)| s != w)
             .map(|(key, started, wanted)| Difference {
                 key,
@@ -148,18 +120,10 @@ impl Protocol {
     /// `dac train`'s flags for this protocol (the buffer's only with
     /// fine-tuning, where `dac train` accepts it).
     pub fn flags(&self) -> Vec<(String, String)> {
-        let mut f = vec![
-            ("--steps", self.steps.to_string()),
-            ("--eval-every", self.eval_every.to_string()),
-            ("--eval-episodes", self.eval_episodes.to_string()),
-            ("--log-every", self.log_every.to_string()),
-            ("--seed", self.seed.to_string()),
-        ];
-        if let Some(k) = self.finetune_at {
-            f.push(("--finetune-at", k.to_string()));
-            f.push(("--buffer-size", self.buffer_size.to_string()));
-        }
-        f.into_iter().map(|(k, v)| (k.to_string(), v)).collect()
+        KEYS.iter()
+            .filter(|k| !k.needs_finetune || self.finetune_at.is_some())
+            .filter_map(|k| Some((Spelling::Flag.name(k.name), (k.get)(self)?.to_string())))
+            .collect()
     }
 
     /// The check that needs the learner's settings: the fine-tuning buffer
@@ -211,27 +175,12 @@ impl ProtocolArgs {
     /// last step, a buffer size only with fine-tuning). Messages name the
     /// keys as `names` spells them.
     pub fn resolve(&self, names: Spelling) -> Result<Protocol> {
-        let d = Protocol::default();
-        let p = Protocol {
-            steps: self.steps.unwrap_or(d.steps),
-            eval_every: self.eval_every.unwrap_or(d.eval_every),
-            eval_episodes: self.eval_episodes.unwrap_or(d.eval_episodes),
-            log_every: self.log_every.unwrap_or(d.log_every),
-            seed: self.seed.unwrap_or(d.seed),
-            finetune_at: self.finetune_at,
-            buffer_size: self.buffer_size.unwrap_or(d.buffer_size),
-        };
-        let zero: Vec<String> = [
-            ("steps", p.steps == 0),
-            ("eval_every", p.eval_every == 0),
-            ("eval_episodes", p.eval_episodes == 0),
-            ("log_every", p.log_every == 0),
-            ("buffer_size", p.buffer_size == 0),
-        ]
-        .into_iter()
-        .filter(|(_, z)| *z)
-        .map(|(k, _)| names.name(k))
-        .collect();
+        let p = self.over(&Protocol::default());
+        let zero: Vec<String> = KEYS
+            .iter()
+            .filter(|k| k.positive && (k.get)(&p) == Some(0))
+            .map(|k| names.name(k.name))
+            .collect();
         if !zero.is_empty() {
             bail!("{} must be at least 1", zero.join(", "));
         }
@@ -258,21 +207,114 @@ impl ProtocolArgs {
     /// `started` with the given values in place of its own: what a
     /// `--resume` with these options asks for.
     pub fn over(&self, started: &Protocol) -> Protocol {
-        Protocol {
-            steps: self.steps.unwrap_or(started.steps),
-            eval_every: self.eval_every.unwrap_or(started.eval_every),
-            eval_episodes: self.eval_episodes.unwrap_or(started.eval_episodes),
-            log_every: self.log_every.unwrap_or(started.log_every),
-            seed: self.seed.unwrap_or(started.seed),
-            finetune_at: self.finetune_at.or(started.finetune_at),
-            buffer_size: self.buffer_size.unwrap_or(started.buffer_size),
+        let mut p = started.clone();
+        for k in &KEYS {
+            if let Some(v) = (k.given)(self) {
+                (k.set)(&mut p, v);
+            }
+        }
+        p
+    }
+
+    /// Sets the value of key `name` (one of [`KEYS`]); false for a name
+    /// that is not a protocol key.
+    pub fn give(&mut self, name: &str, value: u64) -> bool {
+        match KEYS.iter().find(|k| k.name == name) {
+            Some(k) => {
+                (k.give)(self, value);
+                true
+            }
+            None => false,
         }
     }
+}
+
+/// One protocol key: its name (the field of [`Protocol`] and
+/// [`ProtocolArgs`], `dac train`'s flag with dashes, a sweep plan's key,
+/// `config.toml`'s `[run]` key) and its value as a count.
+pub struct Key {
+    /// The field name.
+    pub name: &'static str,
+    /// Zero is refused.
+    pub positive: bool,
+    /// Only meaningful with fine-tuning (written as a flag only then).
+    needs_finetune: bool,
+    /// The resolved value (`None`: off).
+    get: fn(&Protocol) -> Option<u64>,
+    /// Sets the resolved value.
+    set: fn(&mut Protocol, u64),
+    /// The given value, if any.
+    given: fn(&ProtocolArgs) -> Option<u64>,
+    /// Gives a value.
+    give: fn(&mut ProtocolArgs, u64),
+}
+
+/// Declares [`KEYS`] from one line per field: `name: positive,
+/// needs_finetune, kind` with kind `count` (a `u64` or `usize` field) or
+/// `switch` (an `Option<u64>` field of [`Protocol`], off when `None`).
+macro_rules! keys {
+    ($($name:ident: $positive:expr, $ft:expr, $kind:ident;)*) => {
+        /// Every protocol key, in [`Protocol`]'s field order: the one list
+        /// that the comparison, the flags, the defaults' filling, the
+        /// checks, `config.toml`'s `[run]` keys and a sweep plan's keys
+        /// come from.
+        pub const KEYS: [Key; [$(stringify!($name)),*].len()] = [$(Key {
+            name: stringify!($name),
+            positive: $positive,
+            needs_finetune: $ft,
+            get: |p| keys!(@get $kind, p.$name),
+            set: |p, v| keys!(@set $kind, p.$name, v),
+            given: |a| a.$name.map(|v| v as u64),
+            give: |a, v| a.$name = Some(v as _),
+        }),*];
+    };
+    (@get count, $e:expr) => { Some($e as u64) };
+    (@get switch, $e:expr) => { $e };
+    (@set count, $e:expr, $v:expr) => { $e = $v as _ };
+    (@set switch, $e:expr, $v:expr) => { $e = Some($v) };
+}
+
+keys! {
+    steps: true, false, count;
+    eval_every: true, false, count;
+    eval_episodes: true, false, count;
+    log_every: true, false, count;
+    seed: false, false, count;
+    finetune_at: false, false, switch;
+    buffer_size: true, true, count;
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// [`KEYS`] is the list of [`Protocol`]'s fields, in order, and each
+    /// key reads and writes its own field.
+    #[test]
+    fn the_keys_are_the_fields() {
+        let p = Protocol {
+            finetune_at: Some(5),
+            ..Protocol::default()
+        };
+        let t = toml::Table::try_from(&p).unwrap();
+        let fields: Vec<&str> = t.keys().map(String::as_str).collect();
+        let mut names: Vec<&str> = KEYS.iter().map(|k| k.name).collect();
+        assert_eq!(names.len(), fields.len());
+        names.sort_unstable();
+        let mut sorted = fields.clone();
+        sorted.sort_unstable();
+        assert_eq!(names, sorted);
+        for (i, k) in KEYS.iter().enumerate() {
+            let mut args = ProtocolArgs::default();
+            assert!(args.give(k.name, 100 + i as u64));
+            let q = args.over(&p);
+            assert_eq!((k.get)(&q), Some(100 + i as u64), "{}", k.name);
+            let t = toml::Table::try_from(&q).unwrap();
+            assert_eq!(t[k.name].as_integer(), Some(100 + i as i64), "{}", k.name);
+            assert_eq!(q.differences(&p).len(), 1, "{}", k.name);
+        }
+        assert!(!ProtocolArgs::default().give("seeds", 1));
+    }
 
     #[test]
     fn defaults_are_the_specs_protocol() {

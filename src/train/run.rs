@@ -93,7 +93,7 @@ pub fn train_until(args: &TrainArgs) -> Result<Trained> {
         );
     }
 
-    let pool = thread_pool(args.threads)?;
+    let pool = args.threads.pool()?;
     let pb = progress::bar(
         run.protocol.steps,
         args.progress,
@@ -222,7 +222,7 @@ pub const START_FILES: [&str; 6] = [
 /// under the lock.
 fn prepare(args: &TrainArgs) -> Result<(PathBuf, RunConfig, Transitions, RunLock)> {
     let out = out_dir(args)?;
-    if let Some(t) = args.threads {
+    if let Some(t) = args.threads.threads {
         crate::runtime::check_threads(t)?;
     }
     let fresh = if args.resume {

@@ -127,11 +127,12 @@ impl RunSettings {
     }
 }
 
-/// The keys of `config.toml`'s `[run]` table. [`RunSettings`] flattens its
-/// [`Protocol`], which serde's `deny_unknown_fields` does not support, so
-/// [`read_config`] checks the keys against this list (a unit test keeps it
-/// equal to the fields).
-pub const RUN_KEYS: [&str; 20] = [
+/// The keys of `config.toml`'s `[run]` table other than the protocol's
+/// ([`super::protocol::KEYS`], which come after `preset`). [`RunSettings`]
+/// flattens its [`Protocol`], which serde's `deny_unknown_fields` does not
+/// support, so [`read_config`] checks the keys against [`run_keys`] (a
+/// unit test keeps the list equal to the fields).
+const OWN_RUN_KEYS: [&str; 13] = [
     "dataset",
     "env",
     "antmaze",
@@ -143,16 +144,21 @@ pub const RUN_KEYS: [&str; 20] = [
     "dataset_fingerprint",
     "dataset_history",
     "preset",
-    "steps",
-    "eval_every",
-    "eval_episodes",
-    "log_every",
-    "seed",
-    "finetune_at",
-    "buffer_size",
     "reward_shaping",
     "length_history",
 ];
+
+/// Every key of `config.toml`'s `[run]` table.
+pub fn run_keys() -> Vec<&'static str> {
+    let protocol = super::protocol::KEYS.iter().map(|k| k.name);
+    let (before, after) = OWN_RUN_KEYS.split_at(11);
+    before
+        .iter()
+        .copied()
+        .chain(protocol)
+        .chain(after.iter().copied())
+        .collect()
+}
 
 impl RunSettings {
     /// The environment the run evaluates (and fine-tunes) in.
@@ -253,9 +259,8 @@ pub struct TrainArgs {
     /// Steps, evaluation cadence, seed and fine-tuning.
     #[command(flatten)]
     pub protocol: ProtocolArgs,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
+    #[command(flatten)]
+    pub threads: crate::runtime::ThreadArgs,
     /// Output directory [default: runs/<dataset>-s<seed>].
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -587,12 +592,12 @@ pub fn read_config(run: &Path) -> Result<RunConfig> {
         );
     }
     if let Some(toml::Value::Table(run)) = table.get("run")
-        && let Some(k) = run.keys().find(|k| !RUN_KEYS.contains(&k.as_str()))
+        && let Some(k) = run.keys().find(|k| !run_keys().contains(&k.as_str()))
     {
         bail!(
             "{}: unknown key `{k}` in [run]; the keys are {}",
             p.display(),
-            RUN_KEYS.join(", ")
+            run_keys().join(", ")
         );
     }
     toml::Value::Table(table)
@@ -652,7 +657,7 @@ mod tests {
         };
         let t = toml::Table::try_from(&run).unwrap();
         let mut have: Vec<&str> = t.keys().map(String::as_str).collect();
-        let mut want = RUN_KEYS.to_vec();
+        let mut want = run_keys();
         have.sort_unstable();
         want.sort_unstable();
         assert_eq!(have, want);

@@ -33,7 +33,7 @@ fn args(out: &Path) -> CollectArgs {
         rows: None,
         seed: Some(0),
         out: Some(out.to_path_buf()),
-        threads: Some(1),
+        threads: dac::runtime::ThreadArgs::new(Some(1)),
         resume: false,
         warmup: None,
         snapshot_every: None,

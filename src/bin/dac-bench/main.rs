@@ -54,9 +54,8 @@ pub(crate) struct Args {
     /// Action size (default 6).
     #[arg(long)]
     act: Option<usize>,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    threads: dac::runtime::ThreadArgs,
     /// The products' number format: f32 (default) or bf16 (operands rounded
     /// to bf16, f32 accumulation; emulated where the CPU lacks AVX512_BF16).
     #[arg(long, default_value = "f32", value_parser = parse_precision)]
@@ -691,7 +690,7 @@ fn run(args: Args) -> Result<()> {
     if args.render {
         return envs::render(&args);
     }
-    let pool = dac::runtime::thread_pool(args.threads)?;
+    let pool = args.threads.pool()?;
     if args.sweep {
         return sweep(&args, o, d, &pool);
     }
