@@ -339,13 +339,13 @@ mod tests {
                 states: b,
                 row0,
             });
-            for j in 0..n {
+            for (j, &c) in bias.iter().enumerate() {
                 if let Some(sh) = shared {
                     for (r, v) in want.col_mut(j).iter_mut().enumerate() {
                         *v += sh.at(r, j);
                     }
                 }
-                <f32 as Float>::k_bias_mish(want.col_mut(j), bias[j]);
+                <f32 as Float>::k_bias_mish(want.col_mut(j), c);
             }
             let mut want_packed = PackedLhs::default();
             want_packed.pack(want.as_mat());
