@@ -85,7 +85,7 @@ pub struct Scratch<T> {
     pub(crate) extra: Vec<Tensor<T>>,
 }
 
-/// The packed activations of a bf16 chain ([`finish`]): the current and
+/// The packed activations of a bf16 chain ([`forward_block`]): the current and
 /// the next layer's left operand, and the stored epilogue's scratch.
 #[derive(Debug, Default)]
 struct Packs {
@@ -320,13 +320,13 @@ fn forward_block<T: Float>(
 ) {
     if let Some(w) = packed
         && p.rows() > 1
-        && std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>()
     {
         let m = (mlp as &dyn Any).downcast_ref::<Mlp<f32>>();
         let x = (x as &dyn Any).downcast_ref::<Tensor<f32>>();
         let p = (p as &dyn Any).downcast_ref::<Tensor<f32>>();
         let out = (&mut *out as &mut dyn Any).downcast_mut::<Tensor<f32>>();
         if let (Some(m), Some(x), Some(p), Some(out)) = (m, x, p, out) {
+            // T is f32 here (the downcasts succeeded), so the cast is 1:1.
             let c: &[f32] = bytemuck::cast_slice(c);
             packs.b.pack(x.as_mat());
             let shared = Shared {

@@ -234,7 +234,7 @@ fn unknown_key(e: toml::de::Error, place: &str, known_dac: &toml::Table) -> anyh
     if place.is_empty() {
         // The protocol's keys are taken out before serde sees the table.
         let protocol: Vec<&str> = plan_protocol_keys().map(|k| k.name).collect();
-        keys = keys.replacen(", env,", &format!(", env, {},", protocol.join(", ")), 1);
+        keys = format!("{keys}, {}", protocol.join(", "));
     }
     let hint = if place.is_empty() && known_dac.contains_key(key) {
         " (DacConfig settings go in the [dac] table)"

@@ -288,8 +288,8 @@ keys! {
 mod tests {
     use super::*;
 
-    /// [`KEYS`] is the list of [`Protocol`]'s fields, in order, and each
-    /// key reads and writes its own field.
+    /// [`KEYS`] names exactly [`Protocol`]'s fields, and each key reads and
+    /// writes its own field.
     #[test]
     fn the_keys_are_the_fields() {
         let p = Protocol {

@@ -207,7 +207,7 @@ fn mish_layer_on(
         );
     }
     if !(kernel && registers) || m == 0 || n == 0 {
-        tmp.clear();
+        // The tiles write every entry (no accumulation): sized, not cleared.
         tmp.resize(m * n, 0.0);
         // SAFETY: `tmp` holds the m x n output, column-major.
         unsafe {

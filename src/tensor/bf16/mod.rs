@@ -336,10 +336,10 @@ unsafe fn tile_emulated(
 mod avx {
     use super::{MR, NR};
     use crate::tensor::avx512;
+    use std::arch::x86_64::*;
 
     /// Columns of the narrow tile (see [`tile`]).
     pub(super) const NARROW: usize = 4;
-    use std::arch::x86_64::*;
 
     /// The `MR x NR` accumulators of one tile: `(acc0[j], acc1[j])` hold
     /// rows 0..16 and 16..32 of column j (the first `nc` columns only, when
@@ -444,11 +444,6 @@ mod avx {
     ) {
         let (mut acc0, mut acc1) = accumulate!(kp, a, b);
         let (m0, m1) = (first(rows), first(rows.saturating_sub(16)));
-        // Word i of a converted pair = (lo_i, hi_i), as in `zip`.
-        let idx = _mm512_set_epi16(
-            31, 15, 30, 14, 29, 13, 28, 12, 27, 11, 26, 10, 25, 9, 24, 8, 23, 7, 22, 6, 21, 5, 20,
-            4, 19, 3, 18, 2, 17, 1, 16, 0,
-        );
         let mut y0 = [_mm512_setzero_ps(); NR];
         let mut y1 = [_mm512_setzero_ps(); NR];
         for j in 0..cols {
@@ -469,12 +464,26 @@ mod avx {
         for q in 0..cols.div_ceil(2) {
             let (lo, hi) = (2 * q, 2 * q + 1);
             for (half, y) in [&y0, &y1].into_iter().enumerate() {
-                let h: __m512i = unsafe { std::mem::transmute(_mm512_cvtne2ps_pbh(y[hi], y[lo])) };
-                let w = _mm512_permutexvar_epi16(idx, h);
+                let w = interleave(y[lo], y[hi]);
                 // SAFETY: pair q < ceil(cols / 2), 16 words of its MR.
                 unsafe { _mm512_storeu_si512(out.add(q * MR + 16 * half).cast(), w) };
             }
         }
+    }
+
+    /// `x` and `y` (16 lanes each) rounded to bf16 and interleaved: word i
+    /// of the result is the pair `(x_i, y_i)`, `x_i` in the low half (16-bit
+    /// lane 2i from lane i of the conversion, 2i + 1 from lane 16 + i).
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
+    fn interleave(x: __m512, y: __m512) -> __m512i {
+        let idx = _mm512_set_epi16(
+            31, 15, 30, 14, 29, 13, 28, 12, 27, 11, 26, 10, 25, 9, 24, 8, 23, 7, 22, 6, 21, 5, 20,
+            4, 19, 3, 18, 2, 17, 1, 16, 0,
+        );
+        // SAFETY: both are 512-bit plain vectors.
+        let h: __m512i = unsafe { std::mem::transmute(_mm512_cvtne2ps_pbh(y, x)) };
+        _mm512_permutexvar_epi16(idx, h)
     }
 
     /// Lane mask of the first `n` (at most 16) lanes.
@@ -496,11 +505,6 @@ mod avx {
     pub(super) unsafe fn zip(x: &[f32], y: Option<&[f32]>, out: &mut [u32]) {
         let n = out.len();
         assert!(x.len() >= n && y.is_none_or(|y| y.len() >= n));
-        // Word i of the result = (x_i, y_i): 16-bit lanes 2i <- i, 2i+1 <- 16 + i.
-        let idx = _mm512_set_epi16(
-            31, 15, 30, 14, 29, 13, 28, 12, 27, 11, 26, 10, 25, 9, 24, 8, 23, 7, 22, 6, 21, 5, 20,
-            4, 19, 3, 18, 2, 17, 1, 16, 0,
-        );
         let mut i = 0;
         while i < n {
             let mask = first(n - i);
@@ -511,8 +515,7 @@ mod avx {
                     Some(y) => _mm512_maskz_loadu_ps(mask, y.as_ptr().add(i)),
                     None => _mm512_setzero_ps(),
                 };
-                let h: __m512i = std::mem::transmute(_mm512_cvtne2ps_pbh(b, a));
-                let w = _mm512_permutexvar_epi16(idx, h);
+                let w = interleave(a, b);
                 _mm512_mask_storeu_epi32(out.as_mut_ptr().add(i).cast(), mask, w);
             }
             i += 16;
